@@ -1,0 +1,1 @@
+//! Analytic velocity fields (kinematic scenes, FTLE validation). Filled in by the FTLE work.

@@ -1,0 +1,16 @@
+//! SPH primitives shared by the sph-lcs solver and FTLE operator.
+//!
+//! - [`math`]: dimension-generic vector/matrix traits over glam (`DVec2`/`DVec3`).
+//! - [`kernel`]: the Wendland C2 kernel (support `2h`).
+//! - [`grid`]: the O(N) cell-linked neighbour search, with periodic axes.
+//! - [`flows`]: analytic velocity fields for kinematic scenes and FTLE oracles.
+#![warn(missing_docs)]
+
+pub mod flows;
+pub mod grid;
+pub mod kernel;
+pub mod math;
+
+pub use grid::{NeighborGrid, Periodicity};
+pub use kernel::WendlandC2;
+pub use math::{Matrix, Vector};

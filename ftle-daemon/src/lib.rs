@@ -1,0 +1,1 @@
+//! FTLE on SPH particles.

@@ -1,0 +1,4 @@
+//! The sph-lcs δ-SPH solver.
+#![warn(missing_docs)]
+
+pub mod output;
