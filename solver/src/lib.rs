@@ -1,4 +1,2 @@
 //! The sph-lcs δ-SPH solver.
 #![warn(missing_docs)]
-
-pub mod output;

@@ -2,7 +2,7 @@
 //! [`FrameView`] of the fluid particles to each registered [`FrameSink`]
 //! (progress printer, shared-memory publisher, test collector, …).
 
-use sph_core::Vector;
+use crate::math::Vector;
 
 /// A borrowed view of the fluid particles at one output instant. All slices have
 /// the same length (the fluid particle count) and the same particle order.
