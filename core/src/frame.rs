@@ -16,6 +16,8 @@ pub struct FrameView<'a, V: Vector> {
     pub time: f64,
     /// Last time step (s).
     pub dt: f64,
+    /// Smoothing length h of the run (m); the kernel support is 2h.
+    pub h: f64,
     /// Stable particle ids.
     pub id: &'a [u64],
     /// Positions x (m).
