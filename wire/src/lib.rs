@@ -1,0 +1,187 @@
+//! The sph-lcs wire contract over iceoryx2 0.10 shared memory.
+//!
+//! - [`records`]: `#[repr(C)]` [`ParticleRecord`], [`FtleRecord`] and the user
+//!   header [`FrameHeader`] (run id, frame index, time, dt, h, dimension, count,
+//!   scene hash), published as slices.
+//! - [`transport`]: the one place where `Config` (per-run prefix), service
+//!   names, QoS and the ready handshake are defined; [`StreamPublisher`] and
+//!   [`StreamSubscriber`] used by every process.
+//! - [`ShmFrameSink`]: the solver's [`sph_core::FrameSink`] that writes each
+//!   frame straight into a loaned shared-memory slice.
+#![warn(missing_docs)]
+
+pub mod records;
+pub mod transport;
+
+pub use records::{
+    ftle_flags, kind, FieldType, FrameHeader, FtleRecord, PackedField, ParticleRecord, WireRecord,
+    HEADER_END,
+};
+pub use transport::{
+    cleanup_dead_nodes, iceoryx_config, new_run_prefix, sleep_checked, stop_requested, Received,
+    Stream, StreamPublisher, StreamSubscriber, SubscriberRole, WireNode,
+};
+
+use sph_core::{FrameSink, FrameView, SinkWriteError, Vector};
+use std::time::Duration;
+
+/// Errors of the wire layer.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum WireError {
+    /// The run prefix is not a plain file-name fragment.
+    #[error("invalid iceoryx2 prefix {0:?}: use 1-64 characters of [A-Za-z0-9_-]")]
+    BadPrefix(String),
+    /// An iceoryx2 call failed.
+    #[error("iceoryx2 {op}: {detail}")]
+    Iceoryx {
+        /// What was attempted.
+        op: String,
+        /// The iceoryx2 error, debug-formatted.
+        detail: String,
+    },
+    /// SIGINT or SIGTERM was received.
+    #[error("interrupted by SIGINT/SIGTERM")]
+    Interrupted,
+    /// Not every expected subscriber announced readiness in time.
+    #[error("{stream}: only {ready} of {expected} subscribers became ready before the timeout")]
+    ReadyTimeout {
+        /// Stream name.
+        stream: &'static str,
+        /// Distinct subscribers that were ready.
+        ready: usize,
+        /// Subscribers expected.
+        expected: usize,
+    },
+    /// The publisher of a stream did not appear in time.
+    #[error("{0}: no publisher appeared before the timeout")]
+    PublisherTimeout(&'static str),
+    /// A required subscriber died or left mid-run.
+    #[error("{stream}: a required subscriber is gone ({connected} of {expected} connected)")]
+    SubscriberLost {
+        /// Stream name.
+        stream: &'static str,
+        /// Subscribers still connected.
+        connected: usize,
+        /// Subscribers required.
+        expected: usize,
+    },
+}
+
+impl WireError {
+    pub(crate) fn iceoryx(op: &str, e: impl std::fmt::Debug) -> Self {
+        WireError::Iceoryx {
+            op: op.to_string(),
+            detail: format!("{e:?}"),
+        }
+    }
+}
+
+/// How the solver publishes its frames.
+#[derive(Debug, Clone)]
+pub struct PublishOptions {
+    /// Per-run iceoryx2 prefix; two runs with different prefixes never cross-talk.
+    pub prefix: String,
+    /// Ready handshake: wait for this many subscribers before the first frame.
+    pub expected_subscribers: usize,
+    /// Run identifier, copied into every header.
+    pub run_id: u64,
+    /// Hash of the scene text, copied into every header.
+    pub scene_hash: u64,
+    /// How long [`ShmFrameSink::create`] waits for the subscribers.
+    pub ready_timeout: Duration,
+}
+
+/// Publishes solver frames on [`Stream::Frames`]; lossless for every subscriber.
+#[derive(Debug)]
+pub struct ShmFrameSink {
+    publisher: StreamPublisher<ParticleRecord>,
+    run_id: u64,
+    scene_hash: u64,
+    last: FrameHeader,
+    ended: bool,
+}
+
+impl ShmFrameSink {
+    /// Create the node and publisher, then block in the ready handshake until
+    /// `expected_subscribers` subscribers are connected.
+    pub fn create(opts: &PublishOptions) -> Result<Self, WireError> {
+        let node = WireNode::create(&opts.prefix, "solver")?;
+        let publisher = StreamPublisher::create(
+            &node,
+            Stream::Frames,
+            opts.expected_subscribers,
+            1024,
+            opts.ready_timeout,
+        )?;
+        Ok(Self {
+            publisher,
+            run_id: opts.run_id,
+            scene_hash: opts.scene_hash,
+            last: FrameHeader::default(),
+            ended: false,
+        })
+    }
+
+    /// Frames sent so far.
+    pub fn frames_sent(&self) -> u64 {
+        self.publisher.sent()
+    }
+
+    /// Publish one frame view (what [`FrameSink::write`] does).
+    pub fn publish<V: Vector>(&mut self, frame: &FrameView<'_, V>) -> Result<(), WireError> {
+        let n = frame.id.len();
+        let header = FrameHeader {
+            run_id: self.run_id,
+            scene_hash: self.scene_hash,
+            index: frame.index,
+            step: frame.step,
+            time: frame.time,
+            dt: frame.dt,
+            h: frame.h,
+            horizon: 0.0,
+            count: n as u64,
+            dim: V::DIM as u32,
+            kind: kind::PARTICLES,
+            flags: 0,
+            reserved: 0,
+        };
+        self.last = header;
+        self.publisher
+            .send_with(header, n, |i| ParticleRecord::from_view(frame, i))
+    }
+
+    /// Send the end marker (idempotent).
+    pub fn end(&mut self) -> Result<(), WireError> {
+        if self.ended {
+            return Ok(());
+        }
+        self.ended = true;
+        self.publisher.send_end(self.last)
+    }
+}
+
+fn sink_err(e: WireError) -> SinkWriteError {
+    SinkWriteError {
+        sink: "shm".into(),
+        message: e.to_string(),
+    }
+}
+
+impl<V: Vector> FrameSink<V> for ShmFrameSink {
+    fn write(&mut self, frame: &FrameView<'_, V>) -> Result<(), SinkWriteError> {
+        self.publish(frame).map_err(sink_err)
+    }
+
+    fn finish(&mut self) -> Result<(), SinkWriteError> {
+        self.end().map_err(sink_err)
+    }
+}
+
+impl Drop for ShmFrameSink {
+    fn drop(&mut self) {
+        // A sink dropped without `finish()` still ends its stream cleanly, so
+        // subscribers do not mistake a normal exit for a crash.
+        let _ = self.end();
+    }
+}

@@ -1,0 +1,632 @@
+//! The one place where iceoryx2 is configured: `Config` with a per-run prefix,
+//! service names, QoS, the ready handshake, and the generic stream publisher
+//! and subscriber every process uses.
+//!
+//! ## Ready handshake
+//! iceoryx2 drops samples a non-overflowing publisher sends before a subscriber
+//! has run its own `update_connections()`. So every stream `S` has a companion
+//! event service `S/ready`: a subscriber waits until the publisher exists, runs
+//! `update_connections()`, then notifies `S/ready` with its role's event id
+//! ([`SubscriberRole::event_id`]); the publisher waits until it has seen
+//! `expected_subscribers` distinct ids before its first send. (Event ids of one
+//! listener coalesce, hence distinct ids per role.)
+//!
+//! ## Liveness
+//! Every blocking wait here polls `stop_requested()` (SIGINT/SIGTERM, latched)
+//! and runs dead-node cleanup about every [`LIVENESS_PERIOD`], so a `kill -9`
+//! of a peer is noticed within well under a second.
+
+use crate::records::{FrameHeader, WireRecord, HEADER_END};
+use crate::WireError;
+use iceoryx2::node::NodeState;
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::port::update_connections::UpdateConnections;
+use iceoryx2::port::{BackpressureAction, BackpressureInfo};
+use iceoryx2::prelude::*;
+use iceoryx2::sample::Sample;
+use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
+use iceoryx2_bb_posix::signal::SignalHandler;
+use std::collections::BTreeSet;
+use std::rc::Rc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+/// Samples a subscriber may hold queued per stream (lossless: the publisher
+/// blocks when one subscriber's queue is full).
+pub const SUBSCRIBER_BUFFER: usize = 4;
+/// Samples a subscriber may hold borrowed at once.
+pub const SUBSCRIBER_BORROWED: usize = 2;
+/// Upper bound on subscribers per stream (recorder, daemon, tests, viewers).
+pub const MAX_SUBSCRIBERS: usize = 8;
+/// How often blocking loops check for dead peers.
+pub const LIVENESS_PERIOD: Duration = Duration::from_millis(200);
+/// Poll period of a waiting subscriber.
+const POLL: Duration = Duration::from_micros(500);
+
+static STOP: AtomicBool = AtomicBool::new(false);
+
+/// True once SIGINT or SIGTERM has been received (latched: iceoryx2's own
+/// check consumes the signal, this one remembers it). Installs iceoryx2's
+/// signal handler on first use.
+pub fn stop_requested() -> bool {
+    if STOP.load(Ordering::Relaxed) {
+        return true;
+    }
+    if SignalHandler::termination_requested() {
+        STOP.store(true, Ordering::Relaxed);
+        return true;
+    }
+    false
+}
+
+/// The streams of a run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[non_exhaustive]
+pub enum Stream {
+    /// Particle frames from the solver ([`crate::ParticleRecord`]).
+    Frames,
+    /// Backward FTLE⁽⁻⁾ from the daemon ([`crate::FtleRecord`]).
+    FtleBackward,
+    /// Forward FTLE⁽⁺⁾ from the daemon ([`crate::FtleRecord`]).
+    FtleForward,
+}
+
+impl Stream {
+    /// iceoryx2 service name (the per-run prefix isolates runs, not the name).
+    pub fn service_name(self) -> &'static str {
+        match self {
+            Stream::Frames => "sph-lcs/frames",
+            Stream::FtleBackward => "sph-lcs/ftle-backward",
+            Stream::FtleForward => "sph-lcs/ftle-forward",
+        }
+    }
+
+    fn ready_name(self) -> String {
+        format!("{}/ready", self.service_name())
+    }
+}
+
+/// Who subscribes; each role signals readiness with its own event id.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum SubscriberRole {
+    /// The MCAP recorder (lossless).
+    Recorder,
+    /// The FTLE daemon (lossless).
+    FtleDaemon,
+    /// Any other subscriber, numbered 0..=60 (tests, tools).
+    Other(u8),
+}
+
+impl SubscriberRole {
+    /// Event id announced on the ready service.
+    pub fn event_id(self) -> usize {
+        match self {
+            SubscriberRole::Recorder => 1,
+            SubscriberRole::FtleDaemon => 2,
+            SubscriberRole::Other(k) => 3 + usize::from(k.min(60)),
+        }
+    }
+
+    /// Conventional node name of the role.
+    pub fn node_name(self) -> String {
+        match self {
+            SubscriberRole::Recorder => "recorder".into(),
+            SubscriberRole::FtleDaemon => "ftle-daemon".into(),
+            SubscriberRole::Other(k) => format!("subscriber-{k}"),
+        }
+    }
+}
+
+/// A fresh per-run prefix: `sphlcs_<pid>_<nanos>_`.
+pub fn new_run_prefix() -> String {
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_nanos())
+        .unwrap_or(0);
+    format!(
+        "sphlcs_{}_{}_",
+        std::process::id(),
+        nanos % 1_000_000_000_000
+    )
+}
+
+/// The iceoryx2 `Config` of a run, built in code (no `iceoryx2.toml` lookup):
+/// defaults with `global.prefix = prefix`.
+pub fn iceoryx_config(prefix: &str) -> Result<Config, WireError> {
+    let ok = !prefix.is_empty()
+        && prefix.len() <= 64
+        && prefix
+            .bytes()
+            .all(|b| b.is_ascii_alphanumeric() || b == b'_' || b == b'-');
+    if !ok {
+        return Err(WireError::BadPrefix(prefix.to_string()));
+    }
+    let mut cfg = Config::default();
+    cfg.global.prefix = FileName::new(prefix.as_bytes())
+        .map_err(|e| WireError::BadPrefix(format!("{prefix}: {e:?}")))?;
+    Ok(cfg)
+}
+
+/// Remove the resources of dead nodes of a run (stale shared memory after a
+/// `kill -9`); returns how many nodes were cleaned up.
+pub fn cleanup_dead_nodes(prefix: &str) -> Result<u64, WireError> {
+    let node = WireNode::create(prefix, "cleanup")?;
+    Ok(node.node.try_cleanup_dead_nodes().cleanups)
+}
+
+/// True when any node of the run is dead (its process ended without cleanup).
+pub fn any_dead_node(config: &Config) -> bool {
+    let mut dead = false;
+    let _ = Node::<ipc::Service>::list(config, |state| {
+        if matches!(state, NodeState::Dead(_)) {
+            dead = true;
+            CallbackProgression::Stop
+        } else {
+            CallbackProgression::Continue
+        }
+    });
+    dead
+}
+
+/// One process's iceoryx2 node in a run.
+#[derive(Debug, Clone)]
+pub struct WireNode {
+    node: Rc<Node<ipc::Service>>,
+    config: Config,
+    prefix: String,
+}
+
+impl WireNode {
+    /// Create the node `name` in run `prefix`. Creating a node also removes the
+    /// resources of dead nodes left by an earlier crash in the same prefix.
+    pub fn create(prefix: &str, name: &str) -> Result<Self, WireError> {
+        let config = iceoryx_config(prefix)?;
+        let node_name = NodeName::new(name).map_err(|e| WireError::iceoryx("node name", e))?;
+        let node = NodeBuilder::new()
+            .name(&node_name)
+            .config(&config)
+            .create::<ipc::Service>()
+            .map_err(|e| WireError::iceoryx("node create", e))?;
+        let _ = stop_requested(); // make sure the signal handler is installed
+        Ok(Self {
+            node: Rc::new(node),
+            config,
+            prefix: prefix.to_string(),
+        })
+    }
+
+    /// The run prefix.
+    pub fn prefix(&self) -> &str {
+        &self.prefix
+    }
+
+    /// Run dead-node cleanup now; returns true when a dead node was removed.
+    pub fn cleanup_dead(&self) -> bool {
+        self.node.try_cleanup_dead_nodes().cleanups > 0
+    }
+
+    fn open<R: WireRecord>(
+        &self,
+        stream: Stream,
+    ) -> Result<PubSubFactory<ipc::Service, [R], FrameHeader>, WireError> {
+        let name = ServiceName::new(stream.service_name())
+            .map_err(|e| WireError::iceoryx("service name", e))?;
+        self.node
+            .service_builder(&name)
+            .publish_subscribe::<[R]>()
+            .user_header::<FrameHeader>()
+            .enable_safe_overflow(false)
+            .history_size(0)
+            .subscriber_max_buffer_size(SUBSCRIBER_BUFFER)
+            .subscriber_max_borrowed_samples(SUBSCRIBER_BORROWED)
+            .max_subscribers(MAX_SUBSCRIBERS)
+            .max_publishers(1)
+            .max_nodes(MAX_SUBSCRIBERS + 2)
+            .open_or_create()
+            .map_err(|e| WireError::iceoryx(stream.service_name(), e))
+    }
+
+    fn open_ready(
+        &self,
+        stream: Stream,
+    ) -> Result<iceoryx2::service::port_factory::event::PortFactory<ipc::Service>, WireError> {
+        let name = ServiceName::new(&stream.ready_name())
+            .map_err(|e| WireError::iceoryx("service name", e))?;
+        self.node
+            .service_builder(&name)
+            .event()
+            .event_id_max_value(64)
+            .max_notifiers(MAX_SUBSCRIBERS)
+            .max_listeners(2)
+            .max_nodes(MAX_SUBSCRIBERS + 2)
+            .open_or_create()
+            .map_err(|e| WireError::iceoryx("ready service", e))
+    }
+}
+
+/// Publisher of one stream with the ready handshake, bounded backpressure and
+/// peer-death detection. Lossless for every subscriber.
+pub struct StreamPublisher<R: WireRecord> {
+    node: WireNode,
+    stream: Stream,
+    service: PubSubFactory<ipc::Service, [R], FrameHeader>,
+    publisher: Publisher<ipc::Service, [R], FrameHeader>,
+    expected: usize,
+    peer_died: Arc<AtomicBool>,
+    last_liveness: Instant,
+    sent: u64,
+}
+
+impl<R: WireRecord> std::fmt::Debug for StreamPublisher<R> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("StreamPublisher")
+            .field("stream", &self.stream)
+            .field("expected", &self.expected)
+            .field("sent", &self.sent)
+            .finish()
+    }
+}
+
+impl<R: WireRecord> StreamPublisher<R> {
+    /// Create the publisher and block until `expected` distinct subscriber roles
+    /// have announced readiness (or `timeout`, or a stop signal).
+    pub fn create(
+        node: &WireNode,
+        stream: Stream,
+        expected: usize,
+        initial_len: usize,
+        timeout: Duration,
+    ) -> Result<Self, WireError> {
+        let service = node.open::<R>(stream)?;
+        let ready = node.open_ready(stream)?;
+        let listener: Listener<ipc::Service> = ready
+            .listener_builder()
+            .create()
+            .map_err(|e| WireError::iceoryx("ready listener", e))?;
+        let peer_died = Arc::new(AtomicBool::new(false));
+        let handler = backpressure_handler(node.config.clone(), peer_died.clone());
+        let publisher = service
+            .publisher_builder()
+            .initial_max_slice_len(initial_len.max(1))
+            .allocation_strategy(AllocationStrategy::PowerOfTwo)
+            .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
+            .set_backpressure_handler(handler)
+            .create()
+            .map_err(|e| WireError::iceoryx("publisher create", e))?;
+        let mut seen = BTreeSet::new();
+        let start = Instant::now();
+        while seen.len() < expected {
+            if stop_requested() {
+                return Err(WireError::Interrupted);
+            }
+            if start.elapsed() > timeout {
+                return Err(WireError::ReadyTimeout {
+                    stream: stream.service_name(),
+                    ready: seen.len(),
+                    expected,
+                });
+            }
+            listener
+                .timed_wait(
+                    |ev| {
+                        seen.insert(ev.id.as_value());
+                    },
+                    Duration::from_millis(20),
+                )
+                .map_err(|e| WireError::iceoryx("ready wait", e))?;
+        }
+        publisher
+            .update_connections()
+            .map_err(|e| WireError::iceoryx("update connections", e))?;
+        Ok(Self {
+            node: node.clone(),
+            stream,
+            service,
+            publisher,
+            expected,
+            peer_died,
+            last_liveness: Instant::now(),
+            sent: 0,
+        })
+    }
+
+    /// Frames sent so far (end marker excluded).
+    pub fn sent(&self) -> u64 {
+        self.sent
+    }
+
+    /// Fail when a required subscriber has gone (died or left) or a stop was
+    /// requested. Cheap; runs the dead-node scan at most every [`LIVENESS_PERIOD`].
+    pub fn check_peers(&mut self) -> Result<(), WireError> {
+        if stop_requested() {
+            return Err(WireError::Interrupted);
+        }
+        if self.peer_died.load(Ordering::Relaxed) || self.last_liveness.elapsed() >= LIVENESS_PERIOD
+        {
+            self.last_liveness = Instant::now();
+            self.node.cleanup_dead();
+            let n = self.service.dynamic_config().number_of_subscribers();
+            if n < self.expected || self.peer_died.load(Ordering::Relaxed) {
+                return Err(WireError::SubscriberLost {
+                    stream: self.stream.service_name(),
+                    connected: n,
+                    expected: self.expected,
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// Loan `len` records, fill them with `fill(i)` straight into shared memory,
+    /// set the header (its `count` is set to `len`) and send.
+    pub fn send_with(
+        &mut self,
+        mut header: FrameHeader,
+        len: usize,
+        fill: impl FnMut(usize) -> R,
+    ) -> Result<(), WireError> {
+        self.check_peers()?;
+        let mut sample = self
+            .publisher
+            .loan_slice_uninit(len)
+            .map_err(|e| WireError::iceoryx("loan", e))?;
+        header.count = len as u64;
+        *sample.user_header_mut() = header;
+        let sample = sample.write_from_fn(fill);
+        if let Err(e) = sample.send() {
+            self.check_peers()?;
+            return Err(WireError::iceoryx("send", e));
+        }
+        if self.peer_died.load(Ordering::Relaxed) {
+            self.check_peers()?;
+        }
+        self.sent += 1;
+        Ok(())
+    }
+
+    /// Send the end-of-stream marker (no records, [`HEADER_END`], `count` =
+    /// frames sent). Call once after the last frame.
+    pub fn send_end(&mut self, mut header: FrameHeader) -> Result<(), WireError> {
+        let mut sample = self
+            .publisher
+            .loan_slice_uninit(0)
+            .map_err(|e| WireError::iceoryx("loan", e))?;
+        header.flags |= HEADER_END;
+        header.count = self.sent;
+        *sample.user_header_mut() = header;
+        let sample = sample.write_from_fn(|_| R::default());
+        sample
+            .send()
+            .map_err(|e| WireError::iceoryx("send end", e))?;
+        Ok(())
+    }
+}
+
+/// Lossless with a bound: retry while the receiver is alive; give up on this
+/// delivery (and flag it) when a node of the run died or a stop was requested.
+fn backpressure_handler(
+    config: Config,
+    peer_died: Arc<AtomicBool>,
+) -> impl Fn(&BackpressureInfo) -> BackpressureAction + Send + 'static {
+    let last = Mutex::new(Instant::now());
+    move |info: &BackpressureInfo| {
+        if stop_requested() {
+            return BackpressureAction::DiscardDataAndFail;
+        }
+        if info.elapsed_time < LIVENESS_PERIOD {
+            return BackpressureAction::Retry;
+        }
+        if let Ok(mut t) = last.lock() {
+            if t.elapsed() < LIVENESS_PERIOD {
+                return BackpressureAction::Retry;
+            }
+            *t = Instant::now();
+        }
+        if any_dead_node(&config) {
+            peer_died.store(true, Ordering::Relaxed);
+            return BackpressureAction::DiscardDataAndFail;
+        }
+        BackpressureAction::Retry
+    }
+}
+
+/// What a subscriber got from [`StreamSubscriber::next`].
+pub enum Received<R: WireRecord> {
+    /// A frame.
+    Frame(Sample<ipc::Service, [R], FrameHeader>),
+    /// The publisher ended the stream cleanly after sending `frames_sent` frames.
+    End {
+        /// Frames the publisher says it sent.
+        frames_sent: u64,
+        /// The end marker's header.
+        header: FrameHeader,
+    },
+    /// Nothing arrived within the wait.
+    Idle,
+    /// The publisher is gone without an end marker (killed).
+    PublisherLost,
+}
+
+/// Subscriber of one stream that takes part in the ready handshake.
+pub struct StreamSubscriber<R: WireRecord> {
+    node: WireNode,
+    stream: Stream,
+    role: SubscriberRole,
+    service: PubSubFactory<ipc::Service, [R], FrameHeader>,
+    subscriber: Subscriber<ipc::Service, [R], FrameHeader>,
+    notifier: Notifier<ipc::Service>,
+    ready: bool,
+    last_liveness: Instant,
+}
+
+impl<R: WireRecord> std::fmt::Debug for StreamSubscriber<R> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("StreamSubscriber")
+            .field("stream", &self.stream)
+            .field("role", &self.role)
+            .field("ready", &self.ready)
+            .finish()
+    }
+}
+
+impl<R: WireRecord> StreamSubscriber<R> {
+    /// Create the subscriber (does not wait; see [`StreamSubscriber::try_ready`]).
+    pub fn create(
+        node: &WireNode,
+        stream: Stream,
+        role: SubscriberRole,
+    ) -> Result<Self, WireError> {
+        let service = node.open::<R>(stream)?;
+        let subscriber = service
+            .subscriber_builder()
+            .buffer_size(SUBSCRIBER_BUFFER)
+            .create()
+            .map_err(|e| WireError::iceoryx("subscriber create", e))?;
+        let notifier = node
+            .open_ready(stream)?
+            .notifier_builder()
+            .default_event_id(EventId::new(role.event_id()))
+            .create()
+            .map_err(|e| WireError::iceoryx("ready notifier", e))?;
+        Ok(Self {
+            node: node.clone(),
+            stream,
+            role,
+            service,
+            subscriber,
+            notifier,
+            ready: false,
+            last_liveness: Instant::now(),
+        })
+    }
+
+    /// Which stream.
+    pub fn stream(&self) -> Stream {
+        self.stream
+    }
+
+    /// The subscriber's role.
+    pub fn role(&self) -> SubscriberRole {
+        self.role
+    }
+
+    /// True once the handshake is done.
+    pub fn is_ready(&self) -> bool {
+        self.ready
+    }
+
+    /// Non-blocking handshake step: when the publisher exists, connect and
+    /// announce readiness. Returns true once ready.
+    pub fn try_ready(&mut self) -> Result<bool, WireError> {
+        if self.ready {
+            return Ok(true);
+        }
+        if self.service.dynamic_config().number_of_publishers() == 0 {
+            return Ok(false);
+        }
+        self.subscriber
+            .update_connections()
+            .map_err(|e| WireError::iceoryx("update connections", e))?;
+        self.notifier
+            .notify()
+            .map_err(|e| WireError::iceoryx("ready notify", e))?;
+        self.ready = true;
+        Ok(true)
+    }
+
+    /// Block in the handshake until ready, `timeout`, or a stop signal.
+    pub fn wait_ready(&mut self, timeout: Duration) -> Result<(), WireError> {
+        let start = Instant::now();
+        while !self.try_ready()? {
+            if stop_requested() {
+                return Err(WireError::Interrupted);
+            }
+            if start.elapsed() > timeout {
+                return Err(WireError::PublisherTimeout(self.stream.service_name()));
+            }
+            std::thread::sleep(Duration::from_millis(2));
+        }
+        Ok(())
+    }
+
+    /// Non-blocking receive. Before the handshake is done this advances it.
+    pub fn poll(&mut self) -> Result<Received<R>, WireError> {
+        if !self.try_ready()? {
+            return Ok(Received::Idle);
+        }
+        match self
+            .subscriber
+            .receive()
+            .map_err(|e| WireError::iceoryx("receive", e))?
+        {
+            Some(s) => {
+                let h = *s.user_header();
+                if h.flags & HEADER_END != 0 {
+                    Ok(Received::End {
+                        frames_sent: h.count,
+                        header: h,
+                    })
+                } else {
+                    Ok(Received::Frame(s))
+                }
+            }
+            None => {
+                if self.last_liveness.elapsed() >= LIVENESS_PERIOD {
+                    self.last_liveness = Instant::now();
+                    self.node.cleanup_dead();
+                    if self.service.dynamic_config().number_of_publishers() == 0 {
+                        // drain what arrived between the receive and the check
+                        if let Some(s) = self
+                            .subscriber
+                            .receive()
+                            .map_err(|e| WireError::iceoryx("receive", e))?
+                        {
+                            let h = *s.user_header();
+                            if h.flags & HEADER_END != 0 {
+                                return Ok(Received::End {
+                                    frames_sent: h.count,
+                                    header: h,
+                                });
+                            }
+                            return Ok(Received::Frame(s));
+                        }
+                        return Ok(Received::PublisherLost);
+                    }
+                }
+                Ok(Received::Idle)
+            }
+        }
+    }
+
+    /// Receive, waiting up to `wait` (polling every 0.5 ms). Returns
+    /// `Err(Interrupted)` on SIGINT/SIGTERM.
+    pub fn next(&mut self, wait: Duration) -> Result<Received<R>, WireError> {
+        let start = Instant::now();
+        loop {
+            if stop_requested() {
+                return Err(WireError::Interrupted);
+            }
+            match self.poll()? {
+                Received::Idle if start.elapsed() < wait => std::thread::sleep(POLL),
+                other => return Ok(other),
+            }
+        }
+    }
+}
+
+/// Sleep `d` unless a stop was requested; returns `Err(Interrupted)` then.
+pub fn sleep_checked(d: Duration) -> Result<(), WireError> {
+    if stop_requested() {
+        return Err(WireError::Interrupted);
+    }
+    std::thread::sleep(d);
+    if stop_requested() {
+        return Err(WireError::Interrupted);
+    }
+    Ok(())
+}
