@@ -113,8 +113,8 @@ pub struct FtleRecord {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 #[repr(u32)]
 pub enum FieldType {
-    /// `UINT32` (6).
-    U32 = 6,
+    /// `UINT32` (5).
+    U32 = 5,
     /// `FLOAT64` (8).
     F64 = 8,
 }

@@ -1,0 +1,143 @@
+//! Command line of the `recorder` binary.
+
+use crate::{record, recover, EndReason, RecordOptions, WriterOptions};
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Duration;
+
+/// `recorder record …` / `recorder recover FILE`.
+#[derive(Debug, clap::Parser)]
+#[command(name = "recorder", version, about = "Record an sph-lcs run to MCAP")]
+pub struct Cli {
+    /// What to do.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// Subcommands.
+#[derive(Debug, clap::Subcommand)]
+pub enum Command {
+    /// Subscribe to a run and write one MCAP file.
+    Record {
+        /// iceoryx2 prefix of the run.
+        #[arg(long)]
+        ipc_prefix: String,
+        /// Output MCAP file.
+        #[arg(short, long)]
+        output: PathBuf,
+        /// Also record the FTLE⁽⁻⁾ and FTLE⁽⁺⁾ streams.
+        #[arg(long)]
+        ftle: bool,
+        /// Scene file to embed.
+        #[arg(long)]
+        scene: Option<PathBuf>,
+        /// Extra run metadata, `key=value` (repeatable).
+        #[arg(long = "meta", value_parser = parse_kv)]
+        meta: Vec<(String, String)>,
+        /// Seconds to wait for the publishers.
+        #[arg(long, default_value_t = 60.0)]
+        ready_timeout: f64,
+        /// Print `REC <topic> <index> <time> <step>` per message on stdout.
+        #[arg(long)]
+        progress_lines: bool,
+        /// zstd level (1 keeps up with the disk here; 3 does not).
+        #[arg(long, default_value_t = 1)]
+        zstd_level: u32,
+        /// zstd threads.
+        #[arg(long, default_value_t = 2)]
+        zstd_threads: u32,
+    },
+    /// Rebuild the index of a file whose writer was killed.
+    Recover {
+        /// The damaged file.
+        file: PathBuf,
+        /// Output (default: replace FILE, keeping the original as FILE.broken).
+        #[arg(short, long)]
+        output: Option<PathBuf>,
+    },
+}
+
+fn parse_kv(s: &str) -> Result<(String, String), String> {
+    s.split_once('=')
+        .map(|(k, v)| (k.to_string(), v.to_string()))
+        .ok_or_else(|| format!("expected key=value, got {s:?}"))
+}
+
+/// Exit code when a publisher died without ending its stream.
+pub const EXIT_PUBLISHER_LOST: u8 = 3;
+/// Exit code after SIGINT/SIGTERM (the file is still finished).
+pub const EXIT_INTERRUPTED: u8 = 130;
+
+/// Run the command line.
+pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
+    match cli.command {
+        Command::Record {
+            ipc_prefix,
+            output,
+            ftle,
+            scene,
+            meta,
+            ready_timeout,
+            progress_lines,
+            zstd_level,
+            zstd_threads,
+        } => {
+            let opts = RecordOptions {
+                prefix: ipc_prefix,
+                output,
+                ftle,
+                scene,
+                metadata: meta.into_iter().collect::<BTreeMap<_, _>>(),
+                ready_timeout: Duration::from_secs_f64(ready_timeout.max(0.0)),
+                progress_lines,
+                writer: WriterOptions {
+                    zstd_level,
+                    zstd_threads,
+                    ..WriterOptions::default()
+                },
+            };
+            let s = record(&opts)?;
+            eprintln!(
+                "recorder: {} particle frames (solver sent {}), {} FTLE- , {} FTLE+ frames, {:.1} MB in {:.2} s -> {} ({:?})",
+                s.frames,
+                s.frames_sent.map(|n| n.to_string()).unwrap_or_else(|| "?".into()),
+                s.ftle_backward,
+                s.ftle_forward,
+                s.bytes as f64 / 1e6,
+                s.active_s,
+                s.output.display(),
+                s.end
+            );
+            Ok(match s.end {
+                EndReason::Complete => ExitCode::SUCCESS,
+                EndReason::PublisherLost(stream) => {
+                    eprintln!(
+                        "recorder: publisher of {} vanished without ending its stream",
+                        stream.service_name()
+                    );
+                    ExitCode::from(EXIT_PUBLISHER_LOST)
+                }
+                EndReason::Interrupted => ExitCode::from(EXIT_INTERRUPTED),
+            })
+        }
+        Command::Recover { file, output } => {
+            let (out, replace) = match output {
+                Some(o) => (o, false),
+                None => (file.with_extension("recovering.mcap"), true),
+            };
+            let s = recover(&file, &out, &WriterOptions::default())?;
+            if replace {
+                let broken = file.with_extension("mcap.broken");
+                std::fs::rename(&file, &broken)?;
+                std::fs::rename(&out, &file)?;
+                eprintln!("recorder: original kept as {}", broken.display());
+            }
+            eprintln!(
+                "recorder: recovered {} messages, {} metadata, {} attachments",
+                s.messages, s.metadata, s.attachments
+            );
+            Ok(ExitCode::SUCCESS)
+        }
+    }
+}

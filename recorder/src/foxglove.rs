@@ -1,0 +1,366 @@
+//! `foxglove.PointCloud` in protobuf, encoded by hand (a few dozen bytes of
+//! framing around the record bytes; no protobuf code generator needed).
+//!
+//! [`point_cloud_descriptor_set`] is the schema data of the MCAP `Schema`
+//! record: a serialized `google.protobuf.FileDescriptorSet` holding
+//! `foxglove/PointCloud.proto` and the files it imports.
+
+use sph_wire::{FieldType, PackedField};
+
+/// Schema name of the MCAP schema record.
+pub const POINT_CLOUD_SCHEMA: &str = "foxglove.PointCloud";
+
+/// Minimal protobuf writer.
+#[derive(Default)]
+struct Pb(Vec<u8>);
+
+impl Pb {
+    fn varint(&mut self, mut v: u64) {
+        while v >= 0x80 {
+            self.0.push((v as u8) | 0x80);
+            v >>= 7;
+        }
+        self.0.push(v as u8);
+    }
+    fn key(&mut self, field: u32, wire: u32) {
+        self.varint(u64::from(field << 3 | wire));
+    }
+    fn uint(&mut self, field: u32, v: u64) {
+        self.key(field, 0);
+        self.varint(v);
+    }
+    fn bytes(&mut self, field: u32, b: &[u8]) {
+        self.key(field, 2);
+        self.varint(b.len() as u64);
+        self.0.extend_from_slice(b);
+    }
+    fn str(&mut self, field: u32, s: &str) {
+        self.bytes(field, s.as_bytes());
+    }
+    fn msg(&mut self, field: u32, m: Pb) {
+        self.bytes(field, &m.0);
+    }
+    fn fixed32(&mut self, field: u32, v: u32) {
+        self.key(field, 5);
+        self.0.extend_from_slice(&v.to_le_bytes());
+    }
+    fn double(&mut self, field: u32, v: f64) {
+        self.key(field, 1);
+        self.0.extend_from_slice(&v.to_le_bytes());
+    }
+}
+
+// FieldDescriptorProto.Type values.
+const T_DOUBLE: u64 = 1;
+const T_INT64: u64 = 3;
+const T_INT32: u64 = 5;
+const T_FIXED32: u64 = 7;
+const T_STRING: u64 = 9;
+const T_MESSAGE: u64 = 11;
+const T_BYTES: u64 = 12;
+const T_ENUM: u64 = 14;
+const LABEL_OPTIONAL: u64 = 1;
+const LABEL_REPEATED: u64 = 3;
+
+fn field(name: &str, number: u64, ty: u64, type_name: Option<&str>, repeated: bool) -> Pb {
+    let mut f = Pb::default();
+    f.str(1, name);
+    f.uint(3, number);
+    f.uint(
+        4,
+        if repeated {
+            LABEL_REPEATED
+        } else {
+            LABEL_OPTIONAL
+        },
+    );
+    f.uint(5, ty);
+    if let Some(t) = type_name {
+        f.str(6, t);
+    }
+    f
+}
+
+fn message(name: &str, fields: Vec<Pb>, enums: Vec<Pb>) -> Pb {
+    let mut m = Pb::default();
+    m.str(1, name);
+    for f in fields {
+        m.msg(2, f);
+    }
+    for e in enums {
+        m.msg(4, e);
+    }
+    m
+}
+
+fn file(name: &str, package: &str, deps: &[&str], messages: Vec<Pb>) -> Pb {
+    let mut f = Pb::default();
+    f.str(1, name);
+    f.str(2, package);
+    for d in deps {
+        f.str(3, d);
+    }
+    for m in messages {
+        f.msg(4, m);
+    }
+    f.str(12, "proto3");
+    f
+}
+
+/// Serialized `FileDescriptorSet` for `foxglove.PointCloud` and its imports.
+pub fn point_cloud_descriptor_set() -> Vec<u8> {
+    let timestamp = file(
+        "google/protobuf/timestamp.proto",
+        "google.protobuf",
+        &[],
+        vec![message(
+            "Timestamp",
+            vec![
+                field("seconds", 1, T_INT64, None, false),
+                field("nanos", 2, T_INT32, None, false),
+            ],
+            vec![],
+        )],
+    );
+    let vector3 = file(
+        "foxglove/Vector3.proto",
+        "foxglove",
+        &[],
+        vec![message(
+            "Vector3",
+            vec![
+                field("x", 1, T_DOUBLE, None, false),
+                field("y", 2, T_DOUBLE, None, false),
+                field("z", 3, T_DOUBLE, None, false),
+            ],
+            vec![],
+        )],
+    );
+    let quaternion = file(
+        "foxglove/Quaternion.proto",
+        "foxglove",
+        &[],
+        vec![message(
+            "Quaternion",
+            vec![
+                field("x", 1, T_DOUBLE, None, false),
+                field("y", 2, T_DOUBLE, None, false),
+                field("z", 3, T_DOUBLE, None, false),
+                field("w", 4, T_DOUBLE, None, false),
+            ],
+            vec![],
+        )],
+    );
+    let pose = file(
+        "foxglove/Pose.proto",
+        "foxglove",
+        &["foxglove/Quaternion.proto", "foxglove/Vector3.proto"],
+        vec![message(
+            "Pose",
+            vec![
+                field("position", 1, T_MESSAGE, Some(".foxglove.Vector3"), false),
+                field(
+                    "orientation",
+                    2,
+                    T_MESSAGE,
+                    Some(".foxglove.Quaternion"),
+                    false,
+                ),
+            ],
+            vec![],
+        )],
+    );
+    let mut numeric = Pb::default();
+    numeric.str(1, "NumericType");
+    for (i, n) in [
+        "UNKNOWN", "UINT8", "INT8", "UINT16", "INT16", "UINT32", "INT32", "FLOAT32", "FLOAT64",
+    ]
+    .iter()
+    .enumerate()
+    {
+        let mut v = Pb::default();
+        v.str(1, n);
+        v.uint(2, i as u64);
+        numeric.msg(2, v);
+    }
+    let packed = file(
+        "foxglove/PackedElementField.proto",
+        "foxglove",
+        &[],
+        vec![message(
+            "PackedElementField",
+            vec![
+                field("name", 1, T_STRING, None, false),
+                field("offset", 2, T_FIXED32, None, false),
+                field(
+                    "type",
+                    3,
+                    T_ENUM,
+                    Some(".foxglove.PackedElementField.NumericType"),
+                    false,
+                ),
+            ],
+            vec![numeric],
+        )],
+    );
+    let cloud = file(
+        "foxglove/PointCloud.proto",
+        "foxglove",
+        &[
+            "foxglove/PackedElementField.proto",
+            "foxglove/Pose.proto",
+            "google/protobuf/timestamp.proto",
+        ],
+        vec![message(
+            "PointCloud",
+            vec![
+                field(
+                    "timestamp",
+                    1,
+                    T_MESSAGE,
+                    Some(".google.protobuf.Timestamp"),
+                    false,
+                ),
+                field("frame_id", 2, T_STRING, None, false),
+                field("pose", 3, T_MESSAGE, Some(".foxglove.Pose"), false),
+                field("point_stride", 4, T_FIXED32, None, false),
+                field(
+                    "fields",
+                    5,
+                    T_MESSAGE,
+                    Some(".foxglove.PackedElementField"),
+                    true,
+                ),
+                field("data", 6, T_BYTES, None, false),
+            ],
+            vec![],
+        )],
+    );
+    let mut set = Pb::default();
+    for f in [timestamp, vector3, quaternion, pose, packed, cloud] {
+        set.msg(1, f);
+    }
+    set.0
+}
+
+/// Frame id every cloud is published in.
+pub const FRAME_ID: &str = "sim";
+
+/// The protobuf bytes before the record data of a `PointCloud` message:
+/// everything up to and including the `data` field's key and length, so the
+/// caller appends the record bytes without copying them into a new buffer first.
+pub fn point_cloud_prefix(
+    time_s: f64,
+    stride: usize,
+    fields: &[PackedField],
+    data_len: usize,
+) -> Vec<u8> {
+    let mut m = Pb::default();
+    let secs = time_s.floor();
+    let mut ts = Pb::default();
+    ts.uint(1, secs as i64 as u64);
+    ts.uint(2, ((time_s - secs) * 1e9).round().min(999_999_999.0) as u64);
+    m.msg(1, ts);
+    m.str(2, FRAME_ID);
+    let mut pose = Pb::default();
+    pose.msg(1, Pb::default());
+    let mut q = Pb::default();
+    q.double(4, 1.0);
+    pose.msg(2, q);
+    m.msg(3, pose);
+    m.fixed32(4, stride as u32);
+    for f in fields {
+        let mut pf = Pb::default();
+        pf.str(1, f.name);
+        pf.fixed32(2, f.offset as u32);
+        pf.uint(
+            3,
+            match f.ty {
+                FieldType::U32 => 5,
+                FieldType::F64 => 8,
+            },
+        );
+        m.msg(5, pf);
+    }
+    m.key(6, 2);
+    m.varint(data_len as u64);
+    m.0
+}
+
+/// Parse a `PointCloud` message written by [`point_cloud_prefix`]: returns
+/// `(point_stride, data)`. Only what this crate writes is understood.
+pub fn parse_point_cloud(msg: &[u8]) -> Option<(u32, &[u8])> {
+    let mut i = 0;
+    let mut stride = None;
+    let mut data = None;
+    while i < msg.len() {
+        let (key, n) = read_varint(&msg[i..])?;
+        i += n;
+        let (field, wire) = ((key >> 3) as u32, (key & 7) as u32);
+        match wire {
+            0 => {
+                let (_, n) = read_varint(&msg[i..])?;
+                i += n;
+            }
+            1 => i += 8,
+            5 => {
+                if field == 4 {
+                    let b: [u8; 4] = msg.get(i..i + 4)?.try_into().ok()?;
+                    stride = Some(u32::from_le_bytes(b));
+                }
+                i += 4;
+            }
+            2 => {
+                let (len, n) = read_varint(&msg[i..])?;
+                i += n;
+                let end = i.checked_add(len as usize)?;
+                let body = msg.get(i..end)?;
+                if field == 6 {
+                    data = Some(body);
+                }
+                i = end;
+            }
+            _ => return None,
+        }
+    }
+    Some((stride?, data?))
+}
+
+fn read_varint(b: &[u8]) -> Option<(u64, usize)> {
+    let mut v = 0u64;
+    for (i, byte) in b.iter().enumerate().take(10) {
+        v |= u64::from(byte & 0x7f) << (7 * i);
+        if byte & 0x80 == 0 {
+            return Some((v, i + 1));
+        }
+    }
+    None
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use sph_wire::{ParticleRecord, WireRecord};
+
+    #[test]
+    fn point_cloud_round_trips_stride_and_data() {
+        let data = vec![7u8; 3 * ParticleRecord::STRIDE];
+        let mut msg = point_cloud_prefix(
+            1.25,
+            ParticleRecord::STRIDE,
+            ParticleRecord::FIELDS,
+            data.len(),
+        );
+        msg.extend_from_slice(&data);
+        let (stride, back) = parse_point_cloud(&msg).unwrap();
+        assert_eq!(stride as usize, ParticleRecord::STRIDE);
+        assert_eq!(back, &data[..]);
+    }
+
+    #[test]
+    fn descriptor_set_names_point_cloud() {
+        let d = point_cloud_descriptor_set();
+        let needle = b"PointCloud";
+        assert!(d.windows(needle.len()).any(|w| w == needle));
+    }
+}

@@ -1,0 +1,364 @@
+//! The sph-lcs MCAP recorder.
+//!
+//! Subscribes (losslessly, with the ready handshake) to the particle frames and,
+//! optionally, both FTLE streams of one run and writes one MCAP file: chunked,
+//! zstd level 1 with 2 threads, indexed, message log times = simulation time.
+//! Payloads are `foxglove.PointCloud` protobuf messages whose `data` is the
+//! received record slice as it is. See `recorder/README.md` for the channels.
+//!
+//! [`recover`] rebuilds a file whose writer was killed (no summary/index).
+#![warn(missing_docs)]
+
+pub mod cli;
+pub mod foxglove;
+mod writer;
+
+pub use writer::{McapSink, WriterOptions};
+
+use sph_wire::{
+    FrameHeader, FtleRecord, ParticleRecord, Received, Stream, StreamSubscriber, SubscriberRole,
+    WireError, WireNode, WireRecord,
+};
+use std::collections::BTreeMap;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+/// Topic of the particle frames.
+pub const TOPIC_PARTICLES: &str = "/particles";
+/// Topic of backward FTLE⁽⁻⁾.
+pub const TOPIC_FTLE_BACKWARD: &str = "/ftle/backward";
+/// Topic of forward FTLE⁽⁺⁾.
+pub const TOPIC_FTLE_FORWARD: &str = "/ftle/forward";
+/// Topic of the JSON frame headers (one per recorded message of any stream).
+pub const TOPIC_HEADERS: &str = "/frame_headers";
+
+/// Errors of the recorder.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum RecorderError {
+    /// Transport failure.
+    #[error(transparent)]
+    Wire(#[from] WireError),
+    /// MCAP writing or reading failed.
+    #[error("mcap {path}: {source}")]
+    Mcap {
+        /// File concerned.
+        path: PathBuf,
+        /// The mcap error.
+        source: mcap::McapError,
+    },
+    /// File I/O failed.
+    #[error("{path}: {source}")]
+    Io {
+        /// File concerned.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+}
+
+/// How a recording ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum EndReason {
+    /// Every stream sent its end marker.
+    Complete,
+    /// A publisher vanished without an end marker (killed).
+    PublisherLost(Stream),
+    /// SIGINT/SIGTERM.
+    Interrupted,
+}
+
+/// What to record.
+#[derive(Debug, Clone)]
+pub struct RecordOptions {
+    /// Run prefix (iceoryx2 `global.prefix`).
+    pub prefix: String,
+    /// MCAP file to write.
+    pub output: PathBuf,
+    /// Also record both FTLE streams.
+    pub ftle: bool,
+    /// Scene file to embed as an attachment.
+    pub scene: Option<PathBuf>,
+    /// Extra run metadata (`key=value`, e.g. versions, parameters, command line).
+    pub metadata: BTreeMap<String, String>,
+    /// How long to wait for the publishers to appear.
+    pub ready_timeout: Duration,
+    /// Print one `REC <topic> <index> <time>` line per recorded message on stdout
+    /// (for `launch`'s progress bar).
+    pub progress_lines: bool,
+    /// MCAP writer settings.
+    pub writer: WriterOptions,
+}
+
+/// Counts of a finished recording.
+#[derive(Debug, Clone)]
+pub struct RecordSummary {
+    /// File written.
+    pub output: PathBuf,
+    /// Particle frames recorded.
+    pub frames: u64,
+    /// Frames the solver reported sending in its end marker (None if it died).
+    pub frames_sent: Option<u64>,
+    /// FTLE⁽⁻⁾ frames recorded.
+    pub ftle_backward: u64,
+    /// FTLE⁽⁺⁾ frames recorded.
+    pub ftle_forward: u64,
+    /// Payload bytes written (uncompressed).
+    pub bytes: u64,
+    /// Wall time from the first to the last message (s).
+    pub active_s: f64,
+    /// How it ended.
+    pub end: EndReason,
+}
+
+struct Tracked<R: WireRecord> {
+    sub: StreamSubscriber<R>,
+    topic: &'static str,
+    done: bool,
+    count: u64,
+}
+
+fn header_json(topic: &str, h: &FrameHeader) -> String {
+    format!(
+        "{{\"topic\":\"{topic}\",\"run_id\":{},\"scene_hash\":{},\"index\":{},\"step\":{},\"time\":{:e},\"dt\":{:e},\"h\":{:e},\"horizon\":{:e},\"count\":{},\"dim\":{},\"kind\":{}}}",
+        h.run_id, h.scene_hash, h.index, h.step, h.time, h.dt, h.h, h.horizon, h.count, h.dim, h.kind
+    )
+}
+
+impl<R: WireRecord> Tracked<R> {
+    /// Record at most one message; returns true when something happened.
+    fn step(
+        &mut self,
+        sink: &mut McapSink,
+        progress: bool,
+        first: &mut Option<Instant>,
+        lost: &mut Option<Stream>,
+        frames_sent: &mut Option<u64>,
+    ) -> Result<bool, RecorderError> {
+        if self.done {
+            return Ok(false);
+        }
+        match self.sub.poll()? {
+            Received::Frame(sample) => {
+                let h = *sample.user_header();
+                first.get_or_insert_with(Instant::now);
+                sink.write_cloud::<R>(self.topic, &h, R::as_bytes(sample.payload()))?;
+                drop(sample);
+                sink.write_header(&header_json(self.topic, &h), &h)?;
+                self.count += 1;
+                if progress {
+                    println!("REC {} {} {:e} {}", self.topic, h.index, h.time, h.step);
+                    let _ = std::io::stdout().flush();
+                }
+                Ok(true)
+            }
+            Received::End { frames_sent: n, .. } => {
+                if self.sub.stream() == Stream::Frames {
+                    *frames_sent = Some(n);
+                }
+                self.done = true;
+                Ok(true)
+            }
+            Received::PublisherLost => {
+                lost.get_or_insert(self.sub.stream());
+                self.done = true;
+                Ok(true)
+            }
+            Received::Idle => Ok(false),
+        }
+    }
+}
+
+/// Record one run until every stream ended (or a publisher died, or a stop
+/// signal); the file is finished (summary and indexes written) in every case.
+pub fn record(opts: &RecordOptions) -> Result<RecordSummary, RecorderError> {
+    let node = WireNode::create(&opts.prefix, "recorder")?;
+    let mut frames = Tracked::<ParticleRecord> {
+        sub: StreamSubscriber::create(&node, Stream::Frames, SubscriberRole::Recorder)?,
+        topic: TOPIC_PARTICLES,
+        done: false,
+        count: 0,
+    };
+    let mut ftle: Vec<Tracked<FtleRecord>> = Vec::new();
+    if opts.ftle {
+        for (stream, topic) in [
+            (Stream::FtleBackward, TOPIC_FTLE_BACKWARD),
+            (Stream::FtleForward, TOPIC_FTLE_FORWARD),
+        ] {
+            ftle.push(Tracked {
+                sub: StreamSubscriber::create(&node, stream, SubscriberRole::Recorder)?,
+                topic,
+                done: false,
+                count: 0,
+            });
+        }
+    }
+    let mut sink = McapSink::create(&opts.output, &opts.writer)?;
+    let mut meta = opts.metadata.clone();
+    meta.insert("prefix".into(), opts.prefix.clone());
+    meta.insert("recorder_version".into(), env!("CARGO_PKG_VERSION").into());
+    meta.insert("iceoryx2".into(), "0.10".into());
+    meta.insert("mcap_crate".into(), "0.26".into());
+    meta.insert(
+        "recorder_command_line".into(),
+        std::env::args().collect::<Vec<_>>().join(" "),
+    );
+    sink.write_metadata("run", meta)?;
+    if let Some(scene) = &opts.scene {
+        let text = std::fs::read(scene).map_err(|source| RecorderError::Io {
+            path: scene.clone(),
+            source,
+        })?;
+        let name = scene
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_else(|| "scene.toml".into());
+        sink.attach(&name, "application/toml", &text)?;
+    }
+
+    let result = run_loop(&mut frames, &mut ftle, &mut sink, opts);
+    let (end, first, frames_sent) = match result {
+        Ok(v) => v,
+        Err(RecorderError::Wire(WireError::Interrupted)) => (EndReason::Interrupted, None, None),
+        Err(e) => {
+            let _ = sink.finish();
+            return Err(e);
+        }
+    };
+    let mut end_meta = BTreeMap::new();
+    end_meta.insert("frames".into(), frames.count.to_string());
+    end_meta.insert(
+        "frames_sent".into(),
+        frames_sent
+            .map(|n| n.to_string())
+            .unwrap_or_else(|| "unknown".into()),
+    );
+    let fb = ftle.first().map(|t| t.count).unwrap_or(0);
+    let ff = ftle.get(1).map(|t| t.count).unwrap_or(0);
+    end_meta.insert("ftle_backward".into(), fb.to_string());
+    end_meta.insert("ftle_forward".into(), ff.to_string());
+    end_meta.insert("end".into(), format!("{end:?}"));
+    sink.write_metadata("run_end", end_meta)?;
+    let bytes = sink.finish()?;
+    Ok(RecordSummary {
+        output: opts.output.clone(),
+        frames: frames.count,
+        frames_sent,
+        ftle_backward: fb,
+        ftle_forward: ff,
+        bytes,
+        active_s: first.map(|t| t.elapsed().as_secs_f64()).unwrap_or(0.0),
+        end,
+    })
+}
+
+type LoopEnd = (EndReason, Option<Instant>, Option<u64>);
+
+fn run_loop(
+    frames: &mut Tracked<ParticleRecord>,
+    ftle: &mut [Tracked<FtleRecord>],
+    sink: &mut McapSink,
+    opts: &RecordOptions,
+) -> Result<LoopEnd, RecorderError> {
+    let start = Instant::now();
+    let mut first = None;
+    let mut lost = None;
+    let mut frames_sent = None;
+    loop {
+        if sph_wire::stop_requested() {
+            return Ok((EndReason::Interrupted, first, frames_sent));
+        }
+        let ready = frames.sub.is_ready() && ftle.iter().all(|t| t.sub.is_ready());
+        if !ready && start.elapsed() > opts.ready_timeout {
+            return Err(WireError::PublisherTimeout(Stream::Frames.service_name()).into());
+        }
+        let mut busy = frames.step(
+            sink,
+            opts.progress_lines,
+            &mut first,
+            &mut lost,
+            &mut frames_sent,
+        )?;
+        for t in ftle.iter_mut() {
+            busy |= t.step(
+                sink,
+                opts.progress_lines,
+                &mut first,
+                &mut lost,
+                &mut frames_sent,
+            )?;
+        }
+        if frames.done && ftle.iter().all(|t| t.done) {
+            let end = match lost {
+                Some(s) => EndReason::PublisherLost(s),
+                None => EndReason::Complete,
+            };
+            return Ok((end, first, frames_sent));
+        }
+        if !busy {
+            std::thread::sleep(Duration::from_micros(500));
+        }
+    }
+}
+
+/// Counts of a recovered file.
+#[derive(Debug, Clone, Copy)]
+pub struct RecoverSummary {
+    /// Messages copied.
+    pub messages: u64,
+    /// Metadata records copied.
+    pub metadata: u64,
+    /// Attachments copied.
+    pub attachments: u64,
+}
+
+/// Rebuild `input` (a file whose writer was killed: no summary, maybe a torn
+/// last chunk) into `output` with a full index. Every complete message is kept.
+pub fn recover(
+    input: &Path,
+    output: &Path,
+    writer: &WriterOptions,
+) -> Result<RecoverSummary, RecorderError> {
+    let buf = std::fs::read(input).map_err(|source| RecorderError::Io {
+        path: input.to_path_buf(),
+        source,
+    })?;
+    let mut sink = McapSink::create(output, writer)?;
+    let mut s = RecoverSummary {
+        messages: 0,
+        metadata: 0,
+        attachments: 0,
+    };
+    // Top-level records first: metadata and attachments are never in chunks.
+    if let Ok(reader) =
+        mcap::read::LinearReader::new_with_options(&buf, mcap::read::Options::IgnoreEndMagic.into())
+    {
+        for rec in reader {
+            match rec {
+                Ok(mcap::records::Record::Metadata(m)) => {
+                    sink.write_metadata(&m.name, m.metadata)?;
+                    s.metadata += 1;
+                }
+                Ok(mcap::records::Record::Attachment { header, data, .. }) => {
+                    sink.attach(&header.name, &header.media_type, &data)?;
+                    s.attachments += 1;
+                }
+                Ok(_) => {}
+                Err(_) => break,
+            }
+        }
+    }
+    if let Ok(stream) =
+        mcap::MessageStream::new_with_options(&buf, mcap::read::Options::IgnoreEndMagic.into())
+    {
+        for msg in stream {
+            let Ok(msg) = msg else { break };
+            sink.copy_message(&msg)?;
+            s.messages += 1;
+        }
+    }
+    sink.finish()?;
+    Ok(s)
+}

@@ -1,0 +1,260 @@
+//! The MCAP side: one writer, schemas and channels registered on first use.
+
+use crate::foxglove::{point_cloud_descriptor_set, point_cloud_prefix, POINT_CLOUD_SCHEMA};
+use crate::{RecorderError, TOPIC_HEADERS};
+use mcap::records::{MessageHeader, Metadata};
+use sph_wire::{FrameHeader, WireRecord};
+use std::collections::{BTreeMap, HashMap};
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+
+/// MCAP writer settings. Defaults: zstd level 1, 2 compression threads, 16 MiB
+/// chunks (measured on the 2-core machine: zstd-1/2 threads ≈ 340 MB/s, zstd-3
+/// ≈ 170 MB/s, the disk with fsync ≈ 245 MB/s).
+#[derive(Debug, Clone, Copy)]
+pub struct WriterOptions {
+    /// zstd level.
+    pub zstd_level: u32,
+    /// zstd worker threads (0 = single-threaded).
+    pub zstd_threads: u32,
+    /// Target uncompressed chunk size (bytes).
+    pub chunk_size: u64,
+}
+
+impl Default for WriterOptions {
+    fn default() -> Self {
+        Self {
+            zstd_level: 1,
+            zstd_threads: 2,
+            chunk_size: 16 << 20,
+        }
+    }
+}
+
+/// An open MCAP file.
+pub struct McapSink {
+    path: PathBuf,
+    writer: mcap::Writer<BufWriter<File>>,
+    cloud_schema: Option<u16>,
+    channels: HashMap<String, u16>,
+    seq: HashMap<u16, u32>,
+    buf: Vec<u8>,
+    bytes: u64,
+}
+
+impl std::fmt::Debug for McapSink {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("McapSink")
+            .field("path", &self.path)
+            .finish()
+    }
+}
+
+fn time_ns(t: f64) -> u64 {
+    if t.is_finite() && t > 0.0 {
+        (t * 1e9).round() as u64
+    } else {
+        0
+    }
+}
+
+impl McapSink {
+    /// Create (truncate) `path`.
+    pub fn create(path: &Path, o: &WriterOptions) -> Result<Self, RecorderError> {
+        let file = File::create(path).map_err(|source| RecorderError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let writer = mcap::WriteOptions::new()
+            .profile("")
+            .library(concat!("sph-lcs recorder ", env!("CARGO_PKG_VERSION")))
+            .compression(Some(mcap::Compression::Zstd))
+            .compression_level(o.zstd_level)
+            .compression_threads(o.zstd_threads)
+            .chunk_size(Some(o.chunk_size))
+            .create(BufWriter::with_capacity(1 << 20, file))
+            .map_err(|e| mcap_err(path, e))?;
+        Ok(Self {
+            path: path.to_path_buf(),
+            writer,
+            cloud_schema: None,
+            channels: HashMap::new(),
+            seq: HashMap::new(),
+            buf: Vec::new(),
+            bytes: 0,
+        })
+    }
+
+    fn err(&self, e: mcap::McapError) -> RecorderError {
+        mcap_err(&self.path, e)
+    }
+
+    fn channel(
+        &mut self,
+        topic: &str,
+        schema: Option<(&str, &str, &[u8])>,
+        encoding: &str,
+        meta: BTreeMap<String, String>,
+    ) -> Result<u16, RecorderError> {
+        if let Some(id) = self.channels.get(topic) {
+            return Ok(*id);
+        }
+        let schema_id = match schema {
+            Some((name, enc, data)) if name == POINT_CLOUD_SCHEMA => match self.cloud_schema {
+                Some(id) => id,
+                None => {
+                    let id = self
+                        .writer
+                        .add_schema(name, enc, data)
+                        .map_err(|e| mcap_err(&self.path, e))?;
+                    self.cloud_schema = Some(id);
+                    id
+                }
+            },
+            Some((name, enc, data)) => self
+                .writer
+                .add_schema(name, enc, data)
+                .map_err(|e| mcap_err(&self.path, e))?,
+            None => 0,
+        };
+        let id = self
+            .writer
+            .add_channel(schema_id, topic, encoding, &meta)
+            .map_err(|e| mcap_err(&self.path, e))?;
+        self.channels.insert(topic.to_string(), id);
+        Ok(id)
+    }
+
+    fn next_seq(&mut self, ch: u16) -> u32 {
+        let s = self.seq.entry(ch).or_insert(0);
+        *s = s.wrapping_add(1);
+        *s
+    }
+
+    /// Write a record slice as a `foxglove.PointCloud` on `topic`, log time =
+    /// the frame's simulation time.
+    pub fn write_cloud<R: WireRecord>(
+        &mut self,
+        topic: &str,
+        h: &FrameHeader,
+        records: &[u8],
+    ) -> Result<(), RecorderError> {
+        let ch = if let Some(id) = self.channels.get(topic) {
+            *id
+        } else {
+            let mut meta = BTreeMap::new();
+            meta.insert("record_stride".into(), R::STRIDE.to_string());
+            meta.insert("dim".into(), h.dim.to_string());
+            meta.insert("kind".into(), h.kind.to_string());
+            let desc = point_cloud_descriptor_set();
+            self.channel(
+                topic,
+                Some((POINT_CLOUD_SCHEMA, "protobuf", &desc)),
+                "protobuf",
+                meta,
+            )?
+        };
+        self.buf.clear();
+        self.buf.extend_from_slice(&point_cloud_prefix(
+            h.time,
+            R::STRIDE,
+            R::FIELDS,
+            records.len(),
+        ));
+        self.buf.extend_from_slice(records);
+        let t = time_ns(h.time);
+        let sequence = self.next_seq(ch);
+        let header = MessageHeader {
+            channel_id: ch,
+            sequence,
+            log_time: t,
+            publish_time: t,
+        };
+        self.bytes += self.buf.len() as u64;
+        let r = self.writer.write_to_known_channel(&header, &self.buf);
+        r.map_err(|e| self.err(e))
+    }
+
+    /// Write the JSON header of a message on [`TOPIC_HEADERS`].
+    pub fn write_header(&mut self, json: &str, h: &FrameHeader) -> Result<(), RecorderError> {
+        let ch = self.channel(TOPIC_HEADERS, None, "json", BTreeMap::new())?;
+        let t = time_ns(h.time);
+        let sequence = self.next_seq(ch);
+        let header = MessageHeader {
+            channel_id: ch,
+            sequence,
+            log_time: t,
+            publish_time: t,
+        };
+        let r = self.writer.write_to_known_channel(&header, json.as_bytes());
+        r.map_err(|e| self.err(e))
+    }
+
+    /// Copy a message read from another file (used by recovery).
+    pub fn copy_message(&mut self, m: &mcap::Message<'_>) -> Result<(), RecorderError> {
+        let schema = m
+            .channel
+            .schema
+            .as_ref()
+            .map(|s| (s.name.as_str(), s.encoding.as_str(), &s.data[..]));
+        let ch = self.channel(
+            &m.channel.topic,
+            schema,
+            &m.channel.message_encoding,
+            m.channel.metadata.clone(),
+        )?;
+        let header = MessageHeader {
+            channel_id: ch,
+            sequence: m.sequence,
+            log_time: m.log_time,
+            publish_time: m.publish_time,
+        };
+        self.bytes += m.data.len() as u64;
+        let r = self.writer.write_to_known_channel(&header, &m.data);
+        r.map_err(|e| self.err(e))
+    }
+
+    /// Write a metadata record.
+    pub fn write_metadata(
+        &mut self,
+        name: &str,
+        metadata: BTreeMap<String, String>,
+    ) -> Result<(), RecorderError> {
+        let r = self.writer.write_metadata(&Metadata {
+            name: name.to_string(),
+            metadata,
+        });
+        r.map_err(|e| self.err(e))
+    }
+
+    /// Attach a file (the scene).
+    pub fn attach(
+        &mut self,
+        name: &str,
+        media_type: &str,
+        data: &[u8],
+    ) -> Result<(), RecorderError> {
+        let r = self.writer.attach(&mcap::Attachment {
+            log_time: 0,
+            create_time: 0,
+            name: name.to_string(),
+            media_type: media_type.to_string(),
+            data: std::borrow::Cow::Borrowed(data),
+        });
+        r.map_err(|e| self.err(e))
+    }
+
+    /// Write summary and indexes and flush; returns the payload bytes written.
+    pub fn finish(mut self) -> Result<u64, RecorderError> {
+        self.writer.finish().map_err(|e| mcap_err(&self.path, e))?;
+        Ok(self.bytes)
+    }
+}
+
+fn mcap_err(path: &Path, source: mcap::McapError) -> RecorderError {
+    RecorderError::Mcap {
+        path: path.to_path_buf(),
+        source,
+    }
+}
