@@ -1,2 +1,25 @@
 //! The sph-lcs δ-SPH solver.
+//!
+//! A [`scene::Scene`] (typed TOML) names the geometry, fluid, resolution,
+//! integrator and effects; [`sim::Simulation`] assembles only the named effects
+//! into its stage pipeline and runs it, handing frames to
+//! [`sph_core::FrameSink`]s (progress, shared-memory publisher, tests).
+//!
+//! Numerics: Wendland C2 kernel, support 2h, h/Δx = 2 by default; linear
+//! equation of state with c0 = 10 U (Mach 0.1); δ-SPH density diffusion with
+//! renormalised gradients; laminar (Morris-type) and artificial viscosity; fixed
+//! ghost particles for walls and bodies; Lind shifting; Marrone free-surface
+//! detection; RK4 or symplectic kick–drift–kick integration with an adaptive Δt.
 #![warn(missing_docs)]
+
+pub mod bench;
+pub mod cli;
+pub mod fields;
+pub mod geometry;
+pub mod scene;
+pub mod sim;
+pub mod stages;
+pub mod timers;
+
+pub use scene::{Scene, SceneLoadError};
+pub use sim::{Progress, RunError, RunSummary, Simulation};

@@ -1,0 +1,35 @@
+//! Shared helpers for the physics tests.
+#![allow(dead_code)]
+
+use sph_core::{FrameSink, FrameView, SinkWriteError, Vector};
+use sph_solver::{Scene, Simulation};
+use std::path::{Path, PathBuf};
+
+/// Path of a shipped scene.
+pub fn scene_path(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../launch/scenes").join(name)
+}
+
+/// Load a shipped scene and apply TOML-level overrides via a closure.
+pub fn load(name: &str) -> Scene {
+    Scene::load(&scene_path(name)).expect("shipped scene parses")
+}
+
+/// A sink that calls a closure on every frame.
+pub struct FnSink<F>(pub F);
+
+impl<V: Vector, F: FnMut(&FrameView<'_, V>)> FrameSink<V> for FnSink<F> {
+    fn write(&mut self, frame: &FrameView<'_, V>) -> Result<(), SinkWriteError> {
+        (self.0)(frame);
+        Ok(())
+    }
+}
+
+/// Run a scene, calling `f` on each frame.
+pub fn run_with<V: Vector, F: FnMut(&FrameView<'_, V>)>(scene: Scene, f: F) -> Simulation<V> {
+    let mut sim = Simulation::<V>::new(scene);
+    let mut sink = FnSink(f);
+    let mut sinks: Vec<&mut dyn FrameSink<V>> = vec![&mut sink];
+    sim.run(&mut sinks, &mut |_| {}).expect("run finishes");
+    sim
+}
