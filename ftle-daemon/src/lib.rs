@@ -39,6 +39,8 @@
 //! ```
 #![warn(missing_docs)]
 
+pub mod daemon;
+pub mod daemon_store;
 mod evaluator;
 pub mod linalg;
 mod params;

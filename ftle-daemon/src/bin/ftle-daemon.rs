@@ -1,0 +1,13 @@
+//! `ftle-daemon --ipc-prefix P [--forward-lag L] [--backward-window W]`.
+use clap::Parser;
+use std::process::ExitCode;
+
+fn main() -> ExitCode {
+    match ftle::daemon::run_cli(ftle::daemon::Cli::parse()) {
+        Ok(code) => ExitCode::from(code),
+        Err(e) => {
+            eprintln!("ftle-daemon: error: {:#}", anyhow::Error::from(e));
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -1,0 +1,489 @@
+//! The `ftle-daemon` process: subscribe to the solver's frames, keep what FTLE
+//! needs, evaluate FTLE⁽⁻⁾ live and FTLE⁽⁺⁾ lagged, publish both.
+//!
+//! - **FTLE⁽⁻⁾** for every frame as it arrives. Reference configuration: the
+//!   solver's `ref_pos` X per particle at the time of the first frame (default),
+//!   or with a sliding window of `W` frames the positions of the frame `W`
+//!   earlier, matched by particle id (the first frame while fewer than `W` have
+//!   arrived; the header's `horizon` says which window was used).
+//! - **FTLE⁽⁺⁾** for frame `k` once frame `k + L` has arrived (`L` = forward lag
+//!   in frames, so `T_f = t_{k+L} − t_k`), matched by id.
+//! - Particles without a partner at the other instant (left, recycled, newly
+//!   created; in ref-pos mode those whose X was reset) are left out of the
+//!   evaluation and published with `ftle = NaN` and [`ftle_flags::UNMATCHED`].
+//!   Other per-particle trouble is [`ftle_flags::DEGENERATE`] with the library's
+//!   `Validity` code in bits 8..16 of `flags`.
+//! - Memory: a ring of `max(L, W) + 1` frames; the peak is reported.
+
+use crate::daemon_store::{FrameRing, StoredFrame};
+use crate::{
+    Configuration, FtleEvaluator, FtleInput, FtleOutput, FtleParams, FtleVector, Validity,
+};
+use glam::{DVec2, DVec3};
+use sph_wire::{
+    ftle_flags, kind, FrameHeader, FtleRecord, ParticleRecord, Received, Stream, StreamPublisher,
+    StreamSubscriber, SubscriberRole, WireError, WireNode,
+};
+use std::time::{Duration, Instant};
+
+/// Errors of the daemon.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum DaemonError {
+    /// Transport failure (includes SIGINT/SIGTERM as [`WireError::Interrupted`]).
+    #[error(transparent)]
+    Wire(#[from] WireError),
+    /// The frames carry a dimension other than 2 or 3.
+    #[error("frame {index}: dimension {dim} is not 2 or 3")]
+    Dimension {
+        /// Frame index.
+        index: u64,
+        /// Dimension in the header.
+        dim: u32,
+    },
+    /// The FTLE operator rejected its input.
+    #[error("frame {index}: FTLE evaluation failed: {message}")]
+    Evaluate {
+        /// Frame index.
+        index: u64,
+        /// The library's message.
+        message: String,
+    },
+    /// A thread pool could not be built.
+    #[error("rayon pool: {0}")]
+    Pool(String),
+}
+
+/// Daemon settings.
+#[derive(Debug, Clone)]
+pub struct DaemonOptions {
+    /// Run prefix.
+    pub prefix: String,
+    /// Subscribers each FTLE stream waits for before its first message (the recorder: 1).
+    pub ftle_subscribers: usize,
+    /// Backward window in frames; `None` uses the solver's reference positions.
+    pub backward_window: Option<usize>,
+    /// Forward lag L in frames (≥ 1).
+    pub forward_lag: usize,
+    /// Handshake timeout.
+    pub ready_timeout: Duration,
+    /// Worker threads for the FTLE operator (1 leaves the other core to the solver).
+    pub threads: usize,
+}
+
+/// How the daemon's input ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum DaemonEnd {
+    /// The solver ended its stream.
+    Complete,
+    /// The solver vanished without ending its stream.
+    PublisherLost,
+}
+
+/// Counts of a daemon run.
+#[derive(Debug, Clone)]
+pub struct DaemonSummary {
+    /// Frames received.
+    pub frames: u64,
+    /// FTLE⁽⁻⁾ frames published.
+    pub backward: u64,
+    /// FTLE⁽⁺⁾ frames published.
+    pub forward: u64,
+    /// Particle values published as unmatched, over all frames and directions.
+    pub unmatched: u64,
+    /// Peak bytes held in the frame ring.
+    pub peak_bytes: usize,
+    /// Frames the ring holds at most.
+    pub ring_capacity: usize,
+    /// Wall time spent evaluating (s).
+    pub eval_s: f64,
+    /// How the input ended.
+    pub end: DaemonEnd,
+}
+
+/// Which partner configuration a direction uses.
+enum Partner<'a, V> {
+    /// The solver's `ref_pos` of the present frame at time `t0`.
+    RefPos { t0: f64 },
+    /// Another frame, matched by id.
+    Frame(&'a StoredFrame<V>),
+}
+
+/// One evaluated direction for one frame, per particle of the present frame.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct DirectionResult {
+    /// λ (1/s); NaN when unmatched.
+    pub lambda: Vec<f64>,
+    /// [`ftle_flags`] per particle.
+    pub flags: Vec<u32>,
+    /// Window |T| (s).
+    pub window: f64,
+    /// Number of unmatched particles.
+    pub unmatched: usize,
+}
+
+/// Evaluate one direction for `present` against `partner` (the core of the
+/// daemon, public so tests can run the same matching offline).
+fn evaluate_direction<V: FtleVector>(
+    ev: &mut FtleEvaluator<V>,
+    out: &mut FtleOutput,
+    present: &StoredFrame<V>,
+    partner: Partner<'_, V>,
+    backward: bool,
+) -> Result<DirectionResult, DaemonError> {
+    let n = present.len();
+    let mut sel: Vec<usize> = Vec::with_capacity(n);
+    let mut x = Vec::with_capacity(n);
+    let mut p = Vec::with_capacity(n);
+    let mut vol = Vec::with_capacity(n);
+    let partner_time = match &partner {
+        Partner::RefPos { t0 } => *t0,
+        Partner::Frame(f) => f.time(),
+    };
+    for i in 0..n {
+        let other = match &partner {
+            Partner::RefPos { .. } => (!present.ref_reset(i)).then(|| present.ref_pos[i]),
+            Partner::Frame(f) => f.find(present.id[i]).map(|j| f.pos[j]),
+        };
+        if let Some(o) = other {
+            sel.push(i);
+            x.push(present.pos[i]);
+            p.push(o);
+            vol.push(present.volume[i]);
+        }
+    }
+    let conf = Configuration::new(&p, partner_time);
+    let input = FtleInput {
+        volume: &vol,
+        present: Configuration::new(&x, present.time()),
+        reference: backward.then_some(conf),
+        future: (!backward).then_some(conf),
+    };
+    let mut res = DirectionResult {
+        lambda: vec![f64::NAN; n],
+        flags: vec![ftle_flags::UNMATCHED; n],
+        window: (present.time() - partner_time).abs(),
+        unmatched: n - sel.len(),
+    };
+    if sel.is_empty() {
+        return Ok(res);
+    }
+    ev.evaluate(&input, out)
+        .map_err(|e| DaemonError::Evaluate {
+            index: present.header.index,
+            message: e.to_string(),
+        })?;
+    let field = if backward {
+        &out.backward
+    } else {
+        &out.forward
+    };
+    for (k, &i) in sel.iter().enumerate() {
+        let (Some(&l), Some(&v)) = (field.lambda.get(k), field.validity.get(k)) else {
+            continue;
+        };
+        res.lambda[i] = l;
+        res.flags[i] = if v == Validity::Valid {
+            0
+        } else {
+            ftle_flags::DEGENERATE | (u32::from(v.code()) << 8)
+        };
+    }
+    Ok(res)
+}
+
+/// FTLE⁽⁻⁾ of `present` with the solver's reference positions at time `t0`.
+pub fn backward_from_ref_pos<V: FtleVector>(
+    ev: &mut FtleEvaluator<V>,
+    present: &StoredFrame<V>,
+    t0: f64,
+) -> Result<DirectionResult, DaemonError> {
+    evaluate_direction(
+        ev,
+        &mut FtleOutput::default(),
+        present,
+        Partner::RefPos { t0 },
+        true,
+    )
+}
+
+/// FTLE of `present` against another frame matched by id: backward when
+/// `partner` is earlier, forward when later.
+pub fn against_frame<V: FtleVector>(
+    ev: &mut FtleEvaluator<V>,
+    present: &StoredFrame<V>,
+    partner: &StoredFrame<V>,
+) -> Result<DirectionResult, DaemonError> {
+    let backward = partner.time() <= present.time();
+    evaluate_direction(
+        ev,
+        &mut FtleOutput::default(),
+        present,
+        Partner::Frame(partner),
+        backward,
+    )
+}
+
+struct Publishers {
+    backward: StreamPublisher<FtleRecord>,
+    forward: StreamPublisher<FtleRecord>,
+}
+
+fn publish(
+    publisher: &mut StreamPublisher<FtleRecord>,
+    present: &StoredFrame<impl FtleVector>,
+    r: &DirectionResult,
+    k: u32,
+) -> Result<(), WireError> {
+    let header = FrameHeader {
+        horizon: r.window,
+        kind: k,
+        ..present.header
+    };
+    publisher.send_with(header, present.len(), |i| FtleRecord {
+        pos: present.pos[i].to_xyz(),
+        ftle: r.lambda[i],
+        id: present.id[i],
+        flags: r.flags[i],
+        reserved: 0,
+    })
+}
+
+struct State<V: FtleVector> {
+    ring: FrameRing<V>,
+    ev: FtleEvaluator<V>,
+    out: FtleOutput,
+    t0: Option<f64>,
+    summary: DaemonSummary,
+}
+
+impl<V: FtleVector> State<V> {
+    fn new(opts: &DaemonOptions, h: f64) -> Result<Self, DaemonError> {
+        let cap = opts.forward_lag.max(opts.backward_window.unwrap_or(0)) + 1;
+        let ev = FtleEvaluator::new(FtleParams::new(h)).map_err(|e| DaemonError::Evaluate {
+            index: 0,
+            message: e.to_string(),
+        })?;
+        Ok(Self {
+            ring: FrameRing::new(cap),
+            ev,
+            out: FtleOutput::default(),
+            t0: None,
+            summary: DaemonSummary {
+                frames: 0,
+                backward: 0,
+                forward: 0,
+                unmatched: 0,
+                peak_bytes: 0,
+                ring_capacity: cap,
+                eval_s: 0.0,
+                end: DaemonEnd::Complete,
+            },
+        })
+    }
+
+    fn on_frame(
+        &mut self,
+        opts: &DaemonOptions,
+        header: FrameHeader,
+        records: &[ParticleRecord],
+        pubs: &mut Publishers,
+    ) -> Result<(), DaemonError> {
+        self.ring.push(StoredFrame::from_records(header, records));
+        self.summary.frames += 1;
+        let t0 = *self.t0.get_or_insert(header.time);
+        let start = Instant::now();
+        let Some(present) = self.ring.back(0) else {
+            return Ok(());
+        };
+        let partner = match opts.backward_window {
+            None => Partner::RefPos { t0 },
+            Some(w) => {
+                let back = w.min(self.ring.len() - 1);
+                match self.ring.back(back) {
+                    Some(f) => Partner::Frame(f),
+                    None => Partner::RefPos { t0 },
+                }
+            }
+        };
+        let b = evaluate_direction(&mut self.ev, &mut self.out, present, partner, true)?;
+        publish(&mut pubs.backward, present, &b, kind::FTLE_BACKWARD)?;
+        self.summary.backward += 1;
+        self.summary.unmatched += b.unmatched as u64;
+        if let (Some(old), Some(newest)) = (self.ring.back(opts.forward_lag), self.ring.back(0)) {
+            let f = evaluate_direction(
+                &mut self.ev,
+                &mut self.out,
+                old,
+                Partner::Frame(newest),
+                false,
+            )?;
+            publish(&mut pubs.forward, old, &f, kind::FTLE_FORWARD)?;
+            self.summary.forward += 1;
+            self.summary.unmatched += f.unmatched as u64;
+        }
+        self.summary.eval_s += start.elapsed().as_secs_f64();
+        self.summary.peak_bytes = self.ring.peak_bytes();
+        Ok(())
+    }
+}
+
+/// Run the daemon until the solver's stream ends (or it dies, or a signal).
+pub fn run_daemon(opts: &DaemonOptions) -> Result<DaemonSummary, DaemonError> {
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(opts.threads.max(1))
+        .build()
+        .map_err(|e| DaemonError::Pool(e.to_string()))?;
+    pool.install(|| run_inner(opts))
+}
+
+fn run_inner(opts: &DaemonOptions) -> Result<DaemonSummary, DaemonError> {
+    let node = WireNode::create(&opts.prefix, "ftle-daemon")?;
+    let mut frames = StreamSubscriber::<ParticleRecord>::create(
+        &node,
+        Stream::Frames,
+        SubscriberRole::FtleDaemon,
+    )?;
+    // Announce readiness on the frames as soon as the solver exists, while our
+    // own publishers wait for the recorder (neither handshake blocks the other).
+    let _ = frames.try_ready()?;
+    let mut pubs = Publishers {
+        backward: StreamPublisher::create(
+            &node,
+            Stream::FtleBackward,
+            opts.ftle_subscribers,
+            1024,
+            opts.ready_timeout,
+        )?,
+        forward: StreamPublisher::create(
+            &node,
+            Stream::FtleForward,
+            opts.ftle_subscribers,
+            1024,
+            opts.ready_timeout,
+        )?,
+    };
+    frames.wait_ready(opts.ready_timeout)?;
+    let mut s2: Option<State<DVec2>> = None;
+    let mut s3: Option<State<DVec3>> = None;
+    let end = loop {
+        match frames.next(Duration::from_millis(100))? {
+            Received::Frame(sample) => {
+                let h = *sample.user_header();
+                match h.dim {
+                    2 => {
+                        if s2.is_none() {
+                            s2 = Some(State::new(opts, h.h)?);
+                        }
+                        if let Some(s) = s2.as_mut() {
+                            s.on_frame(opts, h, sample.payload(), &mut pubs)?;
+                        }
+                    }
+                    3 => {
+                        if s3.is_none() {
+                            s3 = Some(State::new(opts, h.h)?);
+                        }
+                        if let Some(s) = s3.as_mut() {
+                            s.on_frame(opts, h, sample.payload(), &mut pubs)?;
+                        }
+                    }
+                    dim => {
+                        return Err(DaemonError::Dimension {
+                            index: h.index,
+                            dim,
+                        })
+                    }
+                }
+            }
+            Received::End { .. } => break DaemonEnd::Complete,
+            Received::PublisherLost => break DaemonEnd::PublisherLost,
+            Received::Idle => {
+                pubs.backward.check_peers()?;
+                pubs.forward.check_peers()?;
+            }
+        }
+    };
+    let last = FrameHeader::default();
+    pubs.backward.send_end(last)?;
+    pubs.forward.send_end(last)?;
+    let mut summary = match (s2, s3) {
+        (Some(s), _) => s.summary,
+        (None, Some(s)) => s.summary,
+        (None, None) => State::<DVec2>::new(opts, 1.0)?.summary,
+    };
+    summary.end = end;
+    Ok(summary)
+}
+
+/// Command line of `ftle-daemon`.
+#[derive(Debug, clap::Parser)]
+#[command(
+    name = "ftle-daemon",
+    version,
+    about = "Live FTLE of an sph-lcs run over iceoryx2"
+)]
+pub struct Cli {
+    /// iceoryx2 prefix of the run.
+    #[arg(long)]
+    pub ipc_prefix: String,
+    /// Subscribers each FTLE stream waits for (the recorder).
+    #[arg(long, default_value_t = 1)]
+    pub ftle_subscribers: usize,
+    /// Sliding backward window in frames (default: the solver's reference positions).
+    #[arg(long)]
+    pub backward_window: Option<usize>,
+    /// Forward lag L in frames: FTLE⁽⁺⁾ of frame k is published when frame k+L arrives.
+    #[arg(long, default_value_t = 5)]
+    pub forward_lag: usize,
+    /// Seconds to wait for the solver and the recorder.
+    #[arg(long, default_value_t = 60.0)]
+    pub ready_timeout: f64,
+    /// Worker threads of the FTLE operator.
+    #[arg(long, default_value_t = 1)]
+    pub threads: usize,
+}
+
+/// Exit code when the solver vanished without ending its stream.
+pub const EXIT_PUBLISHER_LOST: u8 = 3;
+/// Exit code after SIGINT/SIGTERM.
+pub const EXIT_INTERRUPTED: u8 = 130;
+
+/// Run the command line; returns the process exit code.
+pub fn run_cli(cli: Cli) -> Result<u8, DaemonError> {
+    let opts = DaemonOptions {
+        prefix: cli.ipc_prefix,
+        ftle_subscribers: cli.ftle_subscribers,
+        backward_window: cli.backward_window,
+        forward_lag: cli.forward_lag.max(1),
+        ready_timeout: Duration::from_secs_f64(cli.ready_timeout.max(0.0)),
+        threads: cli.threads,
+    };
+    match run_daemon(&opts) {
+        Ok(s) => {
+            eprintln!(
+                "ftle-daemon: {} frames in, {} FTLE- and {} FTLE+ out, {} unmatched values, ring {} frames, peak {:.1} MB held, {:.2} s evaluating ({:?})",
+                s.frames,
+                s.backward,
+                s.forward,
+                s.unmatched,
+                s.ring_capacity,
+                s.peak_bytes as f64 / 1e6,
+                s.eval_s,
+                s.end
+            );
+            Ok(match s.end {
+                DaemonEnd::Complete => 0,
+                DaemonEnd::PublisherLost => {
+                    eprintln!("ftle-daemon: the solver vanished without ending its stream");
+                    EXIT_PUBLISHER_LOST
+                }
+            })
+        }
+        Err(DaemonError::Wire(WireError::Interrupted)) => {
+            eprintln!("ftle-daemon: interrupted");
+            Ok(EXIT_INTERRUPTED)
+        }
+        Err(e) => Err(e),
+    }
+}
