@@ -1,0 +1,16 @@
+//! `launch [SCENE.toml] [-o run.mcap]`: solver -> ftle-daemon -> recorder, one progress bar.
+use clap::Parser;
+use std::process::ExitCode;
+
+fn main() -> ExitCode {
+    match launch::launch(&launch::LaunchOptions::parse()) {
+        Ok(summary) => {
+            launch::print_summary(&summary);
+            ExitCode::from(summary.exit_code)
+        }
+        Err(e) => {
+            eprintln!("launch: error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
