@@ -254,10 +254,12 @@ fn particle<V: FtleVector, const REF: bool, const BACK: bool, const FWD: bool>(
         ln_sigma: 0.0,
         validity: Validity::NonFinite,
     };
-    let own_finite = p.x[i].is_finite_vec()
-        && (!(BACK || REF) || p.x0[i].is_finite_vec())
-        && (!FWD || p.xf[i].is_finite_vec());
-    if !own_finite {
+    // The particle's own positions: x (and X when the kernel is at X) for both
+    // directions, X for the backward one, x_f for the forward one.
+    let shared_finite = p.x[i].is_finite_vec() && (!REF || p.x0[i].is_finite_vec());
+    let back_finite = !BACK || p.x0[i].is_finite_vec();
+    let fwd_finite = !FWD || p.xf[i].is_finite_vec();
+    if !shared_finite || !(back_finite || fwd_finite) {
         return [nonfinite; 2];
     }
     let mut m = V::Matrix::ZERO;
@@ -325,7 +327,15 @@ fn particle<V: FtleVector, const REF: bool, const BACK: bool, const FWD: bool>(
             validity,
         }
     };
-    let sb = if BACK { finish(&b0) } else { Sample::default() };
-    let sf = if FWD { finish(&bf) } else { Sample::default() };
+    let sb = match (BACK, back_finite) {
+        (true, true) => finish(&b0),
+        (true, false) => nonfinite,
+        _ => Sample::default(),
+    };
+    let sf = match (FWD, fwd_finite) {
+        (true, true) => finish(&bf),
+        (true, false) => nonfinite,
+        _ => Sample::default(),
+    };
     [sb, sf]
 }
