@@ -25,7 +25,7 @@ use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
 
 /// An analytic velocity field `u(x, t)`.
-#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Deserialize, Serialize)]
 #[serde(tag = "type", rename_all = "kebab-case", deny_unknown_fields)]
 pub enum AnalyticFlow {
     /// The double gyre on `[0, 2] × [0, 1]` (Shadden, Lekien & Marsden 2005, Physica D
@@ -205,8 +205,8 @@ impl AnalyticFlow {
         });
     }
 
-    /// Integrate one position from `t0` to `t1` with `steps` equal RK4 steps
-    /// (`steps = 0` returns `x`).
+    /// Integrate one position from `t0` to `t1` with `steps` equal RK4 steps in
+    /// the first `dim` components (2 or 3; `steps = 0` returns `x`).
     pub fn integrate(&self, x: [f64; 3], t0: f64, t1: f64, steps: usize, dim: usize) -> [f64; 3] {
         if steps == 0 {
             return x;
