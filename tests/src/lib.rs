@@ -3,5 +3,7 @@
 //! the real binaries.
 #![warn(missing_docs)]
 
+pub mod offline;
 pub mod procs;
+pub mod recording;
 pub mod synthetic;

@@ -31,6 +31,21 @@ pub struct SyntheticParams {
     pub sleep_ms: u64,
 }
 
+/// Apply `SYNTH_FRAMES`, `SYNTH_SLEEP_MS`, `SYNTH_NX` (also sets ny) overrides.
+pub fn apply_env(p: &mut SyntheticParams) {
+    let get = |k: &str| std::env::var(k).ok().and_then(|v| v.parse::<u64>().ok());
+    if let Some(v) = get("SYNTH_FRAMES") {
+        p.frames = v;
+    }
+    if let Some(v) = get("SYNTH_SLEEP_MS") {
+        p.sleep_ms = v;
+    }
+    if let Some(v) = get("SYNTH_NX") {
+        p.nx = v as usize;
+        p.ny = v as usize;
+    }
+}
+
 /// Publish a synthetic run; returns the number of frames sent.
 pub fn run(opts: &PublishOptions, p: &SyntheticParams) -> Result<u64, WireError> {
     let dx = 1.0 / p.nx.max(1) as f64;

@@ -1,22 +1,33 @@
-//! `synthetic-solver --ipc-prefix P --ipc-subscribers N [--frames F …]`: a stand-in
-//! for `solver` that publishes an analytic strain flow through `ShmFrameSink`.
+//! `synthetic-solver [SCENE] --ipc-prefix P --ipc-subscribers N [--frames F …]`: a
+//! stand-in for `solver` (same command line; the scene, `--quiet`, `--end` and
+//! `--threads` are accepted and ignored) that publishes an analytic strain flow
+//! through `ShmFrameSink`. `SYNTH_FRAMES`, `SYNTH_SLEEP_MS`, `SYNTH_NX` override
+//! the defaults so tests can put it in place of `solver` under `launch`.
 use clap::Parser;
 use std::process::ExitCode;
 
 #[derive(Parser)]
 struct Cli {
+    scene: Option<std::path::PathBuf>,
     #[arg(long)]
     ipc_prefix: String,
     #[arg(long, default_value_t = 1)]
     ipc_subscribers: usize,
     #[arg(long, default_value_t = 1)]
     run_id: u64,
+    #[arg(long)]
+    quiet: bool,
+    #[arg(long)]
+    end: Option<f64>,
+    #[arg(long)]
+    threads: Option<usize>,
     #[command(flatten)]
     params: sph_lcs_tests::synthetic::SyntheticParams,
 }
 
 fn main() -> ExitCode {
-    let c = Cli::parse();
+    let mut c = Cli::parse();
+    sph_lcs_tests::synthetic::apply_env(&mut c.params);
     let opts = sph_wire::PublishOptions {
         prefix: c.ipc_prefix,
         expected_subscribers: c.ipc_subscribers,
@@ -26,7 +37,7 @@ fn main() -> ExitCode {
     };
     match sph_lcs_tests::synthetic::run(&opts, &c.params) {
         Ok(n) => {
-            eprintln!("synthetic-solver: sent {n} frames");
+            eprintln!("synthetic-solver: {n} frames sent");
             ExitCode::SUCCESS
         }
         Err(e) => {

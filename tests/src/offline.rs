@@ -1,0 +1,87 @@
+//! The FTLE library's offline evaluation of recorded frames, to compare with
+//! what the daemon published live.
+
+use crate::recording::Recording;
+use ftle::{Configuration, FtleEvaluator, FtleInput, FtleParams};
+use glam::DVec2;
+use sph_core::Vector;
+use sph_wire::{FtleRecord, ParticleRecord};
+use std::collections::HashMap;
+
+fn pos(r: &[ParticleRecord]) -> Vec<DVec2> {
+    r.iter().map(|p| DVec2::from_xyz(p.pos)).collect()
+}
+
+/// Largest |λ_daemon − λ_offline| over every particle of every FTLE frame, and
+/// the number of values compared. 2D recordings, solver reference positions
+/// for FTLE⁽⁻⁾ (t0 = first frame), FTLE⁽⁺⁾ of frame k against frame k + `lag`.
+pub fn max_difference(rec: &Recording, h: f64, lag: usize) -> (f64, usize) {
+    let mut ev = FtleEvaluator::<DVec2>::new(FtleParams::new(h)).expect("valid h");
+    let times: Vec<f64> = rec
+        .headers
+        .iter()
+        .filter(|j| j.contains("\"/particles\""))
+        .filter_map(|j| crate::recording::json_field(j, "time"))
+        .collect();
+    assert_eq!(
+        times.len(),
+        rec.particles.len(),
+        "one header per particle frame"
+    );
+    let t0 = times[0];
+    let mut worst = 0.0f64;
+    let mut n = 0usize;
+    let mut cmp = |live: &[FtleRecord], offline: &[f64]| {
+        assert_eq!(live.len(), offline.len());
+        for (a, b) in live.iter().zip(offline) {
+            assert!(
+                a.ftle.is_finite(),
+                "particle {} unmatched in a run without outflow",
+                a.id
+            );
+            worst = worst.max((a.ftle - b).abs());
+            n += 1;
+        }
+    };
+    for (k, frame) in rec.particles.iter().enumerate() {
+        let x = pos(&frame.records);
+        let x0: Vec<DVec2> = frame
+            .records
+            .iter()
+            .map(|p| DVec2::from_xyz(p.ref_pos))
+            .collect();
+        let vol: Vec<f64> = frame.records.iter().map(|p| p.volume).collect();
+        let out = ev
+            .evaluate_new(&FtleInput {
+                volume: &vol,
+                present: Configuration::new(&x, times[k]),
+                reference: Some(Configuration::new(&x0, t0)),
+                future: None,
+            })
+            .expect("offline backward");
+        cmp(&rec.backward[k].records, &out.backward.lambda);
+        if let (Some(fut), Some(live)) = (rec.particles.get(k + lag), rec.forward.get(k)) {
+            let by_id: HashMap<u64, usize> = fut
+                .records
+                .iter()
+                .enumerate()
+                .map(|(i, p)| (p.id, i))
+                .collect();
+            let xf: Vec<DVec2> = frame
+                .records
+                .iter()
+                .map(|p| DVec2::from_xyz(fut.records[by_id[&p.id]].pos))
+                .collect();
+            let out = ev
+                .evaluate_new(&FtleInput {
+                    volume: &vol,
+                    present: Configuration::new(&x, times[k]),
+                    reference: None,
+                    future: Some(Configuration::new(&xf, times[k + lag])),
+                })
+                .expect("offline forward");
+            cmp(&live.records, &out.forward.lambda);
+        }
+    }
+    (worst, n)
+}

@@ -1,0 +1,390 @@
+//! End-to-end tests: the real binaries (solver or the synthetic publisher in its
+//! place, ftle-daemon, recorder) under `launch`, each run on its own prefix.
+
+use sph_lcs_tests::procs::{pipeline_bins, synthetic_bin_dir};
+use sph_lcs_tests::recording::{self, json_field};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::time::{Duration, Instant};
+
+fn tmpdir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("sphlcs-e2e-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).expect("temp dir");
+    d
+}
+
+fn synthetic_scene(dir: &Path) -> PathBuf {
+    let p = dir.join("synthetic.toml");
+    std::fs::write(&p, "name = \"synthetic\"\n[time]\nend = 1.0\n").expect("scene");
+    p
+}
+
+struct Launched {
+    child: Child,
+    stderr: PathBuf,
+    stdout: PathBuf,
+}
+
+fn start_launch(args: &[&str], dir: &Path, env: &[(&str, &str)]) -> Launched {
+    let stderr = dir.join(format!("launch-{}.err", args.len()));
+    let stdout = dir.join(format!("launch-{}.out", args.len()));
+    let _ = std::fs::remove_file(&stderr);
+    let child = Command::new(pipeline_bins().join("launch"))
+        .args(args)
+        .envs(env.iter().copied())
+        .stdin(Stdio::null())
+        .stdout(std::fs::File::create(&stdout).expect("stdout file"))
+        .stderr(std::fs::File::create(&stderr).expect("stderr file"))
+        .spawn()
+        .expect("launch starts");
+    Launched {
+        child,
+        stderr,
+        stdout,
+    }
+}
+
+impl Launched {
+    fn wait(&mut self, guard: Duration) -> ExitStatus {
+        let t = Instant::now();
+        loop {
+            if let Some(st) = self.child.try_wait().expect("wait") {
+                return st;
+            }
+            if t.elapsed() > guard {
+                let _ = self.child.kill();
+                panic!("launch still running after {guard:?}:\n{}", self.err());
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+    fn err(&self) -> String {
+        std::fs::read_to_string(&self.stderr).unwrap_or_default()
+    }
+    fn out(&self) -> String {
+        std::fs::read_to_string(&self.stdout).unwrap_or_default()
+    }
+    /// `(prefix, name → pid)` from launch's first lines.
+    fn pids(&self) -> (String, Vec<(String, i32)>) {
+        let t = Instant::now();
+        loop {
+            let e = self.err();
+            if let Some(line) = e.lines().find(|l| l.starts_with("launch: pids")) {
+                let pids = line
+                    .trim_start_matches("launch: pids")
+                    .split_whitespace()
+                    .filter_map(|kv| kv.split_once('='))
+                    .map(|(k, v)| (k.to_string(), v.parse().expect("pid")))
+                    .collect();
+                let prefix = e
+                    .lines()
+                    .find_map(|l| l.split(" prefix ").nth(1))
+                    .and_then(|r| r.split(':').next())
+                    .expect("prefix line")
+                    .to_string();
+                return (prefix, pids);
+            }
+            assert!(t.elapsed() < Duration::from_secs(30), "no pids line:\n{e}");
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+}
+
+fn alive(pid: i32) -> bool {
+    // SAFETY: signal 0 only checks for existence.
+    unsafe { libc::kill(pid, 0) == 0 }
+}
+
+/// Shared-memory and iceoryx2 files left by a run prefix (the one 16-byte
+/// `…global_mgmt` file per prefix is expected to remain).
+fn leftovers(prefix: &str) -> Vec<String> {
+    let mut v = Vec::new();
+    for dir in ["/dev/shm", "/tmp/iceoryx2"] {
+        let Ok(rd) = std::fs::read_dir(dir) else {
+            continue;
+        };
+        for e in rd.flatten() {
+            let n = e.file_name().to_string_lossy().into_owned();
+            if n.contains(prefix) && !n.contains("global_mgmt") {
+                v.push(format!("{dir}/{n}"));
+            }
+        }
+    }
+    v
+}
+
+fn frames_sent(rec: &recording::Recording) -> u64 {
+    rec.metadata["run_end"]["frames_sent"]
+        .parse()
+        .expect("solver reported its frame count")
+}
+
+fn header_h(rec: &recording::Recording) -> f64 {
+    json_field(&rec.headers[0], "h").expect("h in header")
+}
+
+#[test]
+fn synthetic_run_records_every_frame_and_ftle_equals_offline_evaluation() {
+    let dir = tmpdir("synthetic");
+    let bins = synthetic_bin_dir(&dir);
+    let scene = synthetic_scene(&dir);
+    let out = dir.join("run.mcap");
+    let mut l = start_launch(
+        &[
+            scene.to_str().unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+            "--forward-lag",
+            "3",
+            "--bin-dir",
+            bins.to_str().unwrap(),
+        ],
+        &dir,
+        &[("SYNTH_FRAMES", "25"), ("SYNTH_NX", "30")],
+    );
+    let st = l.wait(Duration::from_secs(120));
+    assert!(st.success(), "launch failed: {st:?}\n{}", l.err());
+    let rec = recording::read(&out);
+    assert!(rec.indexed, "finished file has a summary");
+    assert_eq!(rec.particles.len(), 25);
+    assert_eq!(
+        frames_sent(&rec),
+        25,
+        "every frame the solver sent is in the file"
+    );
+    assert_eq!(rec.backward.len(), 25, "FTLE- for every frame");
+    assert_eq!(
+        rec.forward.len(),
+        22,
+        "FTLE+ for every frame older than the lag"
+    );
+    assert!(
+        rec.attachments.iter().any(|a| a == "synthetic.toml"),
+        "scene embedded"
+    );
+    assert!(rec.metadata["run"].contains_key("launch_command_line"));
+    let (worst, n) = sph_lcs_tests::offline::max_difference(&rec, header_h(&rec), 3);
+    assert!(n > 0);
+    assert!(worst <= 1e-12, "daemon vs offline FTLE differ by {worst}");
+    // The strain rate is 1/s: FTLE is 1 in the bulk for any window.
+    let mid = &rec.backward[10].records;
+    let mut v: Vec<f64> = mid.iter().map(|r| r.ftle).collect();
+    v.sort_by(f64::total_cmp);
+    assert!(
+        (v[v.len() / 2] - 1.0).abs() < 1e-9,
+        "median FTLE- {}",
+        v[v.len() / 2]
+    );
+    assert!(l.out().contains("frames    25"));
+}
+
+#[test]
+fn real_solver_under_launch_records_every_frame_it_sent() {
+    let dir = tmpdir("solver");
+    let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("../launch/scenes/taylor_green_2d.toml");
+    let out = dir.join("tg.mcap");
+    let mut l = start_launch(
+        &[
+            scene.to_str().unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+            "--end",
+            "0.1",
+            "--forward-lag",
+            "1",
+        ],
+        &dir,
+        &[],
+    );
+    let st = l.wait(Duration::from_secs(300));
+    assert!(st.success(), "launch failed: {st:?}\n{}", l.err());
+    let rec = recording::read(&out);
+    assert!(rec.indexed);
+    let sent = frames_sent(&rec);
+    assert!(sent >= 2, "at least two frames");
+    assert_eq!(rec.particles.len() as u64, sent);
+    // The solver's own count, from its closing line ("… N frames in …").
+    let err = l.err();
+    let solver_frames: u64 = err
+        .lines()
+        .find(|s| s.contains("launch: solver:") && s.contains(" frames in "))
+        .and_then(|s| s.split(" frames in ").next())
+        .and_then(|s| s.rsplit(' ').next())
+        .and_then(|s| s.parse().ok())
+        .unwrap_or_else(|| panic!("solver summary line missing:\n{err}"));
+    assert_eq!(solver_frames, sent);
+    assert_eq!(rec.backward.len() as u64, sent);
+    assert_eq!(rec.forward.len() as u64, sent - 1);
+    let (worst, n) = sph_lcs_tests::offline::max_difference(&rec, header_h(&rec), 1);
+    assert!(n > 0);
+    assert!(worst <= 1e-12, "daemon vs offline FTLE differ by {worst}");
+}
+
+fn kill_case(victim: &str) {
+    let dir = tmpdir(&format!("kill-{victim}"));
+    let bins = synthetic_bin_dir(&dir);
+    let scene = synthetic_scene(&dir);
+    let out = dir.join("run.mcap");
+    let mut l = start_launch(
+        &[
+            scene.to_str().unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+            "--bin-dir",
+            bins.to_str().unwrap(),
+        ],
+        &dir,
+        &[
+            ("SYNTH_FRAMES", "100000"),
+            ("SYNTH_SLEEP_MS", "20"),
+            ("SYNTH_NX", "40"),
+        ],
+    );
+    let (prefix, pids) = l.pids();
+    std::thread::sleep(Duration::from_millis(1500));
+    let pid = pids
+        .iter()
+        .find(|(n, _)| n == victim)
+        .map(|(_, p)| *p)
+        .expect("victim pid");
+    // SAFETY: kill(2) of a child process of the launch we started.
+    unsafe { libc::kill(pid, libc::SIGKILL) };
+    let t = Instant::now();
+    let st = l.wait(Duration::from_secs(30));
+    let took = t.elapsed();
+    let err = l.err();
+    eprintln!("kill -9 {victim}: launch exited after {took:?}");
+    assert_eq!(st.code(), Some(2), "launch exits non-zero:\n{err}");
+    assert!(
+        err.contains(&format!("launch: {victim} (pid {pid}) killed by SIGKILL")),
+        "launch names the dead process first:\n{err}"
+    );
+    for (n, p) in &pids {
+        assert!(!alive(*p), "{n} still alive");
+    }
+    assert!(
+        leftovers(&prefix).is_empty(),
+        "stale shared memory: {:?}",
+        leftovers(&prefix)
+    );
+    if victim == "recorder" {
+        let st = Command::new(pipeline_bins().join("recorder"))
+            .arg("recover")
+            .arg(&out)
+            .status()
+            .expect("recorder recover");
+        assert!(st.success());
+    }
+    let rec = recording::read(&out);
+    assert!(rec.indexed, "file finished or recovered");
+    assert!(
+        !rec.particles.is_empty(),
+        "frames received before the crash are kept"
+    );
+}
+
+#[test]
+fn kill_9_of_the_solver_is_detected_and_reported() {
+    kill_case("solver");
+}
+
+#[test]
+fn kill_9_of_the_daemon_is_detected_and_reported() {
+    kill_case("ftle-daemon");
+}
+
+#[test]
+fn kill_9_of_the_recorder_is_detected_and_its_file_recovered() {
+    kill_case("recorder");
+}
+
+#[test]
+fn sigterm_to_launch_stops_every_process_cleanly() {
+    let dir = tmpdir("sigterm");
+    let bins = synthetic_bin_dir(&dir);
+    let scene = synthetic_scene(&dir);
+    let out = dir.join("run.mcap");
+    let mut l = start_launch(
+        &[
+            scene.to_str().unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+            "--bin-dir",
+            bins.to_str().unwrap(),
+        ],
+        &dir,
+        &[
+            ("SYNTH_FRAMES", "100000"),
+            ("SYNTH_SLEEP_MS", "20"),
+            ("SYNTH_NX", "40"),
+        ],
+    );
+    let (prefix, pids) = l.pids();
+    std::thread::sleep(Duration::from_millis(1500));
+    // SAFETY: kill(2) of the launch process we started.
+    unsafe { libc::kill(l.child.id() as i32, libc::SIGTERM) };
+    let st = l.wait(Duration::from_secs(30));
+    assert_eq!(st.code(), Some(130), "{}", l.err());
+    for (n, p) in &pids {
+        assert!(!alive(*p), "{n} still alive");
+    }
+    assert!(
+        leftovers(&prefix).is_empty(),
+        "stale shared memory: {:?}",
+        leftovers(&prefix)
+    );
+    let rec = recording::read(&out);
+    assert!(rec.indexed, "recorder finished its file on SIGTERM");
+    assert!(!rec.particles.is_empty());
+}
+
+#[test]
+fn two_launches_at_once_do_not_interfere() {
+    let dir = tmpdir("two");
+    let bins = synthetic_bin_dir(&dir);
+    let scene = synthetic_scene(&dir);
+    let runs: Vec<(Launched, PathBuf, usize)> = [20usize, 30]
+        .iter()
+        .map(|&nx| {
+            let out = dir.join(format!("run{nx}.mcap"));
+            let sub = dir.join(format!("r{nx}"));
+            std::fs::create_dir_all(&sub).expect("dir");
+            let nxs = nx.to_string();
+            let l = start_launch(
+                &[
+                    scene.to_str().unwrap(),
+                    "-o",
+                    out.to_str().unwrap(),
+                    "--bin-dir",
+                    bins.to_str().unwrap(),
+                ],
+                &sub,
+                &[
+                    ("SYNTH_FRAMES", "30"),
+                    ("SYNTH_NX", nxs.as_str()),
+                    ("SYNTH_SLEEP_MS", "10"),
+                ],
+            );
+            (l, out, nx)
+        })
+        .collect();
+    for (mut l, out, nx) in runs {
+        let st = l.wait(Duration::from_secs(120));
+        assert!(st.success(), "{}", l.err());
+        let rec = recording::read(&out);
+        assert_eq!(rec.particles.len(), 30);
+        assert_eq!(frames_sent(&rec), 30);
+        assert!(
+            rec.particles.iter().all(|f| f.records.len() == nx * nx),
+            "only its own run's frames"
+        );
+        let run_ids: std::collections::BTreeSet<u64> = rec
+            .headers
+            .iter()
+            .filter_map(|j| json_field(j, "run_id"))
+            .map(|v| v as u64)
+            .collect();
+        assert_eq!(run_ids.len(), 1, "one run id per file");
+    }
+}
