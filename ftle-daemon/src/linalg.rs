@@ -129,7 +129,7 @@ pub fn sym_eigenvalues_3x3(m: [[f64; 3]; 3]) -> [f64; 3] {
     let q = (a00 + a11 + a22) / 3.0;
     let (d0, d1, d2) = (a00 - q, a11 - q, a22 - q);
     let p2 = d0 * d0 + d1 * d1 + d2 * d2 + 2.0 * p1;
-    if !(p2 > 0.0) {
+    if p2.is_nan() || p2 <= 0.0 {
         // Zero spread (a multiple of the identity) or NaN input.
         return [q; 3];
     }
@@ -265,13 +265,7 @@ mod tests {
     }
 
     fn to_rows(m: DMat3) -> [[f64; 3]; 3] {
-        let mut r = [[0.0; 3]; 3];
-        for i in 0..3 {
-            for j in 0..3 {
-                r[i][j] = m.entry(i, j);
-            }
-        }
-        r
+        std::array::from_fn(|i| std::array::from_fn(|j| m.entry(i, j)))
     }
 
     /// Rotated diagonal matrices with known spectra, degenerate pairs included:

@@ -76,7 +76,7 @@ impl FtleParams {
         if !(self.h.is_finite() && self.h > 0.0) {
             return Err(EvaluatorCreateError::SmoothingLength(self.h));
         }
-        if !(self.max_condition >= 1.0) {
+        if self.max_condition.is_nan() || self.max_condition < 1.0 {
             return Err(EvaluatorCreateError::MaxCondition(self.max_condition));
         }
         if !(self.min_window.is_finite() && self.min_window >= 1e-300) {
