@@ -296,6 +296,31 @@ mod tests {
         }
     }
 
+    proptest::proptest! {
+        /// Random rotations of random spectra, with exact ties half of the time:
+        /// every eigenvalue within 2e-14 of the spectral radius.
+        #[test]
+        fn eigenvalues_3x3_of_random_rotated_spectra(ax in -1.0f64..1.0, ay in -1.0f64..1.0,
+                                                    ang in -3.2f64..3.2, l0 in -1e3f64..1e3,
+                                                    l1 in -1e3f64..1e3, l2 in -1e3f64..1e3,
+                                                    tie in 0usize..4) {
+            let mut s = [l0, l1, l2];
+            match tie {
+                1 => s[1] = s[0],
+                2 => s[2] = s[1],
+                _ => {}
+            }
+            let r = rot3(DVec3::new(ax, ay, 0.3), ang);
+            let m = r * DMat3::from_diagonal(DVec3::from_array(s)) * r.transpose();
+            let e = sym_eigenvalues_3x3(to_rows(m));
+            s.sort_by(|a, b| b.total_cmp(a));
+            let scale = s.iter().fold(1e-300f64, |a, v| a.max(v.abs()));
+            for k in 0..3 {
+                proptest::prop_assert!((e[k] - s[k]).abs() <= 2e-14 * scale, "{:?} vs {:?}", e, s);
+            }
+        }
+    }
+
     #[test]
     fn eigenvalues_2x2_are_exact_for_diagonal_and_rotated() {
         assert_eq!(sym_eigenvalues_2x2(2.0, 0.0, 5.0), [5.0, 2.0]);
