@@ -388,3 +388,109 @@ fn two_launches_at_once_do_not_interfere() {
         assert_eq!(run_ids.len(), 1, "one run id per file");
     }
 }
+
+struct Direct {
+    name: &'static str,
+    child: Child,
+}
+
+fn start_direct(dir: &Path, prefix: &str, frames: &str) -> Vec<Direct> {
+    let bins = pipeline_bins();
+    let out = dir.join("direct.mcap");
+    let spawn = |name: &'static str, exe: PathBuf, args: Vec<String>| Direct {
+        name,
+        child: Command::new(exe)
+            .args(args)
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("spawn"),
+    };
+    let p = prefix.to_string();
+    vec![
+        spawn(
+            "recorder",
+            bins.join("recorder"),
+            vec![
+                "record".into(),
+                "--ipc-prefix".into(),
+                p.clone(),
+                "-o".into(),
+                out.display().to_string(),
+                "--ftle".into(),
+            ],
+        ),
+        spawn(
+            "ftle-daemon",
+            bins.join("ftle-daemon"),
+            vec!["--ipc-prefix".into(), p.clone()],
+        ),
+        spawn(
+            "solver",
+            bins.join("synthetic-solver"),
+            vec![
+                "--ipc-prefix".into(),
+                p,
+                "--ipc-subscribers".into(),
+                "2".into(),
+                "--frames".into(),
+                frames.into(),
+                "--sleep-ms".into(),
+                "20".into(),
+            ],
+        ),
+    ]
+}
+
+fn wait_exit(c: &mut Child, guard: Duration) -> (ExitStatus, Duration) {
+    let t = Instant::now();
+    loop {
+        if let Some(st) = c.try_wait().expect("wait") {
+            return (st, t.elapsed());
+        }
+        if t.elapsed() > guard {
+            let _ = c.kill();
+            panic!("process still running after {guard:?}");
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+/// Without `launch`: the recorder and the daemon notice a `kill -9` of the
+/// publisher themselves (dead-node detection) and exit with code 3; the
+/// recorder's file is finished.
+#[test]
+fn peers_detect_a_killed_solver_by_themselves() {
+    let dir = tmpdir("peers-solver");
+    let prefix = sph_wire::new_run_prefix();
+    let mut ps = start_direct(&dir, &prefix, "100000");
+    std::thread::sleep(Duration::from_millis(1500));
+    ps[2].child.kill().expect("kill -9 solver");
+    let _ = ps[2].child.wait();
+    for p in ps.iter_mut().take(2) {
+        let (st, took) = wait_exit(&mut p.child, Duration::from_secs(20));
+        eprintln!("{} noticed the dead solver after {took:?}", p.name);
+        assert_eq!(st.code(), Some(3), "{} exit code", p.name);
+    }
+    let rec = recording::read(&dir.join("direct.mcap"));
+    assert!(rec.indexed);
+    assert!(!rec.particles.is_empty());
+}
+
+/// Without `launch`: a subscriber killed while the solver may be blocked on it
+/// does not hang the solver: the publisher notices the dead node and stops.
+#[test]
+fn solver_detects_a_killed_recorder_by_itself() {
+    let dir = tmpdir("peers-recorder");
+    let prefix = sph_wire::new_run_prefix();
+    let mut ps = start_direct(&dir, &prefix, "100000");
+    std::thread::sleep(Duration::from_millis(1500));
+    ps[0].child.kill().expect("kill -9 recorder");
+    let _ = ps[0].child.wait();
+    for p in ps.iter_mut().skip(1) {
+        let (st, took) = wait_exit(&mut p.child, Duration::from_secs(20));
+        eprintln!("{} noticed the dead recorder after {took:?}", p.name);
+        assert!(!st.success(), "{} must fail", p.name);
+    }
+}

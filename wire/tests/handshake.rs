@@ -1,0 +1,82 @@
+//! The ready handshake makes the lossless publisher deliver every frame even
+//! when the subscriber starts after the publisher (the iceoryx2 pitfall).
+
+use glam::DVec2;
+use sph_core::FrameView;
+use sph_wire::{
+    ParticleRecord, PublishOptions, Received, ShmFrameSink, Stream, StreamSubscriber,
+    SubscriberRole, WireNode,
+};
+use std::time::Duration;
+
+fn publish(prefix: String, frames: u64) -> u64 {
+    let mut sink = ShmFrameSink::create(&PublishOptions {
+        prefix,
+        expected_subscribers: 1,
+        run_id: 7,
+        scene_hash: 9,
+        ready_timeout: Duration::from_secs(20),
+    })
+    .expect("handshake");
+    let n = 64;
+    let id: Vec<u64> = (0..n as u64).collect();
+    let pos: Vec<DVec2> = (0..n).map(|i| DVec2::new(i as f64, 0.0)).collect();
+    let s = vec![1.0; n];
+    let fl = vec![0u32; n];
+    for k in 0..frames {
+        let v = FrameView {
+            index: k,
+            step: k,
+            time: k as f64,
+            dt: 1.0,
+            h: 1.0,
+            id: &id,
+            pos: &pos,
+            vel: &pos,
+            rho: &s,
+            pressure: &s,
+            volume: &s,
+            ref_pos: &pos,
+            flags: &fl,
+        };
+        sink.publish(&v).expect("publish");
+    }
+    sink.end().expect("end");
+    sink.frames_sent()
+}
+
+#[test]
+fn late_subscriber_receives_every_frame_after_the_handshake() {
+    for round in 0..5 {
+        let prefix = format!("hs_{}_{round}_", std::process::id());
+        let p = prefix.clone();
+        // The publisher starts first and sends as soon as the subscriber is ready.
+        let publisher = std::thread::spawn(move || publish(p, 500));
+        std::thread::sleep(Duration::from_millis(50));
+        let node = WireNode::create(&prefix, "sub").expect("node");
+        let mut sub = StreamSubscriber::<ParticleRecord>::create(
+            &node,
+            Stream::Frames,
+            SubscriberRole::Other(0),
+        )
+        .expect("sub");
+        let mut got = 0u64;
+        let mut next_index = 0u64;
+        let sent = loop {
+            match sub.next(Duration::from_secs(10)).expect("receive") {
+                Received::Frame(s) => {
+                    assert_eq!(s.user_header().index, next_index, "in order, none lost");
+                    assert_eq!(s.user_header().dim, 2);
+                    assert_eq!(s.payload().len(), 64);
+                    next_index += 1;
+                    got += 1;
+                }
+                Received::End { frames_sent, .. } => break frames_sent,
+                Received::PublisherLost => panic!("publisher lost"),
+                Received::Idle => panic!("timed out after {got} frames"),
+            }
+        };
+        assert_eq!(publisher.join().expect("publisher thread"), 500);
+        assert_eq!((got, sent), (500, 500), "round {round}");
+    }
+}
