@@ -308,15 +308,20 @@ fn particle<V: FtleVector, const REF: bool, const BACK: bool, const FWD: bool>(
     if !(m.is_finite_mat() && bx.is_finite_mat()) {
         return [nonfinite; 2];
     }
-    let cond = condition_frobenius::<V>(&m);
-    let well = cond <= p.max_condition;
-    // ‖B_x‖₂ for the fallback, computed once.
-    let ln_norm_bx = if well { 0.0 } else { V::ln_sigma_max(&bx) };
+    let well = condition_frobenius::<V>(&m) <= p.max_condition;
     let finish = |b: &V::Matrix| -> Sample {
-        let (ln_sigma, validity) = match (well, ln_sigma_max_of_b_kinv::<V>(b, &bx)) {
-            (true, Some(l)) => (l, Validity::Valid),
-            // Fallback: F ≈ B / ‖B_x‖₂ (scalar normalisation).
-            _ => (V::ln_sigma_max(b) - ln_norm_bx, Validity::IllConditioned),
+        let (ln_sigma, validity) = match ln_sigma_max_of_b_kinv::<V>(b, &bx) {
+            Some(l) if well => (l, Validity::Valid),
+            // Ill-conditioned M, or B_x singular in floating point (possible
+            // with the kernel at X): F ≈ B / ‖B_x‖₂ (scalar normalisation).
+            _ => {
+                let ln_norm_bx = V::ln_sigma_max(&bx);
+                if ln_norm_bx == f64::NEG_INFINITY {
+                    // B_x = 0: every neighbour coincides with i at present.
+                    return flag(Validity::NoPartner);
+                }
+                (V::ln_sigma_max(b) - ln_norm_bx, Validity::IllConditioned)
+            }
         };
         if ln_sigma.is_nan() || ln_sigma == f64::INFINITY {
             return nonfinite;

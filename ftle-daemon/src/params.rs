@@ -146,7 +146,8 @@ pub enum Validity {
     /// No other particle within the support `2h`: λ = 0.
     Isolated = 2,
     /// Neighbours exist but all coincide with the particle (`r = 0`), so there
-    /// is no offset to differentiate along: λ = 0.
+    /// is no offset to differentiate along (with the kernel at `X`: they all
+    /// coincide with it in the present configuration): λ = 0.
     NoPartner = 3,
     /// The time window `|T|` is below [`FtleParams::min_window`]: λ = 0.
     ZeroWindow = 4,

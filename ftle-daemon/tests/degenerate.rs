@@ -208,8 +208,8 @@ fn splash_particle_is_isolated_and_sparse_neighbourhoods_use_the_fallback() {
 /// only the log-space path (ln σ_max of F scaled by its max entry) works.
 /// Tolerance 1e-12 on λ (ln σ ≈ T to relative round-off 1e-15, divided by T).
 /// 3D: diag(1, 0, −1) over T = 300 (Λ_max = e^600), same tolerance; the eq. 16
-/// option stays finite there (its B_x is singular in floating point, so it
-/// falls back: the documented limit of that option).
+/// option (kernel at X) stays finite there: X is so stretched that no particle
+/// has a neighbour within 2h in it (Isolated), the documented limit of eq. 16.
 #[test]
 fn stretch_beyond_1e200_gives_lambda_exactly() {
     let x = grid();
@@ -261,6 +261,15 @@ fn stretch_beyond_1e200_gives_lambda_exactly() {
             assert_eq!(f.count(Validity::Valid), x3.len());
             assert!(max_err(&f.lambda, 1.0) < 1e-12);
             assert!(max_err(&out.backward.lambda, 1.0) < 1e-12);
+        } else {
+            // With the kernel at X the reference lattice is stretched by e^300
+            // along z: no particle keeps a neighbour within 2h there (Isolated),
+            // and no estimate exceeds the true stretch.
+            for g in [f, &out.backward] {
+                let counts: Vec<usize> = Validity::ALL.iter().map(|&v| g.count(v)).collect();
+                assert_eq!(g.count(Validity::Isolated), x3.len(), "{counts:?}");
+                assert!(g.lambda.iter().all(|&l| (0.0..=1.0 + 1e-9).contains(&l)));
+            }
         }
     }
 }
@@ -388,4 +397,31 @@ fn malformed_input_and_parameters_are_errors_not_panics() {
         })
         .unwrap();
     assert!(out.backward.is_empty() && out.forward.is_empty());
+}
+
+/// Kernel at X (eq. 16) with the present configuration collapsed onto a line
+/// (x = (X, 0)): the geometry at X is fine but B_x is exactly singular, so every
+/// particle falls back to F ≈ B / ‖B_x‖₂. The fallback is a ratio of moments, so
+/// it must not depend on the volume scale: volumes ×1e6 give the same λ (1e-12
+/// relative; a fallback missing its normalisation would add ln(1e6)/T ≈ 13.8),
+/// and λ stays O(anisotropy of M) (< 0.5; measured ≤ 0.28 at the edges).
+#[test]
+fn reference_kernel_with_collapsed_present_configuration_falls_back() {
+    let x0 = grid();
+    let x: Vec<DVec2> = x0.iter().map(|p| DVec2::new(p.x, 0.0)).collect();
+    let p = FtleParams::new(2.0 * DX).with_kernel_configuration(KernelConfiguration::Reference);
+    let run = |scale: f64| {
+        let vol = vec![scale * DX * DX; x0.len()];
+        evaluate(p, &vol, &x, 1.0, Some((&x0, 0.0)), Some((&x, 2.0)))
+    };
+    let (a, b) = (run(1.0), run(1e6));
+    for (fa, fb) in [(&a.backward, &b.backward), (&a.forward, &b.forward)] {
+        assert_eq!(fb.count(Validity::IllConditioned), x0.len());
+        for (la, lb) in fa.lambda.iter().zip(&fb.lambda) {
+            assert!(
+                (la - lb).abs() <= 1e-12 * la.max(1.0) && *lb < 0.5,
+                "{la} {lb}"
+            );
+        }
+    }
 }
