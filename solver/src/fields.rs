@@ -62,6 +62,8 @@ pub struct Fields<V: Vector> {
 pub struct Ctx<V: Vector> {
     /// Kernel (Wendland C2, support 2h).
     pub kernel: WendlandC2,
+    /// Kernel of the ghost mirror-point interpolation: h_i = max(h/2, 0.8Δx).
+    pub interp_kernel: WendlandC2,
     /// Particle spacing Δx (m).
     pub dx: f64,
     /// Reference density ρ0.

@@ -280,7 +280,7 @@ pub struct Gravity {
     pub g: Vec<f64>,
 }
 
-/// Laminar viscosity (Morris-type operator, K = 2(D+2)).
+/// Laminar viscosity (Morris, Fox & Zhu 1997 operator).
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Viscosity {
@@ -320,13 +320,14 @@ fn default_delta() -> f64 {
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Shifting {
-    /// Shifting coefficient A in δr = −A h |u| Δt ∇C (Lind: 2).
+    /// Shifting coefficient A in δr = −A h U Δt ∇C (U: reference velocity;
+    /// A = 4 matches the δ⁺-SPH law δr = −CFL·Ma·(2h)²∇C).
     #[serde(default = "default_shift_a")]
     pub coefficient: f64,
 }
 
 fn default_shift_a() -> f64 {
-    2.0
+    4.0
 }
 
 /// Free-surface detection (Marrone et al. 2010).

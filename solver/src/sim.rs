@@ -180,6 +180,7 @@ impl<V: Vector> Simulation<V> {
         let ghost_vol = dx.powi(V::DIM as i32);
         let ctx = Ctx {
             kernel,
+            interp_kernel: WendlandC2::for_dim::<V>((0.5 * h).max(0.8 * dx)),
             dx,
             rho0,
             c0,
@@ -293,7 +294,7 @@ impl<V: Vector> Simulation<V> {
             visc,
             coeffs: InteractCoeffs {
                 delta_h_c0: e.density_diffusion.as_ref().map(|d| d.delta).unwrap_or(0.0) * h * c0,
-                visc: rho0 * k_visc * nu_eff,
+                visc: 2.0 * rho0 * nu_eff,
             },
         });
         if e.gravity.is_some() {
@@ -463,12 +464,13 @@ impl<V: Vector> Simulation<V> {
                         lambda_interior,
                     } => stages::free_surface(&mut self.fields, &self.ctx, lambda_surface, lambda_interior),
                     PostStage::Shifting { coefficient, surface } => {
+                        let u_ref = self.scene.reference_velocity();
                         let f = &mut self.fields;
                         f.grid.rebuild(&f.pos);
                         if surface {
-                            stages::shift::<V, true>(f, &self.ctx, coefficient, dt);
+                            stages::shift::<V, true>(f, &self.ctx, coefficient, u_ref, dt);
                         } else {
-                            stages::shift::<V, false>(f, &self.ctx, coefficient, dt);
+                            stages::shift::<V, false>(f, &self.ctx, coefficient, u_ref, dt);
                         }
                         self.wrap_positions();
                     }

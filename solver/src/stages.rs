@@ -49,7 +49,8 @@ pub fn equation_of_state<V: Vector>(f: &mut Fields<V>, ctx: &Ctx<V>) {
 
 /// Fixed ghost particles (Marrone et al. 2011): pressure and velocity are
 /// interpolated at each ghost's mirror point by first-order moving least
-/// squares over the fluid (exact for linear fields; Shepard fallback where the
+/// squares over the fluid within the narrower support of `ctx.interp_kernel`
+/// (the fit's bias on curved profiles scales with the support squared) (exact for linear fields; Shepard fallback where the
 /// moment matrix is ill-conditioned), then mirrored: p_g = p_m + ρ0 g·(x_g − x_m)
 /// with gravity, ρ_g from the equation of state; free-slip reverses the normal
 /// velocity, no-slip the whole velocity.
@@ -61,7 +62,8 @@ pub fn update_ghosts<V: Vector, const GRAVITY: bool>(f: &mut Fields<V>, ctx: &Ct
     }
     let (pos, vel, pressure, vol, grid, ghosts) =
         (&f.pos, &f.vel, &f.pressure, &f.vol, &f.grid, &f.ghosts);
-    let kernel = &ctx.kernel;
+    let kernel = &ctx.interp_kernel;
+    let r2max = kernel.support2();
     let mut out: Vec<(f64, V)> = vec![(0.0, V::ZERO); ng];
     par_fluid(&mut out, |g, o| {
         let spec = &ghosts[g];
@@ -70,7 +72,7 @@ pub fn update_ghosts<V: Vector, const GRAVITY: bool>(f: &mut Fields<V>, ctx: &Ct
         let (mut sp, mut spd, mut su) = (0.0, V::ZERO, V::ZERO);
         let mut sud = V::Matrix::ZERO;
         grid.for_each_near(pos, m, |j, dmj, r2| {
-            if j >= n {
+            if j >= n || r2 >= r2max {
                 return;
             }
             let w = kernel.w(r2.sqrt()) * vol[j];
@@ -205,7 +207,7 @@ pub fn min_sym_eigenvalue<M: Matrix<V>, V: Vector>(m: &M) -> f64 {
 pub struct InteractCoeffs {
     /// δ h c0 of the density-diffusion term.
     pub delta_h_c0: f64,
-    /// ρ0 (K ν + α h c0) of the viscous term, K = 2(D + 2).
+    /// 2 ρ0 ν_eff of the viscous term.
     pub visc: f64,
 }
 
@@ -214,8 +216,9 @@ pub struct InteractCoeffs {
 ///
 /// dρ_i/dt = −ρ_i Σ_j (u_j − u_i)·∇_i W_ij ΔV_j + δ h c0 Σ_j ψ_ji (x_ji·∇_i W_ij)/|x_ji|² ΔV_j,
 /// ψ_ji = 2(ρ_j − ρ_i) − (⟨∇ρ⟩_i + ⟨∇ρ⟩_j)·x_ji (Antuono et al. 2010, 2012);
-/// du_i/dt = −(1/ρ_i) Σ_j (p_j + p_i) ∇_i W_ij ΔV_j + (ρ0/ρ_i)(Kν + αhc0) Σ_j π_ij ∇_i W_ij ΔV_j,
-/// π_ij = (u_j − u_i)·(x_j − x_i)/|x_j − x_i|². Ghost neighbours use ⟨∇ρ⟩_j = ⟨∇ρ⟩_i.
+/// du_i/dt = −(1/ρ_i) Σ_j (p_j + p_i) ∇_i W_ij ΔV_j + 2 ν_eff (ρ0/ρ_i) Σ_j (x_ij·∇_i W_ij / r²) u_ij ΔV_j
+/// (Morris, Fox & Zhu 1997), ν_eff = ν + α h c0 / (2(D+2)) (Monaghan's α as an
+/// equivalent viscosity). Ghost neighbours use ⟨∇ρ⟩_j = ⟨∇ρ⟩_i.
 pub fn interact<V: Vector, const DELTA: bool, const VISC: bool>(
     f: &mut Fields<V>,
     ctx: &Ctx<V>,
@@ -246,7 +249,7 @@ pub fn interact<V: Vector, const DELTA: bool, const VISC: bool>(
                 diff -= psi * fw * vj;
             }
             if VISC {
-                fv += gw * (uij.dot(xij) / r2 * vj);
+                fv += uij * (fw * vj);
             }
         });
         let inv_rho = 1.0 / rhoi;
@@ -313,12 +316,14 @@ pub fn free_surface<V: Vector>(f: &mut Fields<V>, ctx: &Ctx<V>, lambda_surface: 
     });
 }
 
-/// Particle shifting (Lind et al. 2012): δr_i = −A h |u_i| Δt ∇C_i with
+/// Particle shifting (Lind et al. 2012, in the δ⁺-SPH scaling of Sun et al.
+/// 2017): δr_i = −A h U Δt ∇C_i with the reference velocity U (not the local
+/// |u_i|, which vanishes at stagnation points where disorder starts), with
 /// ∇C_i = Σ_j [1 + 0.2 (W_ij / W(Δx))⁴] ∇_i W_ij ΔV_j; on free-surface particles
 /// the normal component is removed, δr = (I − n⊗n) δr. |δr| is capped at 0.1 Δx.
-pub fn shift<V: Vector, const SURFACE: bool>(f: &mut Fields<V>, ctx: &Ctx<V>, a: f64, dt: f64) {
+pub fn shift<V: Vector, const SURFACE: bool>(f: &mut Fields<V>, ctx: &Ctx<V>, a: f64, u_ref: f64, dt: f64) {
     let n = f.n_fluid;
-    let (pos, vel, vol, grid, flags, normal) = (&f.pos, &f.vel, &f.vol, &f.grid, &f.flags, &f.normal);
+    let (pos, vol, grid, flags, normal) = (&f.pos, &f.vol, &f.grid, &f.flags, &f.normal);
     let kernel = &ctx.kernel;
     let wdx = kernel.w(ctx.dx);
     let h = kernel.h;
@@ -332,7 +337,7 @@ pub fn shift<V: Vector, const SURFACE: bool>(f: &mut Fields<V>, ctx: &Ctx<V>, a:
             let q2 = q * q;
             gc += kernel.grad(xij, r) * ((1.0 + 0.2 * q2 * q2) * vol[j]);
         });
-        let mut dr = gc * (-a * h * vel[i].length() * dt);
+        let mut dr = gc * (-a * h * u_ref * dt);
         if SURFACE && flags[i] & sph_core::frame::flags::FREE_SURFACE != 0 {
             let nr = normal[i];
             dr -= nr * dr.dot(nr);

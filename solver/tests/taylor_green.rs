@@ -1,0 +1,36 @@
+//! Taylor–Green vortex at Re = 100 (validation.md): kinetic energy decays as
+//! KE(t) = KE(0) exp(−16π² t / Re).
+mod common;
+use glam::DVec2;
+
+fn ke_ratio_at_1(dx: f64) -> f64 {
+    let mut scene = common::load("taylor_green_2d.toml");
+    scene.resolution.dx = dx;
+    let mut ke0 = None;
+    let mut ke1 = 0.0;
+    common::run_with::<DVec2, _>(scene, |f| {
+        let ke: f64 = (0..f.pos.len())
+            .map(|i| 0.5 * f.rho[i] * f.volume[i] * f.vel[i].length_squared())
+            .sum();
+        ke0.get_or_insert(ke);
+        ke1 = ke;
+    });
+    ke1 / ke0.expect("initial frame")
+}
+
+/// Error at t = 1 within 2% at the finest resolution (the bound) and
+/// lower at 100² than at 50². (At 25², h = 0.08 spans a sixth of the box and
+/// the error is not in the asymptotic range; it is not asserted.)
+#[test]
+fn taylor_green_energy_decay_matches_exact_law() {
+    let exact = (-16.0 * std::f64::consts::PI.powi(2) / 100.0).exp();
+    let mut errs = Vec::new();
+    for &dx in &[1.0 / 50.0, 1.0 / 100.0] {
+        let r = ke_ratio_at_1(dx);
+        let e = (r - exact).abs() / exact;
+        println!("dx = 1/{:.0}: KE(1)/KE(0) = {r:.5} (exact {exact:.5}), error {:.2}%", 1.0 / dx, 100.0 * e);
+        errs.push(e);
+    }
+    assert!(errs.windows(2).all(|w| w[1] < w[0]), "error must fall with resolution: {errs:?}");
+    assert!(*errs.last().unwrap() < 0.02, "finest error {errs:?}");
+}
