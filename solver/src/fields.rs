@@ -55,6 +55,8 @@ pub struct Fields<V: Vector> {
     pub deriv: Vec<Deriv<V>>,
     /// The neighbour grid over all particles.
     pub grid: NeighborGrid<V>,
+    /// A grid over the fluid only, at the ghost interpolation radius.
+    pub fluid_grid: NeighborGrid<V>,
 }
 
 /// Constants of a run, derived once from the scene.

@@ -32,6 +32,7 @@ enum EvalStage {
 enum PostStage {
     FreeSurface { lambda_surface: f64, lambda_interior: f64 },
     Shifting { coefficient: f64, surface: bool },
+    WallGuard,
 }
 
 impl EvalStage {
@@ -52,6 +53,7 @@ impl PostStage {
         match self {
             PostStage::FreeSurface { .. } => "free-surface detection",
             PostStage::Shifting { .. } => "particle shifting",
+            PostStage::WallGuard => "wall penetration guard",
         }
     }
 }
@@ -128,6 +130,7 @@ pub struct Simulation<V: Vector> {
     pub fields: Fields<V>,
     eval: Vec<EvalStage>,
     post: Vec<PostStage>,
+    solids: Vec<SolidGeom<V>>,
     integrator: Integrator,
     cfl: f64,
     nu_eff: f64,
@@ -263,6 +266,7 @@ impl<V: Vector> Simulation<V> {
             normal: vec![V::ZERO; nf],
             deriv: vec![Deriv::default(); nf],
             grid: NeighborGrid::new(kernel.support(), periodic),
+            fluid_grid: NeighborGrid::new(ctx.interp_kernel.support(), periodic),
         };
 
         // Assemble the pipeline from the named effects only.
@@ -313,6 +317,13 @@ impl<V: Vector> Simulation<V> {
                 surface: fs.is_some(),
             });
         }
+        if !fields.ghosts.is_empty() {
+            post.push(PostStage::WallGuard);
+        }
+        if scene.kind == SceneKind::Kinematic {
+            eval.clear();
+            post.clear();
+        }
         let integrator = scene.time.integrator;
         let cfl = scene.time.cfl.unwrap_or(match integrator {
             Integrator::Rk4 => 1.0,
@@ -333,6 +344,7 @@ impl<V: Vector> Simulation<V> {
             fields,
             eval,
             post,
+            solids,
             integrator,
             cfl,
             nu_eff,
@@ -356,6 +368,9 @@ impl<V: Vector> Simulation<V> {
     /// Names of the stages in the evaluation pipeline, in order (for tests and
     /// the run report: an effect the scene does not name is not listed).
     pub fn stage_names(&self) -> Vec<&'static str> {
+        if self.flow.is_some() {
+            return vec!["analytic advection (RK4)"];
+        }
         self.eval
             .iter()
             .map(|s| s.name())
@@ -474,6 +489,7 @@ impl<V: Vector> Simulation<V> {
                         }
                         self.wrap_positions();
                     }
+                    PostStage::WallGuard => stages::wall_guard(&mut self.fields, &self.solids, self.ctx.dx),
                 }
                 self.timers.add(s.name(), t0.elapsed());
             }

@@ -60,8 +60,11 @@ pub fn update_ghosts<V: Vector, const GRAVITY: bool>(f: &mut Fields<V>, ctx: &Ct
     if ng == 0 {
         return;
     }
+    // A fluid-only grid at the interpolation radius: mirror-point queries then
+    // never scan the (often far more numerous) ghosts.
+    f.fluid_grid.rebuild(&f.pos[..n]);
     let (pos, vel, pressure, vol, grid, ghosts) =
-        (&f.pos, &f.vel, &f.pressure, &f.vol, &f.grid, &f.ghosts);
+        (&f.pos[..n], &f.vel, &f.pressure, &f.vol, &f.fluid_grid, &f.ghosts);
     let kernel = &ctx.interp_kernel;
     let r2max = kernel.support2();
     let mut out: Vec<(f64, V)> = vec![(0.0, V::ZERO); ng];
@@ -72,7 +75,7 @@ pub fn update_ghosts<V: Vector, const GRAVITY: bool>(f: &mut Fields<V>, ctx: &Ct
         let (mut sp, mut spd, mut su) = (0.0, V::ZERO, V::ZERO);
         let mut sud = V::Matrix::ZERO;
         grid.for_each_near(pos, m, |j, dmj, r2| {
-            if j >= n || r2 >= r2max {
+            if r2 >= r2max {
                 return;
             }
             let w = kernel.w(r2.sqrt()) * vol[j];
@@ -351,4 +354,33 @@ pub fn shift<V: Vector, const SURFACE: bool>(f: &mut Fields<V>, ctx: &Ctx<V>, a:
     for (i, d) in out.into_iter().enumerate() {
         f.pos[i] += d;
     }
+}
+
+/// Safeguard of the ghost-particle walls: a fluid particle found inside a solid
+/// after a step (violent impacts at coarse resolution can push one through the
+/// pressure barrier) is put back on the fluid side of the closest surface point,
+/// 0.1 Δx from it, and loses its velocity component into the wall.
+pub fn wall_guard<V: Vector>(f: &mut Fields<V>, solids: &[crate::geometry::SolidGeom<V>], dx: f64) {
+    let n = f.n_fluid;
+    f.pos[..n]
+        .par_iter_mut()
+        .zip(f.vel[..n].par_iter_mut())
+        .with_min_len(1024)
+        .for_each(|(x, u)| {
+            for s in solids {
+                if s.contains(*x) {
+                    let c = s.closest_surface_point(*x);
+                    let d = c - *x;
+                    let l = d.length();
+                    if l > 0.0 {
+                        let nrm = d * (1.0 / l);
+                        *x = c + nrm * (0.1 * dx);
+                        let un = u.dot(nrm);
+                        if un < 0.0 {
+                            *u -= nrm * un;
+                        }
+                    }
+                }
+            }
+        });
 }
