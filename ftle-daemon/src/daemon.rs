@@ -79,6 +79,8 @@ pub enum DaemonEnd {
     Complete,
     /// The solver vanished without ending its stream.
     PublisherLost,
+    /// The solver ended its stream after an error ([`sph_wire::HEADER_ABORTED`]).
+    UpstreamAborted,
 }
 
 /// Counts of a daemon run.
@@ -396,6 +398,9 @@ fn run_inner(opts: &DaemonOptions) -> Result<DaemonSummary, DaemonError> {
                     }
                 }
             }
+            Received::End { header, .. } if header.flags & sph_wire::HEADER_ABORTED != 0 => {
+                break DaemonEnd::UpstreamAborted
+            }
             Received::End { .. } => break DaemonEnd::Complete,
             Received::PublisherLost => break DaemonEnd::PublisherLost,
             Received::Idle => {
@@ -404,7 +409,14 @@ fn run_inner(opts: &DaemonOptions) -> Result<DaemonSummary, DaemonError> {
             }
         }
     };
-    let last = FrameHeader::default();
+    let last = FrameHeader {
+        flags: if end == DaemonEnd::Complete {
+            0
+        } else {
+            sph_wire::HEADER_ABORTED
+        },
+        ..FrameHeader::default()
+    };
     pubs.backward.send_end(last)?;
     pubs.forward.send_end(last)?;
     let mut summary = match (s2, s3) {
@@ -476,6 +488,10 @@ pub fn run_cli(cli: Cli) -> Result<u8, DaemonError> {
                 DaemonEnd::Complete => 0,
                 DaemonEnd::PublisherLost => {
                     eprintln!("ftle-daemon: the solver vanished without ending its stream");
+                    EXIT_PUBLISHER_LOST
+                }
+                DaemonEnd::UpstreamAborted => {
+                    eprintln!("ftle-daemon: the solver aborted its stream");
                     EXIT_PUBLISHER_LOST
                 }
             })

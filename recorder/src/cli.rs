@@ -119,6 +119,13 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                     ExitCode::from(EXIT_PUBLISHER_LOST)
                 }
                 EndReason::Interrupted => ExitCode::from(EXIT_INTERRUPTED),
+                EndReason::Aborted(stream) => {
+                    eprintln!(
+                        "recorder: publisher of {} aborted its stream",
+                        stream.service_name()
+                    );
+                    ExitCode::from(EXIT_PUBLISHER_LOST)
+                }
             })
         }
         Command::Recover { file, output } => {

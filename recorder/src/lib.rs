@@ -68,6 +68,8 @@ pub enum EndReason {
     PublisherLost(Stream),
     /// SIGINT/SIGTERM.
     Interrupted,
+    /// A publisher ended its stream after an error ([`sph_wire::HEADER_ABORTED`]).
+    Aborted(Stream),
 }
 
 /// What to record.
@@ -134,7 +136,7 @@ impl<R: WireRecord> Tracked<R> {
         sink: &mut McapSink,
         progress: bool,
         first: &mut Option<Instant>,
-        lost: &mut Option<Stream>,
+        lost: &mut Option<EndReason>,
         frames_sent: &mut Option<u64>,
     ) -> Result<bool, RecorderError> {
         if self.done {
@@ -154,15 +156,21 @@ impl<R: WireRecord> Tracked<R> {
                 }
                 Ok(true)
             }
-            Received::End { frames_sent: n, .. } => {
+            Received::End {
+                frames_sent: n,
+                header,
+            } => {
                 if self.sub.stream() == Stream::Frames {
                     *frames_sent = Some(n);
+                }
+                if header.flags & sph_wire::HEADER_ABORTED != 0 {
+                    lost.get_or_insert(EndReason::Aborted(self.sub.stream()));
                 }
                 self.done = true;
                 Ok(true)
             }
             Received::PublisherLost => {
-                lost.get_or_insert(self.sub.stream());
+                lost.get_or_insert(EndReason::PublisherLost(self.sub.stream()));
                 self.done = true;
                 Ok(true)
             }
@@ -291,10 +299,7 @@ fn run_loop(
             )?;
         }
         if frames.done && ftle.iter().all(|t| t.done) {
-            let end = match lost {
-                Some(s) => EndReason::PublisherLost(s),
-                None => EndReason::Complete,
-            };
+            let end = lost.unwrap_or(EndReason::Complete);
             return Ok((end, first, frames_sent));
         }
         if !busy {

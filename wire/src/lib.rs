@@ -15,7 +15,7 @@ pub mod transport;
 
 pub use records::{
     ftle_flags, kind, FieldType, FrameHeader, FtleRecord, PackedField, ParticleRecord, WireRecord,
-    HEADER_END,
+    HEADER_ABORTED, HEADER_END,
 };
 pub use transport::{
     cleanup_dead_nodes, iceoryx_config, new_run_prefix, sleep_checked, stop_requested, Received,
@@ -100,6 +100,7 @@ pub struct ShmFrameSink {
     scene_hash: u64,
     last: FrameHeader,
     ended: bool,
+    failed: bool,
 }
 
 impl ShmFrameSink {
@@ -120,6 +121,7 @@ impl ShmFrameSink {
             scene_hash: opts.scene_hash,
             last: FrameHeader::default(),
             ended: false,
+            failed: false,
         })
     }
 
@@ -147,17 +149,25 @@ impl ShmFrameSink {
             reserved: 0,
         };
         self.last = header;
-        self.publisher
-            .send_with(header, n, |i| ParticleRecord::from_view(frame, i))
+        let r = self
+            .publisher
+            .send_with(header, n, |i| ParticleRecord::from_view(frame, i));
+        self.failed |= r.is_err();
+        r
     }
 
-    /// Send the end marker (idempotent).
+    /// Send the end marker (idempotent); marked [`HEADER_ABORTED`] when a
+    /// publish failed or the sink is dropped without [`ShmFrameSink::end`].
     pub fn end(&mut self) -> Result<(), WireError> {
         if self.ended {
             return Ok(());
         }
         self.ended = true;
-        self.publisher.send_end(self.last)
+        let mut h = self.last;
+        if self.failed {
+            h.flags |= HEADER_ABORTED;
+        }
+        self.publisher.send_end(h)
     }
 }
 
@@ -181,7 +191,11 @@ impl<V: Vector> FrameSink<V> for ShmFrameSink {
 impl Drop for ShmFrameSink {
     fn drop(&mut self) {
         // A sink dropped without `finish()` still ends its stream cleanly, so
-        // subscribers do not mistake a normal exit for a crash.
+        // subscribers do not mistake it for a crash; it is marked aborted
+        // because the run did not finish normally.
+        if !self.ended {
+            self.failed = true;
+        }
         let _ = self.end();
     }
 }

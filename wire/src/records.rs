@@ -12,6 +12,9 @@ use sph_core::{FrameView, Vector};
 /// Header flag: this message ends the stream; it carries no records and
 /// [`FrameHeader::count`] holds the number of frames the publisher sent before it.
 pub const HEADER_END: u32 = 1;
+/// Header flag on an end marker: the publisher stopped because of an error
+/// (a lost subscriber, a signal, a failed solver step), not at the scene's end.
+pub const HEADER_ABORTED: u32 = 2;
 
 /// Kind of an FTLE message in [`FrameHeader::kind`].
 pub mod kind {

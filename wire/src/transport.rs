@@ -29,7 +29,7 @@ use iceoryx2::prelude::*;
 use iceoryx2::sample::Sample;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
 use iceoryx2_bb_posix::signal::SignalHandler;
-use std::collections::BTreeSet;
+use std::collections::{BTreeSet, HashSet};
 use std::rc::Rc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
@@ -44,6 +44,14 @@ pub const SUBSCRIBER_BORROWED: usize = 2;
 pub const MAX_SUBSCRIBERS: usize = 8;
 /// How often blocking loops check for dead peers.
 pub const LIVENESS_PERIOD: Duration = Duration::from_millis(200);
+/// Ready event ids from here on belong to lossy live views (ignored by the handshake).
+const LIVE_VIEW_EVENT_IDS: usize = 40;
+/// Port name of lossy subscribers.
+pub const LIVE_VIEW_PORT: &str = "live-view";
+/// A subscriber acknowledges the end marker with `END_ACK_OFFSET + role id`.
+const END_ACK_OFFSET: usize = 64;
+/// How long a publisher waits for end acknowledgements.
+const END_ACK_TIMEOUT: Duration = Duration::from_secs(10);
 /// Poll period of a waiting subscriber.
 const POLL: Duration = Duration::from_micros(500);
 
@@ -98,8 +106,12 @@ pub enum SubscriberRole {
     Recorder,
     /// The FTLE daemon (lossless).
     FtleDaemon,
-    /// Any other subscriber, numbered 0..=60 (tests, tools).
+    /// Any other lossless subscriber, numbered 0..=30 (tests, tools).
     Other(u8),
+    /// A live view, numbered 0..=20: lossy (the publisher discards its copy of
+    /// a frame instead of waiting when its queue is full), never waited for in
+    /// the handshake and not counted as a required subscriber.
+    LiveView(u8),
 }
 
 impl SubscriberRole {
@@ -108,7 +120,23 @@ impl SubscriberRole {
         match self {
             SubscriberRole::Recorder => 1,
             SubscriberRole::FtleDaemon => 2,
-            SubscriberRole::Other(k) => 3 + usize::from(k.min(60)),
+            SubscriberRole::Other(k) => 3 + usize::from(k.min(30)),
+            SubscriberRole::LiveView(k) => LIVE_VIEW_EVENT_IDS + usize::from(k.min(20)),
+        }
+    }
+
+    /// True for roles that may drop frames.
+    pub fn is_lossy(self) -> bool {
+        matches!(self, SubscriberRole::LiveView(_))
+    }
+
+    /// Port name of the subscriber; the publisher recognises lossy
+    /// subscribers by the [`LIVE_VIEW_PORT`] name.
+    fn port_name(self) -> &'static str {
+        if self.is_lossy() {
+            LIVE_VIEW_PORT
+        } else {
+            "lossless"
         }
     }
 
@@ -118,6 +146,7 @@ impl SubscriberRole {
             SubscriberRole::Recorder => "recorder".into(),
             SubscriberRole::FtleDaemon => "ftle-daemon".into(),
             SubscriberRole::Other(k) => format!("subscriber-{k}"),
+            SubscriberRole::LiveView(k) => format!("live-view-{k}"),
         }
     }
 }
@@ -240,7 +269,7 @@ impl WireNode {
         self.node
             .service_builder(&name)
             .event()
-            .event_id_max_value(64)
+            .event_id_max_value(2 * END_ACK_OFFSET)
             .max_notifiers(MAX_SUBSCRIBERS)
             .max_listeners(2)
             .max_nodes(MAX_SUBSCRIBERS + 2)
@@ -258,6 +287,9 @@ pub struct StreamPublisher<R: WireRecord> {
     publisher: Publisher<ipc::Service, [R], FrameHeader>,
     expected: usize,
     peer_died: Arc<AtomicBool>,
+    lossy: Arc<Mutex<HashSet<u128>>>,
+    listener: Listener<ipc::Service>,
+    ready_roles: BTreeSet<usize>,
     last_liveness: Instant,
     sent: u64,
 }
@@ -289,7 +321,8 @@ impl<R: WireRecord> StreamPublisher<R> {
             .create()
             .map_err(|e| WireError::iceoryx("ready listener", e))?;
         let peer_died = Arc::new(AtomicBool::new(false));
-        let handler = backpressure_handler(node.config.clone(), peer_died.clone());
+        let lossy = Arc::new(Mutex::new(HashSet::new()));
+        let handler = backpressure_handler(node.config.clone(), peer_died.clone(), lossy.clone());
         let publisher = service
             .publisher_builder()
             .initial_max_slice_len(initial_len.max(1))
@@ -314,7 +347,10 @@ impl<R: WireRecord> StreamPublisher<R> {
             listener
                 .timed_wait(
                     |ev| {
-                        seen.insert(ev.id.as_value());
+                        let id = ev.id.as_value();
+                        if id < LIVE_VIEW_EVENT_IDS {
+                            seen.insert(id);
+                        }
                     },
                     Duration::from_millis(20),
                 )
@@ -323,16 +359,40 @@ impl<R: WireRecord> StreamPublisher<R> {
         publisher
             .update_connections()
             .map_err(|e| WireError::iceoryx("update connections", e))?;
-        Ok(Self {
+        let p = Self {
             node: node.clone(),
             stream,
             service,
             publisher,
             expected,
             peer_died,
+            lossy,
+            listener,
+            ready_roles: seen,
             last_liveness: Instant::now(),
             sent: 0,
-        })
+        };
+        p.refresh_lossy();
+        Ok(p)
+    }
+
+    /// Re-read which connected subscribers are lossy live views; returns the
+    /// number of lossless subscribers.
+    fn refresh_lossy(&self) -> usize {
+        let mut ids = HashSet::new();
+        let mut lossless = 0;
+        self.service.dynamic_config().list_subscribers(|d| {
+            if d.subscriber_name.as_str() == LIVE_VIEW_PORT {
+                ids.insert(d.subscriber_id.value());
+            } else {
+                lossless += 1;
+            }
+            CallbackProgression::Continue
+        });
+        if let Ok(mut l) = self.lossy.lock() {
+            *l = ids;
+        }
+        lossless
     }
 
     /// Frames sent so far (end marker excluded).
@@ -350,7 +410,7 @@ impl<R: WireRecord> StreamPublisher<R> {
         {
             self.last_liveness = Instant::now();
             self.node.cleanup_dead();
-            let n = self.service.dynamic_config().number_of_subscribers();
+            let n = self.refresh_lossy();
             if n < self.expected || self.peer_died.load(Ordering::Relaxed) {
                 return Err(WireError::SubscriberLost {
                     stream: self.stream.service_name(),
@@ -403,18 +463,62 @@ impl<R: WireRecord> StreamPublisher<R> {
         sample
             .send()
             .map_err(|e| WireError::iceoryx("send end", e))?;
+        self.wait_done(END_ACK_TIMEOUT);
         Ok(())
+    }
+
+    /// Wait until every lossless subscriber that was ready has acknowledged the
+    /// end marker (it has received everything), a peer died, a stop signal, or
+    /// `timeout`. Dropping the publisher earlier could unmap a data segment a
+    /// subscriber has not yet mapped (iceoryx2 "lost chunk" with growing slices).
+    fn wait_done(&mut self, timeout: Duration) {
+        let start = Instant::now();
+        let mut done = BTreeSet::new();
+        while !self.ready_roles.iter().all(|r| done.contains(r)) {
+            if stop_requested() || start.elapsed() > timeout {
+                return;
+            }
+            let _ = self.listener.timed_wait(
+                |ev| {
+                    let id = ev.id.as_value();
+                    if id >= END_ACK_OFFSET {
+                        done.insert(id - END_ACK_OFFSET);
+                    }
+                },
+                Duration::from_millis(20),
+            );
+            if self.last_liveness.elapsed() >= LIVENESS_PERIOD {
+                self.last_liveness = Instant::now();
+                self.node.cleanup_dead();
+                let waiting = self
+                    .ready_roles
+                    .iter()
+                    .filter(|r| !done.contains(r))
+                    .count();
+                if self.refresh_lossy() < waiting {
+                    return; // a subscriber we wait for is gone
+                }
+            }
+        }
     }
 }
 
-/// Lossless with a bound: retry while the receiver is alive; give up on this
+/// Live views: discard. Everyone else lossless with a bound: retry while the receiver is alive; give up on this
 /// delivery (and flag it) when a node of the run died or a stop was requested.
 fn backpressure_handler(
     config: Config,
     peer_died: Arc<AtomicBool>,
+    lossy: Arc<Mutex<HashSet<u128>>>,
 ) -> impl Fn(&BackpressureInfo) -> BackpressureAction + Send + 'static {
     let last = Mutex::new(Instant::now());
     move |info: &BackpressureInfo| {
+        if lossy
+            .lock()
+            .map(|l| l.contains(&info.receiver_port_id))
+            .unwrap_or(false)
+        {
+            return BackpressureAction::DiscardData;
+        }
         if stop_requested() {
             return BackpressureAction::DiscardDataAndFail;
         }
@@ -482,8 +586,11 @@ impl<R: WireRecord> StreamSubscriber<R> {
         role: SubscriberRole,
     ) -> Result<Self, WireError> {
         let service = node.open::<R>(stream)?;
+        let port =
+            PortName::new(role.port_name()).map_err(|e| WireError::iceoryx("port name", e))?;
         let subscriber = service
             .subscriber_builder()
+            .name(&port)
             .buffer_size(SUBSCRIBER_BUFFER)
             .create()
             .map_err(|e| WireError::iceoryx("subscriber create", e))?;
@@ -554,8 +661,23 @@ impl<R: WireRecord> StreamSubscriber<R> {
         Ok(())
     }
 
+    fn ack_end(&self) {
+        let _ = self
+            .notifier
+            .notify_with_custom_event_id(EventId::new(END_ACK_OFFSET + self.role.event_id()));
+    }
+
     /// Non-blocking receive. Before the handshake is done this advances it.
+    /// Receiving the end marker acknowledges it to the publisher.
     pub fn poll(&mut self) -> Result<Received<R>, WireError> {
+        let r = self.poll_inner()?;
+        if matches!(r, Received::End { .. }) {
+            self.ack_end();
+        }
+        Ok(r)
+    }
+
+    fn poll_inner(&mut self) -> Result<Received<R>, WireError> {
         if !self.try_ready()? {
             return Ok(Received::Idle);
         }

@@ -80,3 +80,45 @@ fn late_subscriber_receives_every_frame_after_the_handshake() {
         assert_eq!((got, sent), (500, 500), "round {round}");
     }
 }
+
+fn count(prefix: String, role: SubscriberRole, pause: Duration) -> u64 {
+    let node = WireNode::create(&prefix, "counter").expect("node");
+    let mut sub =
+        StreamSubscriber::<ParticleRecord>::create(&node, Stream::Frames, role).expect("sub");
+    let mut got = 0;
+    loop {
+        match sub.next(Duration::from_secs(10)).expect("receive") {
+            Received::Frame(_) => {
+                got += 1;
+                std::thread::sleep(pause);
+            }
+            Received::End { .. } | Received::PublisherLost => return got,
+            Received::Idle => panic!("timed out after {got} frames ({role:?})"),
+        }
+    }
+}
+
+#[test]
+fn slow_live_view_drops_frames_while_the_lossless_subscriber_gets_all() {
+    let prefix = format!("lv_{}_", std::process::id());
+    let p = prefix.clone();
+    let publisher = std::thread::spawn(move || publish(p, 200));
+    std::thread::sleep(Duration::from_millis(100));
+    let p = prefix.clone();
+    let view =
+        std::thread::spawn(move || count(p, SubscriberRole::LiveView(0), Duration::from_millis(5)));
+    std::thread::sleep(Duration::from_millis(300));
+    let p = prefix.clone();
+    let recorder = std::thread::spawn(move || count(p, SubscriberRole::Recorder, Duration::ZERO));
+    assert_eq!(publisher.join().expect("publisher"), 200);
+    let (r, v) = (
+        recorder.join().expect("recorder"),
+        view.join().expect("view"),
+    );
+    assert_eq!(r, 200, "lossless subscriber lost frames");
+    assert!(
+        v < 200,
+        "the slow live view should have dropped frames (got {v})"
+    );
+    eprintln!("recorder {r}/200, slow live view {v}/200");
+}
