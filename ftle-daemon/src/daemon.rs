@@ -69,6 +69,8 @@ pub struct DaemonOptions {
     pub ready_timeout: Duration,
     /// Worker threads for the FTLE operator (1 leaves the other core to the solver).
     pub threads: usize,
+    /// Periodic axes of the scene's domain (offsets use the minimum image).
+    pub periodicity: sph_core::Periodicity,
 }
 
 /// How the daemon's input ended.
@@ -263,10 +265,11 @@ struct State<V: FtleVector> {
 impl<V: FtleVector> State<V> {
     fn new(opts: &DaemonOptions, h: f64) -> Result<Self, DaemonError> {
         let cap = opts.forward_lag.max(opts.backward_window.unwrap_or(0)) + 1;
-        let ev = FtleEvaluator::new(FtleParams::new(h)).map_err(|e| DaemonError::Evaluate {
-            index: 0,
-            message: e.to_string(),
-        })?;
+        let ev = FtleEvaluator::new(FtleParams::new(h).with_periodicity(opts.periodicity))
+            .map_err(|e| DaemonError::Evaluate {
+                index: 0,
+                message: e.to_string(),
+            })?;
         Ok(Self {
             ring: FrameRing::new(cap),
             ev,
@@ -454,6 +457,27 @@ pub struct Cli {
     /// Worker threads of the FTLE operator.
     #[arg(long, default_value_t = 1)]
     pub threads: usize,
+    /// A periodic axis of the domain, `AXIS=LO:HI` with AXIS x, y or z (repeatable).
+    #[arg(long = "periodic", value_parser = parse_periodic)]
+    pub periodic: Vec<(usize, f64, f64)>,
+}
+
+fn parse_periodic(s: &str) -> Result<(usize, f64, f64), String> {
+    let err = || format!("expected AXIS=LO:HI (AXIS x, y or z), got {s:?}");
+    let (axis, range) = s.split_once('=').ok_or_else(err)?;
+    let k = match axis {
+        "x" => 0,
+        "y" => 1,
+        "z" => 2,
+        _ => return Err(err()),
+    };
+    let (lo, hi) = range.split_once(':').ok_or_else(err)?;
+    let lo: f64 = lo.parse().map_err(|_| err())?;
+    let hi: f64 = hi.parse().map_err(|_| err())?;
+    if !(lo.is_finite() && hi.is_finite() && hi > lo) {
+        return Err(err());
+    }
+    Ok((k, lo, hi))
 }
 
 /// Exit code when the solver vanished without ending its stream.
@@ -470,6 +494,13 @@ pub fn run_cli(cli: Cli) -> Result<u8, DaemonError> {
         forward_lag: cli.forward_lag.max(1),
         ready_timeout: Duration::from_secs_f64(cli.ready_timeout.max(0.0)),
         threads: cli.threads,
+        periodicity: {
+            let mut p = sph_core::Periodicity::NONE;
+            for (k, lo, hi) in cli.periodic {
+                p.axes[k] = Some((lo, hi));
+            }
+            p
+        },
     };
     match run_daemon(&opts) {
         Ok(s) => {

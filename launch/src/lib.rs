@@ -124,9 +124,34 @@ fn bin(dir: &Path, name: &str) -> Result<PathBuf, LaunchError> {
     }
 }
 
-/// `(scene name, end time)` from the scene text (only these keys are read;
-/// the solver validates the rest).
-fn scene_info(text: &str, path: &Path) -> Result<(String, f64), LaunchError> {
+/// `AXIS=LO:HI` for each periodic axis of `[domain]` (`min`, `max`, `periodic`).
+fn periodic_axes(v: &toml::Table) -> Vec<String> {
+    let Some(d) = v.get("domain") else {
+        return Vec::new();
+    };
+    let arr = |k: &str| -> Vec<toml::Value> {
+        d.get(k)
+            .and_then(|a| a.as_array())
+            .cloned()
+            .unwrap_or_default()
+    };
+    let num = |x: &toml::Value| x.as_float().or_else(|| x.as_integer().map(|i| i as f64));
+    let (min, max, per) = (arr("min"), arr("max"), arr("periodic"));
+    per.iter()
+        .enumerate()
+        .filter(|(_, p)| p.as_bool() == Some(true))
+        .filter_map(|(k, _)| {
+            let lo = num(min.get(k)?)?;
+            let hi = num(max.get(k)?)?;
+            let axis = ["x", "y", "z"].get(k)?;
+            Some(format!("{axis}={lo}:{hi}"))
+        })
+        .collect()
+}
+
+/// `(scene name, end time, periodic axes)` from the scene text (only these keys
+/// are read; the solver validates the rest).
+fn scene_info(text: &str, path: &Path) -> Result<(String, f64, Vec<String>), LaunchError> {
     let v: toml::Table = toml::from_str(text).map_err(|e| LaunchError::Scene {
         path: path.to_path_buf(),
         message: e.to_string(),
@@ -152,7 +177,7 @@ fn scene_info(text: &str, path: &Path) -> Result<(String, f64), LaunchError> {
             path: path.to_path_buf(),
             message: "key `time.end` (simulation end time, s) missing or not a number".into(),
         })?;
-    Ok((name, end))
+    Ok((name, end, periodic_axes(&v)))
 }
 
 /// One recorder progress line.
@@ -283,7 +308,7 @@ pub fn launch(opts: &LaunchOptions) -> Result<LaunchSummary, LaunchError> {
     };
     let text = std::fs::read_to_string(&scene_path)
         .map_err(io(format!("reading {}", scene_path.display())))?;
-    let (name, scene_end) = scene_info(&text, &scene_path)?;
+    let (name, scene_end, periodic) = scene_info(&text, &scene_path)?;
     let t_end = opts.end.unwrap_or(scene_end);
     let output = opts
         .output
@@ -338,6 +363,10 @@ pub fn launch(opts: &LaunchOptions) -> Result<LaunchSummary, LaunchError> {
         if let Some(w) = opts.backward_window {
             a.push("--backward-window".into());
             a.push(w.to_string());
+        }
+        for p in &periodic {
+            a.push("--periodic".into());
+            a.push(p.clone());
         }
         let (p, _) =
             Proc::spawn("ftle-daemon", d, &a, false).map_err(io("starting ftle-daemon"))?;
@@ -511,9 +540,18 @@ pub fn launch(opts: &LaunchOptions) -> Result<LaunchSummary, LaunchError> {
             (p.name.to_string(), p.wall().as_secs_f64(), how)
         })
         .collect();
-    if let Some(solver) = procs.iter().find(|p| p.name == "solver") {
-        for l in solver.grep("particle-steps/s") {
-            eprintln!("launch: solver: {l}");
+    for (name, needle) in [
+        ("solver", "particle-steps/s"),
+        ("ftle-daemon", "peak"),
+        ("recorder", "particle frames"),
+    ] {
+        if let Some(p) = procs.iter().find(|p| p.name == name) {
+            for l in p.grep(needle) {
+                eprintln!(
+                    "launch: {name}: {}",
+                    l.trim_start_matches(&format!("{name}: "))
+                );
+            }
         }
     }
     Ok(LaunchSummary {
@@ -547,5 +585,31 @@ pub fn print_summary(s: &LaunchSummary) {
     println!("wall      {:.2} s", s.wall);
     if !s.failures.is_empty() {
         println!("failed    {}", s.failures.join("; "));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn scene_info_reads_name_end_and_periodic_axes() {
+        let text = "name = \"tg 2d\"\n[domain]\nmin = [0.0, -1]\nmax = [1.0, 2.5]\nperiodic = [true, false]\n[time]\nend = 2\n";
+        let (name, end, per) = scene_info(text, Path::new("x.toml")).unwrap();
+        assert_eq!((name.as_str(), end), ("tg_2d", 2.0));
+        assert_eq!(per, vec!["x=0:1".to_string()]);
+    }
+
+    #[test]
+    fn scene_without_end_time_names_the_key() {
+        let e = scene_info("name = \"a\"\n", Path::new("s.toml")).unwrap_err();
+        assert!(e.to_string().contains("time.end"), "{e}");
+    }
+
+    #[test]
+    fn recorder_progress_lines_parse() {
+        let r = parse_rec("REC /particles 3 1.5e-1 42").unwrap();
+        assert_eq!((r.topic.as_str(), r.time, r.step), ("/particles", 0.15, 42));
+        assert!(parse_rec("recorder: done").is_none());
     }
 }

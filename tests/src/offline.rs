@@ -15,8 +15,14 @@ fn pos(r: &[ParticleRecord]) -> Vec<DVec2> {
 /// Largest |λ_daemon − λ_offline| over every particle of every FTLE frame, and
 /// the number of values compared. 2D recordings, solver reference positions
 /// for FTLE⁽⁻⁾ (t0 = first frame), FTLE⁽⁺⁾ of frame k against frame k + `lag`.
-pub fn max_difference(rec: &Recording, h: f64, lag: usize) -> (f64, usize) {
-    let mut ev = FtleEvaluator::<DVec2>::new(FtleParams::new(h)).expect("valid h");
+pub fn max_difference(
+    rec: &Recording,
+    h: f64,
+    lag: usize,
+    periodicity: sph_core::Periodicity,
+) -> (f64, usize) {
+    let mut ev = FtleEvaluator::<DVec2>::new(FtleParams::new(h).with_periodicity(periodicity))
+        .expect("valid h");
     let times: Vec<f64> = rec
         .headers
         .iter()

@@ -164,7 +164,12 @@ fn synthetic_run_records_every_frame_and_ftle_equals_offline_evaluation() {
         "scene embedded"
     );
     assert!(rec.metadata["run"].contains_key("launch_command_line"));
-    let (worst, n) = sph_lcs_tests::offline::max_difference(&rec, header_h(&rec), 3);
+    let (worst, n) = sph_lcs_tests::offline::max_difference(
+        &rec,
+        header_h(&rec),
+        3,
+        sph_core::Periodicity::NONE,
+    );
     assert!(n > 0);
     assert!(worst <= 1e-12, "daemon vs offline FTLE differ by {worst}");
     // The strain rate is 1/s: FTLE is 1 in the bulk for any window.
@@ -216,7 +221,11 @@ fn real_solver_under_launch_records_every_frame_it_sent() {
     assert_eq!(solver_frames, sent);
     assert_eq!(rec.backward.len() as u64, sent);
     assert_eq!(rec.forward.len() as u64, sent - 1);
-    let (worst, n) = sph_lcs_tests::offline::max_difference(&rec, header_h(&rec), 1);
+    // taylor_green_2d.toml: the unit box, periodic in x and y.
+    let per = sph_core::Periodicity {
+        axes: [Some((0.0, 1.0)), Some((0.0, 1.0)), None],
+    };
+    let (worst, n) = sph_lcs_tests::offline::max_difference(&rec, header_h(&rec), 1, per);
     assert!(n > 0);
     assert!(worst <= 1e-12, "daemon vs offline FTLE differ by {worst}");
 }
