@@ -235,6 +235,7 @@ impl FtleRecord {
 }
 
 fn decode<R: WireRecord>(bytes: &[u8]) -> Option<Vec<R>> {
+    #[allow(clippy::manual_is_multiple_of)] // is_multiple_of needs Rust 1.87; MSRV is 1.85
     if bytes.len() % R::STRIDE != 0 {
         return None;
     }

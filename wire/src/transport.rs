@@ -11,6 +11,18 @@
 //! `expected_subscribers` distinct ids before its first send. (Event ids of one
 //! listener coalesce, hence distinct ids per role.)
 //!
+//! Live views ([`SubscriberRole::LiveView`]) notify too but are not waited
+//! for; the publisher recognises them by their port name and discards their
+//! copy of a frame when their queue is full (per-subscriber backpressure),
+//! while every other subscriber is lossless.
+//!
+//! ## End of stream
+//! [`StreamPublisher::send_end`] sends an empty slice flagged [`HEADER_END`]
+//! (plus [`crate::HEADER_ABORTED`] after an error) whose `count` is the number
+//! of frames sent, then waits (bounded) until every lossless subscriber has
+//! acknowledged it on the ready service: with growing slices, a publisher that
+//! exits before a subscriber mapped its newest data segment loses that chunk.
+//!
 //! ## Liveness
 //! Every blocking wait here polls `stop_requested()` (SIGINT/SIGTERM, latched)
 //! and runs dead-node cleanup about every [`LIVENESS_PERIOD`], so a `kill -9`
