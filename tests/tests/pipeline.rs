@@ -503,3 +503,29 @@ fn solver_detects_a_killed_recorder_by_itself() {
         assert!(!st.success(), "{} must fail", p.name);
     }
 }
+
+/// The solver blocked on a full lossless subscriber (here: the recorder,
+/// stopped with SIGSTOP) keeps waiting while it is alive and stops with an
+/// error soon after it is killed: bounded retry plus dead-node detection, no hang.
+#[test]
+fn solver_blocked_on_a_stalled_recorder_stops_when_the_recorder_is_killed() {
+    let dir = tmpdir("stalled-recorder");
+    let prefix = sph_wire::new_run_prefix();
+    let mut ps = start_direct(&dir, &prefix, "100000");
+    std::thread::sleep(Duration::from_millis(1500));
+    let rec = ps[0].child.id() as i32;
+    // SAFETY: kill(2) of a child we started.
+    unsafe { libc::kill(rec, libc::SIGSTOP) };
+    std::thread::sleep(Duration::from_millis(1500));
+    assert!(
+        ps[2].child.try_wait().expect("wait").is_none(),
+        "solver waits for a live but slow subscriber"
+    );
+    // SAFETY: as above.
+    unsafe { libc::kill(rec, libc::SIGKILL) };
+    let _ = ps[0].child.wait();
+    let (st, took) = wait_exit(&mut ps[2].child, Duration::from_secs(20));
+    eprintln!("blocked solver noticed the killed recorder after {took:?}");
+    assert!(!st.success());
+    let _ = wait_exit(&mut ps[1].child, Duration::from_secs(20));
+}
