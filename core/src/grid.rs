@@ -328,6 +328,134 @@ impl<V: Vector> NeighborGrid<V> {
     }
 }
 
+/// A Verlet neighbour list: the pairs within `radius + skin`, found once with
+/// a [`NeighborGrid`] and reused while no particle has moved more than
+/// `skin / 2` since the build (then every pair closer than `radius` is still in
+/// the list). Queries recompute distances from the current positions and keep
+/// pairs closer than `radius`, in the build's fixed order (deterministic).
+#[derive(Clone, Debug)]
+pub struct VerletList<V: Vector> {
+    grid: NeighborGrid<V>,
+    radius2: f64,
+    skin: f64,
+    start: Vec<u32>,
+    nbrs: Vec<u32>,
+    built: Vec<V>,
+    rebuilds: u64,
+}
+
+impl<V: Vector> VerletList<V> {
+    /// A list for search radius `radius` with extra `skin` (both > 0).
+    pub fn new(radius: f64, skin: f64, periodic: Periodicity) -> Self {
+        VerletList {
+            grid: NeighborGrid::new(radius + skin, periodic),
+            radius2: radius * radius,
+            skin,
+            start: vec![0],
+            nbrs: Vec::new(),
+            built: Vec::new(),
+            rebuilds: 0,
+        }
+    }
+
+    /// How many times the list was rebuilt.
+    pub fn rebuilds(&self) -> u64 {
+        self.rebuilds
+    }
+
+    /// Make the list valid for `pos`: rebuild when the particle count changed
+    /// or some particle moved more than `skin / 2` since the last build.
+    /// Returns true when it rebuilt.
+    pub fn update(&mut self, pos: &[V]) -> bool {
+        let per = *self.grid.periodicity();
+        let lim2 = 0.25 * self.skin * self.skin;
+        let stale = pos.len() != self.built.len()
+            || pos
+                .par_iter()
+                .zip(self.built.par_iter())
+                .any(|(a, b)| !(per.diff(*a, *b).length_squared() <= lim2));
+        if stale {
+            self.rebuild(pos);
+        }
+        stale
+    }
+
+    /// Rebuild unconditionally.
+    pub fn rebuild(&mut self, pos: &[V]) {
+        self.grid.rebuild(pos);
+        let n = pos.len();
+        let grid = &self.grid;
+        let r2 = grid.radius2;
+        // Count, prefix-sum, fill: two scans, allocation only when growing.
+        let mut counts = vec![0u32; n];
+        counts.par_iter_mut().enumerate().for_each(|(i, c)| {
+            let mut k = 0u32;
+            grid.for_each_near(pos, pos[i], |j, _, d2| {
+                if j != i && d2 < r2 {
+                    k += 1;
+                }
+            });
+            *c = k;
+        });
+        self.start.clear();
+        self.start.reserve(n + 1);
+        self.start.push(0);
+        let mut acc = 0u32;
+        for c in &counts {
+            acc += c;
+            self.start.push(acc);
+        }
+        self.nbrs.resize(acc as usize, 0);
+        let start = &self.start;
+        // Split the flat array into per-particle slices for parallel filling.
+        let mut slices: Vec<&mut [u32]> = Vec::with_capacity(n);
+        let mut rest: &mut [u32] = &mut self.nbrs;
+        for i in 0..n {
+            let (a, b) = rest.split_at_mut((start[i + 1] - start[i]) as usize);
+            slices.push(a);
+            rest = b;
+        }
+        slices.par_iter_mut().enumerate().for_each(|(i, out)| {
+            let mut k = 0;
+            grid.for_each_near(pos, pos[i], |j, _, d2| {
+                if j != i && d2 < r2 {
+                    out[k] = j as u32;
+                    k += 1;
+                }
+            });
+        });
+        self.built.clear();
+        self.built.extend_from_slice(pos);
+        self.rebuilds += 1;
+    }
+
+    /// Call `f(j, x_i − x_j, r²)` for every `j ≠ i` within the radius of
+    /// particle `i` (the list must be valid for `pos`, see [`VerletList::update`]).
+    #[inline]
+    pub fn for_each_neighbor<F: FnMut(usize, V, f64)>(&self, pos: &[V], i: usize, mut f: F) {
+        let xi = pos[i];
+        let (s, e) = (self.start[i] as usize, self.start[i + 1] as usize);
+        let periodic = !self.grid.periodic.is_none();
+        for &j in &self.nbrs[s..e] {
+            let j = j as usize;
+            let d = if periodic {
+                self.grid.periodic.diff(xi, pos[j])
+            } else {
+                xi - pos[j]
+            };
+            let r2 = d.length_squared();
+            if r2 < self.radius2 {
+                f(j, d, r2);
+            }
+        }
+    }
+
+    /// The grid of the last build (radius + skin).
+    pub fn grid(&self) -> &NeighborGrid<V> {
+        &self.grid
+    }
+}
+
 /// Interleave the low 21 bits of three cell coordinates.
 fn morton(c: [usize; 3]) -> u64 {
     fn spread(v: u64) -> u64 {
@@ -401,6 +529,32 @@ mod tests {
         let mut n = 0;
         g.for_each_neighbor(&pos, 50, |_, _, _| n += 1);
         assert_eq!(n, 2);
+    }
+
+    #[test]
+    fn verlet_list_matches_grid_until_skin_is_used_up() {
+        let mut pos: Vec<DVec2> = (0..400)
+            .map(|i| DVec2::new((i % 20) as f64 * 0.05, (i / 20) as f64 * 0.05))
+            .collect();
+        let mut list = VerletList::new(0.11, 0.04, Periodicity::NONE);
+        let mut grid = NeighborGrid::new(0.11, Periodicity::NONE);
+        for step in 0..30 {
+            // Shear the lattice a little each step.
+            for p in pos.iter_mut() {
+                p.x += 0.004 * p.y;
+            }
+            list.update(&pos);
+            grid.rebuild(&pos);
+            for i in [0usize, 57, 210, 399] {
+                let (mut a, mut b) = (Vec::new(), Vec::new());
+                list.for_each_neighbor(&pos, i, |j, _, _| a.push(j));
+                grid.for_each_neighbor(&pos, i, |j, _, _| b.push(j));
+                a.sort();
+                b.sort();
+                assert_eq!(a, b, "step {step} particle {i}");
+            }
+        }
+        assert!(list.rebuilds() < 30 && list.rebuilds() > 1);
     }
 
     #[test]

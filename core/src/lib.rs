@@ -14,6 +14,6 @@ pub mod kernel;
 pub mod math;
 
 pub use frame::{FrameSink, FrameView, SinkWriteError};
-pub use grid::{NeighborGrid, Periodicity};
+pub use grid::{NeighborGrid, Periodicity, VerletList};
 pub use kernel::WendlandC2;
 pub use math::{Matrix, Vector};

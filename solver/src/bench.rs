@@ -59,7 +59,11 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
     let base2 = Scene::parse(DAM_2D, p)?;
     let base3 = Scene::parse(DAM_3D, Path::new("dam_break_3d.toml"))?;
     // Δx for ≈20k, 80k, 320k particles in the 1 × 2 column: N = 2/Δx².
-    let sizes_2d: &[f64] = if args.quick { &[0.01] } else { &[0.01, 0.005, 0.0025] };
+    let sizes_2d: &[f64] = if args.quick {
+        &[0.01]
+    } else {
+        &[0.01, 0.005, 0.0025]
+    };
     println!(
         "| case | h/Δx | integrator | fluid particles | particle-steps/s | top stages |\n|---|---|---|---|---|---|"
     );
@@ -88,7 +92,7 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
     }
     println!(
         "\nparticle-steps/s = fluid particles × steps / wall time over {} steps after 3 warm-up steps \
-         ({} rayon threads). RK4 makes 4 evaluations per step, symplectic 1; compare time to \
+         ({} rayon threads). RK4 makes 4 evaluations per step, symplectic 2; compare time to \
          solution with `solver SCENE.toml`.",
         args.steps,
         rayon::current_num_threads()

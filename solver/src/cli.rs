@@ -57,7 +57,9 @@ pub enum Command {
 /// Entry point of the `solver` binary.
 pub fn main_with(cli: Cli) -> anyhow::Result<()> {
     if let Some(t) = cli.run.threads {
-        rayon::ThreadPoolBuilder::new().num_threads(t).build_global()?;
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(t)
+            .build_global()?;
     }
     if let Some(Command::Bench(b)) = &cli.command {
         return crate::bench::run(b);
@@ -91,8 +93,9 @@ pub fn main_with(cli: Cli) -> anyhow::Result<()> {
 
 /// FNV-1a hash of the scene text (the wire header's scene hash).
 pub fn scene_hash(text: &str) -> u64 {
-    text.bytes()
-        .fold(0xcbf29ce484222325u64, |h, b| (h ^ b as u64).wrapping_mul(0x100000001b3))
+    text.bytes().fold(0xcbf29ce484222325u64, |h, b| {
+        (h ^ b as u64).wrapping_mul(0x100000001b3)
+    })
 }
 
 fn run_dim<V: Vector>(scene: Scene, text: &str, args: &RunArgs) -> anyhow::Result<RunSummary> {
@@ -158,7 +161,11 @@ impl ProgressLine {
         self.last = now;
         self.last_step = p.step;
         let frac = (p.time / p.end).clamp(0.0, 1.0);
-        let eta = if frac > 0.0 { wall * (1.0 - frac) / frac } else { f64::NAN };
+        let eta = if frac > 0.0 {
+            wall * (1.0 - frac) / frac
+        } else {
+            f64::NAN
+        };
         let width = 30;
         let filled = (frac * width as f64) as usize;
         let bar: String = "#".repeat(filled) + &"-".repeat(width - filled);

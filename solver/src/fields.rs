@@ -7,7 +7,7 @@
 //! particles or change `mass`/`vol` per particle: nothing assumes equal masses.
 
 use crate::geometry::GhostSpec;
-use sph_core::{NeighborGrid, Periodicity, Vector, WendlandC2};
+use sph_core::{NeighborGrid, Periodicity, Vector, VerletList, WendlandC2};
 
 /// Time derivatives of one fluid particle.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -53,8 +53,8 @@ pub struct Fields<V: Vector> {
     pub normal: Vec<V>,
     /// Derivatives from the last evaluation (fluid).
     pub deriv: Vec<Deriv<V>>,
-    /// The neighbour grid over all particles.
-    pub grid: NeighborGrid<V>,
+    /// The Verlet neighbour list over all particles (radius 2h, skin 0.2 · 2h).
+    pub grid: VerletList<V>,
     /// A grid over the fluid only, at the ghost interpolation radius.
     pub fluid_grid: NeighborGrid<V>,
 }

@@ -116,7 +116,9 @@ impl<V: Vector> SolidGeom<V> {
                 (0..V::DIM).any(|k| p.get(k) < min.get(k) || p.get(k) > max.get(k))
             }
             SolidGeom::Plane { point, normal } => (p - *point).dot(*normal) < 0.0,
-            SolidGeom::Circle { center, radius } => (p - *center).length_squared() < radius * radius,
+            SolidGeom::Circle { center, radius } => {
+                (p - *center).length_squared() < radius * radius
+            }
             SolidGeom::Rectangle { min, max } => {
                 (0..V::DIM).all(|k| p.get(k) > min.get(k) && p.get(k) < max.get(k))
             }
@@ -351,7 +353,10 @@ mod tests {
         };
         assert!(g.contains(DVec2::new(0.5, 0.5)));
         assert!(!g.contains(DVec2::new(1.5, 0.5)));
-        assert_eq!(g.closest_surface_point(DVec2::new(0.9, 0.5)), DVec2::new(1.0, 0.5));
+        assert_eq!(
+            g.closest_surface_point(DVec2::new(0.9, 0.5)),
+            DVec2::new(1.0, 0.5)
+        );
     }
 
     #[test]

@@ -95,7 +95,7 @@ pub struct TimeControl {
     #[serde(default)]
     pub integrator: Integrator,
     /// Acoustic Courant number: Δt ≤ cfl · h / (c0 + max|u|). Default 1.0 for
-    /// RK4, 0.25 for the symplectic scheme.
+    /// RK4, 0.5 for the symplectic scheme.
     #[serde(default)]
     pub cfl: Option<f64>,
     /// Fixed time step for kinematic scenes (s); SPH scenes adapt Δt.
@@ -111,7 +111,8 @@ pub enum Integrator {
     /// δ-SPH papers.
     #[default]
     Rk4,
-    /// 2nd-order symplectic kick–drift–kick (one evaluation per step).
+    /// 2nd-order symplectic position-Verlet predictor–corrector (two
+    /// evaluations per step).
     Symplectic,
 }
 
@@ -399,21 +400,23 @@ impl Scene {
             path: path.to_owned(),
             message: e.to_string().trim_end().to_string(),
         })?;
-        scene.validate().map_err(|(key, message)| SceneLoadError::Invalid {
-            path: path.to_owned(),
-            key,
-            message,
-        })?;
+        scene
+            .validate()
+            .map_err(|(key, message)| SceneLoadError::Invalid {
+                path: path.to_owned(),
+                key,
+                message,
+            })?;
         Ok(scene)
     }
 
     /// The sound speed c0 (m/s).
     pub fn c0(&self) -> f64 {
         match &self.fluid {
-            Some(f) => f
-                .c0
-                .or(f.reference_velocity.map(|u| 10.0 * u))
-                .unwrap_or(0.0),
+            Some(f) => {
+                f.c0.or(f.reference_velocity.map(|u| 10.0 * u))
+                    .unwrap_or(0.0)
+            }
             None => 0.0,
         }
     }
@@ -469,12 +472,18 @@ impl Scene {
         if !self.domain.periodic.is_empty() && self.domain.periodic.len() != d {
             return err(
                 "domain.periodic",
-                format!("expected {d} booleans, found {}", self.domain.periodic.len()),
+                format!(
+                    "expected {d} booleans, found {}",
+                    self.domain.periodic.len()
+                ),
             );
         }
         let dx = self.resolution.dx;
         if !(dx.is_finite() && dx > 0.0) {
-            return err("resolution.dx", format!("expected a positive length, found {dx}"));
+            return err(
+                "resolution.dx",
+                format!("expected a positive length, found {dx}"),
+            );
         }
         let hr = self.resolution.h_over_dx;
         if !(hr.is_finite() && (1.0..=4.0).contains(&hr)) {
@@ -497,7 +506,10 @@ impl Scene {
         }
         let t = &self.time;
         if !(t.end.is_finite() && t.end > 0.0) {
-            return err("time.end", format!("expected a positive time, found {}", t.end));
+            return err(
+                "time.end",
+                format!("expected a positive time, found {}", t.end),
+            );
         }
         if !(t.output_interval.is_finite() && t.output_interval > 0.0) {
             return err(
@@ -507,7 +519,10 @@ impl Scene {
         }
         if let Some(c) = t.cfl {
             if !(c.is_finite() && c > 0.0 && c <= 3.0) {
-                return err("time.cfl", format!("expected a number in (0, 3], found {c}"));
+                return err(
+                    "time.cfl",
+                    format!("expected a number in (0, 3], found {c}"),
+                );
             }
         }
         match self.kind {
@@ -522,7 +537,12 @@ impl Scene {
                 }
                 match t.dt {
                     Some(dt) if dt.is_finite() && dt > 0.0 => {}
-                    _ => return err("time.dt", "a kinematic scene needs a positive fixed time step".into()),
+                    _ => {
+                        return err(
+                            "time.dt",
+                            "a kinematic scene needs a positive fixed time step".into(),
+                        )
+                    }
                 }
             }
             SceneKind::Sph => {
@@ -530,21 +550,33 @@ impl Scene {
                     return err("fluid", "an SPH scene needs a [fluid] table".into());
                 };
                 if !(f.rho0.is_finite() && f.rho0 > 0.0) {
-                    return err("fluid.rho0", format!("expected a positive density, found {}", f.rho0));
+                    return err(
+                        "fluid.rho0",
+                        format!("expected a positive density, found {}", f.rho0),
+                    );
                 }
                 match (f.c0, f.reference_velocity) {
                     (Some(c), None) if c.is_finite() && c > 0.0 => {}
                     (None, Some(u)) if u.is_finite() && u > 0.0 => {}
                     (Some(_), Some(_)) => {
-                        return err("fluid.c0", "give either c0 or reference_velocity, not both".into())
+                        return err(
+                            "fluid.c0",
+                            "give either c0 or reference_velocity, not both".into(),
+                        )
                     }
                     (None, None) => {
-                        return err("fluid.c0", "expected c0 or reference_velocity (c0 = 10 U)".into())
+                        return err(
+                            "fluid.c0",
+                            "expected c0 or reference_velocity (c0 = 10 U)".into(),
+                        )
                     }
                     _ => return err("fluid.c0", "expected a positive speed".into()),
                 }
                 if self.fluid_blocks.is_empty() {
-                    return err("fluid-block", "an SPH scene needs at least one [[fluid-block]]".into());
+                    return err(
+                        "fluid-block",
+                        "an SPH scene needs at least one [[fluid-block]]".into(),
+                    );
                 }
             }
         }
@@ -555,9 +587,13 @@ impl Scene {
                 vec_len(&format!("fluid-block[{i}].velocity.value"), value)?;
             }
             if matches!(b.velocity, InitialVelocity::TaylorGreen { .. }) && d != 2 {
-                return err(&format!("fluid-block[{i}].velocity"), "taylor-green is 2D only".into());
+                return err(
+                    &format!("fluid-block[{i}].velocity"),
+                    "taylor-green is 2D only".into(),
+                );
             }
-            if matches!(b.pressure, InitialPressure::Hydrostatic) && self.effects.gravity.is_none() {
+            if matches!(b.pressure, InitialPressure::Hydrostatic) && self.effects.gravity.is_none()
+            {
                 return err(
                     &format!("fluid-block[{i}].pressure"),
                     "hydrostatic initial pressure needs the gravity effect".into(),
@@ -592,7 +628,10 @@ impl Scene {
                         return err(&k, "ellipse is 2D only".into());
                     }
                     if semi_axes.iter().any(|a| !(a.is_finite() && *a > 0.0)) {
-                        return err(&format!("{k}.semi_axes"), "expected positive lengths".into());
+                        return err(
+                            &format!("{k}.semi_axes"),
+                            "expected positive lengths".into(),
+                        );
                     }
                 }
                 Shape::Polygon { vertices } => {
@@ -600,7 +639,10 @@ impl Scene {
                         return err(&k, "polygon is 2D only".into());
                     }
                     if vertices.len() < 3 {
-                        return err(&format!("{k}.vertices"), "expected at least 3 vertices".into());
+                        return err(
+                            &format!("{k}.vertices"),
+                            "expected at least 3 vertices".into(),
+                        );
                     }
                 }
             }
@@ -611,7 +653,8 @@ impl Scene {
         if let Some(v) = &self.effects.viscosity {
             match (v.nu, v.reynolds, v.length) {
                 (Some(nu), None, None) if nu.is_finite() && nu > 0.0 => {}
-                (None, Some(re), Some(l)) if re > 0.0 && l > 0.0 && re.is_finite() && l.is_finite() => {}
+                (None, Some(re), Some(l))
+                    if re > 0.0 && l > 0.0 && re.is_finite() && l.is_finite() => {}
                 _ => {
                     return err(
                         "effects.viscosity",
@@ -622,16 +665,25 @@ impl Scene {
         }
         if let Some(a) = &self.effects.artificial_viscosity {
             if !(a.alpha.is_finite() && a.alpha >= 0.0) {
-                return err("effects.artificial-viscosity.alpha", "expected α ≥ 0".into());
+                return err(
+                    "effects.artificial-viscosity.alpha",
+                    "expected α ≥ 0".into(),
+                );
             }
         }
         if let Some(dd) = &self.effects.density_diffusion {
             if !(dd.delta.is_finite() && (0.0..=1.0).contains(&dd.delta)) {
-                return err("effects.density-diffusion.delta", "expected δ in [0, 1]".into());
+                return err(
+                    "effects.density-diffusion.delta",
+                    "expected δ in [0, 1]".into(),
+                );
             }
         }
         if let Some(fs) = &self.effects.free_surface {
-            if !(0.0 < fs.lambda_surface && fs.lambda_surface < fs.lambda_interior && fs.lambda_interior < 1.5) {
+            if !(0.0 < fs.lambda_surface
+                && fs.lambda_surface < fs.lambda_interior
+                && fs.lambda_interior < 1.5)
+            {
                 return err(
                     "effects.free-surface",
                     "expected 0 < lambda_surface < lambda_interior < 1.5".into(),

@@ -13,7 +13,10 @@ use crate::stages::{self, InteractCoeffs};
 use crate::timers::StageTimers;
 use rayon::prelude::*;
 use sph_core::flows::AnalyticFlow;
-use sph_core::{FrameSink, FrameView, Matrix, NeighborGrid, Periodicity, SinkWriteError, Vector, WendlandC2};
+use sph_core::{
+    FrameSink, FrameView, Matrix, NeighborGrid, Periodicity, SinkWriteError, Vector, VerletList,
+    WendlandC2,
+};
 use std::time::Instant;
 
 /// One stage of a derivative evaluation, assembled from the scene's effects.
@@ -21,17 +24,31 @@ use std::time::Instant;
 enum EvalStage {
     Neighbours,
     EquationOfState,
-    Ghosts { gravity: bool },
-    Renormalise { free_surface: bool },
-    Interact { delta: bool, visc: bool, coeffs: InteractCoeffs },
+    Ghosts {
+        gravity: bool,
+    },
+    Renormalise {
+        free_surface: bool,
+    },
+    Interact {
+        delta: bool,
+        visc: bool,
+        coeffs: InteractCoeffs,
+    },
     Gravity,
 }
 
 /// A correction applied once after each full step.
 #[derive(Clone, Copy, Debug)]
 enum PostStage {
-    FreeSurface { lambda_surface: f64, lambda_interior: f64 },
-    Shifting { coefficient: f64, surface: bool },
+    FreeSurface {
+        lambda_surface: f64,
+        lambda_interior: f64,
+    },
+    Shifting {
+        coefficient: f64,
+        surface: bool,
+    },
     WallGuard,
 }
 
@@ -162,7 +179,11 @@ fn vec_of<V: Vector>(c: &[f64]) -> V {
 impl<V: Vector> Simulation<V> {
     /// Build a simulation from a validated scene whose `dim` equals `V::DIM`.
     pub fn new(scene: Scene) -> Self {
-        assert_eq!(scene.dim, V::DIM, "scene dimension and solver dimension differ");
+        assert_eq!(
+            scene.dim,
+            V::DIM,
+            "scene dimension and solver dimension differ"
+        );
         let dx = scene.resolution.dx;
         let h = scene.h();
         let kernel = WendlandC2::for_dim::<V>(h);
@@ -191,7 +212,11 @@ impl<V: Vector> Simulation<V> {
             periodic,
             ghost_vol,
         };
-        let solids: Vec<SolidGeom<V>> = scene.solids.iter().map(|s| SolidGeom::from_shape(&s.shape)).collect();
+        let solids: Vec<SolidGeom<V>> = scene
+            .solids
+            .iter()
+            .map(|s| SolidGeom::from_shape(&s.shape))
+            .collect();
 
         // Fluid particles on the lattice, outside every solid.
         let (mut pos, mut vel, mut rho) = (Vec::new(), Vec::new(), Vec::new());
@@ -201,7 +226,14 @@ impl<V: Vector> Simulation<V> {
             // of the block furthest against gravity.
             let mut top = lo;
             for k in 0..V::DIM {
-                top.set(k, if gravity.get(k) < 0.0 { hi.get(k) } else { lo.get(k) });
+                top.set(
+                    k,
+                    if gravity.get(k) < 0.0 {
+                        hi.get(k)
+                    } else {
+                        lo.get(k)
+                    },
+                );
             }
             for x in geometry::lattice(lo, hi, dx) {
                 if solids.iter().any(|s| s.contains(x)) {
@@ -265,7 +297,7 @@ impl<V: Vector> Simulation<V> {
             lambda: vec![1.0; nf],
             normal: vec![V::ZERO; nf],
             deriv: vec![Deriv::default(); nf],
-            grid: NeighborGrid::new(kernel.support(), periodic),
+            grid: VerletList::new(kernel.support(), 0.2 * kernel.support(), periodic),
             fluid_grid: NeighborGrid::new(ctx.interp_kernel.support(), periodic),
         };
 
@@ -279,7 +311,11 @@ impl<V: Vector> Simulation<V> {
         });
         let k_visc = 2.0 * (V::DIM as f64 + 2.0);
         let nu = scene.nu().unwrap_or(0.0);
-        let alpha = e.artificial_viscosity.as_ref().map(|a| a.alpha).unwrap_or(0.0);
+        let alpha = e
+            .artificial_viscosity
+            .as_ref()
+            .map(|a| a.alpha)
+            .unwrap_or(0.0);
         let visc = e.viscosity.is_some() || e.artificial_viscosity.is_some();
         let nu_eff = nu + alpha * h * c0 / k_visc;
         let mut eval = vec![EvalStage::Neighbours, EvalStage::EquationOfState];
@@ -327,7 +363,7 @@ impl<V: Vector> Simulation<V> {
         let integrator = scene.time.integrator;
         let cfl = scene.time.cfl.unwrap_or(match integrator {
             Integrator::Rk4 => 1.0,
-            Integrator::Symplectic => 0.25,
+            Integrator::Symplectic => 0.5,
         });
         let mut names: Vec<&'static str> = eval.iter().map(|s| s.name()).collect();
         names.extend(post.iter().map(|s| s.name()));
@@ -398,14 +434,22 @@ impl<V: Vector> Simulation<V> {
             match *s {
                 EvalStage::Neighbours => {
                     let Fields { grid, pos, .. } = f;
-                    grid.rebuild(pos);
+                    grid.update(pos);
                 }
                 EvalStage::EquationOfState => stages::equation_of_state(f, ctx),
                 EvalStage::Ghosts { gravity: true } => stages::update_ghosts::<V, true>(f, ctx),
                 EvalStage::Ghosts { gravity: false } => stages::update_ghosts::<V, false>(f, ctx),
-                EvalStage::Renormalise { free_surface: true } => stages::renormalise::<V, true>(f, ctx),
-                EvalStage::Renormalise { free_surface: false } => stages::renormalise::<V, false>(f, ctx),
-                EvalStage::Interact { delta, visc, coeffs } => match (delta, visc) {
+                EvalStage::Renormalise { free_surface: true } => {
+                    stages::renormalise::<V, true>(f, ctx)
+                }
+                EvalStage::Renormalise {
+                    free_surface: false,
+                } => stages::renormalise::<V, false>(f, ctx),
+                EvalStage::Interact {
+                    delta,
+                    visc,
+                    coeffs,
+                } => match (delta, visc) {
                     (true, true) => stages::interact::<V, true, true>(f, ctx, coeffs),
                     (true, false) => stages::interact::<V, true, false>(f, ctx, coeffs),
                     (false, true) => stages::interact::<V, false, true>(f, ctx, coeffs),
@@ -477,11 +521,19 @@ impl<V: Vector> Simulation<V> {
                     PostStage::FreeSurface {
                         lambda_surface,
                         lambda_interior,
-                    } => stages::free_surface(&mut self.fields, &self.ctx, lambda_surface, lambda_interior),
-                    PostStage::Shifting { coefficient, surface } => {
+                    } => stages::free_surface(
+                        &mut self.fields,
+                        &self.ctx,
+                        lambda_surface,
+                        lambda_interior,
+                    ),
+                    PostStage::Shifting {
+                        coefficient,
+                        surface,
+                    } => {
                         let u_ref = self.scene.reference_velocity();
                         let f = &mut self.fields;
-                        f.grid.rebuild(&f.pos);
+                        f.grid.update(&f.pos);
                         if surface {
                             stages::shift::<V, true>(f, &self.ctx, coefficient, u_ref, dt);
                         } else {
@@ -489,7 +541,9 @@ impl<V: Vector> Simulation<V> {
                         }
                         self.wrap_positions();
                     }
-                    PostStage::WallGuard => stages::wall_guard(&mut self.fields, &self.solids, self.ctx.dx),
+                    PostStage::WallGuard => {
+                        stages::wall_guard(&mut self.fields, &self.solids, self.ctx.dx)
+                    }
                 }
                 self.timers.add(s.name(), t0.elapsed());
             }
@@ -535,7 +589,11 @@ impl<V: Vector> Simulation<V> {
                 .par_iter_mut()
                 .zip(f.vel[..n].par_iter_mut())
                 .zip(f.rho[..n].par_iter_mut())
-                .zip(kx.par_iter_mut().zip(ku.par_iter_mut()).zip(kr.par_iter_mut()))
+                .zip(
+                    kx.par_iter_mut()
+                        .zip(ku.par_iter_mut())
+                        .zip(kr.par_iter_mut()),
+                )
                 .enumerate()
                 .with_min_len(1024)
                 .for_each(|(i, (((x, u), r), ((sx, su), sr)))| {
@@ -568,6 +626,12 @@ impl<V: Vector> Simulation<V> {
         self.wrap_positions();
     }
 
+    /// Symplectic position-Verlet predictor–corrector (as in DualSPHysics;
+    /// Monaghan 2005): a half step with the derivatives at t_n, one evaluation
+    /// at the half step, then u_{n+1} = u_n + Δt a_½,
+    /// x_{n+1} = x_n + Δt/2 (u_n + u_{n+1}), ρ_{n+1} = ρ_n (2 − ε)/(2 + ε) with
+    /// ε = −Δt ρ'_½/ρ_½. Two evaluations per step; the derivatives at t_{n+1}
+    /// are those of the next step's start (cached until the state changes).
     fn symplectic(&mut self, dt: f64) {
         if !self.have_deriv {
             self.evaluate();
@@ -575,6 +639,12 @@ impl<V: Vector> Simulation<V> {
         let n = self.fields.n_fluid;
         let t0 = Instant::now();
         let half = 0.5 * dt;
+        self.y0.0.clear();
+        self.y0.0.extend_from_slice(&self.fields.pos[..n]);
+        self.y0.1.clear();
+        self.y0.1.extend_from_slice(&self.fields.vel[..n]);
+        self.y0.2.clear();
+        self.y0.2.extend_from_slice(&self.fields.rho[..n]);
         {
             let f = &mut self.fields;
             let deriv = &f.deriv;
@@ -585,27 +655,41 @@ impl<V: Vector> Simulation<V> {
                 .enumerate()
                 .with_min_len(1024)
                 .for_each(|(i, ((x, u), r))| {
+                    *x += *u * half;
                     *u += deriv[i].acc * half;
                     *r += deriv[i].drho * half;
-                    *x += *u * dt;
                 });
+            let per = self.ctx.periodic;
+            if !per.is_none() {
+                f.pos[..n].par_iter_mut().for_each(|x| *x = per.wrap(*x));
+            }
         }
-        self.wrap_positions();
         self.timers.add("integration", t0.elapsed());
         self.evaluate();
         let t0 = Instant::now();
-        let f = &mut self.fields;
-        let deriv = &f.deriv;
-        f.vel[..n]
-            .par_iter_mut()
-            .zip(f.rho[..n].par_iter_mut())
-            .enumerate()
-            .with_min_len(1024)
-            .for_each(|(i, (u, r))| {
-                *u += deriv[i].acc * half;
-                *r += deriv[i].drho * half;
-            });
-        self.have_deriv = true;
+        {
+            let f = &mut self.fields;
+            let deriv = &f.deriv;
+            let (x0, u0, r0) = (&self.y0.0, &self.y0.1, &self.y0.2);
+            f.pos[..n]
+                .par_iter_mut()
+                .zip(f.vel[..n].par_iter_mut())
+                .zip(f.rho[..n].par_iter_mut())
+                .enumerate()
+                .with_min_len(1024)
+                .for_each(|(i, ((x, u), r))| {
+                    let d = deriv[i];
+                    let un = u0[i] + d.acc * dt;
+                    *x = x0[i] + (u0[i] + un) * half;
+                    *u = un;
+                    let eps = -dt * d.drho / *r;
+                    *r = r0[i] * (2.0 - eps) / (2.0 + eps);
+                });
+        }
+        self.wrap_positions();
+        // The derivatives in `fields.deriv` are those of the half step: the next
+        // step evaluates afresh at t_{n+1}.
+        self.have_deriv = false;
         self.timers.add("integration", t0.elapsed());
     }
 
@@ -624,7 +708,9 @@ impl<V: Vector> Simulation<V> {
 
     fn check_derivatives(&self) -> Result<(), RunError> {
         let d = &self.fields.deriv;
-        if let Some(particles) = self.first_bad(|i| !(d[i].acc.is_finite_vec() && d[i].drho.is_finite())) {
+        if let Some(particles) =
+            self.first_bad(|i| !(d[i].acc.is_finite_vec() && d[i].drho.is_finite()))
+        {
             return Err(RunError::NonFinite {
                 step: self.step,
                 time: self.time,
@@ -638,7 +724,10 @@ impl<V: Vector> Simulation<V> {
     fn check_state(&self) -> Result<(), RunError> {
         let f = &self.fields;
         if let Some(particles) = self.first_bad(|i| {
-            !(f.pos[i].is_finite_vec() && f.vel[i].is_finite_vec() && f.rho[i].is_finite() && f.rho[i] > 0.0)
+            !(f.pos[i].is_finite_vec()
+                && f.vel[i].is_finite_vec()
+                && f.rho[i].is_finite()
+                && f.rho[i] > 0.0)
         }) {
             return Err(RunError::NonFinite {
                 step: self.step,

@@ -63,8 +63,14 @@ pub fn update_ghosts<V: Vector, const GRAVITY: bool>(f: &mut Fields<V>, ctx: &Ct
     // A fluid-only grid at the interpolation radius: mirror-point queries then
     // never scan the (often far more numerous) ghosts.
     f.fluid_grid.rebuild(&f.pos[..n]);
-    let (pos, vel, pressure, vol, grid, ghosts) =
-        (&f.pos[..n], &f.vel, &f.pressure, &f.vol, &f.fluid_grid, &f.ghosts);
+    let (pos, vel, pressure, vol, grid, ghosts) = (
+        &f.pos[..n],
+        &f.vel,
+        &f.pressure,
+        &f.vol,
+        &f.fluid_grid,
+        &f.ghosts,
+    );
     let kernel = &ctx.interp_kernel;
     let r2max = kernel.support2();
     let mut out: Vec<(f64, V)> = vec![(0.0, V::ZERO); ng];
@@ -101,7 +107,7 @@ pub fn update_ghosts<V: Vector, const GRAVITY: bool>(f: &mut Fields<V>, ctx: &Ct
             let ci = cov.inverse();
             let gp = ci.mul_vec(spd * inv - xb * pb); // ∇p
             let gu = (sud * inv - ub.outer(xb)).mul_mat(&ci); // ∇u, rows = components
-            // Evaluate the linear fit at the mirror point (d = 0): value − grad·x̄.
+                                                              // Evaluate the linear fit at the mirror point (d = 0): value − grad·x̄.
             pm = pb - gp.dot(xb);
             um = ub - gu.mul_vec(xb);
         }
@@ -133,7 +139,8 @@ pub fn renormalise<V: Vector, const FREE_SURFACE: bool>(f: &mut Fields<V>, ctx: 
     let n = f.n_fluid;
     let (pos, rho, vol, grid) = (&f.pos, &f.rho, &f.vol, &f.grid);
     let kernel = &ctx.kernel;
-    let mut out: Vec<(V::Matrix, V, f64, V)> = vec![(V::Matrix::IDENTITY, V::ZERO, 1.0, V::ZERO); n];
+    let mut out: Vec<(V::Matrix, V, f64, V)> =
+        vec![(V::Matrix::IDENTITY, V::ZERO, 1.0, V::ZERO); n];
     par_fluid(&mut out, |i, o| {
         let mut m = V::Matrix::ZERO;
         let mut gr = V::ZERO;
@@ -148,10 +155,21 @@ pub fn renormalise<V: Vector, const FREE_SURFACE: bool>(f: &mut Fields<V>, ctx: 
             }
         });
         let (l, lam) = if m.condition_estimate() < RENORM_COND_MAX {
-            let lam = if FREE_SURFACE { min_sym_eigenvalue(&m) } else { 1.0 };
+            let lam = if FREE_SURFACE {
+                min_sym_eigenvalue(&m)
+            } else {
+                1.0
+            };
             (m.inverse(), lam)
         } else {
-            (V::Matrix::IDENTITY, if FREE_SURFACE { min_sym_eigenvalue(&m) } else { 0.0 })
+            (
+                V::Matrix::IDENTITY,
+                if FREE_SURFACE {
+                    min_sym_eigenvalue(&m)
+                } else {
+                    0.0
+                },
+            )
         };
         let lt = l.transpose();
         let nrm = if FREE_SURFACE {
@@ -178,7 +196,11 @@ pub fn renormalise<V: Vector, const FREE_SURFACE: bool>(f: &mut Fields<V>, ctx: 
 /// Smallest eigenvalue of a symmetric 2×2 or 3×3 matrix (closed form).
 pub fn min_sym_eigenvalue<M: Matrix<V>, V: Vector>(m: &M) -> f64 {
     if V::DIM == 2 {
-        let (a, b, d) = (m.entry(0, 0), 0.5 * (m.entry(0, 1) + m.entry(1, 0)), m.entry(1, 1));
+        let (a, b, d) = (
+            m.entry(0, 0),
+            0.5 * (m.entry(0, 1) + m.entry(1, 0)),
+            m.entry(1, 1),
+        );
         let tr = 0.5 * (a + d);
         let disc = (0.25 * (a - d) * (a - d) + b * b).sqrt();
         tr - disc
@@ -228,8 +250,15 @@ pub fn interact<V: Vector, const DELTA: bool, const VISC: bool>(
     c: InteractCoeffs,
 ) {
     let n = f.n_fluid;
-    let (pos, vel, rho, p, vol, grid, grad_rho) =
-        (&f.pos, &f.vel, &f.rho, &f.pressure, &f.vol, &f.grid, &f.grad_rho);
+    let (pos, vel, rho, p, vol, grid, grad_rho) = (
+        &f.pos,
+        &f.vel,
+        &f.rho,
+        &f.pressure,
+        &f.vol,
+        &f.grid,
+        &f.grad_rho,
+    );
     let kernel = &ctx.kernel;
     par_fluid(&mut f.deriv[..n], |i, o| {
         let (ui, rhoi, pi) = (vel[i], rho[i], p[i]);
@@ -272,14 +301,22 @@ pub fn interact<V: Vector, const DELTA: bool, const VISC: bool>(
 pub fn gravity<V: Vector>(f: &mut Fields<V>, ctx: &Ctx<V>) {
     let g = ctx.gravity;
     let n = f.n_fluid;
-    f.deriv[..n].par_iter_mut().with_min_len(4096).for_each(|d| d.acc += g);
+    f.deriv[..n]
+        .par_iter_mut()
+        .with_min_len(4096)
+        .for_each(|d| d.acc += g);
 }
 
 /// Free-surface flags (Marrone et al. 2010): λ ≤ λ_s → surface; λ > λ_i →
 /// interior; in between, surface unless a neighbour lies in the scan region
 /// (the cone of half-angle π/4 about n_i within √2 h, or the ball of radius h
 /// around x_i + h n_i beyond it).
-pub fn free_surface<V: Vector>(f: &mut Fields<V>, ctx: &Ctx<V>, lambda_surface: f64, lambda_interior: f64) {
+pub fn free_surface<V: Vector>(
+    f: &mut Fields<V>,
+    ctx: &Ctx<V>,
+    lambda_surface: f64,
+    lambda_interior: f64,
+) {
     let n = f.n_fluid;
     let (pos, lambda, normal, grid) = (&f.pos, &f.lambda, &f.normal, &f.grid);
     let h = ctx.kernel.h;
@@ -324,7 +361,13 @@ pub fn free_surface<V: Vector>(f: &mut Fields<V>, ctx: &Ctx<V>, lambda_surface: 
 /// |u_i|, which vanishes at stagnation points where disorder starts), with
 /// ∇C_i = Σ_j [1 + 0.2 (W_ij / W(Δx))⁴] ∇_i W_ij ΔV_j; on free-surface particles
 /// the normal component is removed, δr = (I − n⊗n) δr. |δr| is capped at 0.1 Δx.
-pub fn shift<V: Vector, const SURFACE: bool>(f: &mut Fields<V>, ctx: &Ctx<V>, a: f64, u_ref: f64, dt: f64) {
+pub fn shift<V: Vector, const SURFACE: bool>(
+    f: &mut Fields<V>,
+    ctx: &Ctx<V>,
+    a: f64,
+    u_ref: f64,
+    dt: f64,
+) {
     let n = f.n_fluid;
     let (pos, vol, grid, flags, normal) = (&f.pos, &f.vol, &f.grid, &f.flags, &f.normal);
     let kernel = &ctx.kernel;

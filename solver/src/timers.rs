@@ -26,7 +26,10 @@ impl StageTimers {
 
     /// (name, seconds) per stage.
     pub fn seconds(&self) -> Vec<(&'static str, f64)> {
-        self.entries.iter().map(|(n, d)| (*n, d.as_secs_f64())).collect()
+        self.entries
+            .iter()
+            .map(|(n, d)| (*n, d.as_secs_f64()))
+            .collect()
     }
 
     /// Total seconds over all stages.

@@ -49,12 +49,18 @@ fn dam_break_front_matches_martin_moyce_and_koshizuka_oka() {
         let h = front(dx);
         let mut w: f64 = 0.0;
         println!("dx = L/{:.0}", 1.0 / dx);
-        for (name, data) in [("Martin-Moyce", &MARTIN_MOYCE[..]), ("Koshizuka-Oka", &KOSHIZUKA_OKA[..])] {
+        for (name, data) in [
+            ("Martin-Moyce", &MARTIN_MOYCE[..]),
+            ("Koshizuka-Oka", &KOSHIZUKA_OKA[..]),
+        ] {
             for &(t, z) in data {
                 let zs = at(&h, t);
                 let dev = (zs - z) / z;
                 w = w.max(dev.abs());
-                println!("  {name:<14} T = {t:.3}: Z_exp = {z:.3}, Z_sph = {zs:.3}, deviation {:+.1}%", 100.0 * dev);
+                println!(
+                    "  {name:<14} T = {t:.3}: Z_exp = {z:.3}, Z_sph = {zs:.3}, deviation {:+.1}%",
+                    100.0 * dev
+                );
             }
         }
         worst.push(w);

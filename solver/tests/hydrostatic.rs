@@ -9,7 +9,18 @@ use glam::DVec2;
 /// max |u| < 1% of √(gH), and no particle leaves the tank.
 #[test]
 fn hydrostatic_pressure_error_below_one_percent() {
-    let scene = common::load("hydrostatic_2d.toml");
+    check(sph_solver::scene::Integrator::Rk4);
+}
+
+/// The same bounds with the 2nd-order symplectic scheme.
+#[test]
+fn hydrostatic_pressure_error_below_one_percent_symplectic() {
+    check(sph_solver::scene::Integrator::Symplectic);
+}
+
+fn check(integrator: sph_solver::scene::Integrator) {
+    let mut scene = common::load("hydrostatic_2d.toml");
+    scene.time.integrator = integrator;
     let (rho0, g, h_col, dx) = (1000.0, 9.81, 1.0, scene.resolution.dx);
     let mut last = None;
     common::run_with::<DVec2, _>(scene, |f| {
@@ -33,7 +44,7 @@ fn hydrostatic_pressure_error_below_one_percent() {
         last = Some((sp / se, umax, escaped, n));
     });
     let (ratio, umax, escaped, n) = last.expect("final frame");
-    println!("bottom row ({n} particles): p/p_exact = {ratio:.5}, max|u| = {umax:.3e} m/s");
+    println!("{integrator:?}: bottom row ({n} particles): p/p_exact = {ratio:.5}, max|u| = {umax:.3e} m/s");
     assert!((ratio - 1.0).abs() < 0.01, "bottom pressure ratio {ratio}");
     assert!(umax < 0.01 * (g * h_col).sqrt(), "max |u| = {umax}");
     assert_eq!(escaped, 0);

@@ -34,7 +34,11 @@ fn poiseuille_profile_within_one_percent() {
                 print!(" {:+.4}", (su / n as f64 - exact) / umax);
             }
         }
-        println!("t = {:.1}: worst layer |u − u_exact| / u_max = {:.3}%", f.time, 100.0 * w);
+        println!(
+            "t = {:.1}: worst layer |u − u_exact| / u_max = {:.3}%",
+            f.time,
+            100.0 * w
+        );
         worst = w;
     });
     assert!(worst < 0.01, "worst deviation {worst}");

@@ -18,13 +18,18 @@ fn every_shipped_scene_parses() {
 }
 
 fn broken(body: &str) -> String {
-    let base = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../launch/scenes/hydrostatic_2d.toml"))
-        .expect("base scene");
+    let base = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../launch/scenes/hydrostatic_2d.toml"),
+    )
+    .expect("base scene");
     let text = body.replace("{base}", &base);
     match Scene::parse(&text, Path::new("broken.toml")) {
         Ok(_) => panic!("scene should be rejected:\n{text}"),
         Err(e) => {
-            assert!(matches!(e, SceneLoadError::Parse { .. } | SceneLoadError::Invalid { .. }));
+            assert!(matches!(
+                e,
+                SceneLoadError::Parse { .. } | SceneLoadError::Invalid { .. }
+            ));
             e.to_string()
         }
     }
@@ -39,34 +44,53 @@ fn missing_key_is_named() {
 
 #[test]
 fn wrong_type_is_named() {
-    let text = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../launch/scenes/hydrostatic_2d.toml"))
-        .expect("base")
-        .replace("dx = 0.02", "dx = \"fine\"");
+    let text = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../launch/scenes/hydrostatic_2d.toml"),
+    )
+    .expect("base")
+    .replace("dx = 0.02", "dx = \"fine\"");
     let e = Scene::parse(&text, Path::new("broken.toml")).expect_err("wrong type");
     let m = e.to_string();
-    assert!(m.contains("dx") && m.contains("expected f64") && m.contains("line 11"), "{m}");
+    assert!(
+        m.contains("dx") && m.contains("expected f64") && m.contains("line 11"),
+        "{m}"
+    );
 }
 
 #[test]
 fn unknown_effect_is_named() {
     let m = broken("{base}\n[effects.surface-tension]\nsigma = 0.07\n");
-    assert!(m.contains("surface-tension") && m.contains("expected one of"), "{m}");
+    assert!(
+        m.contains("surface-tension") && m.contains("expected one of"),
+        "{m}"
+    );
 }
 
 #[test]
 fn negative_resolution_is_rejected() {
-    let text = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../launch/scenes/hydrostatic_2d.toml"))
-        .expect("base")
-        .replace("dx = 0.02", "dx = -0.02");
-    let m = Scene::parse(&text, Path::new("broken.toml")).expect_err("negative dx").to_string();
+    let text = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../launch/scenes/hydrostatic_2d.toml"),
+    )
+    .expect("base")
+    .replace("dx = 0.02", "dx = -0.02");
+    let m = Scene::parse(&text, Path::new("broken.toml"))
+        .expect_err("negative dx")
+        .to_string();
     assert!(m.contains("resolution.dx") && m.contains("positive"), "{m}");
 }
 
 #[test]
 fn wrong_vector_length_is_rejected() {
-    let text = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../launch/scenes/hydrostatic_2d.toml"))
-        .expect("base")
-        .replace("g = [0.0, -9.81]", "g = [0.0, -9.81, 0.0]");
-    let m = Scene::parse(&text, Path::new("broken.toml")).expect_err("3-vector in 2D").to_string();
-    assert!(m.contains("effects.gravity.g") && m.contains("expected 2 numbers"), "{m}");
+    let text = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../launch/scenes/hydrostatic_2d.toml"),
+    )
+    .expect("base")
+    .replace("g = [0.0, -9.81]", "g = [0.0, -9.81, 0.0]");
+    let m = Scene::parse(&text, Path::new("broken.toml"))
+        .expect_err("3-vector in 2D")
+        .to_string();
+    assert!(
+        m.contains("effects.gravity.g") && m.contains("expected 2 numbers"),
+        "{m}"
+    );
 }

@@ -7,7 +7,10 @@ use glam::{DVec2, DVec3};
 #[test]
 fn one_and_two_threads_give_bitwise_identical_states() {
     let run = |threads: usize| {
-        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().expect("pool");
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .expect("pool");
         pool.install(|| {
             let mut scene = common::load("dam_break_2d.toml");
             scene.resolution.dx = 0.05;
@@ -19,9 +22,21 @@ fn one_and_two_threads_give_bitwise_identical_states() {
     };
     let (a, b) = (run(1), run(2));
     assert!(a.0.len() > 100);
-    assert!(a.0.iter().zip(&b.0).all(|(x, y)| x.x.to_bits() == y.x.to_bits() && x.y.to_bits() == y.y.to_bits()));
-    assert!(a.1.iter().zip(&b.1).all(|(x, y)| x.x.to_bits() == y.x.to_bits() && x.y.to_bits() == y.y.to_bits()));
-    assert!(a.2.iter().zip(&b.2).all(|(x, y)| x.to_bits() == y.to_bits()));
+    assert!(a
+        .0
+        .iter()
+        .zip(&b.0)
+        .all(|(x, y)| x.x.to_bits() == y.x.to_bits() && x.y.to_bits() == y.y.to_bits()));
+    assert!(a
+        .1
+        .iter()
+        .zip(&b.1)
+        .all(|(x, y)| x.x.to_bits() == y.x.to_bits() && x.y.to_bits() == y.y.to_bits()));
+    assert!(a
+        .2
+        .iter()
+        .zip(&b.2)
+        .all(|(x, y)| x.to_bits() == y.to_bits()));
     assert_eq!(a.3, b.3);
 }
 

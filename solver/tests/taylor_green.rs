@@ -28,9 +28,16 @@ fn taylor_green_energy_decay_matches_exact_law() {
     for &dx in &[1.0 / 50.0, 1.0 / 100.0] {
         let r = ke_ratio_at_1(dx);
         let e = (r - exact).abs() / exact;
-        println!("dx = 1/{:.0}: KE(1)/KE(0) = {r:.5} (exact {exact:.5}), error {:.2}%", 1.0 / dx, 100.0 * e);
+        println!(
+            "dx = 1/{:.0}: KE(1)/KE(0) = {r:.5} (exact {exact:.5}), error {:.2}%",
+            1.0 / dx,
+            100.0 * e
+        );
         errs.push(e);
     }
-    assert!(errs.windows(2).all(|w| w[1] < w[0]), "error must fall with resolution: {errs:?}");
+    assert!(
+        errs.windows(2).all(|w| w[1] < w[0]),
+        "error must fall with resolution: {errs:?}"
+    );
     assert!(*errs.last().unwrap() < 0.02, "finest error {errs:?}");
 }

@@ -7,7 +7,9 @@ use std::path::{Path, PathBuf};
 
 /// Path of a shipped scene.
 pub fn scene_path(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../launch/scenes").join(name)
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../launch/scenes")
+        .join(name)
 }
 
 /// Load a shipped scene and apply TOML-level overrides via a closure.
