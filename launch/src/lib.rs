@@ -444,19 +444,22 @@ pub fn launch(opts: &LaunchOptions) -> Result<LaunchSummary, LaunchError> {
                 _ => {}
             }
         }
-        for p in procs.iter_mut() {
-            if let Some(st) = p.poll() {
-                if !st.success() && !p.stop_sent && !interrupted {
-                    failures.push(format!("{} (pid {}) {}", p.name, p.pid(), describe(&st)));
-                }
-            }
-        }
+        // A Ctrl-C reaches the children too: look at our own signal first so
+        // their exit code 130 is not taken for a failure.
         if !interrupted && sph_wire::stop_requested() {
             interrupted = true;
             for p in procs.iter_mut() {
                 p.signal(libc::SIGTERM);
             }
             stopping.get_or_insert_with(Instant::now);
+        }
+        for p in procs.iter_mut() {
+            if let Some(st) = p.poll() {
+                let by_signal = interrupted && st.code() == Some(130);
+                if !st.success() && !p.stop_sent && !by_signal {
+                    failures.push(format!("{} (pid {}) {}", p.name, p.pid(), describe(&st)));
+                }
+            }
         }
         if !failures.is_empty() && stopping.is_none() {
             for p in procs.iter_mut() {

@@ -27,10 +27,21 @@ struct Launched {
 }
 
 fn start_launch(args: &[&str], dir: &Path, env: &[(&str, &str)]) -> Launched {
+    start_launch_with(args, dir, env, false)
+}
+
+/// `own_group`: start launch in a new process group (as a shell job), so a
+/// Ctrl-C can be simulated by signalling the whole group.
+fn start_launch_with(args: &[&str], dir: &Path, env: &[(&str, &str)], own_group: bool) -> Launched {
+    use std::os::unix::process::CommandExt;
     let stderr = dir.join(format!("launch-{}.err", args.len()));
     let stdout = dir.join(format!("launch-{}.out", args.len()));
     let _ = std::fs::remove_file(&stderr);
-    let child = Command::new(pipeline_bins().join("launch"))
+    let mut cmd = Command::new(pipeline_bins().join("launch"));
+    if own_group {
+        cmd.process_group(0);
+    }
+    let child = cmd
         .args(args)
         .envs(env.iter().copied())
         .stdin(Stdio::null())
@@ -528,4 +539,54 @@ fn solver_blocked_on_a_stalled_recorder_stops_when_the_recorder_is_killed() {
     eprintln!("blocked solver noticed the killed recorder after {took:?}");
     assert!(!st.success());
     let _ = wait_exit(&mut ps[1].child, Duration::from_secs(20));
+}
+
+/// Ctrl-C in a terminal sends SIGINT to launch and all its children at once:
+/// everything stops, the file is finished, launch exits 130 and reports no
+/// process as failed.
+#[test]
+fn ctrl_c_to_the_process_group_stops_everything_cleanly() {
+    let dir = tmpdir("ctrl-c");
+    let bins = synthetic_bin_dir(&dir);
+    let scene = synthetic_scene(&dir);
+    let out = dir.join("run.mcap");
+    let mut l = start_launch_with(
+        &[
+            scene.to_str().unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+            "--bin-dir",
+            bins.to_str().unwrap(),
+        ],
+        &dir,
+        &[
+            ("SYNTH_FRAMES", "100000"),
+            ("SYNTH_SLEEP_MS", "20"),
+            ("SYNTH_NX", "40"),
+        ],
+        true,
+    );
+    let (prefix, pids) = l.pids();
+    std::thread::sleep(Duration::from_millis(1500));
+    // SAFETY: SIGINT to the process group of the launch we started.
+    unsafe { libc::kill(-(l.child.id() as i32), libc::SIGINT) };
+    let st = l.wait(Duration::from_secs(30));
+    assert_eq!(st.code(), Some(130), "{}", l.err());
+    assert!(
+        !l.out().contains("failed"),
+        "no process reported as failed:\n{}\n{}",
+        l.out(),
+        l.err()
+    );
+    for (n, p) in &pids {
+        assert!(!alive(*p), "{n} still alive");
+    }
+    assert!(
+        leftovers(&prefix).is_empty(),
+        "stale shared memory: {:?}",
+        leftovers(&prefix)
+    );
+    let rec = recording::read(&out);
+    assert!(rec.indexed, "recorder finished its file on SIGINT");
+    assert!(!rec.particles.is_empty());
 }
