@@ -29,6 +29,9 @@ pub struct SyntheticParams {
     /// Wall-clock pause between frames (ms), to simulate solver work.
     #[arg(long, default_value_t = 0)]
     pub sleep_ms: u64,
+    /// Outflow: frame k holds only the particles with id ≥ k (one leaves per frame).
+    #[arg(long)]
+    pub outflow: bool,
 }
 
 /// Apply `SYNTH_FRAMES`, `SYNTH_SLEEP_MS`, `SYNTH_NX` (also sets ny) overrides.
@@ -43,6 +46,9 @@ pub fn apply_env(p: &mut SyntheticParams) {
     if let Some(v) = get("SYNTH_NX") {
         p.nx = v as usize;
         p.ny = v as usize;
+    }
+    if get("SYNTH_OUTFLOW") == Some(1) {
+        p.outflow = true;
     }
 }
 
@@ -71,20 +77,21 @@ pub fn run(opts: &PublishOptions, p: &SyntheticParams) -> Result<u64, WireError>
             pos[i] = DVec2::new(reference[i].x * ex, reference[i].y * ey);
             vel[i] = DVec2::new(p.strain * pos[i].x, -p.strain * pos[i].y);
         }
+        let s = if p.outflow { (k as usize).min(n) } else { 0 };
         let view = FrameView {
             index: k,
             step: k * 10,
             time: t,
             dt: p.frame_dt / 10.0,
             h: 2.0 * dx,
-            id: &id,
-            pos: &pos,
-            vel: &vel,
-            rho: &rho,
-            pressure: &pressure,
-            volume: &volume,
-            ref_pos: &reference,
-            flags: &flags,
+            id: &id[s..],
+            pos: &pos[s..],
+            vel: &vel[s..],
+            rho: &rho[s..],
+            pressure: &pressure[s..],
+            volume: &volume[s..],
+            ref_pos: &reference[s..],
+            flags: &flags[s..],
         };
         sink.publish(&view)?;
         if p.sleep_ms > 0 {

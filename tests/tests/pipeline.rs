@@ -590,3 +590,74 @@ fn ctrl_c_to_the_process_group_stops_everything_cleanly() {
     assert!(rec.indexed, "recorder finished its file on SIGINT");
     assert!(!rec.particles.is_empty());
 }
+
+/// Particles that leave (outflow) have no partner at t + T_f: their FTLE⁽⁺⁾ is
+/// flagged unmatched (NaN), never guessed; with a sliding backward window the
+/// reference comes from the frame W earlier, matched by id.
+#[test]
+fn outflow_particles_are_flagged_unmatched_and_sliding_window_matches_by_id() {
+    let dir = tmpdir("outflow");
+    let bins = synthetic_bin_dir(&dir);
+    let scene = synthetic_scene(&dir);
+    let out = dir.join("run.mcap");
+    let lag = 3usize;
+    let window = 4usize;
+    let mut l = start_launch(
+        &[
+            scene.to_str().unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+            "--forward-lag",
+            "3",
+            "--backward-window",
+            "4",
+            "--bin-dir",
+            bins.to_str().unwrap(),
+        ],
+        &dir,
+        &[
+            ("SYNTH_FRAMES", "20"),
+            ("SYNTH_NX", "30"),
+            ("SYNTH_OUTFLOW", "1"),
+        ],
+    );
+    let st = l.wait(Duration::from_secs(120));
+    assert!(st.success(), "{}", l.err());
+    let rec = recording::read(&out);
+    assert_eq!(rec.particles.len(), 20);
+    assert_eq!(rec.forward.len(), 20 - lag);
+    for (k, f) in rec.forward.iter().enumerate() {
+        for r in &f.records {
+            let leaves = (r.id as usize) < k + lag;
+            assert_eq!(
+                r.flags & sph_wire::ftle_flags::UNMATCHED != 0,
+                leaves,
+                "frame {k} id {}",
+                r.id
+            );
+            assert_eq!(r.ftle.is_nan(), leaves);
+        }
+    }
+    let horizons: Vec<f64> = rec
+        .headers
+        .iter()
+        .filter(|j| j.contains("/ftle/backward"))
+        .filter_map(|j| json_field(j, "horizon"))
+        .collect();
+    assert!(
+        (horizons[10] - window as f64 * 0.05).abs() < 1e-12,
+        "sliding window {}",
+        horizons[10]
+    );
+    let mut v: Vec<f64> = rec.backward[10].records.iter().map(|r| r.ftle).collect();
+    assert!(
+        v.iter().all(|x| x.is_finite()),
+        "every present particle has a partner W frames back"
+    );
+    v.sort_by(f64::total_cmp);
+    assert!(
+        (v[v.len() / 2] - 1.0).abs() < 1e-9,
+        "median FTLE- {}",
+        v[v.len() / 2]
+    );
+}
