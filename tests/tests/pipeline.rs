@@ -110,18 +110,23 @@ fn alive(pid: i32) -> bool {
 /// Shared-memory and iceoryx2 files left by a run prefix (the one 16-byte
 /// `…global_mgmt` file per prefix is expected to remain).
 fn leftovers(prefix: &str) -> Vec<String> {
-    let mut v = Vec::new();
-    for dir in ["/dev/shm", "/tmp/iceoryx2"] {
+    fn walk(dir: &Path, prefix: &str, depth: usize, out: &mut Vec<String>) {
         let Ok(rd) = std::fs::read_dir(dir) else {
-            continue;
+            return;
         };
         for e in rd.flatten() {
+            let path = e.path();
             let n = e.file_name().to_string_lossy().into_owned();
             if n.contains(prefix) && !n.contains("global_mgmt") {
-                v.push(format!("{dir}/{n}"));
+                out.push(path.display().to_string());
+            } else if depth > 0 && path.is_dir() {
+                walk(&path, prefix, depth - 1, out);
             }
         }
     }
+    let mut v = Vec::new();
+    walk(Path::new("/dev/shm"), prefix, 0, &mut v);
+    walk(Path::new("/tmp/iceoryx2"), prefix, 3, &mut v);
     v
 }
 
