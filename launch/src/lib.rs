@@ -291,7 +291,7 @@ pub fn launch(opts: &LaunchOptions) -> Result<LaunchSummary, LaunchError> {
         .map(|d| d.as_secs())
         .unwrap_or(0)
         ^ (u64::from(std::process::id()) << 32);
-    let tmp_scene;
+    let mut tmp_scene: Option<PathBuf> = None;
     let scene_path = match &opts.scene {
         Some(p) => p.clone(),
         None => {
@@ -301,9 +301,10 @@ pub fn launch(opts: &LaunchOptions) -> Result<LaunchSummary, LaunchError> {
                     message: "no default scene was embedded at build time".into(),
                 });
             }
-            tmp_scene = std::env::temp_dir().join(format!("{prefix}default.toml"));
-            std::fs::write(&tmp_scene, DEFAULT_SCENE).map_err(io("writing the default scene"))?;
-            tmp_scene.clone()
+            let p = std::env::temp_dir().join(format!("{prefix}default.toml"));
+            std::fs::write(&p, DEFAULT_SCENE).map_err(io("writing the default scene"))?;
+            tmp_scene = Some(p.clone());
+            p
         }
     };
     let text = std::fs::read_to_string(&scene_path)
@@ -498,6 +499,9 @@ pub fn launch(opts: &LaunchOptions) -> Result<LaunchSummary, LaunchError> {
     }
     // Stale shared memory of killed processes of this run.
     let _ = sph_wire::cleanup_dead_nodes(&prefix);
+    if let Some(p) = &tmp_scene {
+        let _ = std::fs::remove_file(p);
+    }
 
     // Failures in order of cause: deaths by signal first, then own errors,
     // then the peers that only reported a lost partner (exit code 3).
