@@ -226,7 +226,7 @@ pub fn record(opts: &RecordOptions) -> Result<RecordSummary, RecorderError> {
         sink.attach(&name, "application/toml", &text)?;
     }
 
-    let result = run_loop(&mut frames, &mut ftle, &mut sink, opts);
+    let result = run_loop(&node, &mut frames, &mut ftle, &mut sink, opts);
     let (end, first, frames_sent) = match result {
         Ok(v) => v,
         Err(RecorderError::Wire(WireError::Interrupted)) => (EndReason::Interrupted, None, None),
@@ -265,6 +265,7 @@ pub fn record(opts: &RecordOptions) -> Result<RecordSummary, RecorderError> {
 type LoopEnd = (EndReason, Option<Instant>, Option<u64>);
 
 fn run_loop(
+    node: &WireNode,
     frames: &mut Tracked<ParticleRecord>,
     ftle: &mut [Tracked<FtleRecord>],
     sink: &mut McapSink,
@@ -303,7 +304,7 @@ fn run_loop(
             return Ok((end, first, frames_sent));
         }
         if !busy {
-            std::thread::sleep(Duration::from_micros(500));
+            node.wait_for_data(Duration::from_millis(50));
         }
     }
 }

@@ -64,7 +64,11 @@ pub const LIVE_VIEW_PORT: &str = "live-view";
 const END_ACK_OFFSET: usize = 64;
 /// How long a publisher waits for end acknowledgements.
 const END_ACK_TIMEOUT: Duration = Duration::from_secs(10);
-/// Poll period of a waiting subscriber.
+/// Event service notified after every send of any stream of the run.
+const DATA_EVENT: &str = "sph-lcs/data";
+/// Longest single wait for data before liveness and signals are checked again.
+const DATA_WAIT: Duration = Duration::from_millis(50);
+/// Poll period of a waiting subscriber without a data listener.
 const POLL: Duration = Duration::from_micros(500);
 
 static STOP: AtomicBool = AtomicBool::new(false);
@@ -220,6 +224,7 @@ pub struct WireNode {
     node: Rc<Node<ipc::Service>>,
     config: Config,
     prefix: String,
+    data_listener: Rc<std::cell::OnceCell<Listener<ipc::Service>>>,
 }
 
 impl WireNode {
@@ -238,7 +243,52 @@ impl WireNode {
             node: Rc::new(node),
             config,
             prefix: prefix.to_string(),
+            data_listener: Rc::new(std::cell::OnceCell::new()),
         })
+    }
+
+    /// The run's "data sent" event service: every publisher notifies it after
+    /// each send, every subscribing process waits on it instead of polling.
+    fn open_data(
+        &self,
+    ) -> Result<iceoryx2::service::port_factory::event::PortFactory<ipc::Service>, WireError> {
+        let name =
+            ServiceName::new(DATA_EVENT).map_err(|e| WireError::iceoryx("service name", e))?;
+        self.node
+            .service_builder(&name)
+            .event()
+            .max_notifiers(MAX_SUBSCRIBERS)
+            .max_listeners(MAX_SUBSCRIBERS + 2)
+            .max_nodes(MAX_SUBSCRIBERS + 2)
+            .open_or_create()
+            .map_err(|e| WireError::iceoryx("data event service", e))
+    }
+
+    /// Create this process's data listener (once); call before the first wait
+    /// so no notification is missed.
+    pub fn listen_for_data(&self) -> Result<(), WireError> {
+        if self.data_listener.get().is_none() {
+            let l = self
+                .open_data()?
+                .listener_builder()
+                .create()
+                .map_err(|e| WireError::iceoryx("data listener", e))?;
+            let _ = self.data_listener.set(l);
+        }
+        Ok(())
+    }
+
+    /// Sleep until some publisher of the run sent something, or `timeout`
+    /// (no busy polling). Falls back to a plain sleep without a listener.
+    pub fn wait_for_data(&self, timeout: Duration) {
+        match self.data_listener.get() {
+            Some(l) => {
+                if l.timed_wait(|_| {}, timeout).is_err() {
+                    std::thread::sleep(POLL);
+                }
+            }
+            None => std::thread::sleep(POLL.min(timeout)),
+        }
     }
 
     /// The run prefix.
@@ -301,6 +351,7 @@ pub struct StreamPublisher<R: WireRecord> {
     peer_died: Arc<AtomicBool>,
     lossy: Arc<Mutex<HashSet<u128>>>,
     listener: Listener<ipc::Service>,
+    data: Notifier<ipc::Service>,
     ready_roles: BTreeSet<usize>,
     last_liveness: Instant,
     sent: u64,
@@ -380,6 +431,11 @@ impl<R: WireRecord> StreamPublisher<R> {
             peer_died,
             lossy,
             listener,
+            data: node
+                .open_data()?
+                .notifier_builder()
+                .create()
+                .map_err(|e| WireError::iceoryx("data notifier", e))?,
             ready_roles: seen,
             last_liveness: Instant::now(),
             sent: 0,
@@ -454,6 +510,7 @@ impl<R: WireRecord> StreamPublisher<R> {
             self.check_peers()?;
             return Err(WireError::iceoryx("send", e));
         }
+        let _ = self.data.notify();
         if self.peer_died.load(Ordering::Relaxed) {
             self.check_peers()?;
         }
@@ -475,6 +532,7 @@ impl<R: WireRecord> StreamPublisher<R> {
         sample
             .send()
             .map_err(|e| WireError::iceoryx("send end", e))?;
+        let _ = self.data.notify();
         self.wait_done(END_ACK_TIMEOUT);
         Ok(())
     }
@@ -598,6 +656,7 @@ impl<R: WireRecord> StreamSubscriber<R> {
         role: SubscriberRole,
     ) -> Result<Self, WireError> {
         let service = node.open::<R>(stream)?;
+        node.listen_for_data()?;
         let port =
             PortName::new(role.port_name()).map_err(|e| WireError::iceoryx("port name", e))?;
         let subscriber = service
@@ -746,7 +805,10 @@ impl<R: WireRecord> StreamSubscriber<R> {
                 return Err(WireError::Interrupted);
             }
             match self.poll()? {
-                Received::Idle if start.elapsed() < wait => std::thread::sleep(POLL),
+                Received::Idle if start.elapsed() < wait => {
+                    let left = wait.saturating_sub(start.elapsed());
+                    self.node.wait_for_data(left.min(DATA_WAIT));
+                }
                 other => return Ok(other),
             }
         }
