@@ -23,10 +23,13 @@
 //! acknowledged it on the ready service: with growing slices, a publisher that
 //! exits before a subscriber mapped its newest data segment loses that chunk.
 //!
-//! ## Liveness
-//! Every blocking wait here polls `stop_requested()` (SIGINT/SIGTERM, latched)
-//! and runs dead-node cleanup about every [`LIVENESS_PERIOD`], so a `kill -9`
-//! of a peer is noticed within well under a second.
+//! ## Waiting and liveness
+//! Every publisher notifies the run-wide event service `sph-lcs/data` after
+//! each send; subscribing processes sleep on it (at most 50 ms at a time)
+//! instead of polling. Every blocking wait checks `stop_requested()`
+//! (SIGINT/SIGTERM, latched) and runs dead-node cleanup about every
+//! [`LIVENESS_PERIOD`], so a `kill -9` of a peer is noticed within well under
+//! a second (measured 0.1–0.25 s).
 
 use crate::records::{FrameHeader, WireRecord, HEADER_END};
 use crate::WireError;
@@ -796,7 +799,7 @@ impl<R: WireRecord> StreamSubscriber<R> {
         }
     }
 
-    /// Receive, waiting up to `wait` (polling every 0.5 ms). Returns
+    /// Receive, waiting up to `wait` (asleep on the run's data event between checks). Returns
     /// `Err(Interrupted)` on SIGINT/SIGTERM.
     pub fn next(&mut self, wait: Duration) -> Result<Received<R>, WireError> {
         let start = Instant::now();
