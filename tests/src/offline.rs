@@ -2,14 +2,28 @@
 //! what the daemon published live.
 
 use crate::recording::Recording;
-use ftle::{Configuration, FtleEvaluator, FtleInput, FtleParams};
-use glam::DVec2;
+use ftle::{Configuration, FtleEvaluator, FtleInput, FtleParams, FtleVector};
+use glam::{DVec2, DVec3};
 use sph_core::Vector;
 use sph_wire::{FtleRecord, ParticleRecord};
 use std::collections::HashMap;
 
-fn pos(r: &[ParticleRecord]) -> Vec<DVec2> {
-    r.iter().map(|p| DVec2::from_xyz(p.pos)).collect()
+fn pos<V: Vector>(r: &[ParticleRecord]) -> Vec<V> {
+    r.iter().map(|p| V::from_xyz(p.pos)).collect()
+}
+
+/// [`max_difference`] for a recording of dimension `dim` (2 or 3).
+pub fn max_difference_dim(
+    rec: &Recording,
+    dim: usize,
+    h: f64,
+    lag: usize,
+    periodicity: sph_core::Periodicity,
+) -> (f64, usize) {
+    match dim {
+        3 => max_difference_v::<DVec3>(rec, h, lag, periodicity),
+        _ => max_difference_v::<DVec2>(rec, h, lag, periodicity),
+    }
 }
 
 /// Largest |λ_daemon − λ_offline| over every particle of every FTLE frame, and
@@ -21,8 +35,17 @@ pub fn max_difference(
     lag: usize,
     periodicity: sph_core::Periodicity,
 ) -> (f64, usize) {
-    let mut ev = FtleEvaluator::<DVec2>::new(FtleParams::new(h).with_periodicity(periodicity))
-        .expect("valid h");
+    max_difference_v::<DVec2>(rec, h, lag, periodicity)
+}
+
+fn max_difference_v<V: FtleVector>(
+    rec: &Recording,
+    h: f64,
+    lag: usize,
+    periodicity: sph_core::Periodicity,
+) -> (f64, usize) {
+    let mut ev =
+        FtleEvaluator::<V>::new(FtleParams::new(h).with_periodicity(periodicity)).expect("valid h");
     let times: Vec<f64> = rec
         .headers
         .iter()
@@ -50,11 +73,11 @@ pub fn max_difference(
         }
     };
     for (k, frame) in rec.particles.iter().enumerate() {
-        let x = pos(&frame.records);
-        let x0: Vec<DVec2> = frame
+        let x: Vec<V> = pos(&frame.records);
+        let x0: Vec<V> = frame
             .records
             .iter()
-            .map(|p| DVec2::from_xyz(p.ref_pos))
+            .map(|p| V::from_xyz(p.ref_pos))
             .collect();
         let vol: Vec<f64> = frame.records.iter().map(|p| p.volume).collect();
         let out = ev
@@ -73,10 +96,10 @@ pub fn max_difference(
                 .enumerate()
                 .map(|(i, p)| (p.id, i))
                 .collect();
-            let xf: Vec<DVec2> = frame
+            let xf: Vec<V> = frame
                 .records
                 .iter()
-                .map(|p| DVec2::from_xyz(fut.records[by_id[&p.id]].pos))
+                .map(|p| V::from_xyz(fut.records[by_id[&p.id]].pos))
                 .collect();
             let out = ev
                 .evaluate_new(&FtleInput {

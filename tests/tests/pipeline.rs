@@ -666,3 +666,43 @@ fn outflow_particles_are_flagged_unmatched_and_sliding_window_matches_by_id() {
         v[v.len() / 2]
     );
 }
+
+/// The 3D path: the real solver on the 3D dam break, the daemon dispatching on
+/// the header's dimension, FTLE equal to the library's offline evaluation.
+#[test]
+fn real_solver_3d_under_launch_matches_offline_ftle() {
+    let dir = tmpdir("solver3d");
+    let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("../launch/scenes/dam_break_3d.toml");
+    let out = dir.join("db3.mcap");
+    let mut l = start_launch(
+        &[
+            scene.to_str().unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+            "--end",
+            "0.1",
+            "--forward-lag",
+            "1",
+        ],
+        &dir,
+        &[],
+    );
+    let st = l.wait(Duration::from_secs(300));
+    assert!(st.success(), "launch failed: {st:?}\n{}", l.err());
+    let rec = recording::read(&out);
+    let sent = frames_sent(&rec);
+    assert!(sent >= 2);
+    assert_eq!(rec.particles.len() as u64, sent);
+    assert_eq!(rec.backward.len() as u64, sent);
+    assert_eq!(rec.forward.len() as u64, sent - 1);
+    assert_eq!(json_field(&rec.headers[0], "dim"), Some(3.0));
+    let (worst, n) = sph_lcs_tests::offline::max_difference_dim(
+        &rec,
+        3,
+        header_h(&rec),
+        1,
+        sph_core::Periodicity::NONE,
+    );
+    assert!(n > 0);
+    assert!(worst <= 1e-12, "daemon vs offline FTLE differ by {worst}");
+}
