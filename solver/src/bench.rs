@@ -18,6 +18,88 @@ pub struct BenchArgs {
     /// Steps timed per case (after 3 warm-up steps).
     #[arg(long, default_value_t = 20)]
     pub steps: u64,
+    /// Instead: time to solution of the SPHinXsys dam break (to t = 20) at
+    /// Δx = 0.025 (both integrators) and 0.0125 (symplectic), with its front
+    /// positions.
+    #[arg(long)]
+    pub sphinxsys: bool,
+}
+
+const SPHINXSYS: &str = include_str!("../../launch/scenes/sphinxsys_dam_break_2d.toml");
+
+/// SPHinXsys reference: (Δx, wall s, fluid particles) and front x at the times.
+const SPHINXSYS_WALL: [(f64, f64); 2] = [(0.025, 19.6), (0.0125, 175.0)];
+const SPHINXSYS_FRONT: [(f64, f64); 4] = [(0.51, 2.29), (1.02, 2.94), (1.53, 3.76), (2.05, 4.66)];
+
+struct FrontSink(Vec<(f64, f64)>);
+
+impl sph_core::FrameSink<DVec2> for FrontSink {
+    fn write(
+        &mut self,
+        f: &sph_core::FrameView<'_, DVec2>,
+    ) -> Result<(), sph_core::SinkWriteError> {
+        self.0
+            .push((f.time, f.pos.iter().map(|p| p.x).fold(0.0, f64::max)));
+        Ok(())
+    }
+}
+
+fn sphinxsys() -> anyhow::Result<()> {
+    let base = Scene::parse(SPHINXSYS, Path::new("sphinxsys_dam_break_2d.toml"))?;
+    println!("| Δx | integrator | fluid particles | steps | wall s (ours) | wall s (SPHinXsys) | front x at t = 0.51, 1.02, 1.53, 2.05 (SPHinXsys Δx=0.025: 2.29, 2.94, 3.76, 4.66) |");
+    println!("|---|---|---|---|---|---|---|");
+    for (dx, integ) in [
+        (0.025, Integrator::Rk4),
+        (0.025, Integrator::Symplectic),
+        (0.0125, Integrator::Symplectic),
+    ] {
+        let mut s = base.clone();
+        s.resolution.dx = dx;
+        s.time.integrator = integ;
+        let mut sim = Simulation::<DVec2>::new(s);
+        let mut sink = FrontSink(Vec::new());
+        let t0 = std::time::Instant::now();
+        let summary = {
+            let mut sinks: Vec<&mut dyn sph_core::FrameSink<DVec2>> = vec![&mut sink];
+            sim.run(&mut sinks, &mut |_| {})
+        };
+        let summary = match summary {
+            Ok(s) => s,
+            Err(e) => {
+                println!(
+                    "| {dx} | {integ:?} | {} | {} | diverged after {:.1} s wall: {e} | | |",
+                    sim.fields.n_fluid,
+                    sim.step,
+                    t0.elapsed().as_secs_f64()
+                );
+                continue;
+            }
+        };
+        let fronts: Vec<String> = SPHINXSYS_FRONT
+            .iter()
+            .map(|&(t, _)| {
+                let k = sink
+                    .0
+                    .partition_point(|p| p.0 < t)
+                    .clamp(1, sink.0.len() - 1);
+                let (a, b) = (sink.0[k - 1], sink.0[k]);
+                format!("{:.2}", a.1 + (b.1 - a.1) * (t - a.0) / (b.0 - a.0))
+            })
+            .collect();
+        let theirs = SPHINXSYS_WALL
+            .iter()
+            .find(|w| w.0 == dx)
+            .map(|w| w.1)
+            .unwrap_or(f64::NAN);
+        println!(
+            "| {dx} | {integ:?} | {} | {} | {:.1} | {theirs} | {} |",
+            summary.fluid_particles,
+            summary.steps,
+            summary.wall,
+            fronts.join(", ")
+        );
+    }
+    Ok(())
 }
 
 const DAM_2D: &str = include_str!("../../launch/scenes/dam_break_2d.toml");
@@ -55,6 +137,9 @@ fn case<V: Vector>(scene: Scene, steps: u64) -> (usize, f64, String) {
 
 /// Run the benchmark table.
 pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
+    if args.sphinxsys {
+        return sphinxsys();
+    }
     let p = Path::new("dam_break_2d.toml");
     let base2 = Scene::parse(DAM_2D, p)?;
     let base3 = Scene::parse(DAM_3D, Path::new("dam_break_3d.toml"))?;

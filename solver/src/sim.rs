@@ -81,7 +81,7 @@ impl PostStage {
 pub enum RunError {
     /// A NaN or ∞ appeared.
     #[error(
-        "non-finite state at step {step} (t = {time:.6e} s) after stage `{stage}`; first particles (id, position): {particles}"
+        "non-finite state at step {step} (t = {time:.6e} s) after stage `{stage}`; first particles: {particles}"
     )]
     NonFinite {
         /// Step index.
@@ -701,7 +701,16 @@ impl<V: Vector> Simulation<V> {
         let list: Vec<String> = (0..n)
             .filter(|&i| bad(i))
             .take(5)
-            .map(|i| format!("({}, {:?})", self.fields.id[i], self.fields.pos[i].to_xyz()))
+            .map(|i| {
+                let f = &self.fields;
+                format!(
+                    "(id {}, x {:?}, u {:?}, ρ {:.6e})",
+                    f.id[i],
+                    f.pos[i].to_xyz(),
+                    f.vel[i].to_xyz(),
+                    f.rho[i]
+                )
+            })
             .collect();
         Some(list.join(", "))
     }

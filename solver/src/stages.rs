@@ -50,7 +50,8 @@ pub fn equation_of_state<V: Vector>(f: &mut Fields<V>, ctx: &Ctx<V>) {
 /// Fixed ghost particles (Marrone et al. 2011): pressure and velocity are
 /// interpolated at each ghost's mirror point by first-order moving least
 /// squares over the fluid within the narrower support of `ctx.interp_kernel`
-/// (the fit's bias on curved profiles scales with the support squared) (exact for linear fields; Shepard fallback where the
+/// (the fit's bias on curved profiles scales with the support squared),
+/// limited to the range of the sampled values (exact for linear fields; Shepard fallback where the
 /// moment matrix is ill-conditioned), then mirrored: p_g = p_m + ρ0 g·(x_g − x_m)
 /// with gravity, ρ_g from the equation of state; free-slip reverses the normal
 /// velocity, no-slip the whole velocity.
@@ -80,6 +81,7 @@ pub fn update_ghosts<V: Vector, const GRAVITY: bool>(f: &mut Fields<V>, ctx: &Ct
         let (mut sw, mut sd, mut sdd) = (0.0, V::ZERO, V::Matrix::ZERO);
         let (mut sp, mut spd, mut su) = (0.0, V::ZERO, V::ZERO);
         let mut sud = V::Matrix::ZERO;
+        let (mut pmin, mut pmax, mut umax2) = (f64::INFINITY, f64::NEG_INFINITY, 0.0f64);
         grid.for_each_near(pos, m, |j, dmj, r2| {
             if r2 >= r2max {
                 return;
@@ -93,6 +95,9 @@ pub fn update_ghosts<V: Vector, const GRAVITY: bool>(f: &mut Fields<V>, ctx: &Ct
             spd += d * (pressure[j] * w);
             su += vel[j] * w;
             sud += vel[j].outer(d) * w;
+            pmin = pmin.min(pressure[j]);
+            pmax = pmax.max(pressure[j]);
+            umax2 = umax2.max(vel[j].length_squared());
         });
         if sw <= 0.0 {
             *o = (0.0, V::ZERO);
@@ -110,6 +115,13 @@ pub fn update_ghosts<V: Vector, const GRAVITY: bool>(f: &mut Fields<V>, ctx: &Ct
                                                               // Evaluate the linear fit at the mirror point (d = 0): value − grad·x̄.
             pm = pb - gp.dot(xb);
             um = ub - gu.mul_vec(xb);
+            // Limiter: the linear fit may interpolate, never extrapolate beyond
+            // the sampled range (sparse, splashing neighbourhoods near walls).
+            pm = pm.clamp(pmin, pmax);
+            let ul2 = um.length_squared();
+            if ul2 > umax2 {
+                um = um * (umax2 / ul2).sqrt();
+            }
         }
         let mut pg = pm;
         if GRAVITY {
