@@ -14,10 +14,14 @@
 //!   Other per-particle trouble is [`ftle_flags::DEGENERATE`] with the library's
 //!   `Validity` code in bits 8..16 of `flags`.
 //! - Memory: a ring of `max(L, W) + 1` frames; the peak is reported.
+//!
+//! The per-frame bookkeeping is [`FtleBookkeeper`], which `replay ftle` drives
+//! with frames read from an MCAP file instead of iceoryx2.
 
 use crate::daemon_store::{FrameRing, StoredFrame};
 use crate::{
-    Configuration, FtleEvaluator, FtleInput, FtleOutput, FtleParams, FtleVector, Validity,
+    Configuration, FtleEvaluator, FtleInput, FtleOutput, FtleParams, FtleVector,
+    KernelConfiguration, Validity,
 };
 use glam::{DVec2, DVec3};
 use sph_wire::{
@@ -234,75 +238,185 @@ struct Publishers {
     forward: StreamPublisher<FtleRecord>,
 }
 
+/// Settings of the per-frame FTLE bookkeeping ([`FtleBookkeeper`]), shared by
+/// the live daemon and offline replay (`sph-replay`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BookkeepingOptions {
+    /// Backward window in frames; `None` uses the solver's reference positions
+    /// with `t0` = the time of the first frame seen.
+    pub backward_window: Option<usize>,
+    /// Forward lag L in frames: FTLE⁽⁺⁾ of frame k once frame k + L is in
+    /// (the daemon uses ≥ 1; 0 computes no FTLE⁽⁺⁾, for backward-only studies).
+    pub forward_lag: usize,
+    /// Periodic axes of the scene's domain.
+    pub periodicity: sph_core::Periodicity,
+    /// Where FTLE⁽⁻⁾ evaluates the kernel: [`KernelConfiguration::Present`]
+    /// (eq. 18, the live default) or [`KernelConfiguration::Reference`] (eq. 16).
+    /// FTLE⁽⁺⁾ always uses the present frame: it is the initial configuration of
+    /// the forward map, where eq. 16 and eq. 17 place the kernel alike.
+    pub kernel: KernelConfiguration,
+    /// Smoothing length of the operator as a multiple of the frames' `h`
+    /// (1 live; the kernel support is 2·h_factor·h).
+    pub h_factor: f64,
+}
+
+impl BookkeepingOptions {
+    /// The live daemon's defaults: solver reference positions, lag `forward_lag`,
+    /// no periodic axis, eq. 18, the solver's h.
+    pub fn new(forward_lag: usize) -> Self {
+        Self {
+            backward_window: None,
+            forward_lag: forward_lag.max(1),
+            periodicity: sph_core::Periodicity::NONE,
+            kernel: KernelConfiguration::Present,
+            h_factor: 1.0,
+        }
+    }
+
+    /// Frames the ring holds: `max(L, W) + 1`.
+    pub fn ring_capacity(&self) -> usize {
+        self.forward_lag.max(self.backward_window.unwrap_or(0)) + 1
+    }
+}
+
+/// Running counts of an [`FtleBookkeeper`].
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct BookkeepingCounts {
+    /// Frames received.
+    pub frames: u64,
+    /// FTLE⁽⁻⁾ frames emitted.
+    pub backward: u64,
+    /// FTLE⁽⁺⁾ frames emitted.
+    pub forward: u64,
+    /// Particle values emitted as unmatched, over all frames and directions.
+    pub unmatched: u64,
+    /// Peak bytes held in the frame ring.
+    pub peak_bytes: usize,
+    /// Frames the ring holds at most.
+    pub ring_capacity: usize,
+    /// Wall time spent evaluating and emitting (s).
+    pub eval_s: f64,
+}
+
+/// One FTLE message produced by [`FtleBookkeeper::on_frame`]: the evaluated
+/// frame and its direction result.
+#[derive(Debug, Clone, Copy)]
+pub struct FtleMessage<'a, V> {
+    /// The evaluated frame (for FTLE⁽⁺⁾ the older one, `L` frames back).
+    pub frame: &'a StoredFrame<V>,
+    /// The evaluated direction.
+    pub result: &'a DirectionResult,
+    /// [`kind::FTLE_BACKWARD`] or [`kind::FTLE_FORWARD`].
+    pub kind: u32,
+}
+
+impl<V: FtleVector> FtleMessage<'_, V> {
+    /// The header published with this message: the frame's, with the window
+    /// as `horizon` and the kind.
+    pub fn header(&self) -> FrameHeader {
+        FrameHeader {
+            horizon: self.result.window,
+            kind: self.kind,
+            ..self.frame.header
+        }
+    }
+
+    /// Record `i` (index into the frame) as published.
+    pub fn record(&self, i: usize) -> FtleRecord {
+        FtleRecord {
+            pos: self.frame.pos[i].to_xyz(),
+            ftle: self.result.lambda[i],
+            id: self.frame.id[i],
+            flags: self.result.flags[i],
+            reserved: 0,
+        }
+    }
+
+    /// Number of records.
+    pub fn len(&self) -> usize {
+        self.frame.len()
+    }
+
+    /// True when the frame has no particle.
+    pub fn is_empty(&self) -> bool {
+        self.frame.is_empty()
+    }
+}
+
 fn publish(
     publisher: &mut StreamPublisher<FtleRecord>,
-    present: &StoredFrame<impl FtleVector>,
-    r: &DirectionResult,
-    k: u32,
+    m: &FtleMessage<'_, impl FtleVector>,
 ) -> Result<(), WireError> {
-    let header = FrameHeader {
-        horizon: r.window,
-        kind: k,
-        ..present.header
-    };
-    publisher.send_with(header, present.len(), |i| FtleRecord {
-        pos: present.pos[i].to_xyz(),
-        ftle: r.lambda[i],
-        id: present.id[i],
-        flags: r.flags[i],
-        reserved: 0,
-    })
+    publisher.send_with(m.header(), m.len(), |i| m.record(i))
 }
 
-struct State<V: FtleVector> {
+/// The per-frame FTLE bookkeeping: the frame ring, the reference time, which
+/// partner each direction uses, the evaluation and the unmatched/degenerate
+/// flags. The live daemon and `replay ftle` both drive this one type, so a
+/// replay with the live parameters gives the live values bit for bit.
+#[derive(Debug)]
+pub struct FtleBookkeeper<V: FtleVector> {
+    opts: BookkeepingOptions,
     ring: FrameRing<V>,
     ev: FtleEvaluator<V>,
+    /// Evaluator of FTLE⁽⁺⁾ when FTLE⁽⁻⁾ uses eq. 16 (kernel at X).
+    ev_forward: Option<FtleEvaluator<V>>,
     out: FtleOutput,
     t0: Option<f64>,
-    summary: DaemonSummary,
+    counts: BookkeepingCounts,
 }
 
-impl<V: FtleVector> State<V> {
-    fn new(opts: &DaemonOptions, h: f64) -> Result<Self, DaemonError> {
-        let cap = opts.forward_lag.max(opts.backward_window.unwrap_or(0)) + 1;
-        let ev = FtleEvaluator::new(FtleParams::new(h).with_periodicity(opts.periodicity))
-            .map_err(|e| DaemonError::Evaluate {
+impl<V: FtleVector> FtleBookkeeper<V> {
+    /// Bookkeeping for frames of smoothing length `h` (the first frame's).
+    pub fn new(opts: &BookkeepingOptions, h: f64) -> Result<Self, DaemonError> {
+        let cap = opts.ring_capacity();
+        let params = FtleParams::new(h * opts.h_factor).with_periodicity(opts.periodicity);
+        let make = |p: FtleParams| {
+            FtleEvaluator::new(p).map_err(|e| DaemonError::Evaluate {
                 index: 0,
                 message: e.to_string(),
-            })?;
+            })
+        };
+        let ev = make(params.with_kernel_configuration(opts.kernel))?;
+        let ev_forward = match opts.kernel {
+            KernelConfiguration::Present => None,
+            _ => Some(make(params)?),
+        };
         Ok(Self {
+            opts: *opts,
             ring: FrameRing::new(cap),
             ev,
+            ev_forward,
             out: FtleOutput::default(),
             t0: None,
-            summary: DaemonSummary {
-                frames: 0,
-                backward: 0,
-                forward: 0,
-                unmatched: 0,
-                peak_bytes: 0,
+            counts: BookkeepingCounts {
                 ring_capacity: cap,
-                eval_s: 0.0,
-                end: DaemonEnd::Complete,
+                ..BookkeepingCounts::default()
             },
         })
     }
 
-    fn on_frame(
+    /// The counts so far.
+    pub fn counts(&self) -> &BookkeepingCounts {
+        &self.counts
+    }
+
+    /// Take in the next frame: FTLE⁽⁻⁾ of it, then FTLE⁽⁺⁾ of the frame `L`
+    /// back if the ring holds it; each is handed to `emit` in that order.
+    pub fn on_frame<E: From<DaemonError>>(
         &mut self,
-        opts: &DaemonOptions,
         header: FrameHeader,
         records: &[ParticleRecord],
-        pubs: &mut Publishers,
-    ) -> Result<(), DaemonError> {
+        mut emit: impl FnMut(FtleMessage<'_, V>) -> Result<(), E>,
+    ) -> Result<(), E> {
         self.ring.push(StoredFrame::from_records(header, records));
-        self.summary.frames += 1;
+        self.counts.frames += 1;
         let t0 = *self.t0.get_or_insert(header.time);
         let start = Instant::now();
         let Some(present) = self.ring.back(0) else {
             return Ok(());
         };
-        let partner = match opts.backward_window {
+        let partner = match self.opts.backward_window {
             None => Partner::RefPos { t0 },
             Some(w) => {
                 let back = w.min(self.ring.len() - 1);
@@ -313,24 +427,76 @@ impl<V: FtleVector> State<V> {
             }
         };
         let b = evaluate_direction(&mut self.ev, &mut self.out, present, partner, true)?;
-        publish(&mut pubs.backward, present, &b, kind::FTLE_BACKWARD)?;
-        self.summary.backward += 1;
-        self.summary.unmatched += b.unmatched as u64;
-        if let (Some(old), Some(newest)) = (self.ring.back(opts.forward_lag), self.ring.back(0)) {
-            let f = evaluate_direction(
-                &mut self.ev,
-                &mut self.out,
-                old,
-                Partner::Frame(newest),
-                false,
-            )?;
-            publish(&mut pubs.forward, old, &f, kind::FTLE_FORWARD)?;
-            self.summary.forward += 1;
-            self.summary.unmatched += f.unmatched as u64;
+        emit(FtleMessage {
+            frame: present,
+            result: &b,
+            kind: kind::FTLE_BACKWARD,
+        })?;
+        self.counts.backward += 1;
+        self.counts.unmatched += b.unmatched as u64;
+        let lag = self.opts.forward_lag;
+        if let (true, Some(old), Some(newest)) = (lag > 0, self.ring.back(lag), self.ring.back(0)) {
+            let ev = self.ev_forward.as_mut().unwrap_or(&mut self.ev);
+            let f = evaluate_direction(ev, &mut self.out, old, Partner::Frame(newest), false)?;
+            emit(FtleMessage {
+                frame: old,
+                result: &f,
+                kind: kind::FTLE_FORWARD,
+            })?;
+            self.counts.forward += 1;
+            self.counts.unmatched += f.unmatched as u64;
         }
-        self.summary.eval_s += start.elapsed().as_secs_f64();
-        self.summary.peak_bytes = self.ring.peak_bytes();
+        self.counts.eval_s += start.elapsed().as_secs_f64();
+        self.counts.peak_bytes = self.ring.peak_bytes();
         Ok(())
+    }
+}
+
+struct State<V: FtleVector> {
+    book: FtleBookkeeper<V>,
+}
+
+impl<V: FtleVector> State<V> {
+    fn new(opts: &DaemonOptions, h: f64) -> Result<Self, DaemonError> {
+        let book = BookkeepingOptions {
+            backward_window: opts.backward_window,
+            periodicity: opts.periodicity,
+            ..BookkeepingOptions::new(opts.forward_lag)
+        };
+        Ok(Self {
+            book: FtleBookkeeper::new(&book, h)?,
+        })
+    }
+
+    fn on_frame(
+        &mut self,
+        header: FrameHeader,
+        records: &[ParticleRecord],
+        pubs: &mut Publishers,
+    ) -> Result<(), DaemonError> {
+        self.book
+            .on_frame(header, records, |m: FtleMessage<'_, V>| {
+                let p = if m.kind == kind::FTLE_BACKWARD {
+                    &mut pubs.backward
+                } else {
+                    &mut pubs.forward
+                };
+                publish(p, &m).map_err(DaemonError::from)
+            })
+    }
+
+    fn summary(&self) -> DaemonSummary {
+        let c = self.book.counts();
+        DaemonSummary {
+            frames: c.frames,
+            backward: c.backward,
+            forward: c.forward,
+            unmatched: c.unmatched,
+            peak_bytes: c.peak_bytes,
+            ring_capacity: c.ring_capacity,
+            eval_s: c.eval_s,
+            end: DaemonEnd::Complete,
+        }
     }
 }
 
@@ -382,7 +548,7 @@ fn run_inner(opts: &DaemonOptions) -> Result<DaemonSummary, DaemonError> {
                             s2 = Some(State::new(opts, h.h)?);
                         }
                         if let Some(s) = s2.as_mut() {
-                            s.on_frame(opts, h, sample.payload(), &mut pubs)?;
+                            s.on_frame(h, sample.payload(), &mut pubs)?;
                         }
                     }
                     3 => {
@@ -390,7 +556,7 @@ fn run_inner(opts: &DaemonOptions) -> Result<DaemonSummary, DaemonError> {
                             s3 = Some(State::new(opts, h.h)?);
                         }
                         if let Some(s) = s3.as_mut() {
-                            s.on_frame(opts, h, sample.payload(), &mut pubs)?;
+                            s.on_frame(h, sample.payload(), &mut pubs)?;
                         }
                     }
                     dim => {
@@ -423,9 +589,9 @@ fn run_inner(opts: &DaemonOptions) -> Result<DaemonSummary, DaemonError> {
     pubs.backward.send_end(last)?;
     pubs.forward.send_end(last)?;
     let mut summary = match (s2, s3) {
-        (Some(s), _) => s.summary,
-        (None, Some(s)) => s.summary,
-        (None, None) => State::<DVec2>::new(opts, 1.0)?.summary,
+        (Some(s), _) => s.summary(),
+        (None, Some(s)) => s.summary(),
+        (None, None) => State::<DVec2>::new(opts, 1.0)?.summary(),
     };
     summary.end = end;
     Ok(summary)

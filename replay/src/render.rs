@@ -1,0 +1,444 @@
+//! `replay png`: a frame's λT (FTLE⁽⁻⁾ / FTLE⁽⁺⁾), speed or pressure as
+//! splats coloured with viridis, a colour bar with range labels, and the
+//! free-surface particles outlined. 3D frames: a slice `|z − z0| < Δx`, or with
+//! a threshold the particles with λT above it projected (the paper's Fig. 12).
+
+use crate::assemble::{Assembler, FullFrame};
+use crate::{io_err, ReplayError};
+use sph_core::frame::flags::FREE_SURFACE;
+use std::path::Path;
+
+/// Which scalar to colour by.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Field {
+    /// λ⁻|T| from `/ftle/backward`.
+    FtleBackward,
+    /// λ⁺|T| from `/ftle/forward`.
+    FtleForward,
+    /// |u| (m/s).
+    Speed,
+    /// p (Pa).
+    Pressure,
+}
+
+impl std::str::FromStr for Field {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "ftle-backward" => Ok(Field::FtleBackward),
+            "ftle-forward" => Ok(Field::FtleForward),
+            "speed" => Ok(Field::Speed),
+            "pressure" => Ok(Field::Pressure),
+            _ => Err(format!(
+                "expected ftle-backward, ftle-forward, speed or pressure, got {s:?}"
+            )),
+        }
+    }
+}
+
+impl Field {
+    fn label(self) -> &'static str {
+        match self {
+            Field::FtleBackward => "FTLE- lambda*T",
+            Field::FtleForward => "FTLE+ lambda*T",
+            Field::Speed => "speed m/s",
+            Field::Pressure => "pressure Pa",
+        }
+    }
+}
+
+/// How to draw.
+#[derive(Debug, Clone)]
+pub struct RenderOptions {
+    /// Field.
+    pub field: Field,
+    /// Image width in pixels (the height follows the aspect ratio).
+    pub width: u32,
+    /// 3D: draw only particles with value > threshold, projected (Fig. 12).
+    /// 2D: particles at or below it are drawn grey.
+    pub threshold: Option<f64>,
+    /// 3D slice centre z0 (m); default the middle of the z range.
+    pub slice_z: Option<f64>,
+    /// Colour range; default [min, max] of the drawn values (λT from 0).
+    pub range: Option<(f64, f64)>,
+    /// Title drawn in the top left.
+    pub title: Option<String>,
+}
+
+impl RenderOptions {
+    /// Defaults for `field`: 1000 px wide, no threshold, automatic range.
+    pub fn new(field: Field) -> Self {
+        Self {
+            field,
+            width: 1000,
+            threshold: None,
+            slice_z: None,
+            range: None,
+            title: None,
+        }
+    }
+}
+
+/// 16 samples of matplotlib's viridis, interpolated linearly.
+const VIRIDIS: [[u8; 3]; 16] = [
+    [68, 1, 84],
+    [72, 26, 108],
+    [71, 47, 125],
+    [65, 68, 135],
+    [57, 86, 140],
+    [49, 104, 142],
+    [42, 120, 142],
+    [35, 136, 142],
+    [31, 152, 139],
+    [34, 168, 132],
+    [53, 183, 121],
+    [84, 197, 104],
+    [122, 209, 81],
+    [165, 219, 54],
+    [210, 226, 27],
+    [253, 231, 37],
+];
+
+/// Viridis colour of `t` in [0, 1] (clamped).
+pub fn viridis(t: f64) -> [u8; 3] {
+    let t = if t.is_finite() {
+        t.clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    let x = t * (VIRIDIS.len() - 1) as f64;
+    let i = (x.floor() as usize).min(VIRIDIS.len() - 2);
+    let f = x - i as f64;
+    let (a, b) = (VIRIDIS[i], VIRIDIS[i + 1]);
+    [0, 1, 2].map(|k| (f64::from(a[k]) * (1.0 - f) + f64::from(b[k]) * f).round() as u8)
+}
+
+/// An RGB image.
+#[derive(Debug, Clone)]
+pub struct Image {
+    /// Width (px).
+    pub w: u32,
+    /// Height (px).
+    pub h: u32,
+    /// RGB bytes, row-major.
+    pub px: Vec<u8>,
+}
+
+impl Image {
+    fn new(w: u32, h: u32) -> Self {
+        Self {
+            w,
+            h,
+            px: vec![255; (w * h * 3) as usize],
+        }
+    }
+    fn set(&mut self, x: i64, y: i64, c: [u8; 3]) {
+        if x >= 0 && y >= 0 && (x as u32) < self.w && (y as u32) < self.h {
+            let i = ((y as u32 * self.w + x as u32) * 3) as usize;
+            self.px[i..i + 3].copy_from_slice(&c);
+        }
+    }
+    fn disc(&mut self, cx: f64, cy: f64, r: f64, c: [u8; 3]) {
+        let r = r.max(0.7);
+        let (x0, x1) = ((cx - r).floor() as i64, (cx + r).ceil() as i64);
+        let (y0, y1) = ((cy - r).floor() as i64, (cy + r).ceil() as i64);
+        for y in y0..=y1 {
+            for x in x0..=x1 {
+                let (dx, dy) = (x as f64 + 0.5 - cx, y as f64 + 0.5 - cy);
+                if dx * dx + dy * dy <= r * r {
+                    self.set(x, y, c);
+                }
+            }
+        }
+    }
+    fn rect(&mut self, x0: i64, y0: i64, x1: i64, y1: i64, c: [u8; 3]) {
+        for y in y0..y1 {
+            for x in x0..x1 {
+                self.set(x, y, c);
+            }
+        }
+    }
+    /// Text in the 8×8 font, scaled by `s`.
+    fn text(&mut self, x: i64, y: i64, s: i64, t: &str, c: [u8; 3]) {
+        for (k, ch) in t.chars().enumerate() {
+            let Some(g) = font8x8::legacy::BASIC_LEGACY.get(ch as usize) else {
+                continue;
+            };
+            for (row, bits) in g.iter().enumerate() {
+                for col in 0..8 {
+                    if bits & (1 << col) != 0 {
+                        let px = x + (k as i64 * 8 + col) * s;
+                        let py = y + row as i64 * s;
+                        self.rect(px, py, px + s, py + s, c);
+                    }
+                }
+            }
+        }
+    }
+
+    /// Encode as PNG.
+    pub fn write_png(&self, path: &Path) -> Result<(), ReplayError> {
+        let file = std::fs::File::create(path).map_err(io_err(path))?;
+        let mut enc = png::Encoder::new(std::io::BufWriter::new(file), self.w, self.h);
+        enc.set_color(png::ColorType::Rgb);
+        enc.set_depth(png::BitDepth::Eight);
+        let png_err = |e: png::EncodingError| ReplayError::Io {
+            path: path.to_path_buf(),
+            source: std::io::Error::other(e.to_string()),
+        };
+        let mut w = enc.write_header().map_err(png_err)?;
+        w.write_image_data(&self.px).map_err(png_err)?;
+        w.finish().map_err(png_err)
+    }
+}
+
+/// The values of `field` on frame `f` (NaN where unavailable).
+pub fn values(f: &FullFrame, field: Field) -> Option<Vec<f64>> {
+    let p = &f.particles.records;
+    match field {
+        Field::FtleBackward | Field::FtleForward => {
+            let src = if field == Field::FtleBackward {
+                &f.backward
+            } else {
+                &f.forward
+            };
+            src.as_ref().map(|(l, w)| l.iter().map(|x| x * w).collect())
+        }
+        Field::Speed => Some(
+            p.iter()
+                .map(|r| (r.vel[0].powi(2) + r.vel[1].powi(2) + r.vel[2].powi(2)).sqrt())
+                .collect(),
+        ),
+        Field::Pressure => Some(p.iter().map(|r| r.pressure).collect()),
+    }
+}
+
+fn fmt_num(v: f64) -> String {
+    if v == 0.0 {
+        "0".into()
+    } else if v.abs() >= 1e4 || v.abs() < 1e-2 {
+        format!("{v:.2e}")
+    } else {
+        format!("{v:.3}")
+    }
+}
+
+/// Draw frame `f` with `values` (one per particle).
+pub fn draw(f: &FullFrame, vals: &[f64], o: &RenderOptions) -> Image {
+    let p = &f.particles.records;
+    let dim = f.particles.header.dim;
+    // Particle spacing from the volumes.
+    let mut vol: Vec<f64> = p.iter().map(|r| r.volume).filter(|v| *v > 0.0).collect();
+    vol.sort_by(f64::total_cmp);
+    let dv = vol.get(vol.len() / 2).copied().unwrap_or(1e-4);
+    let dx = if dim == 3 { dv.cbrt() } else { dv.sqrt() };
+    // Which particles, drawn in which order.
+    let zs: Vec<f64> = p.iter().map(|r| r.pos[2]).collect();
+    let (zmin, zmax) = zs
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &z| {
+            (a.min(z), b.max(z))
+        });
+    let z0 = o.slice_z.unwrap_or(0.5 * (zmin + zmax));
+    let mut sel: Vec<usize> = (0..p.len())
+        .filter(|&i| p[i].pos[0].is_finite() && p[i].pos[1].is_finite())
+        .filter(|&i| {
+            if dim != 3 {
+                return true;
+            }
+            match o.threshold {
+                Some(t) => vals[i] > t,
+                None => (zs[i] - z0).abs() < dx,
+            }
+        })
+        .collect();
+    // Larger values on top (the ridges stay visible in a projection).
+    sel.sort_by(|&a, &b| vals[a].total_cmp(&vals[b]));
+    let all: Vec<usize> = (0..p.len()).filter(|&i| p[i].pos[0].is_finite()).collect();
+    let bbox = |ids: &[usize]| {
+        ids.iter().fold(
+            (
+                f64::INFINITY,
+                f64::INFINITY,
+                f64::NEG_INFINITY,
+                f64::NEG_INFINITY,
+            ),
+            |(a, b, c, d), &i| {
+                let q = p[i].pos;
+                (a.min(q[0]), b.min(q[1]), c.max(q[0]), d.max(q[1]))
+            },
+        )
+    };
+    let (x0, y0, x1, y1) = bbox(&all);
+    let (x0, y0, x1, y1) = if x0.is_finite() {
+        (x0 - dx, y0 - dx, x1 + dx, y1 + dx)
+    } else {
+        (0.0, 0.0, 1.0, 1.0)
+    };
+    let finite: Vec<f64> = sel
+        .iter()
+        .map(|&i| vals[i])
+        .filter(|v| v.is_finite())
+        .collect();
+    let (mut lo, mut hi) = o.range.unwrap_or_else(|| {
+        finite
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
+                (a.min(v), b.max(v))
+            })
+    });
+    if matches!(o.field, Field::FtleBackward | Field::FtleForward) && o.range.is_none() {
+        lo = lo.min(0.0).max(0.0);
+    }
+    if !(lo.is_finite() && hi.is_finite()) {
+        (lo, hi) = (0.0, 1.0);
+    }
+    if hi <= lo {
+        hi = lo + 1.0;
+    }
+    let margin = 40u32;
+    let bar_w = 150u32;
+    let plot_w = o.width.saturating_sub(2 * margin + bar_w).max(100);
+    let scale = f64::from(plot_w) / (x1 - x0).max(1e-12);
+    let plot_h = (((y1 - y0) * scale).round() as u32).clamp(60, 4000);
+    let title_h = 30u32;
+    let height = (plot_h + 2 * margin + title_h).max(260);
+    let mut img = Image::new(o.width, height);
+    let ox = f64::from(margin);
+    let oy = f64::from(margin + title_h + plot_h);
+    let to_px = |q: [f64; 3]| (ox + (q[0] - x0) * scale, oy - (q[1] - y0) * scale);
+    let r = (0.5 * dx * scale * 1.15).max(1.0);
+    // Frame of the plot area.
+    let gray = [200, 200, 200];
+    img.rect(
+        margin as i64 - 1,
+        (margin + title_h) as i64 - 1,
+        (margin + plot_w) as i64 + 1,
+        (margin + title_h + plot_h) as i64 + 1,
+        [235, 235, 235],
+    );
+    if dim == 3 && o.threshold.is_some() {
+        // Context: every particle's footprint, light grey.
+        for &i in &all {
+            let (cx, cy) = to_px(p[i].pos);
+            img.disc(cx, cy, r, [220, 220, 220]);
+        }
+    }
+    for &i in &sel {
+        let (cx, cy) = to_px(p[i].pos);
+        let v = vals[i];
+        let c = if !v.is_finite() {
+            [255, 0, 255] // unmatched
+        } else if dim != 3 && o.threshold.is_some_and(|t| v <= t) {
+            gray
+        } else {
+            viridis((v - lo) / (hi - lo))
+        };
+        img.disc(cx, cy, r, c);
+    }
+    // Free surface: a dark dot on each free-surface particle.
+    for &i in &sel {
+        if p[i].flags & FREE_SURFACE != 0 {
+            let (cx, cy) = to_px(p[i].pos);
+            img.disc(cx, cy, (r * 0.45).max(0.8), [20, 20, 20]);
+        }
+    }
+    // Colour bar.
+    let bx = (margin + plot_w + 30) as i64;
+    let (by0, by1) = (
+        (margin + title_h) as i64,
+        (margin + title_h + plot_h.max(200)) as i64,
+    );
+    let by1 = by1.min(height as i64 - 20);
+    for y in by0..by1 {
+        let t = 1.0 - (y - by0) as f64 / (by1 - by0 - 1).max(1) as f64;
+        img.rect(bx, y, bx + 24, y + 1, viridis(t));
+    }
+    let black = [0, 0, 0];
+    img.text(bx + 30, by0, 1, &fmt_num(hi), black);
+    img.text(
+        bx + 30,
+        (by0 + by1) / 2 - 4,
+        1,
+        &fmt_num(0.5 * (lo + hi)),
+        black,
+    );
+    img.text(bx + 30, by1 - 8, 1, &fmt_num(lo), black);
+    // Title.
+    let h = &f.particles.header;
+    let mut title = o.title.clone().unwrap_or_else(|| {
+        format!(
+            "{}  frame {}  t = {:.4} s",
+            o.field.label(),
+            h.index,
+            h.time
+        )
+    });
+    if matches!(o.field, Field::FtleBackward | Field::FtleForward) {
+        let w = if o.field == Field::FtleBackward {
+            &f.backward
+        } else {
+            &f.forward
+        };
+        if let Some((_, w)) = w {
+            title.push_str(&format!("  |T| = {w:.4} s"));
+        }
+    }
+    if dim == 3 {
+        title.push_str(&match o.threshold {
+            Some(t) => format!("  (lambda*T > {t}, projected on x-y)"),
+            None => format!("  (slice |z - {z0:.3}| < {dx:.4})"),
+        });
+    }
+    img.text(margin as i64, 12, 2, &title, black);
+    let axis = format!(
+        "x {:.2}..{:.2} m   y {:.2}..{:.2} m   dark dots: free surface",
+        x0, x1, y0, y1
+    );
+    img.text(
+        margin as i64,
+        (height - margin / 2 - 4) as i64,
+        1,
+        &axis,
+        black,
+    );
+    img
+}
+
+/// Render frame index `frame` (`None` = the last frame) of `input` to `output`.
+pub fn render_png(
+    input: &Path,
+    frame: Option<u64>,
+    output: &Path,
+    o: &RenderOptions,
+) -> Result<u64, ReplayError> {
+    let mut a = Assembler::open(input)?;
+    let mut last = None;
+    while let Some(f) = a.next_frame()? {
+        let k = f.index();
+        let hit = frame == Some(k);
+        last = Some(f);
+        if hit {
+            break;
+        }
+    }
+    let Some(f) = last.filter(|f| frame.is_none_or(|k| f.index() == k)) else {
+        return Err(ReplayError::Content {
+            path: input.to_path_buf(),
+            what: match frame {
+                Some(k) => format!("no particle frame with index {k}"),
+                None => "no particle frame".into(),
+            },
+        });
+    };
+    let vals = values(&f, o.field).ok_or_else(|| ReplayError::Content {
+        path: input.to_path_buf(),
+        what: format!(
+            "frame {} has no {} values (FTLE⁽⁺⁾ of the last L frames is never computed; try `replay ftle` first, or an earlier frame)",
+            f.index(),
+            o.field.label()
+        ),
+    })?;
+    draw(&f, &vals, o).write_png(output)?;
+    Ok(f.index())
+}

@@ -1,0 +1,345 @@
+//! `replay` on real recordings (the real binaries under `launch`) and on
+//! damaged files.
+
+use sph_lcs_tests::procs::pipeline_bins;
+use sph_replay::read::{Event, RecordingReader};
+use sph_replay::{ReplayOptions, WindowSpec};
+use sph_wire::FtleRecord;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::OnceLock;
+
+fn tmpdir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("sph-replay-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).expect("temp dir");
+    d
+}
+
+/// A real run recorded once per test process: Taylor–Green (periodic in x and
+/// y) to t = 0.3 s, live sliding window 3 frames, forward lag 2.
+fn recording() -> &'static Path {
+    static P: OnceLock<PathBuf> = OnceLock::new();
+    P.get_or_init(|| {
+        let dir = tmpdir("rec");
+        let out = dir.join("tg.mcap");
+        let scene =
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("../launch/scenes/taylor_green_2d.toml");
+        let st = Command::new(pipeline_bins().join("launch"))
+            .arg(&scene)
+            .args([
+                "--end",
+                "0.3",
+                "--forward-lag",
+                "2",
+                "--backward-window",
+                "3",
+                "-o",
+            ])
+            .arg(&out)
+            .stdin(std::process::Stdio::null())
+            .output()
+            .expect("launch runs");
+        assert!(
+            st.status.success(),
+            "launch failed: {}",
+            String::from_utf8_lossy(&st.stderr)
+        );
+        out
+    })
+}
+
+type Ftle = BTreeMap<(String, u64), (u64, f64, Vec<FtleRecord>)>;
+
+/// Every FTLE message by (topic, frame index): (kind, horizon, records).
+fn ftle_messages(path: &Path) -> Ftle {
+    let mut r = RecordingReader::open(path).expect("open");
+    let mut m = Ftle::new();
+    while let Some(ev) = r.next_event().expect("valid file") {
+        if let Event::Ftle { topic, frame } = ev {
+            assert!(frame.exact_header);
+            m.insert(
+                (topic, frame.header.index),
+                (
+                    u64::from(frame.header.kind),
+                    frame.header.horizon,
+                    frame.records,
+                ),
+            );
+        }
+    }
+    m
+}
+
+fn assert_bitwise_equal(live: &Ftle, replayed: &Ftle) -> usize {
+    assert_eq!(
+        live.keys().collect::<Vec<_>>(),
+        replayed.keys().collect::<Vec<_>>(),
+        "same FTLE messages"
+    );
+    let mut n = 0;
+    for (k, (kind, w, recs)) in live {
+        let (kind2, w2, recs2) = &replayed[k];
+        assert_eq!(kind, kind2, "{k:?}");
+        assert_eq!(w.to_bits(), w2.to_bits(), "{k:?} window");
+        assert_eq!(recs.len(), recs2.len(), "{k:?}");
+        for (a, b) in recs.iter().zip(recs2) {
+            assert_eq!(a.id, b.id);
+            assert_eq!(a.flags, b.flags, "{k:?} particle {}", a.id);
+            assert_eq!(a.pos, b.pos);
+            assert_eq!(
+                a.ftle.to_bits(),
+                b.ftle.to_bits(),
+                "{k:?} particle {}: live {} replay {}",
+                a.id,
+                a.ftle,
+                b.ftle
+            );
+            n += 1;
+        }
+    }
+    n
+}
+
+#[test]
+fn replay_with_the_live_parameters_reproduces_the_live_ftle_channels_bit_for_bit() {
+    let rec = recording();
+    let dir = tmpdir("live");
+    let out = dir.join("re.mcap");
+    let before = std::fs::read(rec).expect("read");
+    let s = sph_replay::replay_ftle(rec, &out, &ReplayOptions::default()).expect("replay");
+    assert_eq!(
+        s.params.backward_window,
+        Some(3),
+        "live window from metadata"
+    );
+    assert_eq!(s.params.forward_lag, 2, "live lag from metadata");
+    assert!(
+        s.params.periodicity.axes[0].is_some() && s.params.periodicity.axes[1].is_some(),
+        "periodic axes from the attached scene"
+    );
+    let n = assert_bitwise_equal(&ftle_messages(rec), &ftle_messages(&out));
+    assert!(n > 1000, "compared {n} values");
+    assert_eq!(
+        std::fs::read(rec).expect("read"),
+        before,
+        "original untouched"
+    );
+    // The output opens the same way: info sees the same channels.
+    let a = sph_replay::info(rec).expect("info");
+    let b = sph_replay::info(&out).expect("info");
+    let topics = |i: &sph_replay::RecordingInfo| {
+        let mut t: Vec<(String, u64)> = i
+            .channels
+            .iter()
+            .map(|c| (c.topic.clone(), c.messages))
+            .collect();
+        t.sort();
+        t
+    };
+    assert_eq!(topics(&a), topics(&b));
+    assert!(b.metadata.contains_key("replay"));
+}
+
+#[test]
+fn other_parameters_change_the_field_and_a_long_lag_gives_forward_ftle_offline() {
+    let rec = recording();
+    let dir = tmpdir("params");
+    let frames = sph_replay::info(rec).expect("info").channels[0].messages as usize;
+    let lag = frames - 1; // longer than the live ring (3 + 1 frames) held
+    let out = dir.join("lag.mcap");
+    let s = sph_replay::replay_ftle(
+        rec,
+        &out,
+        &ReplayOptions {
+            forward_lag: Some(lag),
+            backward_window: WindowSpec::RefPos,
+            copy_particles: false,
+            ..ReplayOptions::default()
+        },
+    )
+    .expect("replay");
+    assert_eq!(s.forward, 1, "FTLE+ of frame 0 over the whole run");
+    assert_eq!(s.backward as usize, frames);
+    assert_eq!(s.params.forward_lag, lag);
+    let m = ftle_messages(&out);
+    let (_, w, f) = &m[&("/ftle/forward".to_string(), 0)];
+    assert!(*w > 0.0);
+    assert!(f.iter().all(|r| r.ftle.is_finite() && r.ftle >= 0.0));
+    // Eq. (16) and a wider kernel give a different, still finite field.
+    let out16 = dir.join("eq16.mcap");
+    sph_replay::replay_ftle(
+        rec,
+        &out16,
+        &ReplayOptions {
+            kernel: ftle::KernelConfiguration::Reference,
+            h_factor: 1.5,
+            ..ReplayOptions::default()
+        },
+    )
+    .expect("replay eq16");
+    let live = ftle_messages(rec);
+    let e16 = ftle_messages(&out16);
+    let k = ("/ftle/backward".to_string(), 2);
+    let differs = live[&k]
+        .2
+        .iter()
+        .zip(&e16[&k].2)
+        .any(|(a, b)| a.ftle != b.ftle);
+    assert!(differs, "other parameters, other values");
+    assert!(e16[&k].2.iter().all(|r| r.ftle.is_finite()));
+}
+
+#[test]
+fn info_reports_channels_counts_time_range_and_run_metadata() {
+    let i = sph_replay::info(recording()).expect("info");
+    assert!(i.indexed && i.truncated_at.is_none());
+    let by: BTreeMap<_, _> = i
+        .channels
+        .iter()
+        .map(|c| (c.topic.as_str(), c.messages))
+        .collect();
+    let n = by["/particles"];
+    assert!(n >= 3);
+    assert_eq!(by["/ftle/backward"], n);
+    assert_eq!(by["/ftle/forward"], n - 2);
+    assert_eq!(by["/frame_headers"], n + n + n - 2);
+    assert_eq!(i.dim, Some(2));
+    let (t0, t1) = i.time_range.expect("time range");
+    assert!(t0 == 0.0 && (t1 - 0.3).abs() < 1e-9, "{t0} {t1}");
+    assert_eq!(i.metadata["run"]["forward_lag_frames"], "2");
+    assert_eq!(i.attachments.len(), 1);
+    let j = i.json();
+    assert_eq!(j["channels"][0]["topic"], "/particles");
+    assert_eq!(j["metadata"]["run_end"]["end"], "Complete");
+    assert!(i.table().contains("/ftle/forward"));
+}
+
+#[test]
+fn export_writes_a_vtp_per_frame_and_a_pvd_series_with_ftle_fields() {
+    let dir = tmpdir("vtk");
+    let s = sph_replay::export_vtk(recording(), &dir).expect("export");
+    assert!(s.frames >= 3);
+    assert_eq!(s.with_backward, s.frames);
+    assert_eq!(s.with_forward, s.frames - 2);
+    let pvd = std::fs::read_to_string(&s.pvd).expect("pvd");
+    assert_eq!(pvd.matches("<DataSet").count() as u64, s.frames);
+    let v = std::fs::read_to_string(dir.join("frame_000000.vtp")).expect("vtp");
+    for name in [
+        "velocity",
+        "pressure",
+        "density",
+        "\"id\"",
+        "flags",
+        "ftle_backward_lambdaT",
+        "ftle_forward_lambdaT",
+        "Points",
+    ] {
+        assert!(v.contains(name), "{name} in the vtp");
+    }
+}
+
+fn png_size(p: &Path) -> (u32, u32) {
+    let b = std::fs::read(p).expect("png");
+    assert_eq!(&b[..8], b"\x89PNG\r\n\x1a\n");
+    let w = u32::from_be_bytes(b[16..20].try_into().unwrap());
+    let h = u32::from_be_bytes(b[20..24].try_into().unwrap());
+    (w, h)
+}
+
+#[test]
+fn png_and_the_window_study_write_pictures_and_a_table() {
+    let dir = tmpdir("png");
+    let out = dir.join("f.png");
+    let k = sph_replay::render_png(
+        recording(),
+        Some(1),
+        &out,
+        &sph_replay::RenderOptions::new(sph_replay::Field::FtleForward),
+    )
+    .expect("png");
+    assert_eq!(k, 1);
+    assert_eq!(png_size(&out).0, 1000);
+    let err = sph_replay::render_png(
+        recording(),
+        Some(9999),
+        &out,
+        &sph_replay::RenderOptions::new(sph_replay::Field::Speed),
+    )
+    .expect_err("no such frame");
+    assert!(err.to_string().contains("9999"));
+    let o = sph_replay::StudyOptions {
+        windows: vec![1, 2, 3, 4],
+        frame: None,
+        threshold: 2.0,
+        h_factor: 1.0,
+        width: 600,
+    };
+    let (rows, md) = sph_replay::study_windows(recording(), &dir, &o).expect("study");
+    assert_eq!(rows.len(), 4);
+    assert!(rows.windows(2).all(|w| w[1].window_s > w[0].window_s));
+    // Stretching grows with the window in Taylor–Green's strain.
+    assert!(rows[3].mean > rows[0].mean, "{rows:?}");
+    for r in &rows {
+        assert_eq!(png_size(&r.png).0, 600);
+    }
+    let t = std::fs::read_to_string(md).expect("table");
+    assert_eq!(t.matches("| ").count() > 20, true);
+}
+
+/// Every prefix of a real file reads without panicking: each is either the
+/// frames it holds (a killed writer) or an error naming the file and offset.
+#[test]
+fn a_truncated_recording_replays_the_frames_it_holds() {
+    let rec = recording();
+    let bytes = std::fs::read(rec).expect("read");
+    let dir = tmpdir("trunc");
+    let cut = dir.join("cut.mcap");
+    // The recorder's chunks are 16 MiB: a small run is one chunk, so cut the
+    // uncompressed-chunk-free way: rewrite with small chunks first.
+    let small = dir.join("small.mcap");
+    sph_replay::replay_ftle(
+        rec,
+        &small,
+        &ReplayOptions {
+            writer: recorder::WriterOptions {
+                chunk_size: 64 << 10,
+                ..recorder::WriterOptions::default()
+            },
+            ..ReplayOptions::default()
+        },
+    )
+    .expect("rewrite");
+    let small_bytes = std::fs::read(&small).expect("read");
+    let full = sph_replay::info(&small).expect("info").channels[0].messages;
+    std::fs::write(&cut, &small_bytes[..small_bytes.len() * 6 / 10]).expect("write");
+    let i = sph_replay::info(&cut).expect("a truncated file is readable");
+    assert!(i.truncated_at.is_some());
+    let held = i.channels[0].messages;
+    assert!(held > 0 && held < full, "{held} of {full}");
+    let s = sph_replay::replay_ftle(&cut, &dir.join("re.mcap"), &ReplayOptions::default())
+        .expect("replay of a truncated file");
+    assert!(s.truncated_at.is_some());
+    assert!(s.frames > 0 && s.frames <= held);
+    // A prefix that is not even a header: an error naming the file.
+    std::fs::write(&cut, &bytes[..5]).expect("write");
+    let e = sph_replay::info(&cut).expect_err("5 bytes are not a recording");
+    assert!(e.to_string().contains("cut.mcap"), "{e}");
+}
+
+#[test]
+fn a_corrupt_byte_is_an_error_naming_the_file_and_offset() {
+    let rec = recording();
+    let mut bytes = std::fs::read(rec).expect("read");
+    let dir = tmpdir("corrupt");
+    let bad = dir.join("bad.mcap");
+    let at = bytes.len() / 2;
+    bytes[at] ^= 0x5a;
+    std::fs::write(&bad, &bytes).expect("write");
+    let e = sph_replay::replay_ftle(&bad, &dir.join("o.mcap"), &ReplayOptions::default())
+        .expect_err("corrupt chunk");
+    let msg = e.to_string();
+    assert!(msg.contains("bad.mcap") && msg.contains("byte"), "{msg}");
+    assert!(msg.contains("recorder recover"), "{msg}");
+}
