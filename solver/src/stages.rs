@@ -16,6 +16,10 @@ use sph_core::{Matrix, Vector};
 /// surface, an isolated particle) the stage falls back to L = I.
 pub const RENORM_COND_MAX: f64 = 1.0e3;
 
+/// Smallest eigenvalue of L⁻¹ below which a particle counts as near the free
+/// surface for the shifting correction (interior particles have λ ≈ 1).
+pub const NEAR_SURFACE_LAMBDA: f64 = 0.9;
+
 /// Run `f(i, &mut out[i])` for every element of `out` in parallel (serial below
 /// 2048 elements, where rayon's overhead dominates).
 #[inline]
@@ -372,7 +376,9 @@ pub fn free_surface<V: Vector>(
 /// 2017): δr_i = −A h U Δt ∇C_i with the reference velocity U (not the local
 /// |u_i|, which vanishes at stagnation points where disorder starts), with
 /// ∇C_i = Σ_j [1 + 0.2 (W_ij / W(Δx))⁴] ∇_i W_ij ΔV_j; on free-surface particles
-/// the normal component is removed, δr = (I − n⊗n) δr. |δr| is capped at 0.1 Δx.
+/// the normal component is removed, δr = (I − n⊗n) δr, on free-surface
+/// particles and on particles with λ < [`NEAR_SURFACE_LAMBDA`]. |δr| is capped
+/// at 0.1 Δx.
 pub fn shift<V: Vector, const SURFACE: bool>(
     f: &mut Fields<V>,
     ctx: &Ctx<V>,
@@ -381,7 +387,8 @@ pub fn shift<V: Vector, const SURFACE: bool>(
     dt: f64,
 ) {
     let n = f.n_fluid;
-    let (pos, vol, grid, flags, normal) = (&f.pos, &f.vol, &f.grid, &f.flags, &f.normal);
+    let (pos, vol, grid, flags, normal, lambda) =
+        (&f.pos, &f.vol, &f.grid, &f.flags, &f.normal, &f.lambda);
     let kernel = &ctx.kernel;
     let wdx = kernel.w(ctx.dx);
     let h = kernel.h;
@@ -396,7 +403,13 @@ pub fn shift<V: Vector, const SURFACE: bool>(
             gc += kernel.grad(xij, r) * ((1.0 + 0.2 * q2 * q2) * vol[j]);
         });
         let mut dr = gc * (-a * h * u_ref * dt);
-        if SURFACE && flags[i] & sph_core::frame::flags::FREE_SURFACE != 0 {
+        // Free-surface particles and their neighbourhood (kernel deficiency
+        // λ < NEAR_SURFACE_LAMBDA) shift only tangentially: a normal shift there
+        // would inflate the free surface and add potential energy.
+        if SURFACE
+            && (flags[i] & sph_core::frame::flags::FREE_SURFACE != 0
+                || lambda[i] < NEAR_SURFACE_LAMBDA)
+        {
             let nr = normal[i];
             dr -= nr * dr.dot(nr);
         }
