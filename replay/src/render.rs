@@ -307,7 +307,7 @@ pub fn draw(f: &FullFrame, vals: &[f64], o: &RenderOptions) -> Image {
     let ox = f64::from(margin);
     let oy = f64::from(margin + title_h + plot_h);
     let to_px = |q: [f64; 3]| (ox + (q[0] - x0) * scale, oy - (q[1] - y0) * scale);
-    let r = (0.5 * dx * scale * 1.15).max(1.0);
+    let r = (0.62 * dx * scale).max(1.0);
     // Frame of the plot area.
     let gray = [200, 200, 200];
     img.rect(
@@ -390,7 +390,12 @@ pub fn draw(f: &FullFrame, vals: &[f64], o: &RenderOptions) -> Image {
             None => format!("  (slice |z - {z0:.3}| < {dx:.4})"),
         });
     }
-    img.text(margin as i64, 12, 2, &title, black);
+    let ts = if (title.len() as u32) * 16 + margin < o.width {
+        2
+    } else {
+        1
+    };
+    img.text(margin as i64, 12, ts, &title, black);
     let axis = format!(
         "x {:.2}..{:.2} m   y {:.2}..{:.2} m   dark dots: free surface",
         x0, x1, y0, y1
