@@ -149,6 +149,10 @@ pub struct RecordingReader<R = File> {
     last_header: Option<FrameHeader>,
     queue: std::collections::VecDeque<Event>,
     done: bool,
+    /// The source returned end of file.
+    eof: bool,
+    /// Offset of a record torn by a killed writer (see `torn_record`).
+    torn_at: Option<u64>,
     truncated_at: Option<u64>,
     saw_footer: bool,
     saw_summary: bool,
@@ -167,12 +171,50 @@ impl<R> std::fmt::Debug for RecordingReader<R> {
 impl RecordingReader<File> {
     /// Open `path` for streaming.
     pub fn open(path: &Path) -> Result<Self, RecordingReadError> {
-        let file = File::open(path).map_err(|source| RecordingReadError::Io {
+        let io = |source| RecordingReadError::Io {
             path: path.to_path_buf(),
             source,
-        })?;
-        Ok(Self::new(path, file))
+        };
+        let mut file = File::open(path).map_err(io)?;
+        let torn = torn_record(&mut file).map_err(io)?;
+        let mut r = Self::new(path, file);
+        r.torn_at = torn;
+        Ok(r)
     }
+}
+
+/// Walk the top-level record framing (opcode, u64 length) without reading
+/// the bodies: the offset of the first record that runs past the end of the
+/// file or still has the writer's placeholder length `!0` (a chunk being
+/// written when the writer was killed), `None` when the framing is whole.
+fn torn_record(file: &mut File) -> std::io::Result<Option<u64>> {
+    use std::io::{Seek, SeekFrom};
+    let size = file.metadata()?.len();
+    let mut pos = 8u64;
+    let mut head = [0u8; 9];
+    let found = loop {
+        if pos >= size {
+            break None;
+        }
+        if pos + 9 > size {
+            break Some(pos);
+        }
+        file.seek(SeekFrom::Start(pos))?;
+        file.read_exact(&mut head)?;
+        let len = u64::from_le_bytes(head[1..9].try_into().unwrap_or([0xff; 8]));
+        let end = pos.checked_add(9).and_then(|p| p.checked_add(len));
+        match end {
+            Some(e) if len != u64::MAX && e <= size => {
+                if head[0] == mcap::records::op::FOOTER {
+                    break None;
+                }
+                pos = e;
+            }
+            _ => break Some(pos),
+        }
+    };
+    file.seek(SeekFrom::Start(0))?;
+    Ok(found)
 }
 
 impl<R: Read> RecordingReader<R> {
@@ -192,6 +234,8 @@ impl<R: Read> RecordingReader<R> {
             last_header: None,
             queue: Default::default(),
             done: false,
+            eof: false,
+            torn_at: None,
             truncated_at: None,
             saw_footer: false,
             saw_summary: false,
@@ -278,6 +322,7 @@ impl<R: Read> RecordingReader<R> {
                     }
                 };
                 self.offset += n as u64;
+                self.eof |= n == 0;
                 self.reader.notify_read(n);
                 Ok(())
             }
@@ -291,10 +336,14 @@ impl<R: Read> RecordingReader<R> {
                 };
                 self.on_record(rec)
             }
-            Err(mcap::McapError::UnexpectedEof) if self.offset > 8 => {
-                // A file whose writer was killed: keep what was complete.
+            Err(mcap::McapError::UnexpectedEof | mcap::McapError::UnexpectedEoc)
+                if self.offset > 8
+                    && (self.eof || self.torn_at.is_some_and(|t| self.offset > t)) =>
+            {
+                // The file ends inside a record or chunk: a writer killed
+                // with -9. Keep what was complete.
                 self.finish_pending();
-                self.truncated_at = Some(self.offset);
+                self.truncated_at = Some(self.torn_at.unwrap_or(self.offset).min(self.offset));
                 self.done = true;
                 Ok(())
             }

@@ -343,3 +343,64 @@ fn a_corrupt_byte_is_an_error_naming_the_file_and_offset() {
     assert!(msg.contains("bad.mcap") && msg.contains("byte"), "{msg}");
     assert!(msg.contains("recorder recover"), "{msg}");
 }
+
+/// A real crash: the recorder is killed with -9 mid-run (its file has no
+/// summary and maybe a torn chunk); replay works on the frames it holds.
+#[test]
+fn a_recording_from_a_killed_recorder_replays_the_frames_it_holds() {
+    use std::time::{Duration, Instant};
+    let dir = tmpdir("kill9");
+    let out = dir.join("gyre.mcap");
+    let err = dir.join("launch.err");
+    let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("../launch/scenes/double_gyre_2d.toml");
+    let mut child = Command::new(pipeline_bins().join("launch"))
+        .arg(&scene)
+        .arg("-o")
+        .arg(&out)
+        .stdin(std::process::Stdio::null())
+        .stdout(std::process::Stdio::null())
+        .stderr(std::fs::File::create(&err).expect("stderr file"))
+        .spawn()
+        .expect("launch starts");
+    let t = Instant::now();
+    let pid: i32 = loop {
+        let e = std::fs::read_to_string(&err).unwrap_or_default();
+        if let Some(p) = e
+            .lines()
+            .find(|l| l.starts_with("launch: pids"))
+            .and_then(|l| {
+                l.split_whitespace()
+                    .find_map(|kv| kv.strip_prefix("recorder="))
+            })
+        {
+            break p.parse().expect("pid");
+        }
+        assert!(t.elapsed() < Duration::from_secs(60), "no pids line:\n{e}");
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    // Wait until a few chunks are on disk, then kill the recorder.
+    while std::fs::metadata(&out).map(|m| m.len()).unwrap_or(0) < 12 << 20 {
+        assert!(
+            t.elapsed() < Duration::from_secs(120),
+            "recording did not grow"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    // SAFETY: plain kill(2) of a child process we started (through launch).
+    assert_eq!(unsafe { libc::kill(pid, libc::SIGKILL) }, 0);
+    let st = child.wait().expect("launch exits");
+    assert!(!st.success(), "launch reports the killed recorder");
+    let i = sph_replay::info(&out).expect("a crashed run's file is readable");
+    assert!(!i.indexed, "no summary after kill -9");
+    let held = i
+        .channels
+        .iter()
+        .find(|c| c.topic == "/particles")
+        .map_or(0, |c| c.messages);
+    assert!(held >= 2, "frames held: {held}");
+    let s = sph_replay::replay_ftle(&out, &dir.join("re.mcap"), &ReplayOptions::default())
+        .expect("replay of a crashed run");
+    assert!(s.frames >= 2 && s.frames <= held);
+    assert_eq!(s.backward, s.frames);
+    let _ = std::fs::remove_dir_all(&dir);
+}
