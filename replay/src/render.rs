@@ -288,7 +288,7 @@ pub fn draw(f: &FullFrame, vals: &[f64], o: &RenderOptions) -> Image {
             })
     });
     if matches!(o.field, Field::FtleBackward | Field::FtleForward) && o.range.is_none() {
-        lo = lo.min(0.0).max(0.0);
+        lo = 0.0; // λT ≥ 0: the colour scale starts at 0
     }
     if !(lo.is_finite() && hi.is_finite()) {
         (lo, hi) = (0.0, 1.0);

@@ -51,10 +51,10 @@ impl RunMeta {
                 name,
                 media_type,
                 data,
-            } if media_type == "application/toml" || name.ends_with(".toml") => {
-                if self.scene.is_none() {
-                    self.scene = Some((name.clone(), String::from_utf8_lossy(data).into_owned()));
-                }
+            } if self.scene.is_none()
+                && (media_type == "application/toml" || name.ends_with(".toml")) =>
+            {
+                self.scene = Some((name.clone(), String::from_utf8_lossy(data).into_owned()));
             }
             _ => {}
         }

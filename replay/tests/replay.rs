@@ -285,7 +285,7 @@ fn png_and_the_window_study_write_pictures_and_a_table() {
         assert_eq!(png_size(&r.png).0, 600);
     }
     let t = std::fs::read_to_string(md).expect("table");
-    assert_eq!(t.matches("| ").count() > 20, true);
+    assert!(t.matches("| ").count() > 20, "{t}");
 }
 
 /// Every prefix of a real file reads without panicking: each is either the
