@@ -4,6 +4,7 @@
 //! a threshold the particles with λT above it projected (the paper's Fig. 12).
 
 use crate::assemble::{Assembler, FullFrame};
+use crate::run_meta::{bodies_of_scene, Body};
 use crate::{io_err, ReplayError};
 use sph_core::frame::flags::FREE_SURFACE;
 use std::path::Path;
@@ -63,6 +64,9 @@ pub struct RenderOptions {
     pub range: Option<(f64, f64)>,
     /// Title drawn in the top left.
     pub title: Option<String>,
+    /// Solids to draw (from the attached scene): bodies filled grey, walls
+    /// as dark lines.
+    pub bodies: Vec<Body>,
 }
 
 impl RenderOptions {
@@ -75,6 +79,7 @@ impl RenderOptions {
             slice_z: None,
             range: None,
             title: None,
+            bodies: Vec::new(),
         }
     }
 }
@@ -270,11 +275,15 @@ pub fn draw(f: &FullFrame, vals: &[f64], o: &RenderOptions) -> Image {
         )
     };
     let (x0, y0, x1, y1) = bbox(&all);
-    let (x0, y0, x1, y1) = if x0.is_finite() {
+    let (mut x0, mut y0, mut x1, mut y1) = if x0.is_finite() {
         (x0 - dx, y0 - dx, x1 + dx, y1 + dx)
     } else {
         (0.0, 0.0, 1.0, 1.0)
     };
+    for (lo, hi) in o.bodies.iter().filter_map(Body::bbox) {
+        (x0, y0) = (x0.min(lo[0] - dx), y0.min(lo[1] - dx));
+        (x1, y1) = (x1.max(hi[0] + dx), y1.max(hi[1] + dx));
+    }
     let finite: Vec<f64> = sel
         .iter()
         .map(|&i| vals[i])
@@ -316,6 +325,14 @@ pub fn draw(f: &FullFrame, vals: &[f64], o: &RenderOptions) -> Image {
         (margin + plot_w) as i64 + 1,
         (margin + title_h + plot_h) as i64 + 1,
         [235, 235, 235],
+    );
+    draw_bodies(
+        &mut img,
+        &o.bodies,
+        (x0, y0),
+        (ox, oy),
+        scale,
+        (margin, title_h, plot_w, plot_h),
     );
     if dim == 3 && o.threshold.is_some() {
         // Context: every particle's footprint, light grey.
@@ -374,7 +391,7 @@ pub fn draw(f: &FullFrame, vals: &[f64], o: &RenderOptions) -> Image {
             h.time
         )
     });
-    if matches!(o.field, Field::FtleBackward | Field::FtleForward) {
+    if o.title.is_none() && matches!(o.field, Field::FtleBackward | Field::FtleForward) {
         let w = if o.field == Field::FtleBackward {
             &f.backward
         } else {
@@ -397,7 +414,7 @@ pub fn draw(f: &FullFrame, vals: &[f64], o: &RenderOptions) -> Image {
     };
     img.text(margin as i64, 12, ts, &title, black);
     let axis = format!(
-        "x {:.2}..{:.2} m   y {:.2}..{:.2} m   dark dots: free surface",
+        "x {:.2}..{:.2} m   y {:.2}..{:.2} m   dark dots: free surface, dark lines: walls",
         x0, x1, y0, y1
     );
     img.text(
@@ -408,6 +425,95 @@ pub fn draw(f: &FullFrame, vals: &[f64], o: &RenderOptions) -> Image {
         black,
     );
     img
+}
+
+/// Bodies filled grey, container walls and planes as dark lines, clipped to
+/// the plot area.
+fn draw_bodies(
+    img: &mut Image,
+    bodies: &[Body],
+    (x0, y0): (f64, f64),
+    (ox, oy): (f64, f64),
+    scale: f64,
+    (margin, title_h, plot_w, plot_h): (u32, u32, u32, u32),
+) {
+    let (px0, py0) = (margin as i64, (margin + title_h) as i64);
+    let (px1, py1) = (px0 + plot_w as i64, py0 + plot_h as i64);
+    let world = |px: i64, py: i64| {
+        (
+            x0 + (px as f64 + 0.5 - ox) / scale,
+            y0 + (oy - py as f64 - 0.5) / scale,
+        )
+    };
+    let to_px = |x: f64, y: f64| (ox + (x - x0) * scale, oy - (y - y0) * scale);
+    let wall = [60, 60, 60];
+    for b in bodies {
+        match b {
+            Body::Container { min, max } => {
+                let (a, c) = (to_px(min[0], min[1]), to_px(max[0], max[1]));
+                let (l, r) = (a.0.round() as i64, c.0.round() as i64);
+                let (bot, top) = (a.1.round() as i64, c.1.round() as i64);
+                let clip = |v: i64, lo: i64, hi: i64| v.clamp(lo, hi);
+                // Left, right, bottom and top walls, 3 px thick, outside the box.
+                img.rect(
+                    clip(l - 3, px0, px1),
+                    clip(top, py0, py1),
+                    clip(l, px0, px1),
+                    clip(bot + 3, py0, py1),
+                    wall,
+                );
+                img.rect(
+                    clip(r, px0, px1),
+                    clip(top, py0, py1),
+                    clip(r + 3, px0, px1),
+                    clip(bot + 3, py0, py1),
+                    wall,
+                );
+                img.rect(
+                    clip(l - 3, px0, px1),
+                    clip(bot, py0, py1),
+                    clip(r + 3, px0, px1),
+                    clip(bot + 3, py0, py1),
+                    wall,
+                );
+                img.rect(
+                    clip(l - 3, px0, px1),
+                    clip(top - 3, py0, py1),
+                    clip(r + 3, px0, px1),
+                    clip(top, py0, py1),
+                    wall,
+                );
+            }
+            Body::Plane { point, normal } => {
+                // Pixels within 1.5 px of the line, on the solid side.
+                for py in py0..py1 {
+                    for px in px0..px1 {
+                        let (x, y) = world(px, py);
+                        let d = (x - point[0]) * normal[0] + (y - point[1]) * normal[1];
+                        let n = (normal[0].hypot(normal[1])).max(1e-300);
+                        let dpx = d / n * scale;
+                        if (-3.0..=0.0).contains(&dpx) {
+                            img.set(px, py, wall);
+                        }
+                    }
+                }
+            }
+            _ => {
+                let Some((lo, hi)) = b.bbox() else { continue };
+                let (a, c) = (to_px(lo[0], lo[1]), to_px(hi[0], hi[1]));
+                let (qx0, qx1) = ((a.0.floor() as i64).max(px0), (c.0.ceil() as i64).min(px1));
+                let (qy0, qy1) = ((c.1.floor() as i64).max(py0), (a.1.ceil() as i64).min(py1));
+                for py in qy0..qy1 {
+                    for px in qx0..qx1 {
+                        let (x, y) = world(px, py);
+                        if b.contains(x, y) {
+                            img.set(px, py, [120, 120, 120]);
+                        }
+                    }
+                }
+            }
+        }
+    }
 }
 
 /// Render frame index `frame` (`None` = the last frame) of `input` to `output`.
@@ -444,6 +550,12 @@ pub fn render_png(
             o.field.label()
         ),
     })?;
-    draw(&f, &vals, o).write_png(output)?;
+    let mut o = o.clone();
+    if o.bodies.is_empty() {
+        if let Some((_, text)) = &a.meta.scene {
+            o.bodies = bodies_of_scene(text);
+        }
+    }
+    draw(&f, &vals, &o).write_png(output)?;
     Ok(f.index())
 }

@@ -204,6 +204,9 @@ fn evaluate<V: FtleVector>(
         let mut ro = RenderOptions::new(Field::FtleBackward);
         ro.width = o.width;
         ro.range = Some((0.0, hi.max(1e-12)));
+        if let Some((_, text)) = &meta.scene {
+            ro.bodies = crate::run_meta::bodies_of_scene(text);
+        }
         ro.title = Some(format!(
             "FTLE- lambda*T  frame {}  t = {:.3} s  T = {:.3} s ({} frames)",
             header.index, header.time, r.window, w
