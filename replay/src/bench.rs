@@ -60,7 +60,7 @@ pub fn bench(input: &Path, threads: usize) -> Result<(), ReplayError> {
                 let mut b = FtleBookkeeper::<DVec3>::new(&params, h0.h)?;
                 for (h, r) in &frames {
                     b.on_frame(*h, r, |m| -> Result<(), ReplayError> {
-                        std::hint::black_box(m.record(0));
+                        std::hint::black_box((!m.is_empty()).then(|| m.record(0)));
                         Ok(())
                     })?;
                 }
@@ -68,7 +68,7 @@ pub fn bench(input: &Path, threads: usize) -> Result<(), ReplayError> {
                 let mut b = FtleBookkeeper::<DVec2>::new(&params, h0.h)?;
                 for (h, r) in &frames {
                     b.on_frame(*h, r, |m| -> Result<(), ReplayError> {
-                        std::hint::black_box(m.record(0));
+                        std::hint::black_box((!m.is_empty()).then(|| m.record(0)));
                         Ok(())
                     })?;
                 }
