@@ -38,6 +38,8 @@ pub struct RecordingInfo {
     pub metadata: BTreeMap<String, BTreeMap<String, String>>,
     /// Attachments: `(name, media type, bytes)`.
     pub attachments: Vec<(String, String, usize)>,
+    /// The attached scene file: `(name, text)`.
+    pub scene: Option<(String, String)>,
     /// Dimension, smoothing length and particle count of the first frame.
     pub dim: Option<u32>,
     /// Smoothing length h of the first frame (m).
@@ -92,7 +94,14 @@ pub fn info(path: &Path) -> Result<RecordingInfo, ReplayError> {
                 name,
                 media_type,
                 data,
-            } => out.attachments.push((name, media_type, data.len())),
+            } => {
+                if out.scene.is_none()
+                    && (media_type == "application/toml" || name.ends_with(".toml"))
+                {
+                    out.scene = Some((name.clone(), String::from_utf8_lossy(&data).into_owned()));
+                }
+                out.attachments.push((name, media_type, data.len()))
+            }
             Event::Particles(f) => {
                 if out.dim.is_none() {
                     out.dim = Some(f.header.dim);
@@ -201,6 +210,12 @@ impl RecordingInfo {
         for (name, ty, n) in &self.attachments {
             let _ = writeln!(s, "\nattachment {name} ({ty}, {n} bytes)");
         }
+        if let Some((name, text)) = &self.scene {
+            let _ = writeln!(s, "\nscene ({name}):");
+            for line in text.lines() {
+                let _ = writeln!(s, "  {line}");
+            }
+        }
         s
     }
 
@@ -233,6 +248,7 @@ impl RecordingInfo {
             "time_range_s": self.time_range.map(|(a, b)| [a, b]),
             "channels": channels,
             "metadata": self.metadata,
+            "scene": self.scene.as_ref().map(|(n, t)| json!({"name": n, "text": t})),
             "attachments": self.attachments.iter().map(|(n, t, b)| json!({"name": n, "media_type": t, "bytes": b})).collect::<Vec<_>>(),
         })
     }

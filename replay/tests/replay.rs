@@ -214,6 +214,11 @@ fn info_reports_channels_counts_time_range_and_run_metadata() {
     assert_eq!(j["channels"][0]["topic"], "/particles");
     assert_eq!(j["metadata"]["run_end"]["end"], "Complete");
     assert!(i.table().contains("/ftle/forward"));
+    let (_, scene) = i.scene.as_ref().expect("scene attached");
+    assert!(scene.contains("periodic"), "the Taylor–Green scene text");
+    assert!(j["scene"]["text"]
+        .as_str()
+        .is_some_and(|t| t.contains("[domain]")));
 }
 
 #[test]
