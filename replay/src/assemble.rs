@@ -40,6 +40,35 @@ fn align(frame: &Frame<ParticleRecord>, ftle: &Frame<FtleRecord>) -> Vec<f64> {
         .collect()
 }
 
+/// A particle frame standing in for a missing one: positions and ids of the
+/// FTLE records; no velocity, pressure or volume (NaN), flags 0.
+fn particles_from_ftle(f: &Frame<FtleRecord>) -> Frame<ParticleRecord> {
+    Frame {
+        header: sph_wire::FrameHeader {
+            kind: sph_wire::kind::PARTICLES,
+            horizon: 0.0,
+            ..f.header
+        },
+        log_time: f.log_time,
+        records: f
+            .records
+            .iter()
+            .map(|r| ParticleRecord {
+                pos: r.pos,
+                vel: [f64::NAN; 3],
+                ref_pos: [f64::NAN; 3],
+                rho: f64::NAN,
+                pressure: f64::NAN,
+                volume: f64::NAN,
+                id: r.id,
+                flags: 0,
+                reserved: 0,
+            })
+            .collect(),
+        exact_header: f.exact_header,
+    }
+}
+
 /// Streams [`FullFrame`]s in index order.
 #[derive(Debug)]
 pub struct Assembler {
@@ -95,6 +124,15 @@ impl Assembler {
         ok(f.backward.is_some(), self.last_b) && ok(f.forward.is_some(), self.last_f)
     }
 
+    /// True for a `replay ftle --ftle-only` output (no `/particles`).
+    fn ftle_only(&self) -> bool {
+        self.meta
+            .metadata
+            .get("replay")
+            .and_then(|m| m.get("particles"))
+            .is_some_and(|v| v == "omitted")
+    }
+
     /// The next frame, `None` at the end.
     pub fn next_frame(&mut self) -> Result<Option<FullFrame>, ReplayError> {
         loop {
@@ -144,6 +182,11 @@ impl Assembler {
                     &mut self.last_f
                 };
                 *last = Some(last.map_or(k, |l| l.max(k)));
+                if backward && !self.held.contains_key(&k) && self.ftle_only() {
+                    // `replay ftle --ftle-only` output: the FTLE⁻ records carry
+                    // positions and ids, enough for pictures and VTK.
+                    self.on_event(Event::Particles(particles_from_ftle(&frame)));
+                }
                 match self.held.get_mut(&k) {
                     Some(f) => {
                         let v = Some((align(&f.particles, &frame), frame.header.horizon));

@@ -235,8 +235,14 @@ pub fn draw(f: &FullFrame, vals: &[f64], o: &RenderOptions) -> Image {
     // Particle spacing from the volumes.
     let mut vol: Vec<f64> = p.iter().map(|r| r.volume).filter(|v| *v > 0.0).collect();
     vol.sort_by(f64::total_cmp);
-    let dv = vol.get(vol.len() / 2).copied().unwrap_or(1e-4);
-    let dx = if dim == 3 { dv.cbrt() } else { dv.sqrt() };
+    // Without volumes (an FTLE-only file) the spacing is h / 2 (h/Δx = 2).
+    let h2 = f.particles.header.h * 0.5;
+    let fallback = if h2.is_finite() && h2 > 0.0 { h2 } else { 0.01 };
+    let dx = match vol.get(vol.len() / 2) {
+        Some(&dv) if dim == 3 => dv.cbrt(),
+        Some(&dv) => dv.sqrt(),
+        None => fallback,
+    };
     // Which particles, drawn in which order.
     let zs: Vec<f64> = p.iter().map(|r| r.pos[2]).collect();
     let (zmin, zmax) = zs

@@ -244,6 +244,15 @@ pub fn replay_ftle(
     );
     rmeta.insert("kernel".into(), format!("{:?}", params.kernel));
     rmeta.insert("h_factor".into(), params.h_factor.to_string());
+    rmeta.insert(
+        "particles".into(),
+        if opts.copy_particles {
+            "copied"
+        } else {
+            "omitted"
+        }
+        .into(),
+    );
     for (name, m) in &meta.metadata {
         let mut m = m.clone();
         if name == "run" {

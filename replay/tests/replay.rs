@@ -167,6 +167,14 @@ fn other_parameters_change_the_field_and_a_long_lag_gives_forward_ftle_offline()
     let (_, w, f) = &m[&("/ftle/forward".to_string(), 0)];
     assert!(*w > 0.0);
     assert!(f.iter().all(|r| r.ftle.is_finite() && r.ftle >= 0.0));
+    // An FTLE-only output still draws (positions come from the FTLE records).
+    sph_replay::render_png(
+        &out,
+        Some(0),
+        &dir.join("lag.png"),
+        &sph_replay::RenderOptions::new(sph_replay::Field::FtleForward),
+    )
+    .expect("png of an FTLE-only file");
     // Eq. (16) and a wider kernel give a different, still finite field.
     let out16 = dir.join("eq16.mcap");
     sph_replay::replay_ftle(
