@@ -23,7 +23,10 @@ fn main() {
     let side = (n as f64).sqrt() as usize;
     let recs: Vec<ParticleRecord> = (0..n)
         .map(|i| {
-            let (x, y) = ((i % side) as f64 * 0.01 + 1e-3 * rnd(), (i / side) as f64 * 0.01 + 1e-3 * rnd());
+            let (x, y) = (
+                (i % side) as f64 * 0.01 + 1e-3 * rnd(),
+                (i / side) as f64 * 0.01 + 1e-3 * rnd(),
+            );
             ParticleRecord {
                 pos: [x, y, 0.0],
                 vel: [(y * 3.0).sin() + 1e-3 * rnd(), (x * 3.0).cos(), 0.0],
@@ -40,17 +43,31 @@ fn main() {
     let bytes = ParticleRecord::as_bytes(&recs);
     for (label, o) in [
         ("zstd-1, 2 threads", WriterOptions::default()),
-        ("zstd-3, 2 threads", WriterOptions { zstd_level: 3, ..WriterOptions::default() }),
+        (
+            "zstd-3, 2 threads",
+            WriterOptions {
+                zstd_level: 3,
+                ..WriterOptions::default()
+            },
+        ),
     ] {
         let path = dir.join("write_speed.mcap");
         let t = Instant::now();
         let mut sink = McapSink::create(&path, &o).expect("create");
         for k in 0..frames {
-            let h = FrameHeader { index: k, time: k as f64 * 0.01, dim: 2, ..Default::default() };
-            sink.write_cloud::<ParticleRecord>(TOPIC_PARTICLES, &h, bytes).expect("write");
+            let h = FrameHeader {
+                index: k,
+                time: k as f64 * 0.01,
+                dim: 2,
+                ..Default::default()
+            };
+            sink.write_cloud::<ParticleRecord>(TOPIC_PARTICLES, &h, bytes)
+                .expect("write");
         }
         let payload = sink.finish().expect("finish");
-        std::fs::File::open(&path).and_then(|f| f.sync_all()).expect("fsync");
+        std::fs::File::open(&path)
+            .and_then(|f| f.sync_all())
+            .expect("fsync");
         let s = t.elapsed().as_secs_f64();
         let size = std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0);
         println!(

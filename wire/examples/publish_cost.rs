@@ -5,7 +5,10 @@
 //! once). A subscriber thread receives and releases every frame.
 use glam::DVec2;
 use sph_core::FrameView;
-use sph_wire::{ParticleRecord, PublishOptions, Received, ShmFrameSink, Stream, StreamSubscriber, SubscriberRole, WireNode};
+use sph_wire::{
+    ParticleRecord, PublishOptions, Received, ShmFrameSink, Stream, StreamSubscriber,
+    SubscriberRole, WireNode,
+};
 use std::time::{Duration, Instant};
 
 fn median(v: &mut [f64]) -> f64 {
@@ -21,7 +24,12 @@ fn main() {
         let p2 = prefix.clone();
         let sub = std::thread::spawn(move || {
             let node = WireNode::create(&p2, "bench-sub").expect("node");
-            let mut s = StreamSubscriber::<ParticleRecord>::create(&node, Stream::Frames, SubscriberRole::Other(1)).expect("sub");
+            let mut s = StreamSubscriber::<ParticleRecord>::create(
+                &node,
+                Stream::Frames,
+                SubscriberRole::Other(1),
+            )
+            .expect("sub");
             let mut got = 0;
             loop {
                 match s.next(Duration::from_secs(30)).expect("recv") {
