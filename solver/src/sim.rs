@@ -558,15 +558,21 @@ impl<V: Vector> Simulation<V> {
         Ok(())
     }
 
-    fn rk4(&mut self, dt: f64) {
+    /// Copy the fluid state (x, u, ρ) at the start of a step into `y0`.
+    fn save_state(&mut self) {
         let n = self.fields.n_fluid;
-        let t0 = Instant::now();
         self.y0.0.clear();
         self.y0.0.extend_from_slice(&self.fields.pos[..n]);
         self.y0.1.clear();
         self.y0.1.extend_from_slice(&self.fields.vel[..n]);
         self.y0.2.clear();
         self.y0.2.extend_from_slice(&self.fields.rho[..n]);
+    }
+
+    fn rk4(&mut self, dt: f64) {
+        let n = self.fields.n_fluid;
+        let t0 = Instant::now();
+        self.save_state();
         self.ksum.0.clear();
         self.ksum.0.resize(n, V::ZERO);
         self.ksum.1.clear();
@@ -639,12 +645,7 @@ impl<V: Vector> Simulation<V> {
         let n = self.fields.n_fluid;
         let t0 = Instant::now();
         let half = 0.5 * dt;
-        self.y0.0.clear();
-        self.y0.0.extend_from_slice(&self.fields.pos[..n]);
-        self.y0.1.clear();
-        self.y0.1.extend_from_slice(&self.fields.vel[..n]);
-        self.y0.2.clear();
-        self.y0.2.extend_from_slice(&self.fields.rho[..n]);
+        self.save_state();
         {
             let f = &mut self.fields;
             let deriv = &f.deriv;
