@@ -19,7 +19,7 @@ use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 /// The scene run when no scene is given (`launch/scenes/default.toml`).
-pub const DEFAULT_SCENE: &str = include_str!(concat!(env!("OUT_DIR"), "/default_scene.toml"));
+pub const DEFAULT_SCENE: &str = include_str!("../scenes/default.toml");
 
 /// Exit code when a process of the run failed.
 pub const EXIT_PROCESS_FAILED: u8 = 2;
