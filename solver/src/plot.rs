@@ -234,14 +234,8 @@ fn decade_range(vals: impl Iterator<Item = f64>) -> (f64, f64) {
     if !lo.is_finite() {
         return (0.0, 1.0);
     }
-    let (mut lo, mut hi) = (lo.floor(), hi.ceil());
-    if hi - lo < 1.0 {
-        hi = lo + 1.0;
-    }
-    if hi - lo < 2.0 {
-        lo -= 0.0;
-    }
-    (lo, hi)
+    let (lo, hi) = (lo.floor(), hi.ceil());
+    (lo, hi.max(lo + 1.0))
 }
 
 fn draw_panel(img: &mut Image, p: &Panel, ox: i64, oy: i64) {
