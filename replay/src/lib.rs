@@ -86,6 +86,20 @@ impl From<ftle::daemon::DaemonError> for ReplayError {
     }
 }
 
+impl From<sph_solver::plot::PlotWriteError> for ReplayError {
+    fn from(e: sph_solver::plot::PlotWriteError) -> Self {
+        match e {
+            sph_solver::plot::PlotWriteError::Io { path, source } => {
+                ReplayError::Io { path, source }
+            }
+            other => ReplayError::Io {
+                path: PathBuf::new(),
+                source: std::io::Error::other(other.to_string()),
+            },
+        }
+    }
+}
+
 pub(crate) fn io_err(path: &std::path::Path) -> impl FnOnce(std::io::Error) -> ReplayError + '_ {
     move |source| ReplayError::Io {
         path: path.to_path_buf(),

@@ -5,7 +5,7 @@
 
 use crate::assemble::{Assembler, FullFrame};
 use crate::run_meta::{bodies_of_scene, Body};
-use crate::{io_err, ReplayError};
+use crate::ReplayError;
 use sph_core::frame::flags::FREE_SURFACE;
 use std::path::Path;
 
@@ -118,84 +118,8 @@ pub fn viridis(t: f64) -> [u8; 3] {
     [0, 1, 2].map(|k| (f64::from(a[k]) * (1.0 - f) + f64::from(b[k]) * f).round() as u8)
 }
 
-/// An RGB image.
-#[derive(Debug, Clone)]
-pub struct Image {
-    /// Width (px).
-    pub w: u32,
-    /// Height (px).
-    pub h: u32,
-    /// RGB bytes, row-major.
-    pub px: Vec<u8>,
-}
-
-impl Image {
-    fn new(w: u32, h: u32) -> Self {
-        Self {
-            w,
-            h,
-            px: vec![255; (w * h * 3) as usize],
-        }
-    }
-    fn set(&mut self, x: i64, y: i64, c: [u8; 3]) {
-        if x >= 0 && y >= 0 && (x as u32) < self.w && (y as u32) < self.h {
-            let i = ((y as u32 * self.w + x as u32) * 3) as usize;
-            self.px[i..i + 3].copy_from_slice(&c);
-        }
-    }
-    fn disc(&mut self, cx: f64, cy: f64, r: f64, c: [u8; 3]) {
-        let r = r.max(0.7);
-        let (x0, x1) = ((cx - r).floor() as i64, (cx + r).ceil() as i64);
-        let (y0, y1) = ((cy - r).floor() as i64, (cy + r).ceil() as i64);
-        for y in y0..=y1 {
-            for x in x0..=x1 {
-                let (dx, dy) = (x as f64 + 0.5 - cx, y as f64 + 0.5 - cy);
-                if dx * dx + dy * dy <= r * r {
-                    self.set(x, y, c);
-                }
-            }
-        }
-    }
-    fn rect(&mut self, x0: i64, y0: i64, x1: i64, y1: i64, c: [u8; 3]) {
-        for y in y0..y1 {
-            for x in x0..x1 {
-                self.set(x, y, c);
-            }
-        }
-    }
-    /// Text in the 8×8 font, scaled by `s`.
-    fn text(&mut self, x: i64, y: i64, s: i64, t: &str, c: [u8; 3]) {
-        for (k, ch) in t.chars().enumerate() {
-            let Some(g) = font8x8::legacy::BASIC_LEGACY.get(ch as usize) else {
-                continue;
-            };
-            for (row, bits) in g.iter().enumerate() {
-                for col in 0..8 {
-                    if bits & (1 << col) != 0 {
-                        let px = x + (k as i64 * 8 + col) * s;
-                        let py = y + row as i64 * s;
-                        self.rect(px, py, px + s, py + s, c);
-                    }
-                }
-            }
-        }
-    }
-
-    /// Encode as PNG.
-    pub fn write_png(&self, path: &Path) -> Result<(), ReplayError> {
-        let file = std::fs::File::create(path).map_err(io_err(path))?;
-        let mut enc = png::Encoder::new(std::io::BufWriter::new(file), self.w, self.h);
-        enc.set_color(png::ColorType::Rgb);
-        enc.set_depth(png::BitDepth::Eight);
-        let png_err = |e: png::EncodingError| ReplayError::Io {
-            path: path.to_path_buf(),
-            source: std::io::Error::other(e.to_string()),
-        };
-        let mut w = enc.write_header().map_err(png_err)?;
-        w.write_image_data(&self.px).map_err(png_err)?;
-        w.finish().map_err(png_err)
-    }
-}
+/// The raster the renderer draws on (shared with `solver study`'s plots).
+pub use sph_solver::plot::Image;
 
 /// The values of `field` on frame `f` (NaN where unavailable).
 pub fn values(f: &FullFrame, field: Field) -> Option<Vec<f64>> {
@@ -344,7 +268,7 @@ pub fn draw(f: &FullFrame, vals: &[f64], o: &RenderOptions) -> Image {
         // Context: every particle's footprint, light grey.
         for &i in &all {
             let (cx, cy) = to_px(p[i].pos);
-            img.disc(cx, cy, r, [220, 220, 220]);
+            img.disc(cx, cy, r.max(0.7), [220, 220, 220]);
         }
     }
     for &i in &sel {
@@ -357,7 +281,7 @@ pub fn draw(f: &FullFrame, vals: &[f64], o: &RenderOptions) -> Image {
         } else {
             viridis((v - lo) / (hi - lo))
         };
-        img.disc(cx, cy, r, c);
+        img.disc(cx, cy, r.max(0.7), c);
     }
     // Free surface: a dark dot on each free-surface particle.
     for &i in &sel {

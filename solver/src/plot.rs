@@ -1,6 +1,6 @@
 //! A small log–log scatter/line plotter that writes RGB PNGs, for
-//! `solver study` (drawing primitives adapted from replay's renderer: 8×8
-//! bitmap font, filled discs, rectangles).
+//! `solver study`, and the raster [`Image`] (8×8 bitmap font, discs,
+//! rectangles, lines) that replay's renderer draws with too.
 
 use std::path::{Path, PathBuf};
 
@@ -38,13 +38,15 @@ impl Image {
             px: vec![255; (w * h * 3) as usize],
         }
     }
-    fn set(&mut self, x: i64, y: i64, c: [u8; 3]) {
+    /// Set one pixel (ignored outside the image).
+    pub fn set(&mut self, x: i64, y: i64, c: [u8; 3]) {
         if x >= 0 && y >= 0 && (x as u32) < self.w && (y as u32) < self.h {
             let i = ((y as u32 * self.w + x as u32) * 3) as usize;
             self.px[i..i + 3].copy_from_slice(&c);
         }
     }
-    fn disc(&mut self, cx: f64, cy: f64, r: f64, c: [u8; 3]) {
+    /// A filled disc of radius `r` px.
+    pub fn disc(&mut self, cx: f64, cy: f64, r: f64, c: [u8; 3]) {
         let (x0, x1) = ((cx - r).floor() as i64, (cx + r).ceil() as i64);
         let (y0, y1) = ((cy - r).floor() as i64, (cy + r).ceil() as i64);
         for y in y0..=y1 {
@@ -74,7 +76,8 @@ impl Image {
         let (x1, y1) = ((cx + r).round() as i64, (cy + r).round() as i64);
         self.rect(x0, y0, x1, y1, c);
     }
-    fn rect(&mut self, x0: i64, y0: i64, x1: i64, y1: i64, c: [u8; 3]) {
+    /// A filled rectangle [x0, x1) × [y0, y1).
+    pub fn rect(&mut self, x0: i64, y0: i64, x1: i64, y1: i64, c: [u8; 3]) {
         for y in y0..y1 {
             for x in x0..x1 {
                 self.set(x, y, c);
