@@ -92,20 +92,8 @@ pub enum DaemonEnd {
 /// Counts of a daemon run.
 #[derive(Debug, Clone)]
 pub struct DaemonSummary {
-    /// Frames received.
-    pub frames: u64,
-    /// FTLE⁽⁻⁾ frames published.
-    pub backward: u64,
-    /// FTLE⁽⁺⁾ frames published.
-    pub forward: u64,
-    /// Particle values published as unmatched, over all frames and directions.
-    pub unmatched: u64,
-    /// Peak bytes held in the frame ring.
-    pub peak_bytes: usize,
-    /// Frames the ring holds at most.
-    pub ring_capacity: usize,
-    /// Wall time spent evaluating (s).
-    pub eval_s: f64,
+    /// Frames received and published, unmatched values, ring size and time.
+    pub counts: BookkeepingCounts,
     /// How the input ended.
     pub end: DaemonEnd,
 }
@@ -486,15 +474,8 @@ impl<V: FtleVector> State<V> {
     }
 
     fn summary(&self) -> DaemonSummary {
-        let c = self.book.counts();
         DaemonSummary {
-            frames: c.frames,
-            backward: c.backward,
-            forward: c.forward,
-            unmatched: c.unmatched,
-            peak_bytes: c.peak_bytes,
-            ring_capacity: c.ring_capacity,
-            eval_s: c.eval_s,
+            counts: self.book.counts().clone(),
             end: DaemonEnd::Complete,
         }
     }
@@ -670,15 +651,16 @@ pub fn run_cli(cli: Cli) -> Result<u8, DaemonError> {
     };
     match run_daemon(&opts) {
         Ok(s) => {
+            let c = &s.counts;
             eprintln!(
                 "ftle-daemon: {} frames in, {} FTLE- and {} FTLE+ out, {} unmatched values, ring {} frames, peak {:.1} MB held, {:.2} s evaluating ({:?})",
-                s.frames,
-                s.backward,
-                s.forward,
-                s.unmatched,
-                s.ring_capacity,
-                s.peak_bytes as f64 / 1e6,
-                s.eval_s,
+                c.frames,
+                c.backward,
+                c.forward,
+                c.unmatched,
+                c.ring_capacity,
+                c.peak_bytes as f64 / 1e6,
+                c.eval_s,
                 s.end
             );
             Ok(match s.end {
