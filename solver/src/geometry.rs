@@ -200,6 +200,37 @@ impl<V: Vector> SolidGeom<V> {
     }
 }
 
+impl<V: Vector> SolidGeom<V> {
+    /// Distance from a point `p` on the fluid side to the solid's surface and
+    /// the unit normal pointing from the surface into the fluid; `None` when
+    /// `p` is inside the solid or exactly on its surface.
+    pub fn wall_distance(&self, p: V) -> Option<(f64, V)> {
+        if self.contains(p) {
+            return None;
+        }
+        if let SolidGeom::Container { min, max } = self {
+            // Inside the box: the nearest of its 2·D faces.
+            let mut best = (f64::INFINITY, V::ZERO);
+            for k in 0..V::DIM {
+                let mut e = V::ZERO;
+                e.set(k, 1.0);
+                let lo = p.get(k) - min.get(k);
+                let hi = max.get(k) - p.get(k);
+                if lo < best.0 {
+                    best = (lo, e);
+                }
+                if hi < best.0 {
+                    best = (hi, e * -1.0);
+                }
+            }
+            return (best.0 > 0.0).then_some(best);
+        }
+        let d = p - self.closest_surface_point(p);
+        let l = d.length();
+        (l > 0.0).then(|| (l, d * (1.0 / l)))
+    }
+}
+
 fn ellipse_local<V: Vector>(d: V, rot: (f64, f64)) -> (f64, f64) {
     let (c, s) = rot;
     (c * d.get(0) + s * d.get(1), -s * d.get(0) + c * d.get(1))

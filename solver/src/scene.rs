@@ -271,6 +271,38 @@ pub struct Effects {
     pub shifting: Option<Shifting>,
     /// Marrone et al. (2010) free-surface detection.
     pub free_surface: Option<FreeSurface>,
+    /// Turbulent wall friction by the log law of the wall (a wall function on
+    /// the first particle layer; for free-slip ghost walls).
+    pub wall_friction: Option<WallFriction>,
+}
+
+/// Wall shear stress from the smooth-wall law of the wall, applied to the
+/// fluid particles within Δx of a solid surface: the friction velocity u* of
+/// the particle's tangential velocity u_t at y = Δx/2 solves
+/// u_t/u* = ln(y u*/ν)/κ + B (y⁺ ≥ 11.06; below it the viscous sublayer
+/// u_t/u* = y⁺), and the particle decelerates by u*²/Δx along u_t (the wall
+/// stress on a layer Δx thick). Use with free-slip walls: the ghosts then
+/// carry no shear of their own.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WallFriction {
+    /// Kinematic viscosity of the real fluid ν (m²/s), e.g. 1.0e-6 for water
+    /// at 20 °C (the wall law needs the physical value even when the bulk is
+    /// run inviscid).
+    pub nu: f64,
+    /// von Kármán constant κ (default 0.41).
+    #[serde(default = "default_kappa")]
+    pub kappa: f64,
+    /// Log-law intercept B for a smooth wall (default 5.2).
+    #[serde(default = "default_log_b")]
+    pub b: f64,
+}
+
+fn default_kappa() -> f64 {
+    0.41
+}
+fn default_log_b() -> f64 {
+    5.2
 }
 
 /// Gravity.
@@ -522,6 +554,32 @@ impl Scene {
                 return err(
                     "time.cfl",
                     format!("expected a number in (0, 3], found {c}"),
+                );
+            }
+        }
+        if let Some(w) = &self.effects.wall_friction {
+            if !(w.nu.is_finite() && w.nu > 0.0) {
+                return err(
+                    "effects.wall-friction.nu",
+                    format!(
+                        "expected a positive kinematic viscosity (m²/s), found {}",
+                        w.nu
+                    ),
+                );
+            }
+            if !(w.kappa.is_finite() && w.kappa > 0.0 && w.b.is_finite()) {
+                return err(
+                    "effects.wall-friction.kappa",
+                    format!(
+                        "expected κ > 0 and a finite B, found κ = {}, B = {}",
+                        w.kappa, w.b
+                    ),
+                );
+            }
+            if self.solids.is_empty() {
+                return err(
+                    "effects.wall-friction",
+                    "names wall friction but the scene has no [[solid]]".into(),
                 );
             }
         }

@@ -36,6 +36,7 @@ enum EvalStage {
         coeffs: InteractCoeffs,
     },
     Gravity,
+    WallFriction(stages::WallLaw),
 }
 
 /// A correction applied once after each full step.
@@ -61,6 +62,7 @@ impl EvalStage {
             EvalStage::Renormalise { .. } => "renormalisation",
             EvalStage::Interact { .. } => "continuity + momentum",
             EvalStage::Gravity => "gravity",
+            EvalStage::WallFriction(_) => "wall friction (log law)",
         }
     }
 }
@@ -340,6 +342,13 @@ impl<V: Vector> Simulation<V> {
         if e.gravity.is_some() {
             eval.push(EvalStage::Gravity);
         }
+        if let Some(w) = &e.wall_friction {
+            eval.push(EvalStage::WallFriction(stages::WallLaw {
+                nu: w.nu,
+                kappa: w.kappa,
+                b: w.b,
+            }));
+        }
         let mut post = Vec::new();
         if let Some(fs) = &fs {
             post.push(PostStage::FreeSurface {
@@ -456,6 +465,7 @@ impl<V: Vector> Simulation<V> {
                     (false, false) => stages::interact::<V, false, false>(f, ctx, coeffs),
                 },
                 EvalStage::Gravity => stages::gravity(f, ctx),
+                EvalStage::WallFriction(law) => stages::wall_friction(f, ctx, &self.solids, law),
             }
             self.timers.add(s.name(), t0.elapsed());
         }

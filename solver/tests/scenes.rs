@@ -94,3 +94,19 @@ fn wrong_vector_length_is_rejected() {
         "{m}"
     );
 }
+
+#[test]
+fn wall_friction_needs_a_positive_viscosity_and_a_wall() {
+    let m = broken("{base}\n[effects.wall-friction]\nnu = 0.0\n");
+    assert!(
+        m.contains("effects.wall-friction.nu") && m.contains("positive"),
+        "{m}"
+    );
+    let m = broken(
+        "name = \"x\"\ndim = 2\n[domain]\nmin = [0.0, 0.0]\nmax = [1.0, 1.0]\nperiodic = [true, true]\n\
+         [resolution]\ndx = 0.05\n[time]\nend = 1.0\noutput_interval = 0.1\n[fluid]\nrho0 = 1.0\n\
+         reference_velocity = 1.0\n[[fluid-block]]\nmin = [0.0, 0.0]\nmax = [1.0, 1.0]\n\
+         [effects.wall-friction]\nnu = 1.0e-6\n",
+    );
+    assert!(m.contains("no [[solid]]"), "{m}");
+}
