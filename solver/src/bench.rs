@@ -19,8 +19,8 @@ pub struct BenchArgs {
     #[arg(long, default_value_t = 20)]
     pub steps: u64,
     /// Instead: time to solution of the SPHinXsys dam break (to t = 20) at
-    /// Δx = 0.025 (both integrators) and 0.0125 (symplectic), with its front
-    /// positions.
+    /// Δx = 0.025 (both integrators, default and doubled CFL) and 0.0125
+    /// (symplectic; skipped with --quick), with its front positions.
     #[arg(long)]
     pub sphinxsys: bool,
 }
@@ -44,18 +44,30 @@ impl sph_core::FrameSink<DVec2> for FrontSink {
     }
 }
 
-fn sphinxsys() -> anyhow::Result<()> {
+fn sphinxsys(quick: bool) -> anyhow::Result<()> {
     let base = Scene::parse(SPHINXSYS, Path::new("sphinxsys_dam_break_2d.toml"))?;
-    println!("| Δx | integrator | fluid particles | steps | wall s (ours) | wall s (SPHinXsys) | front x at t = 0.51, 1.02, 1.53, 2.05 (SPHinXsys Δx=0.025: 2.29, 2.94, 3.76, 4.66) |");
-    println!("|---|---|---|---|---|---|---|");
-    for (dx, integ) in [
-        (0.025, Integrator::Rk4),
-        (0.025, Integrator::Symplectic),
-        (0.0125, Integrator::Symplectic),
+    println!("| Δx | integrator | CFL | fluid particles | steps | wall s (ours) | wall s (SPHinXsys) | front x at t = 0.51, 1.02, 1.53, 2.05 (SPHinXsys Δx=0.025: 2.29, 2.94, 3.76, 4.66) |");
+    println!("|---|---|---|---|---|---|---|---|");
+    // The default step (CFL 1.0 RK4, 0.5 symplectic) and a doubled one: how
+    // much of the gap a larger stable step closes.
+    for (dx, integ, cfl) in [
+        (0.025, Integrator::Rk4, None),
+        (0.025, Integrator::Rk4, Some(1.5)),
+        (0.025, Integrator::Symplectic, None),
+        (0.025, Integrator::Symplectic, Some(1.0)),
+        (0.0125, Integrator::Symplectic, None),
     ] {
+        if quick && dx < 0.02 {
+            continue;
+        }
         let mut s = base.clone();
         s.resolution.dx = dx;
         s.time.integrator = integ;
+        s.time.cfl = cfl;
+        let cfl_shown = cfl.unwrap_or(match integ {
+            Integrator::Rk4 => 1.0,
+            Integrator::Symplectic => 0.5,
+        });
         let mut sim = Simulation::<DVec2>::new(s);
         let mut sink = FrontSink(Vec::new());
         let t0 = std::time::Instant::now();
@@ -67,7 +79,7 @@ fn sphinxsys() -> anyhow::Result<()> {
             Ok(s) => s,
             Err(e) => {
                 println!(
-                    "| {dx} | {integ:?} | {} | {} | diverged after {:.1} s wall: {e} | | |",
+                    "| {dx} | {integ:?} | {cfl_shown} | {} | {} | diverged after {:.1} s wall: {e} | | |",
                     sim.fields.n_fluid,
                     sim.step,
                     t0.elapsed().as_secs_f64()
@@ -92,7 +104,7 @@ fn sphinxsys() -> anyhow::Result<()> {
             .map(|w| w.1)
             .unwrap_or(f64::NAN);
         println!(
-            "| {dx} | {integ:?} | {} | {} | {:.1} | {theirs} | {} |",
+            "| {dx} | {integ:?} | {cfl_shown} | {} | {} | {:.1} | {theirs} | {} |",
             summary.fluid_particles,
             summary.steps,
             summary.wall,
@@ -138,7 +150,7 @@ fn case<V: Vector>(scene: Scene, steps: u64) -> (usize, f64, String) {
 /// Run the benchmark table.
 pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
     if args.sphinxsys {
-        return sphinxsys();
+        return sphinxsys(args.quick);
     }
     let p = Path::new("dam_break_2d.toml");
     let base2 = Scene::parse(DAM_2D, p)?;
