@@ -18,8 +18,8 @@ pub use records::{
     HEADER_ABORTED, HEADER_END,
 };
 pub use transport::{
-    cleanup_dead_nodes, iceoryx_config, new_run_prefix, sleep_checked, stop_requested, Received,
-    Stream, StreamPublisher, StreamSubscriber, SubscriberRole, WireNode,
+    cleanup_dead_nodes, iceoryx_config, new_run_prefix, sleep_checked, stop_requested,
+    PublisherStats, Received, Stream, StreamPublisher, StreamSubscriber, SubscriberRole, WireNode,
 };
 
 use sph_core::{FrameSink, FrameView, SinkWriteError, Vector};
@@ -128,6 +128,11 @@ impl ShmFrameSink {
     /// Frames sent so far.
     pub fn frames_sent(&self) -> u64 {
         self.publisher.sent()
+    }
+
+    /// Backpressure counts of the publisher (live-view discards, lossless waits).
+    pub fn stats(&self) -> PublisherStats {
+        self.publisher.stats()
     }
 
     /// Publish one frame view (what [`FrameSink::write`] does).

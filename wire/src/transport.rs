@@ -343,8 +343,29 @@ impl WireNode {
     }
 }
 
+/// What a publisher's backpressure handler saw (see [`StreamPublisher::stats`]).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct PublisherStats {
+    /// Deliveries to a live view dropped because its queue was full.
+    pub live_view_discards: u64,
+    /// Retries (the publisher waiting) on a full lossless subscriber.
+    pub lossless_retries: u64,
+    /// True when the publisher ever retried (waited) on a subscriber that is,
+    /// as far as it knows now, a live view. Expected to stay false: live
+    /// views are known before their queue can fill (the list is re-read
+    /// before every send).
+    pub waited_on_live_view: bool,
+}
+
+#[derive(Debug, Default)]
+struct HandlerCounts {
+    live_view_discards: std::sync::atomic::AtomicU64,
+    lossless_retries: std::sync::atomic::AtomicU64,
+    retried_on: Mutex<HashSet<u128>>,
+}
+
 /// Publisher of one stream with the ready handshake, bounded backpressure and
-/// peer-death detection. Lossless for every subscriber.
+/// peer-death detection. Lossless for every subscriber but live views.
 pub struct StreamPublisher<R: WireRecord> {
     node: WireNode,
     stream: Stream,
@@ -353,6 +374,7 @@ pub struct StreamPublisher<R: WireRecord> {
     expected: usize,
     peer_died: Arc<AtomicBool>,
     lossy: Arc<Mutex<HashSet<u128>>>,
+    counts: Arc<HandlerCounts>,
     listener: Listener<ipc::Service>,
     data: Notifier<ipc::Service>,
     ready_roles: BTreeSet<usize>,
@@ -388,7 +410,13 @@ impl<R: WireRecord> StreamPublisher<R> {
             .map_err(|e| WireError::iceoryx("ready listener", e))?;
         let peer_died = Arc::new(AtomicBool::new(false));
         let lossy = Arc::new(Mutex::new(HashSet::new()));
-        let handler = backpressure_handler(node.config.clone(), peer_died.clone(), lossy.clone());
+        let counts = Arc::new(HandlerCounts::default());
+        let handler = backpressure_handler(
+            node.config.clone(),
+            peer_died.clone(),
+            lossy.clone(),
+            counts.clone(),
+        );
         let publisher = service
             .publisher_builder()
             .initial_max_slice_len(initial_len.max(1))
@@ -433,6 +461,7 @@ impl<R: WireRecord> StreamPublisher<R> {
             expected,
             peer_died,
             lossy,
+            counts,
             listener,
             data: node
                 .open_data()?
@@ -471,6 +500,19 @@ impl<R: WireRecord> StreamPublisher<R> {
         self.sent
     }
 
+    /// Backpressure counts so far.
+    pub fn stats(&self) -> PublisherStats {
+        let waited_on_live_view = match (self.lossy.lock(), self.counts.retried_on.lock()) {
+            (Ok(l), Ok(r)) => r.iter().any(|id| l.contains(id)),
+            _ => false,
+        };
+        PublisherStats {
+            live_view_discards: self.counts.live_view_discards.load(Ordering::Relaxed),
+            lossless_retries: self.counts.lossless_retries.load(Ordering::Relaxed),
+            waited_on_live_view,
+        }
+    }
+
     /// Fail when a required subscriber has gone (died or left) or a stop was
     /// requested. Cheap; runs the dead-node scan at most every [`LIVENESS_PERIOD`].
     pub fn check_peers(&mut self) -> Result<(), WireError> {
@@ -502,6 +544,10 @@ impl<R: WireRecord> StreamPublisher<R> {
         fill: impl FnMut(usize) -> R,
     ) -> Result<(), WireError> {
         self.check_peers()?;
+        // A live view that connected since the last look must be known as lossy
+        // before its queue can fill (4 deliveries): re-read the list (a scan of
+        // at most MAX_SUBSCRIBERS entries in shared memory).
+        self.refresh_lossy();
         let mut sample = self
             .publisher
             .loan_slice_uninit(len)
@@ -582,6 +628,7 @@ fn backpressure_handler(
     config: Config,
     peer_died: Arc<AtomicBool>,
     lossy: Arc<Mutex<HashSet<u128>>>,
+    counts: Arc<HandlerCounts>,
 ) -> impl Fn(&BackpressureInfo) -> BackpressureAction + Send + 'static {
     let last = Mutex::new(Instant::now());
     move |info: &BackpressureInfo| {
@@ -590,10 +637,15 @@ fn backpressure_handler(
             .map(|l| l.contains(&info.receiver_port_id))
             .unwrap_or(false)
         {
+            counts.live_view_discards.fetch_add(1, Ordering::Relaxed);
             return BackpressureAction::DiscardData;
         }
         if stop_requested() {
             return BackpressureAction::DiscardDataAndFail;
+        }
+        counts.lossless_retries.fetch_add(1, Ordering::Relaxed);
+        if let Ok(mut r) = counts.retried_on.lock() {
+            r.insert(info.receiver_port_id);
         }
         if info.elapsed_time < LIVENESS_PERIOD {
             return BackpressureAction::Retry;
