@@ -1,0 +1,148 @@
+//! The routes: `/` (the page), `/frame.png`, `/status.json`.
+
+use crate::http::Response;
+use crate::render::{self, FrameQuery, FrameRenderError, Rendered, Snapshot};
+use crate::store::Store;
+use serde_json::json;
+use sph_replay::render::Image;
+use sph_replay::run_meta::{bodies_of_scene, Body};
+use std::collections::VecDeque;
+use std::path::PathBuf;
+use std::sync::{Arc, Mutex};
+
+/// The page (inline JS and CSS; no other resource).
+pub const PAGE: &str = include_str!("page.html");
+/// Pictures kept (different fields or ranges of the newest frames).
+const CACHE: usize = 6;
+
+#[derive(Debug, Default)]
+struct RenderState {
+    cache: VecDeque<(String, Rendered)>,
+    vorticity: Option<(u64, Arc<Vec<f64>>)>,
+}
+
+#[derive(Debug, Default)]
+struct RenderStats {
+    count: u64,
+    last_ms: f64,
+    last_particles: usize,
+    max_ms: f64,
+}
+
+/// The live view's state as the HTTP threads see it.
+#[derive(Debug)]
+pub struct App {
+    store: Arc<Store>,
+    bodies: Vec<Body>,
+    status_file: Option<PathBuf>,
+    url: String,
+    renders: Mutex<RenderState>,
+    stats: Mutex<RenderStats>,
+}
+
+impl App {
+    /// An app over `store`; `scene` (TOML text) gives the walls and bodies.
+    pub fn new(
+        store: Arc<Store>,
+        scene: Option<&str>,
+        status_file: Option<PathBuf>,
+        url: String,
+    ) -> Self {
+        Self {
+            store,
+            bodies: scene.map(bodies_of_scene).unwrap_or_default(),
+            status_file,
+            url,
+            renders: Mutex::new(RenderState::default()),
+            stats: Mutex::new(RenderStats::default()),
+        }
+    }
+
+    /// Answer `path?query`.
+    pub fn handle(&self, path: &str, query: &str) -> Response {
+        match path {
+            "/" | "/index.html" => Response::new(200, "text/html; charset=utf-8", PAGE),
+            "/frame.png" => self.frame(query),
+            "/status.json" => Response::new(
+                200,
+                "application/json",
+                self.status().to_string().into_bytes(),
+            ),
+            "/favicon.ico" => Response::new(204, "image/x-icon", Vec::new()),
+            _ => Response::text(404, format!("no such page: {path}\n")),
+        }
+    }
+
+    /// The status document.
+    pub fn status(&self) -> serde_json::Value {
+        let render = {
+            let r = self.stats.lock().unwrap_or_else(|e| e.into_inner());
+            json!({
+                "count": r.count,
+                "last_ms": r.last_ms,
+                "max_ms": r.max_ms,
+                "last_particles": r.last_particles,
+            })
+        };
+        let l = self.store.lock();
+        crate::status::status_json(
+            &l,
+            &self.url,
+            self.store.uptime(),
+            render,
+            self.status_file.as_deref(),
+        )
+    }
+
+    /// Draw (or take from the cache) the picture for `query`.
+    pub fn picture(&self, q: &FrameQuery) -> Result<Rendered, FrameRenderError> {
+        self.store.touch();
+        let snap = Snapshot::of(&self.store.lock());
+        let index = snap.index(q.field);
+        let key = format!("{q:?} {index:?}");
+        // One render at a time: two tabs never double the CPU taken from the run.
+        let mut r = self.renders.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some((_, hit)) = r.cache.iter().find(|(k, _)| *k == key) {
+            return Ok(hit.clone());
+        }
+        let mut vort = r.vorticity.take();
+        let out = render::render(&snap, q, &self.bodies, &mut vort);
+        r.vorticity = vort;
+        let out = out?;
+        if let Ok(mut s) = self.stats.lock() {
+            s.count += 1;
+            s.last_ms = out.ms;
+            s.max_ms = s.max_ms.max(out.ms);
+            s.last_particles = out.particles;
+        }
+        if r.cache.len() == CACHE {
+            r.cache.pop_front();
+        }
+        r.cache.push_back((key, out.clone()));
+        Ok(out)
+    }
+
+    fn frame(&self, query: &str) -> Response {
+        let q = match FrameQuery::parse(query) {
+            Ok(q) => q,
+            Err(e) => return Response::text(400, format!("{e}\n")),
+        };
+        match self.picture(&q) {
+            Ok(p) => {
+                let mut resp = Response::new(200, "image/png", Vec::new());
+                resp.body = p.png.clone();
+                resp.headers.push(format!("X-Frame-Index: {}", p.index));
+                resp.headers.push(format!("X-Render-Ms: {:.1}", p.ms));
+                resp
+            }
+            Err(e) => {
+                // A picture saying what is missing, so the page's <img> shows it.
+                let mut img = Image::new(q.width, (q.width * 3 / 5).max(120));
+                img.text(30, 30, 2, &format!("waiting: {e}"), [80, 80, 80]);
+                let mut resp = Response::new(200, "image/png", render::encode_png(&img));
+                resp.headers.push("X-Frame-Index: none".into());
+                resp
+            }
+        }
+    }
+}

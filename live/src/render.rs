@@ -1,0 +1,555 @@
+//! Pictures of the latest frames, drawn on the server with replay's renderer
+//! ([`sph_replay::render::draw`]) so the page only ever loads one PNG, however
+//! many particles the run has.
+
+use crate::store::{Latest, SurfaceInfo};
+use sph_core::frame::flags::FREE_SURFACE;
+use sph_core::{NeighborGrid, Periodicity, WendlandC2};
+use sph_replay::assemble::FullFrame;
+use sph_replay::read::Frame;
+use sph_replay::render::{self, Field, Image, RenderOptions};
+use sph_replay::run_meta::Body;
+use sph_wire::{FtleRecord, ParticleRecord};
+use std::sync::Arc;
+use std::time::Instant;
+
+/// What to colour the particles by.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum LiveField {
+    /// λ⁻|T| of the newest FTLE⁽⁻⁾ frame.
+    FtleBackward,
+    /// λ⁺|T| of the newest FTLE⁽⁺⁾ frame (L frames behind the solver).
+    FtleForward,
+    /// |u| (m/s) of the newest particle frame.
+    Speed,
+    /// p (Pa).
+    Pressure,
+    /// Vorticity (1/s): ω_z in 2D, |ω| in 3D, from the SPH velocity gradient
+    /// over the fluid neighbours (underestimated within 2h of walls and the free
+    /// surface, where the kernel support is truncated).
+    Vorticity,
+}
+
+impl LiveField {
+    /// Parse the `field=` query value.
+    pub fn parse(s: &str) -> Option<Self> {
+        Some(match s {
+            "ftle_backward" | "ftle-backward" => LiveField::FtleBackward,
+            "ftle_forward" | "ftle-forward" => LiveField::FtleForward,
+            "speed" => LiveField::Speed,
+            "pressure" => LiveField::Pressure,
+            "vorticity" => LiveField::Vorticity,
+            _ => return None,
+        })
+    }
+
+    /// The query name.
+    pub fn name(self) -> &'static str {
+        match self {
+            LiveField::FtleBackward => "ftle_backward",
+            LiveField::FtleForward => "ftle_forward",
+            LiveField::Speed => "speed",
+            LiveField::Pressure => "pressure",
+            LiveField::Vorticity => "vorticity",
+        }
+    }
+}
+
+/// A picture request (the query of `/frame.png`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct FrameQuery {
+    /// Field.
+    pub field: LiveField,
+    /// Fixed colour range; `None` = automatic per frame.
+    pub range: Option<(f64, f64)>,
+    /// Image width (px), 200..=2400.
+    pub width: u32,
+    /// 3D: centre of the slice |z − z0| < Δx (default: middle of the z range).
+    pub slice_z: Option<f64>,
+    /// 3D: draw only λT (or the field) above this, projected (the paper's Fig. 12).
+    pub threshold: Option<f64>,
+}
+
+/// A bad query.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[non_exhaustive]
+pub enum QueryParseError {
+    /// A key with a bad value.
+    #[error("query key `{key}`: {expected}, got {got:?}")]
+    Value {
+        /// The key.
+        key: &'static str,
+        /// What is accepted.
+        expected: &'static str,
+        /// What came.
+        got: String,
+    },
+}
+
+fn num(key: &'static str, v: &str, expected: &'static str) -> Result<f64, QueryParseError> {
+    v.parse::<f64>()
+        .ok()
+        .filter(|x| x.is_finite())
+        .ok_or_else(|| QueryParseError::Value {
+            key,
+            expected,
+            got: v.to_string(),
+        })
+}
+
+/// Decode `%XX` and `+` of a query component.
+pub fn url_decode(s: &str) -> String {
+    let b = s.as_bytes();
+    let mut out = Vec::with_capacity(b.len());
+    let mut i = 0;
+    while i < b.len() {
+        match b[i] {
+            b'+' => out.push(b' '),
+            b'%' if i + 2 < b.len() => {
+                let hex = |c: u8| (c as char).to_digit(16);
+                match (hex(b[i + 1]), hex(b[i + 2])) {
+                    (Some(h), Some(l)) => {
+                        out.push((h * 16 + l) as u8);
+                        i += 2;
+                    }
+                    _ => out.push(b'%'),
+                }
+            }
+            c => out.push(c),
+        }
+        i += 1;
+    }
+    String::from_utf8_lossy(&out).into_owned()
+}
+
+impl FrameQuery {
+    /// Parse `field=…&range=auto|LO,HI&w=PX&slice_z=Z0&threshold=T` (unknown keys
+    /// such as the page's cache-busting `k=` are ignored).
+    pub fn parse(query: &str) -> Result<Self, QueryParseError> {
+        let mut q = FrameQuery {
+            field: LiveField::FtleBackward,
+            range: None,
+            width: 1000,
+            slice_z: None,
+            threshold: None,
+        };
+        for kv in query.split('&').filter(|s| !s.is_empty()) {
+            let (k, v) = kv.split_once('=').unwrap_or((kv, ""));
+            let v = url_decode(v);
+            match k {
+                "field" => {
+                    q.field = LiveField::parse(&v).ok_or(QueryParseError::Value {
+                        key: "field",
+                        expected: "ftle_backward, ftle_forward, speed, pressure or vorticity",
+                        got: v.clone(),
+                    })?
+                }
+                "range" => {
+                    const E: &str = "auto or LO,HI with LO < HI";
+                    if v != "auto" && !v.is_empty() {
+                        let (lo, hi) = v.split_once(',').ok_or(QueryParseError::Value {
+                            key: "range",
+                            expected: E,
+                            got: v.clone(),
+                        })?;
+                        let (lo, hi) = (num("range", lo, E)?, num("range", hi, E)?);
+                        if hi <= lo {
+                            return Err(QueryParseError::Value {
+                                key: "range",
+                                expected: E,
+                                got: v,
+                            });
+                        }
+                        q.range = Some((lo, hi));
+                    }
+                }
+                "w" | "width" => {
+                    const E: &str = "a width in pixels, 200 to 2400";
+                    let w = num("w", &v, E)?;
+                    if !(200.0..=2400.0).contains(&w) {
+                        return Err(QueryParseError::Value {
+                            key: "w",
+                            expected: E,
+                            got: v,
+                        });
+                    }
+                    q.width = w as u32;
+                }
+                "slice_z" if !v.is_empty() => {
+                    q.slice_z = Some(num("slice_z", &v, "a z coordinate (m)")?)
+                }
+                "threshold" if !v.is_empty() => {
+                    q.threshold = Some(num("threshold", &v, "a number")?)
+                }
+                _ => {}
+            }
+        }
+        Ok(q)
+    }
+}
+
+/// Why no picture could be drawn.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[non_exhaustive]
+pub enum FrameRenderError {
+    /// The stream has not delivered a frame (yet), or frames are too large to
+    /// be copied with no client watching and the next has not arrived.
+    #[error("no {0} frame yet")]
+    NoFrame(&'static str),
+}
+
+/// A drawn picture.
+#[derive(Debug, Clone)]
+pub struct Rendered {
+    /// PNG bytes.
+    pub png: Arc<Vec<u8>>,
+    /// The frame index drawn.
+    pub index: u64,
+    /// Simulation time of the frame (s).
+    pub time: f64,
+    /// Wall time of drawing and encoding (ms).
+    pub ms: f64,
+    /// Particles in the frame.
+    pub particles: usize,
+}
+
+/// An FTLE frame with the surface of the particle frame it was evaluated at.
+pub type FtleWithSurface = (Arc<Frame<FtleRecord>>, Option<Arc<SurfaceInfo>>);
+
+/// The frames a picture needs, taken under the store's lock (cheap clones of `Arc`s).
+#[derive(Debug, Clone, Default)]
+pub struct Snapshot {
+    /// Newest particle frame.
+    pub particles: Option<Arc<Frame<ParticleRecord>>>,
+    /// Newest FTLE⁽⁻⁾ frame and its particle frame's surface.
+    pub backward: Option<FtleWithSurface>,
+    /// Newest FTLE⁽⁺⁾ frame and its particle frame's surface.
+    pub forward: Option<FtleWithSurface>,
+}
+
+impl Snapshot {
+    /// Take one from the store state.
+    pub fn of(l: &Latest) -> Self {
+        let with_surface = |f: &Option<Arc<Frame<FtleRecord>>>| {
+            f.as_ref().map(|f| (f.clone(), l.surface(f.header.index)))
+        };
+        Self {
+            particles: l.particles.clone(),
+            backward: with_surface(&l.backward),
+            forward: with_surface(&l.forward),
+        }
+    }
+
+    /// The frame index a picture of `field` would show.
+    pub fn index(&self, field: LiveField) -> Option<u64> {
+        match field {
+            LiveField::FtleBackward => self.backward.as_ref().map(|f| f.0.header.index),
+            LiveField::FtleForward => self.forward.as_ref().map(|f| f.0.header.index),
+            _ => self.particles.as_ref().map(|f| f.header.index),
+        }
+    }
+}
+
+/// A particle frame made of an FTLE frame's positions and ids, with the
+/// free-surface flags and particle volume of the particle frame it was
+/// evaluated at (when still held); velocity and pressure are NaN.
+fn particles_of_ftle(f: &Frame<FtleRecord>, s: Option<&SurfaceInfo>) -> Frame<ParticleRecord> {
+    let volume = s.map(|s| s.volume).unwrap_or(f64::NAN);
+    Frame {
+        header: sph_wire::FrameHeader {
+            kind: sph_wire::kind::PARTICLES,
+            horizon: 0.0,
+            ..f.header
+        },
+        log_time: f.log_time,
+        records: f
+            .records
+            .iter()
+            .map(|r| ParticleRecord {
+                pos: r.pos,
+                vel: [f64::NAN; 3],
+                ref_pos: [f64::NAN; 3],
+                rho: f64::NAN,
+                pressure: f64::NAN,
+                volume,
+                id: r.id,
+                flags: match s {
+                    Some(s) if s.free_surface.contains(&r.id) => FREE_SURFACE,
+                    _ => 0,
+                },
+                reserved: 0,
+            })
+            .collect(),
+        exact_header: f.exact_header,
+    }
+}
+
+/// Vorticity of a particle frame from the corrected SPH velocity gradient
+/// `∇u_i = G_i A_i⁻¹`, `G_i = Σ_j V_j (u_j − u_i) ⊗ ∇_i W_ij`,
+/// `A_i = Σ_j V_j (x_j − x_i) ⊗ ∇_i W_ij` (exact for linear fields, so the
+/// truncated support at the free surface does not show as spurious vorticity),
+/// over fluid neighbours within 2h (Wendland C2 with the frame's h). 2D: ω_z
+/// (signed, 1/s); 3D: |ω|. Walls are not in the frame: within 2h of a no-slip
+/// wall the boundary layer is missed. One thread, O(N).
+pub fn vorticity(f: &Frame<ParticleRecord>) -> Vec<f64> {
+    use glam::{DMat3, DVec3};
+    let p = &f.records;
+    let h = f.header.h;
+    let dim = if f.header.dim == 3 { 3 } else { 2 };
+    if !(h.is_finite() && h > 0.0) || p.is_empty() {
+        return vec![f64::NAN; p.len()];
+    }
+    let pos: Vec<DVec3> = p.iter().map(|r| DVec3::from_array(r.pos)).collect();
+    let vel: Vec<DVec3> = p.iter().map(|r| DVec3::from_array(r.vel)).collect();
+    let kernel = WendlandC2::new(dim, h);
+    let mut grid = NeighborGrid::<DVec3>::new(kernel.support(), Periodicity::NONE);
+    grid.rebuild(&pos);
+    (0..p.len())
+        .map(|i| {
+            let (mut g, mut a) = (DMat3::ZERO, DMat3::ZERO);
+            grid.for_each_neighbor(&pos, i, |j, d, r2| {
+                let vj = p[j].volume;
+                if vj.is_finite() {
+                    let w = kernel.grad(d, r2.sqrt()) * vj;
+                    let du = vel[j] - vel[i];
+                    // Column k of an outer product x ⊗ w is x · w_k; d = x_i − x_j.
+                    g += DMat3::from_cols(du * w.x, du * w.y, du * w.z);
+                    a -= DMat3::from_cols(d * w.x, d * w.y, d * w.z);
+                }
+            });
+            if dim == 2 {
+                a.z_axis = DVec3::Z;
+            }
+            let b = if a.determinant().abs() > 1e-3 {
+                g * a.inverse()
+            } else {
+                g // too few neighbours to correct: the plain estimate
+            };
+            // b.col(k).row(m) = ∂u_m/∂x_k.
+            let curl = DVec3::new(
+                b.y_axis.z - b.z_axis.y,
+                b.z_axis.x - b.x_axis.z,
+                b.x_axis.y - b.y_axis.x,
+            );
+            if dim == 3 {
+                curl.length()
+            } else {
+                curl.z
+            }
+        })
+        .collect()
+}
+
+/// Encode an image as PNG (fast compression: these pictures live for a second).
+pub fn encode_png(img: &Image) -> Vec<u8> {
+    let mut out = Vec::with_capacity(img.px.len() / 4);
+    let mut enc = png::Encoder::new(&mut out, img.w, img.h);
+    enc.set_color(png::ColorType::Rgb);
+    enc.set_depth(png::BitDepth::Eight);
+    enc.set_compression(png::Compression::Fast);
+    // Writing into a Vec cannot fail for a well-formed RGB buffer.
+    if let Ok(mut w) = enc.write_header() {
+        let _ = w.write_image_data(&img.px);
+        let _ = w.finish();
+    }
+    out
+}
+
+/// Draw `q` from the frames of `snap`, with `bodies` as the solids.
+pub fn render(
+    snap: &Snapshot,
+    q: &FrameQuery,
+    bodies: &[Body],
+    vort_cache: &mut Option<(u64, Arc<Vec<f64>>)>,
+) -> Result<Rendered, FrameRenderError> {
+    let t0 = Instant::now();
+    let (full, vals, title) = match q.field {
+        LiveField::FtleBackward | LiveField::FtleForward => {
+            let (f, s) = if q.field == LiveField::FtleBackward {
+                snap.backward
+                    .as_ref()
+                    .ok_or(FrameRenderError::NoFrame("FTLE-"))?
+            } else {
+                snap.forward
+                    .as_ref()
+                    .ok_or(FrameRenderError::NoFrame("FTLE+"))?
+            };
+            let lambda: Vec<f64> = f.records.iter().map(|r| r.ftle).collect();
+            let w = f.header.horizon;
+            let mut full = FullFrame {
+                particles: particles_of_ftle(f, s.as_deref()),
+                backward: None,
+                forward: None,
+            };
+            if q.field == LiveField::FtleBackward {
+                full.backward = Some((lambda, w));
+            } else {
+                full.forward = Some((lambda, w));
+            }
+            let field = if q.field == LiveField::FtleBackward {
+                Field::FtleBackward
+            } else {
+                Field::FtleForward
+            };
+            let vals = render::values(&full, field).unwrap_or_default();
+            (full, vals, None)
+        }
+        LiveField::Speed | LiveField::Pressure | LiveField::Vorticity => {
+            let p = snap
+                .particles
+                .as_ref()
+                .ok_or(FrameRenderError::NoFrame("particle"))?;
+            let full = FullFrame {
+                particles: (**p).clone(),
+                backward: None,
+                forward: None,
+            };
+            let (vals, title) = match q.field {
+                LiveField::Speed => (render::values(&full, Field::Speed), None),
+                LiveField::Pressure => (render::values(&full, Field::Pressure), None),
+                _ => {
+                    let k = p.header.index;
+                    let v = match vort_cache {
+                        Some((i, v)) if *i == k => v.clone(),
+                        _ => {
+                            let v = Arc::new(vorticity(p));
+                            *vort_cache = Some((k, v.clone()));
+                            v
+                        }
+                    };
+                    let title = format!(
+                        "vorticity {} 1/s  frame {}  t = {:.4} s",
+                        if p.header.dim == 3 { "|w|" } else { "w_z" },
+                        k,
+                        p.header.time
+                    );
+                    (Some((*v).clone()), Some(title))
+                }
+            };
+            (full, vals.unwrap_or_default(), title)
+        }
+    };
+    let mut o = RenderOptions::new(match q.field {
+        LiveField::FtleBackward => Field::FtleBackward,
+        LiveField::FtleForward => Field::FtleForward,
+        LiveField::Pressure => Field::Pressure,
+        _ => Field::Speed,
+    });
+    o.width = q.width;
+    o.threshold = q.threshold;
+    o.slice_z = q.slice_z;
+    o.bodies = bodies.to_vec();
+    o.title = title;
+    o.range = q.range.or_else(|| {
+        // Signed vorticity: a range symmetric about 0 (viridis midpoint = 0).
+        (q.field == LiveField::Vorticity && full.particles.header.dim != 3).then(|| {
+            let m = robust_abs_max(&vals);
+            (-m, m)
+        })
+    });
+    let img = render::draw(&full, &vals, &o);
+    let png = encode_png(&img);
+    Ok(Rendered {
+        png: Arc::new(png),
+        index: full.index(),
+        time: full.particles.header.time,
+        ms: t0.elapsed().as_secs_f64() * 1e3,
+        particles: full.particles.records.len(),
+    })
+}
+
+/// The 99th percentile of |v| (finite values), so a few wall particles do not
+/// wash out the colour scale; 1 when there is none.
+fn robust_abs_max(v: &[f64]) -> f64 {
+    let mut a: Vec<f64> = v
+        .iter()
+        .filter(|x| x.is_finite())
+        .map(|x| x.abs())
+        .collect();
+    if a.is_empty() {
+        return 1.0;
+    }
+    let k = ((a.len() as f64 * 0.99) as usize).min(a.len() - 1);
+    let m = *a.select_nth_unstable_by(k, f64::total_cmp).1;
+    if m > 0.0 {
+        m
+    } else {
+        1.0
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn lattice(n: usize, vel: impl Fn(f64, f64) -> [f64; 3]) -> Frame<ParticleRecord> {
+        let dx = 1.0 / n as f64;
+        let records = (0..n * n)
+            .map(|k| {
+                let (x, y) = ((k % n) as f64 * dx, (k / n) as f64 * dx);
+                ParticleRecord {
+                    pos: [x, y, 0.0],
+                    vel: vel(x, y),
+                    volume: dx * dx,
+                    id: k as u64,
+                    ..Default::default()
+                }
+            })
+            .collect();
+        Frame {
+            header: sph_wire::FrameHeader {
+                h: 2.0 * dx,
+                dim: 2,
+                count: (n * n) as u64,
+                ..Default::default()
+            },
+            log_time: 0,
+            records,
+            exact_header: true,
+        }
+    }
+
+    #[test]
+    fn vorticity_of_rigid_rotation_is_twice_the_rate_up_to_the_edges() {
+        // u = Ω (−y, x): ω_z = 2Ω everywhere, also at the block's edges
+        // (the corrected gradient is exact for linear fields).
+        let f = lattice(30, |x, y| [-0.5 * y, 0.5 * x, 0.0]);
+        let w = vorticity(&f);
+        for (i, v) in w.iter().enumerate() {
+            assert!((v - 1.0).abs() < 1e-9, "particle {i}: {v}");
+        }
+    }
+
+    #[test]
+    fn vorticity_of_pure_strain_is_zero() {
+        let f = lattice(20, |x, y| [x, -y, 0.0]);
+        assert!(vorticity(&f).iter().all(|v| v.abs() < 1e-9));
+    }
+
+    #[test]
+    fn query_parses_field_range_width_and_rejects_bad_values() {
+        let q = FrameQuery::parse("field=speed&range=0%2C2.5&w=640&k=17").unwrap();
+        assert_eq!(q.field, LiveField::Speed);
+        assert_eq!(q.range, Some((0.0, 2.5)));
+        assert_eq!(q.width, 640);
+        let q = FrameQuery::parse("").unwrap();
+        assert_eq!((q.field, q.range), (LiveField::FtleBackward, None));
+        let q = FrameQuery::parse("field=ftle_forward&range=auto&threshold=2&slice_z=").unwrap();
+        assert_eq!(
+            (q.field, q.threshold, q.slice_z),
+            (LiveField::FtleForward, Some(2.0), None)
+        );
+        for bad in [
+            "field=x",
+            "range=3,1",
+            "range=a,b",
+            "range=5",
+            "w=5",
+            "threshold=nan",
+        ] {
+            let e = FrameQuery::parse(bad).unwrap_err();
+            assert!(e.to_string().contains("query key"), "{bad}: {e}");
+        }
+        assert_eq!(url_decode("a%2Cb+c%zz%e2%82%ac"), "a,b c%zz\u{20ac}");
+    }
+}
