@@ -8,11 +8,19 @@
 //! process dies, launch says which and how, stops the others (SIGTERM, then
 //! SIGKILL after a grace period), cleans the run's stale shared memory and
 //! exits non-zero. SIGINT/SIGTERM to launch stop everything cleanly.
+//!
+//! With `--live [PORT]` launch also starts `live-view` (a lossy subscriber
+//! serving a page on 127.0.0.1), prints its URL, and writes a status file it
+//! reads ([`status`]). The live view is optional: if it dies, launch says so
+//! and the run goes on; it is stopped when the run ends.
 #![warn(missing_docs)]
 
 pub mod procs;
+pub mod status;
 
 use procs::{describe, Proc};
+use serde_json::json;
+use status::{process_json, StatusFile, StepRate};
 use std::io::{BufRead, BufReader, IsTerminal, Write};
 use std::path::{Path, PathBuf};
 use std::sync::mpsc;
@@ -84,9 +92,41 @@ pub struct LaunchOptions {
     /// FTLE worker threads.
     #[arg(long, default_value_t = 1)]
     pub ftle_threads: usize,
+    /// Watch the run in a browser: start `live-view` on 127.0.0.1 and print
+    /// its URL. `--live` uses port 8765 (a free port when it is taken),
+    /// `--live=PORT` that port (0 = any free port). Its failure does not stop the run.
+    #[arg(
+        long,
+        value_name = "PORT",
+        num_args = 0..=1,
+        require_equals = true,
+        default_missing_value = "default"
+    )]
+    pub live: Option<LivePort>,
     /// Directory holding solver, ftle-daemon and recorder (default: launch's own).
     #[arg(long, hide = true)]
     pub bin_dir: Option<PathBuf>,
+}
+
+/// The port of `--live`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LivePort {
+    /// live-view's default (8765, falling back to a free port).
+    Default,
+    /// This port (0 = any free port).
+    Port(u16),
+}
+
+impl std::str::FromStr for LivePort {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        if s == "default" {
+            return Ok(LivePort::Default);
+        }
+        s.parse::<u16>()
+            .map(LivePort::Port)
+            .map_err(|_| format!("expected a port number 0-65535, got {s:?}"))
+    }
 }
 
 /// The outcome of a run.
@@ -108,6 +148,10 @@ pub struct LaunchSummary {
     pub exit_code: u8,
     /// One line per failure (which process, how).
     pub failures: Vec<String>,
+    /// The live view's URL (with `--live`, once it printed it).
+    pub live_url: Option<String>,
+    /// Problems of optional processes (the live view), which did not stop the run.
+    pub warnings: Vec<String>,
 }
 
 fn io(what: impl Into<String>) -> impl FnOnce(std::io::Error) -> LaunchError {
@@ -284,6 +328,10 @@ pub fn launch(opts: &LaunchOptions) -> Result<LaunchSummary, LaunchError> {
     } else {
         Some(bin(&dir, "ftle-daemon")?)
     };
+    let live_bin = match opts.live {
+        Some(_) => Some(bin(&dir, "live-view")?),
+        None => None,
+    };
 
     let prefix = sph_wire::new_run_prefix();
     let run_id = std::time::SystemTime::now()
@@ -348,6 +396,28 @@ pub fn launch(opts: &LaunchOptions) -> Result<LaunchSummary, LaunchError> {
         rec_args.push("--meta".into());
         rec_args.push(format!("{k}={v}"));
     }
+    // The live view starts first, so it is connected (and known to the
+    // publishers as lossy) before the first frame.
+    let mut status_file = live_bin
+        .as_ref()
+        .map(|_| StatusFile::new(std::env::temp_dir().join(format!("{prefix}status.json"))));
+    let mut live: Option<Proc> = None;
+    if let (Some(lb), Some(port), Some(sf)) = (&live_bin, opts.live, &status_file) {
+        let mut a = vec![
+            "--ipc-prefix".into(),
+            prefix.clone(),
+            "--status-file".into(),
+            sf.path().display().to_string(),
+            "--scene".into(),
+            scene_path.display().to_string(),
+        ];
+        if let LivePort::Port(p) = port {
+            a.push("--port".into());
+            a.push(p.to_string());
+        }
+        let (p, _) = Proc::spawn("live-view", lb, &a, false).map_err(io("starting live-view"))?;
+        live = Some(p);
+    }
     let mut procs: Vec<Proc> = Vec::new();
     let (rec, rec_out) =
         Proc::spawn("recorder", &recorder, &rec_args, true).map_err(io("starting recorder"))?;
@@ -402,6 +472,7 @@ pub fn launch(opts: &LaunchOptions) -> Result<LaunchSummary, LaunchError> {
         "launch: pids {}",
         procs
             .iter()
+            .chain(live.iter())
             .map(|p| format!("{}={}", p.name, p.pid()))
             .collect::<Vec<_>>()
             .join(" ")
@@ -430,8 +501,40 @@ pub fn launch(opts: &LaunchOptions) -> Result<LaunchSummary, LaunchError> {
     };
     let (mut frames, mut fb, mut ff, mut sim_t, mut step) = (0u64, 0u64, 0u64, 0.0f64, 0u64);
     let mut failures: Vec<String> = Vec::new();
+    let mut warnings: Vec<String> = Vec::new();
+    let mut live_url: Option<String> = None;
+    let mut rate = StepRate::default();
     let mut interrupted = false;
     let mut stopping: Option<Instant> = None;
+    let run_json = |phase: &str,
+                    procs: &[Proc],
+                    live: &Option<Proc>,
+                    (sim_t, step, frames, fb, ff): (f64, u64, u64, u64, u64),
+                    rate: &StepRate,
+                    failures: &[String],
+                    live_url: &Option<String>| {
+        let mut ps: Vec<_> = procs.iter().map(|p| process_json(p, true)).collect();
+        ps.extend(live.iter().map(|p| process_json(p, false)));
+        json!({
+            "run_id": format!("{run_id:x}"),
+            "scene": scene_path.display().to_string(),
+            "output": output.display().to_string(),
+            "phase": phase,
+            "sim_time": sim_t,
+            "t_end": t_end,
+            "step": step,
+            "steps_per_s": rate.per_s(),
+            "frames": frames,
+            "ftle_backward": fb,
+            "ftle_forward": ff,
+            "ftle": daemon.is_some(),
+            "forward_lag": opts.forward_lag,
+            "wall_s": t_start.elapsed().as_secs_f64(),
+            "processes": ps,
+            "failures": failures,
+            "live_url": live_url,
+        })
+    };
     loop {
         while let Ok(r) = rx.try_recv() {
             match r.topic.as_str() {
@@ -439,6 +542,7 @@ pub fn launch(opts: &LaunchOptions) -> Result<LaunchSummary, LaunchError> {
                     frames += 1;
                     sim_t = r.time;
                     step = r.step;
+                    rate.push(step);
                 }
                 "/ftle/backward" => fb += 1,
                 "/ftle/forward" => ff += 1,
@@ -449,10 +553,43 @@ pub fn launch(opts: &LaunchOptions) -> Result<LaunchSummary, LaunchError> {
         // their exit code 130 is not taken for a failure.
         if !interrupted && sph_wire::stop_requested() {
             interrupted = true;
-            for p in procs.iter_mut() {
+            for p in procs.iter_mut().chain(live.iter_mut()) {
                 p.signal(libc::SIGTERM);
             }
             stopping.get_or_insert_with(Instant::now);
+        }
+        if let Some(lp) = live.as_mut() {
+            if live_url.is_none() {
+                if let Some(u) = lp
+                    .grep("live-view: http")
+                    .first()
+                    .and_then(|l| l.split_whitespace().find(|w| w.starts_with("http")))
+                {
+                    live_url = Some(u.to_string());
+                    if bar.tty {
+                        eprint!("\r\x1b[K");
+                    }
+                    eprintln!("launch: live view at {u}");
+                }
+            }
+            if let Some(st) = lp.poll() {
+                let by_signal = (interrupted && st.code() == Some(130)) || lp.stop_sent;
+                if !by_signal {
+                    let w = format!(
+                        "live-view (pid {}) {}; the run goes on without the live view",
+                        lp.pid(),
+                        describe(&st)
+                    );
+                    if bar.tty {
+                        eprint!("\r\x1b[K");
+                    }
+                    eprintln!("launch: {w}");
+                    for l in lp.tail(6) {
+                        eprintln!("  {l}");
+                    }
+                    warnings.push(w);
+                }
+            }
         }
         for p in procs.iter_mut() {
             if let Some(st) = p.poll() {
@@ -475,6 +612,25 @@ pub fn launch(opts: &LaunchOptions) -> Result<LaunchSummary, LaunchError> {
                 }
             }
         }
+        if let Some(sf) = status_file.as_mut().filter(|f| f.due()) {
+            let phase = if stopping.is_some() {
+                "stopping"
+            } else if frames == 0 {
+                "starting"
+            } else {
+                "running"
+            };
+            let v = run_json(
+                phase,
+                &procs,
+                &live,
+                (sim_t, step, frames, fb, ff),
+                &rate,
+                &failures,
+                &live_url,
+            );
+            sf.write(&v);
+        }
         if procs.iter().all(|p| !p.running()) {
             break;
         }
@@ -496,6 +652,35 @@ pub fn launch(opts: &LaunchOptions) -> Result<LaunchSummary, LaunchError> {
     bar.draw(sim_t, step, frames, fb, ff, true);
     if bar.tty {
         eprintln!();
+    }
+    // The run is over: one last status, then stop the live view.
+    if let Some(sf) = status_file.as_mut() {
+        let v = run_json(
+            "done",
+            &procs,
+            &live,
+            (sim_t, step, frames, fb, ff),
+            &rate,
+            &failures,
+            &live_url,
+        );
+        sf.write(&v);
+    }
+    if let Some(lp) = live.as_mut() {
+        lp.signal(libc::SIGTERM);
+        let t = Instant::now();
+        while lp.running() {
+            if lp.poll().is_some() {
+                break;
+            }
+            if t.elapsed() > GRACE {
+                lp.signal(libc::SIGKILL);
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+    if let Some(sf) = &status_file {
+        sf.remove();
     }
     // Stale shared memory of killed processes of this run.
     let _ = sph_wire::cleanup_dead_nodes(&prefix);
@@ -538,6 +723,7 @@ pub fn launch(opts: &LaunchOptions) -> Result<LaunchSummary, LaunchError> {
     }
     let processes = procs
         .iter()
+        .chain(live.iter())
         .map(|p| {
             let how = p
                 .ended
@@ -570,6 +756,8 @@ pub fn launch(opts: &LaunchOptions) -> Result<LaunchSummary, LaunchError> {
         wall: t_start.elapsed().as_secs_f64(),
         exit_code,
         failures,
+        live_url,
+        warnings,
     })
 }
 
@@ -590,6 +778,12 @@ pub fn print_summary(s: &LaunchSummary) {
         println!("process   {name:<12} {wall:>8.2} s  {how}");
     }
     println!("wall      {:.2} s", s.wall);
+    if let Some(u) = &s.live_url {
+        println!("live      {u} (stopped with the run)");
+    }
+    for w in &s.warnings {
+        println!("warning   {w}");
+    }
     if !s.failures.is_empty() {
         println!("failed    {}", s.failures.join("; "));
     }
@@ -611,6 +805,24 @@ mod tests {
     fn scene_without_end_time_names_the_key() {
         let e = scene_info("name = \"a\"\n", Path::new("s.toml")).unwrap_err();
         assert!(e.to_string().contains("time.end"), "{e}");
+    }
+
+    #[test]
+    fn live_flag_takes_an_optional_port() {
+        use clap::Parser;
+        let p = |a: &[&str]| LaunchOptions::try_parse_from(a).map(|o| o.live);
+        assert_eq!(p(&["launch"]).unwrap(), None);
+        assert_eq!(p(&["launch", "--live"]).unwrap(), Some(LivePort::Default));
+        assert_eq!(p(&["launch", "--live=0"]).unwrap(), Some(LivePort::Port(0)));
+        assert_eq!(
+            p(&["launch", "s.toml", "--live=9000"]).unwrap(),
+            Some(LivePort::Port(9000))
+        );
+        // `--live SCENE` must not take the scene for a port.
+        let o = LaunchOptions::try_parse_from(["launch", "--live", "s.toml"]).unwrap();
+        assert_eq!(o.live, Some(LivePort::Default));
+        assert_eq!(o.scene.as_deref(), Some(Path::new("s.toml")));
+        assert!(p(&["launch", "--live=x"]).is_err());
     }
 
     #[test]

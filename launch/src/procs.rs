@@ -156,6 +156,22 @@ impl Proc {
             .unwrap_or_default()
     }
 
+    /// Resident and peak resident memory (MB) from `/proc/PID/status`, while running.
+    pub fn memory_mb(&self) -> (Option<f64>, Option<f64>) {
+        if !self.running() {
+            return (None, None);
+        }
+        let s = std::fs::read_to_string(format!("/proc/{}/status", self.pid())).unwrap_or_default();
+        let kb = |key: &str| {
+            s.lines()
+                .find(|l| l.starts_with(key))
+                .and_then(|l| l.split_whitespace().nth(1))
+                .and_then(|v| v.parse::<f64>().ok())
+                .map(|kb| kb / 1e3)
+        };
+        (kb("VmRSS:"), kb("VmHWM:"))
+    }
+
     /// Captured lines containing `needle`.
     pub fn grep(&self, needle: &str) -> Vec<String> {
         self.log
