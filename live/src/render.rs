@@ -292,6 +292,12 @@ fn particles_of_ftle(f: &Frame<FtleRecord>, s: Option<&SurfaceInfo>) -> Frame<Pa
 /// (signed, 1/s); 3D: |ω|. Walls are not in the frame: within 2h of a no-slip
 /// wall the boundary layer is missed. One thread, O(N).
 pub fn vorticity(f: &Frame<ParticleRecord>) -> Vec<f64> {
+    vorticity_where(f, |_| true)
+}
+
+/// [`vorticity`] of the particles `want(i)` selects (NaN elsewhere): a 3D
+/// slice needs only its own particles' values.
+pub fn vorticity_where(f: &Frame<ParticleRecord>, want: impl Fn(usize) -> bool) -> Vec<f64> {
     use glam::{DMat3, DVec3};
     let p = &f.records;
     let h = f.header.h;
@@ -306,6 +312,9 @@ pub fn vorticity(f: &Frame<ParticleRecord>) -> Vec<f64> {
     grid.rebuild(&pos);
     (0..p.len())
         .map(|i| {
+            if !want(i) {
+                return f64::NAN;
+            }
             let (mut g, mut a) = (DMat3::ZERO, DMat3::ZERO);
             grid.for_each_neighbor(&pos, i, |j, d, r2| {
                 let vj = p[j].volume;
@@ -338,6 +347,38 @@ pub fn vorticity(f: &Frame<ParticleRecord>) -> Vec<f64> {
             }
         })
         .collect()
+}
+
+/// The slab `(z0, Δx)` replay's renderer draws of a 3D frame in slice mode
+/// (no threshold): z0 the query's or the middle of the z range, Δx from the
+/// median particle volume; `None` in 2D or threshold mode.
+fn slab(p: &Frame<ParticleRecord>, q: &FrameQuery) -> Option<(f64, f64)> {
+    if p.header.dim != 3 || q.threshold.is_some() {
+        return None;
+    }
+    let mut v: Vec<f64> = p
+        .records
+        .iter()
+        .map(|r| r.volume)
+        .filter(|v| *v > 0.0)
+        .collect();
+    if v.is_empty() {
+        return None;
+    }
+    let k = v.len() / 2;
+    let dx = v.select_nth_unstable_by(k, f64::total_cmp).1.cbrt();
+    let z0 = q.slice_z.unwrap_or_else(|| {
+        let (lo, hi) = p
+            .records
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), r| {
+                (a.min(r.pos[2]), b.max(r.pos[2]))
+            });
+        0.5 * (lo + hi)
+    });
+    // A particle's own gradient needs its neighbours, not their values: the
+    // slab of values is exactly the drawn one (a little wider is harmless).
+    Some((z0, dx * 1.001))
 }
 
 /// Encode an image as PNG (fast compression: these pictures live for a second).
@@ -412,8 +453,17 @@ pub fn render(
                     let v = match vort_cache {
                         Some((i, v)) if *i == k => v.clone(),
                         _ => {
-                            let v = Arc::new(vorticity(p));
-                            *vort_cache = Some((k, v.clone()));
+                            let v = Arc::new(match slab(p, q) {
+                                // Only the slice is drawn: only its particles' values.
+                                Some((z0, dz)) => {
+                                    vorticity_where(p, |i| (p.records[i].pos[2] - z0).abs() < dz)
+                                }
+                                None => vorticity(p),
+                            });
+                            // A slice result is only good for the same slice.
+                            if slab(p, q).is_none() {
+                                *vort_cache = Some((k, v.clone()));
+                            }
                             v
                         }
                     };
