@@ -76,6 +76,19 @@ impl Image {
         let (x1, y1) = ((cx + r).round() as i64, (cy + r).round() as i64);
         self.rect(x0, y0, x1, y1, c);
     }
+    /// A filled diamond of half-diagonal `r` px.
+    fn diamond(&mut self, cx: f64, cy: f64, r: f64, c: [u8; 3]) {
+        let (x0, x1) = ((cx - r).floor() as i64, (cx + r).ceil() as i64);
+        let (y0, y1) = ((cy - r).floor() as i64, (cy + r).ceil() as i64);
+        for y in y0..=y1 {
+            for x in x0..=x1 {
+                let (dx, dy) = (x as f64 + 0.5 - cx, y as f64 + 0.5 - cy);
+                if dx.abs() + dy.abs() <= r {
+                    self.set(x, y, c);
+                }
+            }
+        }
+    }
     /// A filled rectangle [x0, x1) × [y0, y1).
     pub fn rect(&mut self, x0: i64, y0: i64, x1: i64, y1: i64, c: [u8; 3]) {
         for y in y0..y1 {
@@ -195,6 +208,8 @@ pub struct Panel {
     pub series: Vec<Series>,
     /// Pareto-front points, drawn as a dashed black staircase with rings.
     pub front: Vec<(f64, f64)>,
+    /// The recommended setting, drawn as a black diamond.
+    pub knee: Option<(f64, f64)>,
 }
 
 /// A palette of distinguishable colours.
@@ -322,8 +337,12 @@ fn draw_panel(img: &mut Image, p: &Panel, ox: i64, oy: i64) {
     for &(x, y) in &front {
         img.ring(sx(x), sy(y), 9.0, 2.0, black);
     }
+    if let Some((x, y)) = p.knee.filter(ok) {
+        img.diamond(sx(x), sy(y) - 16.0, 6.0, black);
+    }
     // Legend (top right inside the frame).
-    let n = p.series.len() as i64 + 1;
+    let extra = [!front.is_empty(), p.knee.filter(ok).is_some()];
+    let n = p.series.len() as i64 + extra.iter().filter(|&&e| e).count() as i64;
     let wmax = p
         .series
         .iter()
@@ -347,7 +366,14 @@ fn draw_panel(img: &mut Image, p: &Panel, ox: i64, oy: i64) {
         }
         img.text(lx + 22, y - 4, 1, &s.label, black);
     }
-    let y = ly + 14 * (n - 1) + 4;
-    img.ring(lx as f64 + 8.0, y as f64, 6.0, 1.5, black);
-    img.text(lx + 22, y - 4, 1, "Pareto front", black);
+    let mut y = ly + 14 * p.series.len() as i64 + 4;
+    if extra[0] {
+        img.ring(lx as f64 + 8.0, y as f64, 6.0, 1.5, black);
+        img.text(lx + 22, y - 4, 1, "Pareto front", black);
+        y += 14;
+    }
+    if extra[1] {
+        img.diamond(lx as f64 + 8.0, y as f64, 5.0, black);
+        img.text(lx + 22, y - 4, 1, "knee (above the point)", black);
+    }
 }

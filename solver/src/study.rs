@@ -1,17 +1,29 @@
 //! `solver study`: what accuracy costs in time. Sweeps the knobs a user turns
-//! (resolution, integrator, h/Δx; for the FTLE operator resolution, h/Δx and
-//! one vs both directions), measures the error against an exact or published
-//! reference and the wall time on this machine, and writes `study.md`,
-//! `study.csv` and `study.png` (log–log error against wall time, Pareto front
-//! marked). The last line printed names the knee of each benchmark: the
-//! cheapest setting within 2× of its best error.
+//! and measures, per setting, the error against an exact, published or
+//! self-convergence reference and the wall time on this machine:
+//!
+//! - SPH resolution × integrator × h/Δx on Taylor–Green decay (`tgv`) and the
+//!   dam-break front (`dam-break` against Koshizuka & Oka, `dam-break-self`
+//!   against the finest run of the same setting);
+//! - FTLE particle resolution × kernel radius, FTLE⁽⁻⁾ alone vs both
+//!   directions, on exact oracles ([`ftle`] submodule);
+//! - output interval: the double gyre's FTLE ridge in time, and the solver's
+//!   steps/s under the real `launch` pipeline ([`interval`]);
+//! - f32 against f64 positions for the FTLE operator ([`precision`]).
+//!
+//! It writes `study.md`, `study.csv` and `study.png` (log–log error against
+//! wall time, Pareto front marked) and ends with the recommended defaults,
+//! chosen by the rule of [`knee`].
+
+mod ftle;
+mod interval;
+mod precision;
 
 use crate::plot::{Marker, Panel, Series, PALETTE};
 use crate::scene::{Integrator, Scene};
 use crate::sim::Simulation;
 use anyhow::Context;
 use clap::Args;
-use ftle::{Configuration, FtleEvaluator, FtleInput, FtleOutput, FtleParams};
 use glam::DVec2;
 use sph_core::{FrameSink, FrameView, SinkWriteError};
 use std::fmt::Write as _;
@@ -21,8 +33,9 @@ use std::time::Instant;
 /// Options of `solver study`.
 #[derive(Debug, Args, Clone)]
 pub struct StudyArgs {
-    /// Coarse grids and short end times (about a minute) instead of the full
-    /// sweep (about a quarter of an hour on 2 cores).
+    /// Coarse grids and short end times (about a minute on 2 cores) instead
+    /// of the full sweep (about 12 CPU-minutes: 20 min wall on a shared
+    /// 2-core machine).
     #[arg(long)]
     pub quick: bool,
     /// Output folder for study.md, study.csv and study.png.
@@ -33,19 +46,81 @@ pub struct StudyArgs {
 /// One measured setting.
 #[derive(Clone, Debug)]
 pub struct StudyPoint {
-    /// Benchmark (one plot panel): `tgv`, `dam-break`, `ftle-shear`, `ftle-nonlinear`.
+    /// Benchmark (one plot panel), one of [`BENCHES`].
     pub bench: &'static str,
     /// Knob family (one curve): e.g. `rk4 h/dx=2`.
     pub family: String,
-    /// Particle spacing Δx.
-    pub dx: f64,
+    /// The swept value ([`Bench::knob`]): Δx for resolution sweeps, the output
+    /// interval (s) for `ftle-interval`, λT or the window T for `f32-*`.
+    pub setting: f64,
     /// Particles (fluid particles for SPH).
     pub particles: usize,
-    /// Error against the reference (relative for TGV and the dam break,
-    /// absolute max |λ − λ_exact| for the FTLE).
+    /// |error| against the reference (relative for TGV and the dam break,
+    /// absolute max |λ − λ_exact| for the FTLE oracles; see the notes).
     pub error: f64,
-    /// Wall time of the run (SPH) or of one frame's evaluation (FTLE), s.
+    /// The signed error where it has a sign (TGV, dam break), used to tell a
+    /// converging family from one whose error crosses zero.
+    pub signed: Option<f64>,
+    /// Wall time of the run (SPH), of one frame's evaluation (FTLE oracles,
+    /// `f32-*`) or FTLE wall time per simulated second (`ftle-interval`), s.
     pub wall: f64,
+}
+
+impl StudyPoint {
+    /// A point without a signed error.
+    pub fn new(
+        bench: &'static str,
+        family: String,
+        setting: f64,
+        particles: usize,
+        error: f64,
+        wall: f64,
+    ) -> Self {
+        StudyPoint {
+            bench,
+            family,
+            setting,
+            particles,
+            error,
+            signed: None,
+            wall,
+        }
+    }
+}
+
+/// One run of the solver under `launch` (or alone) for the throughput sweep.
+#[derive(Clone, Debug)]
+pub struct RateRow {
+    /// Scene (`dam-break` = default.toml, `double-gyre`).
+    pub scene: String,
+    /// `launch` or `solver alone`.
+    pub mode: String,
+    /// Output interval (s); NaN for the scene's own.
+    pub interval: f64,
+    /// Frames the solver wrote.
+    pub frames: u64,
+    /// Solver steps.
+    pub steps: u64,
+    /// The solver's own wall time (s).
+    pub solver_wall: f64,
+    /// Wall time of the whole command (s), start-up included.
+    pub wall: f64,
+}
+
+impl RateRow {
+    /// Solver steps per second of its own wall time.
+    pub fn steps_per_s(&self) -> f64 {
+        self.steps as f64 / self.solver_wall.max(1e-9)
+    }
+}
+
+/// The knee of one benchmark.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Knee {
+    /// Index (into the benchmark's points) of the recommended setting, and why.
+    At(usize, String),
+    /// No defensible setting, and why.
+    NotDetermined(String),
 }
 
 /// A finished study.
@@ -53,18 +128,31 @@ pub struct StudyPoint {
 pub struct StudyReport {
     /// Every setting that produced a finite error.
     pub points: Vec<StudyPoint>,
+    /// Throughput runs under `launch` (empty when the binary is missing).
+    pub rates: Vec<RateRow>,
     /// Settings that failed (diverged runs), with the reason.
     pub failures: Vec<String>,
     /// The choices made (end times, references, error measures).
     pub notes: Vec<String>,
+    /// The knee of each benchmark that has one, in [`BENCHES`] order.
+    pub knees: Vec<(&'static str, Knee)>,
     /// The recommended-defaults line.
     pub recommended: String,
     /// Total wall time of the study, s.
     pub total_wall: f64,
 }
 
+impl StudyReport {
+    /// The points of one benchmark.
+    pub fn bench(&self, bench: &str) -> Vec<&StudyPoint> {
+        self.points.iter().filter(|p| p.bench == bench).collect()
+    }
+}
+
 const TGV: &str = include_str!("../../launch/scenes/taylor_green_2d.toml");
 const DAM: &str = include_str!("../../launch/scenes/dam_break_2d.toml");
+const DOUBLE_GYRE: &str = include_str!("../../launch/scenes/double_gyre_2d.toml");
+const DEFAULT_SCENE: &str = include_str!("../../launch/scenes/default.toml");
 
 /// Koshizuka & Oka (1996) surge-front points (T, Z) with T ≤ 2.5, as in
 /// solver/tests/dam_break.rs.
@@ -116,7 +204,7 @@ fn tgv_sweep(quick: bool, rep: &mut StudyReport) -> anyhow::Result<()> {
     let re = 100.0;
     let exact = (-16.0 * std::f64::consts::PI.powi(2) * end / re).exp();
     rep.notes.push(format!(
-        "tgv: Taylor-Green, Re = 100, to t = {end}; error = |KE(t)/KE(0) - exp(-16 pi^2 t/Re)| / exact; Δx = 1/{ns:?}"
+        "tgv: Taylor-Green, Re = 100, to t = {end}; error = |KE(t)/KE(0) - exp(-16 pi^2 t/Re)| / exact (signed error kept to detect a zero crossing); Δx = 1/{ns:?}"
     ));
     for (integ, iname) in INTEGRATORS {
         for hr in H_RATIOS {
@@ -138,16 +226,11 @@ fn tgv_sweep(quick: bool, rep: &mut StudyReport) -> anyhow::Result<()> {
                 });
                 match r {
                     Ok((wall, np)) if ke.len() >= 2 => {
-                        let ratio = ke[ke.len() - 1] / ke[0];
-                        push(
-                            rep,
-                            "tgv",
-                            family,
-                            1.0 / n as f64,
-                            np,
-                            (ratio - exact).abs() / exact,
-                            wall,
-                        );
+                        let signed = (ke[ke.len() - 1] / ke[0] - exact) / exact;
+                        let mut p =
+                            StudyPoint::new("tgv", family, 1.0 / n as f64, np, signed.abs(), wall);
+                        p.signed = Some(signed);
+                        push(rep, p);
                     }
                     Ok(_) => rep
                         .failures
@@ -160,27 +243,16 @@ fn tgv_sweep(quick: bool, rep: &mut StudyReport) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn push(
-    rep: &mut StudyReport,
-    bench: &'static str,
-    family: String,
-    dx: f64,
-    particles: usize,
-    error: f64,
-    wall: f64,
-) {
-    if error.is_finite() {
-        rep.points.push(StudyPoint {
-            bench,
-            family,
-            dx,
-            particles,
-            error,
-            wall,
-        });
+fn push(rep: &mut StudyReport, p: StudyPoint) {
+    if p.error.is_finite() {
+        rep.points.push(p);
     } else {
-        rep.failures
-            .push(format!("{bench} {family} dx={dx}: non-finite error"));
+        rep.failures.push(format!(
+            "{} {} {}: non-finite error",
+            p.bench,
+            p.family,
+            fmt_setting(p.bench, p.setting)
+        ));
     }
 }
 
@@ -201,19 +273,36 @@ fn dam_sweep(quick: bool, rep: &mut StudyReport) -> anyhow::Result<()> {
         &[0.1, 0.05, 0.025, 0.0125]
     };
     let s2g = (2.0 * 9.81f64).sqrt();
-    // --quick stops at T = 1.6 (the first 4 points) to stay near a minute.
-    let t_max = if quick { 1.6 } else { 2.5 };
+    // --quick stops at T = 1.2 (the first 3 points) to stay near a minute.
+    let t_max = if quick { 1.2 } else { 2.5 };
     let data: Vec<(f64, f64)> = KOSHIZUKA_OKA
         .iter()
         .copied()
         .filter(|p| p.0 <= t_max)
         .collect();
+    // Self-convergence instants: T = 0.4, 0.5, …, t_max.
+    let self_t: Vec<f64> = (4..=(t_max * 10.0).round() as usize)
+        .map(|k| k as f64 / 10.0)
+        .collect();
     rep.notes.push(format!(
-        "dam-break: 2D dam break (L = 1 m) to T = t sqrt(2g/L) = {t_max}; error = mean |Z_sph - Z_exp| / Z_exp over the {} Koshizuka & Oka (1996) points with T <= {t_max}; Δx = {dxs:?} m",
-        data.len()
+        "dam-break: 2D dam break (L = 1 m) to T = t sqrt(2g/L) = {t_max}; error = mean |Z_sph - Z_exp| / Z_exp over the {} Koshizuka & Oka (1996) points with T <= {t_max} (signed: mean of (Z_sph - Z_exp)/Z_exp); Δx = {dxs:?} m{}",
+        data.len(),
+        if quick { "; --quick: rk4 h/dx=2 and symplectic h/dx=1.3 only" } else { "" }
+    ));
+    rep.notes.push(format!(
+        "dam-break-self: the same runs against the finest run ({} m) of the same integrator and h/Δx: mean |Z - Z_finest| / Z_finest over T = 0.4, 0.5, ..., {t_max} (self-convergence: what the scheme converges to, which leads the experiment; see dam-break)",
+        dxs[dxs.len() - 1]
     ));
     for (integ, iname) in INTEGRATORS {
         for hr in H_RATIOS {
+            // --quick: two of the four families (rk4 h/dx=2, symplectic h/dx=1.3).
+            if quick && (integ == Integrator::Rk4) != (hr == 2.0) {
+                continue;
+            }
+            let family = format!("{iname} h/dx={hr}");
+            // (Δx, particles, wall s, front history (T, Z)) per finished run.
+            type Run = (f64, usize, f64, Vec<(f64, f64)>);
+            let mut runs: Vec<Run> = Vec::new();
             for &dx in dxs {
                 let mut s = base.clone();
                 s.resolution.dx = dx;
@@ -222,209 +311,306 @@ fn dam_sweep(quick: bool, rep: &mut StudyReport) -> anyhow::Result<()> {
                 s.time.end = t_max / s2g + 0.01;
                 s.time.output_interval = 0.005;
                 let mut hist = Vec::new();
-                let family = format!("{iname} h/dx={hr}");
                 let r = run_scene(s, |f| {
                     let x = f.pos.iter().map(|p| p.x).fold(0.0, f64::max);
                     hist.push((f.time * s2g, x));
                 });
                 match r {
                     Ok((wall, np)) => {
-                        let e = data
+                        let rel: Vec<f64> = data
                             .iter()
-                            .map(|&(t, z)| (interp(&hist, t) - z).abs() / z)
-                            .sum::<f64>()
-                            / data.len() as f64;
-                        push(rep, "dam-break", family, dx, np, e, wall);
+                            .map(|&(t, z)| (interp(&hist, t) - z) / z)
+                            .collect();
+                        let signed = rel.iter().sum::<f64>() / rel.len() as f64;
+                        let abs = rel.iter().map(|e| e.abs()).sum::<f64>() / rel.len() as f64;
+                        let mut p = StudyPoint::new("dam-break", family.clone(), dx, np, abs, wall);
+                        p.signed = Some(signed);
+                        push(rep, p);
+                        runs.push((dx, np, wall, hist));
                     }
                     Err(e) => rep
                         .failures
                         .push(format!("dam-break {family} dx={dx}: {e}")),
                 }
             }
-        }
-    }
-    Ok(())
-}
-
-/// splitmix64, for a deterministic jitter without `rand`.
-struct Rng(u64);
-
-impl Rng {
-    fn sym(&mut self) -> f64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^= z >> 31;
-        (z >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
-    }
-}
-
-/// Lattice on [−1, 1]² of spacing `dx`, jittered by `jitter·dx` and smoothly
-/// distorted by `smooth` (as in ftle-daemon/tests/nonlinear_convergence.rs).
-fn lattice(dx: f64, jitter: f64, smooth: f64) -> Vec<DVec2> {
-    let n = (2.0 / dx).round() as usize + 1;
-    let mut rng = Rng(5);
-    let pi = std::f64::consts::PI;
-    let mut v = Vec::with_capacity(n * n);
-    for j in 0..n {
-        for i in 0..n {
-            let p = DVec2::new(-1.0 + i as f64 * dx, -1.0 + j as f64 * dx)
-                + DVec2::new(rng.sym(), rng.sym()) * (jitter * dx);
-            v.push(
-                p + DVec2::new(
-                    (pi * p.x).sin() * (2.0 * p.y).cos(),
-                    (1.3 * p.x).cos() * (pi * p.y).sin(),
-                ) * smooth,
-            );
-        }
-    }
-    v
-}
-
-/// Evaluate once to warm the evaluator up, then time the best of `reps` calls.
-fn timed_eval(
-    ev: &mut FtleEvaluator<DVec2>,
-    input: &FtleInput<'_, DVec2>,
-    reps: usize,
-) -> anyhow::Result<(FtleOutput, f64)> {
-    let mut out = FtleOutput::default();
-    ev.evaluate(input, &mut out)?;
-    let mut best = f64::INFINITY;
-    for _ in 0..reps.max(1) {
-        let t0 = Instant::now();
-        ev.evaluate(input, &mut out)?;
-        best = best.min(t0.elapsed().as_secs_f64());
-    }
-    Ok((out, best.max(1e-9)))
-}
-
-fn interior(p: DVec2) -> bool {
-    p.x.abs() <= 0.6 && p.y.abs() <= 0.6
-}
-
-fn ftle_sweep(quick: bool, rep: &mut StudyReport) -> anyhow::Result<()> {
-    let dxs: &[f64] = if quick {
-        &[0.04, 0.02, 0.01]
-    } else {
-        &[0.04, 0.02, 0.01, 0.005]
-    };
-    let reps = 5;
-    rep.notes.push(format!(
-        "ftle-shear: simple shear u = (y, 0), T = 2, exact lambda = asinh(T/2)/T, ±20% jittered lattice on [-1,1]^2, max |err| over all particles, FTLE- and FTLE+ in one pass; Δx = {dxs:?}"
-    ));
-    rep.notes.push(format!(
-        "ftle-nonlinear: map x = 1.5X, y = X^2 + Y over T = 1, smoothly distorted lattice, max |err| over |X|,|Y| <= 0.6; 'both' = FTLE- and FTLE+ in one pass (error max of both), 'back' = FTLE- alone; Δx = {dxs:?}"
-    ));
-    rep.notes.push(format!(
-        "ftle wall time: best of {reps} evaluations of one frame after a warm-up call ({} rayon threads)",
-        rayon::current_num_threads()
-    ));
-    let shear_exact = 1.0f64.asinh() / 2.0;
-    for hr in H_RATIOS {
-        for &dx in dxs {
-            let family = format!("both h/dx={hr}");
-            // Linear shear: F = [[1, γT], [0, 1]] backward and forward.
-            let x = lattice(dx, 0.2, 0.0);
-            let vol = vec![dx * dx; x.len()];
-            let x0: Vec<DVec2> = x.iter().map(|p| DVec2::new(p.x - 2.0 * p.y, p.y)).collect();
-            let xf: Vec<DVec2> = x.iter().map(|p| DVec2::new(p.x + 2.0 * p.y, p.y)).collect();
-            let mut ev = FtleEvaluator::<DVec2>::new(FtleParams::new(hr * dx))?;
-            let input = FtleInput {
-                volume: &vol,
-                present: Configuration::new(&x, 1.0),
-                reference: Some(Configuration::new(&x0, -1.0)),
-                future: Some(Configuration::new(&xf, 3.0)),
+            // Self-convergence against the finest run of this family.
+            let Some((fdx, _, _, fine)) = runs.last() else {
+                continue;
             };
-            let (out, wall) = timed_eval(&mut ev, &input, reps)?;
-            let e = out
-                .backward
-                .lambda
-                .iter()
-                .chain(&out.forward.lambda)
-                .map(|l| (l - shear_exact).abs())
-                .fold(0.0, f64::max);
-            push(rep, "ftle-shear", family, dx, x.len(), e, wall);
-
-            // Nonlinear map φ: present X at t = 0, future φ(X) at t = 1 (FTLE⁺ =
-            // ln σ_max ∇φ(X)) and reference φ⁻¹(X) at t = −1 (FTLE⁻), one pass.
-            let pos = lattice(dx, 0.0, 0.03);
-            let vol = vec![dx * dx; pos.len()];
-            let phi = |p: DVec2| DVec2::new(1.5 * p.x, p.x * p.x + p.y);
-            let phi_inv = |p: DVec2| {
-                let xx = p.x / 1.5;
-                DVec2::new(xx, p.y - xx * xx)
-            };
-            let fut: Vec<DVec2> = pos.iter().map(|&p| phi(p)).collect();
-            let past: Vec<DVec2> = pos.iter().map(|&p| phi_inv(p)).collect();
-            let mut ev = FtleEvaluator::<DVec2>::new(FtleParams::new(hr * dx))?;
-            let both = FtleInput {
-                volume: &vol,
-                present: Configuration::new(&pos, 0.0),
-                reference: Some(Configuration::new(&past, -1.0)),
-                future: Some(Configuration::new(&fut, 1.0)),
-            };
-            let (out_b, wall_b) = timed_eval(&mut ev, &both, reps)?;
-            let back = FtleInput {
-                future: None,
-                ..both
-            };
-            let (out_1, wall_1) = timed_eval(&mut ev, &back, reps)?;
-            let (mut ef, mut eb, mut e1) = (0.0f64, 0.0f64, 0.0f64);
-            for (i, q) in pos.iter().enumerate() {
-                if !interior(*q) {
-                    continue;
-                }
-                // Forward from X: exact ln √Λ_max of ∇φ at X.
-                ef = ef.max((out_b.forward.lambda[i] - nonlinear_forward(q.x)).abs());
-                // Backward from x = X (reference φ⁻¹(x)): ∇(φ⁻¹) at x is the
-                // inverse of ∇φ at X' = x/1.5, FTLE⁻ = ln σ_max(∇φ(X')⁻¹) =
-                // ln √Λ_max(X') − ln 1.5.
-                let want = (nonlinear_forward(q.x / 1.5) - 1.5f64.ln()).max(0.0);
-                eb = eb.max((out_b.backward.lambda[i] - want).abs());
-                e1 = e1.max((out_1.backward.lambda[i] - want).abs());
+            if *fdx != dxs[dxs.len() - 1] {
+                rep.failures.push(format!(
+                    "dam-break-self {family}: finest run missing, no reference"
+                ));
+                continue;
             }
-            push(
-                rep,
-                "ftle-nonlinear",
-                format!("both h/dx={hr}"),
-                dx,
-                pos.len(),
-                ef.max(eb),
-                wall_b,
-            );
-            push(
-                rep,
-                "ftle-nonlinear",
-                format!("back h/dx={hr}"),
-                dx,
-                pos.len(),
-                e1,
-                wall_1,
-            );
+            for (dx, np, wall, hist) in &runs[..runs.len() - 1] {
+                let rel: Vec<f64> = self_t
+                    .iter()
+                    .map(|&t| {
+                        let z = interp(fine, t);
+                        (interp(hist, t) - z) / z
+                    })
+                    .collect();
+                let signed = rel.iter().sum::<f64>() / rel.len() as f64;
+                let abs = rel.iter().map(|e| e.abs()).sum::<f64>() / rel.len() as f64;
+                let mut p = StudyPoint::new("dam-break-self", family.clone(), *dx, *np, abs, *wall);
+                p.signed = Some(signed);
+                push(rep, p);
+            }
         }
     }
     Ok(())
-}
-
-/// FTLE⁽⁺⁾ of the map x = 1.5X, y = X² + Y over T = 1 at X:
-/// τ = 3.25 + 4X², Λ_max = (τ + √(τ² − 9))/2, λ = ln √Λ_max.
-fn nonlinear_forward(xx: f64) -> f64 {
-    let tau = 3.25 + 4.0 * xx * xx;
-    (0.5 * (tau + (tau * tau - 9.0).sqrt())).sqrt().ln()
 }
 
 /// Below this error all settings are equal (round-off of the exact oracles).
 const ERROR_FLOOR: f64 = 1e-12;
 
-/// The knee of a set of points: the cheapest whose error is within 2× of the
-/// best (errors below [`ERROR_FLOOR`] count as equal).
-pub fn knee(points: &[&StudyPoint]) -> Option<usize> {
-    let best = points.iter().map(|p| p.error).fold(f64::INFINITY, f64::min);
-    let bound = 2.0 * best.max(ERROR_FLOOR);
-    (0..points.len())
-        .filter(|&i| points[i].error <= bound)
-        .min_by(|&a, &b| points[a].wall.total_cmp(&points[b].wall))
+/// How a benchmark's knee is chosen.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum KneeRule {
+    /// Among the settings of *converging* families (|error| falls at every
+    /// refinement of the knob and the signed error keeps its sign), the
+    /// cheapest within 2× of the best error. Families whose name starts with
+    /// `exclude` take no part (they answer another question).
+    Resolution {
+        /// Family-name prefix left out of the choice.
+        exclude: Option<&'static str>,
+    },
+    /// Among converging families, the largest setting (the coarsest, i.e.
+    /// cheapest) whose error is at most `tol`. Families starting with
+    /// `exclude` take no part.
+    Tolerance {
+        /// Largest acceptable error.
+        tol: f64,
+        /// Family-name prefix left out of the choice.
+        exclude: Option<&'static str>,
+    },
+    /// No knee (the sweep is not a cost–accuracy trade-off).
+    None,
+}
+
+/// One benchmark: a panel of the plot and a group of rows.
+#[derive(Clone, Copy, Debug)]
+pub struct Bench {
+    /// Name, as in [`StudyPoint::bench`].
+    pub name: &'static str,
+    /// The swept knob, as printed.
+    pub knob: &'static str,
+    /// x-axis of the plot: `wall` or the knob.
+    pub x_is_knob: bool,
+    /// Axis labels.
+    pub xlabel: &'static str,
+    /// y-axis label.
+    pub ylabel: &'static str,
+    /// How the knee is chosen.
+    pub rule: KneeRule,
+}
+
+/// Benchmarks in table/plot order.
+pub const BENCHES: [Bench; 9] = [
+    Bench {
+        name: "tgv",
+        knob: "dx",
+        x_is_knob: false,
+        xlabel: "wall time (s)",
+        ylabel: "|KE error| (relative)",
+        rule: KneeRule::Resolution { exclude: None },
+    },
+    Bench {
+        name: "dam-break",
+        knob: "dx",
+        x_is_knob: false,
+        xlabel: "wall time (s)",
+        ylabel: "front error vs experiment",
+        rule: KneeRule::Resolution { exclude: None },
+    },
+    Bench {
+        name: "dam-break-self",
+        knob: "dx",
+        x_is_knob: false,
+        xlabel: "wall time (s)",
+        ylabel: "front error vs finest run",
+        rule: KneeRule::Resolution { exclude: None },
+    },
+    Bench {
+        name: "ftle-shear",
+        knob: "dx",
+        x_is_knob: false,
+        xlabel: "wall time per frame (s)",
+        ylabel: "max |lambda - exact|",
+        rule: KneeRule::Resolution { exclude: None },
+    },
+    Bench {
+        name: "ftle-nonlinear",
+        knob: "dx",
+        x_is_knob: false,
+        xlabel: "wall time per frame (s)",
+        ylabel: "max |lambda - exact|",
+        rule: KneeRule::Resolution {
+            exclude: Some("back"),
+        },
+    },
+    Bench {
+        name: "ftle-interval",
+        knob: "interval",
+        x_is_knob: false,
+        xlabel: "FTLE wall per simulated s",
+        ylabel: "ridge lambdaT error (rel.)",
+        rule: KneeRule::Tolerance {
+            tol: INTERVAL_TOL,
+            exclude: Some("held"),
+        },
+    },
+    Bench {
+        name: "launch",
+        knob: "interval",
+        x_is_knob: true,
+        xlabel: "output interval (s)",
+        ylabel: "solver steps/s",
+        rule: KneeRule::None,
+    },
+    Bench {
+        name: "f32-linear",
+        knob: "lambdaT",
+        x_is_knob: true,
+        xlabel: "lambda T",
+        ylabel: "max |lambda/exact - 1|",
+        rule: KneeRule::None,
+    },
+    Bench {
+        name: "f32-double-gyre",
+        knob: "T",
+        x_is_knob: true,
+        xlabel: "window T",
+        ylabel: "max |lambdaT f32 - f64|",
+        rule: KneeRule::None,
+    },
+];
+
+/// Tolerance of the `ftle-interval` knee: 1% of the ridge λT, below the
+/// FTLE's own spatial error at the scene's Δx = 0.01 once T ≥ 2 (0.7% at
+/// T = 2, 9% at T = 4 on the double-gyre saddle; ftle-daemon/README.md).
+pub const INTERVAL_TOL: f64 = 0.01;
+
+/// Why `family` does not converge over the sweep, or `None` when it does:
+/// ordered from the coarsest setting to the finest, |error| must fall at
+/// every step and the signed error (where known) keep its sign; a family
+/// exact to round-off everywhere converges trivially.
+pub fn divergence(points: &[&StudyPoint], family: &str) -> Option<String> {
+    let mut v: Vec<&StudyPoint> = points
+        .iter()
+        .copied()
+        .filter(|p| p.family == family)
+        .collect();
+    v.sort_by(|a, b| b.setting.total_cmp(&a.setting));
+    if v.iter().all(|p| p.error <= ERROR_FLOOR) {
+        return None;
+    }
+    if v.len() < 2 {
+        return Some(format!("{family}: a single setting"));
+    }
+    for w in v.windows(2) {
+        let (a, b) = (w[0], w[1]);
+        if b.error >= a.error {
+            return Some(format!(
+                "{family}: error rises from {:.2e} to {:.2e} at {}",
+                a.error,
+                b.error,
+                fmt_setting(b.bench, b.setting)
+            ));
+        }
+        if let (Some(sa), Some(sb)) = (a.signed, b.signed) {
+            if sa.signum() != sb.signum() && b.error > ERROR_FLOOR {
+                return Some(format!(
+                    "{family}: signed error crosses zero ({sa:+.2e} to {sb:+.2e}) at {}",
+                    fmt_setting(b.bench, b.setting)
+                ));
+            }
+        }
+    }
+    None
+}
+
+/// The knee of one benchmark's points under `rule` (see [`KneeRule`]).
+pub fn knee(points: &[&StudyPoint], rule: KneeRule) -> Option<Knee> {
+    let exclude = match rule {
+        KneeRule::None => return None,
+        KneeRule::Resolution { exclude } | KneeRule::Tolerance { exclude, .. } => exclude,
+    };
+    let mut families: Vec<&str> = Vec::new();
+    for p in points {
+        let f = p.family.as_str();
+        if !families.contains(&f) && !exclude.is_some_and(|x| f.starts_with(x)) {
+            families.push(f);
+        }
+    }
+    let mut why_not = Vec::new();
+    let mut ok: Vec<&str> = Vec::new();
+    for f in families {
+        match divergence(points, f) {
+            None => ok.push(f),
+            Some(w) => why_not.push(w),
+        }
+    }
+    let eligible: Vec<usize> = (0..points.len())
+        .filter(|&i| ok.contains(&points[i].family.as_str()))
+        .collect();
+    if eligible.is_empty() {
+        return Some(Knee::NotDetermined(format!(
+            "no family converges ({})",
+            why_not.join("; ")
+        )));
+    }
+    let finest_of_family = |i: usize| {
+        let p = points[i];
+        points
+            .iter()
+            .filter(|q| q.family == p.family)
+            .all(|q| q.setting >= p.setting)
+    };
+    match rule {
+        KneeRule::Resolution { .. } => {
+            let best = eligible
+                .iter()
+                .map(|&i| points[i].error)
+                .fold(f64::INFINITY, f64::min);
+            if best <= ERROR_FLOOR {
+                let k = eligible
+                    .iter()
+                    .copied()
+                    .filter(|&i| points[i].error <= ERROR_FLOOR)
+                    .min_by(|&a, &b| points[a].wall.total_cmp(&points[b].wall))?;
+                return Some(Knee::At(
+                    k,
+                    "exact to round-off: the cheapest such setting".into(),
+                ));
+            }
+            let bound = 2.0 * best;
+            let k = eligible
+                .iter()
+                .copied()
+                .filter(|&i| points[i].error <= bound)
+                .min_by(|&a, &b| points[a].wall.total_cmp(&points[b].wall))?;
+            let why = if finest_of_family(k) {
+                "cheapest within 2x of the best converging error; it is the finest swept: the error still falls >= 2x per refinement, so resolution is a budget choice".to_string()
+            } else {
+                "cheapest within 2x of the best converging error".to_string()
+            };
+            Some(Knee::At(k, why))
+        }
+        KneeRule::Tolerance { tol, .. } => {
+            let k = eligible
+                .iter()
+                .copied()
+                .filter(|&i| points[i].error <= tol)
+                .max_by(|&a, &b| points[a].setting.total_cmp(&points[b].setting));
+            Some(match k {
+                Some(k) => Knee::At(k, format!("largest setting with error <= {tol}")),
+                None => Knee::NotDetermined(format!("no setting with error <= {tol}")),
+            })
+        }
+        KneeRule::None => None,
+    }
 }
 
 /// Indices of the Pareto-optimal points (no other point is both faster and
@@ -442,15 +628,14 @@ pub fn pareto(points: &[&StudyPoint]) -> Vec<usize> {
         .collect()
 }
 
-/// Benchmarks in table/plot order.
-pub const BENCHES: [&str; 4] = ["tgv", "dam-break", "ftle-shear", "ftle-nonlinear"];
-
-fn fmt_dx(dx: f64) -> String {
-    let n = 1.0 / dx;
-    if (n - n.round()).abs() < 1e-9 {
+/// The knob value as printed: Δx as 1/n where it is one, others as they are.
+fn fmt_setting(bench: &str, v: f64) -> String {
+    let n = 1.0 / v;
+    let is_dx = BENCHES.iter().any(|b| b.name == bench && b.knob == "dx");
+    if is_dx && (n - n.round()).abs() < 1e-9 {
         format!("1/{}", n.round())
     } else {
-        format!("{dx}")
+        format!("{v}")
     }
 }
 
@@ -461,12 +646,70 @@ pub fn run_study(quick: bool, out: &Path) -> anyhow::Result<StudyReport> {
     let mut rep = StudyReport::default();
     std::fs::create_dir_all(out)
         .with_context(|| format!("{}: cannot create folder", out.display()))?;
-    tgv_sweep(quick, &mut rep)?;
-    dam_sweep(quick, &mut rep)?;
-    ftle_sweep(quick, &mut rep)?;
+    let mut stage_walls = Vec::new();
+    type Sweep = fn(bool, &mut StudyReport) -> anyhow::Result<()>;
+    let sweeps: [(&str, Sweep); 6] = [
+        ("tgv", tgv_sweep),
+        ("dam-break", dam_sweep),
+        ("ftle", ftle::ftle_sweep),
+        ("ftle-interval", interval::ridge_sweep),
+        ("launch", interval::launch_sweep),
+        ("f32", precision::precision_sweep),
+    ];
+    for (name, f) in sweeps {
+        let t = Instant::now();
+        eprintln!(
+            "study: {name} sweep ({:.0} s so far)",
+            t0.elapsed().as_secs_f64()
+        );
+        f(quick, &mut rep)?;
+        stage_walls.push(format!("{name} {:.0} s", t.elapsed().as_secs_f64()));
+    }
     rep.total_wall = t0.elapsed().as_secs_f64();
+    rep.notes
+        .push(format!("sweep wall times: {}", stage_walls.join(", ")));
+    for b in BENCHES {
+        let pts = rep.bench(b.name);
+        if let Some(k) = knee(&pts, b.rule).filter(|_| !pts.is_empty()) {
+            rep.knees.push((b.name, k));
+        }
+    }
+    rep.recommended = recommended_line(&rep);
+    write_outputs(&rep, quick, out)?;
+    Ok(rep)
+}
 
-    let mut rec = Vec::new();
+fn recommended_line(rep: &StudyReport) -> String {
+    let mut parts = Vec::new();
+    for (bench, k) in &rep.knees {
+        let pts = rep.bench(bench);
+        parts.push(match k {
+            Knee::At(i, _) => {
+                let p = pts[*i];
+                format!(
+                    "{bench}: {} {}={} (error {:.2e}, {:.3} s)",
+                    p.family,
+                    BENCHES
+                        .iter()
+                        .find(|b| b.name == *bench)
+                        .map_or("", |b| b.knob),
+                    fmt_setting(bench, p.setting),
+                    p.error,
+                    p.wall
+                )
+            }
+            Knee::NotDetermined(_) => format!("{bench}: not determined"),
+        });
+    }
+    if !rep.bench("f32-linear").is_empty() {
+        parts.push(
+            "positions: f64 (the only choice in the code; f32 storage overflows past lambdaT = 88.7 on the hyperbolic oracle, see f32-*)".into(),
+        );
+    }
+    format!("recommended defaults (knee): {}", parts.join("; "))
+}
+
+fn write_outputs(rep: &StudyReport, quick: bool, out: &Path) -> anyhow::Result<()> {
     let mut md = String::new();
     let _ = writeln!(
         md,
@@ -478,28 +721,53 @@ pub fn run_study(quick: bool, out: &Path) -> anyhow::Result<StudyReport> {
     for n in &rep.notes {
         let _ = writeln!(md, "- {n}");
     }
-    let _ = writeln!(md, "- knee = cheapest setting within 2x of the benchmark's best error; * = on the Pareto front\n");
     let _ = writeln!(
         md,
-        "| benchmark | family | Δx | particles | error | wall s | |\n|---|---|---|---|---|---|---|"
+        "\n## Knee rule\n\n- resolution sweeps (tgv, dam-break, dam-break-self, ftle-shear, ftle-nonlinear 'both'): a family (integrator × h/Δx, or kernel radius) is *converging* when its |error| falls at every halving of Δx and its signed error keeps its sign; the knee is the cheapest setting of a converging family within 2x of the best converging error (errors below {ERROR_FLOOR:e} count as exact). A benchmark with no converging family has no knee: 'not determined'.\n- ftle-interval: the longest output interval whose ridge error (linear in time) is at most {INTERVAL_TOL}.\n- launch, f32-*: no knee (they show a cost, not a trade-off).\n- '*' = on the Pareto front (no other setting both faster and more accurate).\n"
     );
-    let mut csv = String::from("benchmark,family,dx,particles,error,wall_s,pareto,knee\n");
+    let _ = writeln!(
+        md,
+        "| benchmark | family | knob | particles | error | signed | wall s | |\n|---|---|---|---|---|---|---|---|"
+    );
+    let mut csv = String::from(
+        "benchmark,family,knob,setting,particles,error,signed_error,wall_s,steps,steps_per_s,pareto,knee\n",
+    );
     let mut panels = Vec::new();
-    for bench in BENCHES {
-        let pts: Vec<&StudyPoint> = rep.points.iter().filter(|p| p.bench == bench).collect();
+    for b in BENCHES {
+        if b.name == "launch" {
+            if let Some(p) = rate_panel(rep, &b) {
+                panels.push(p);
+            }
+            continue;
+        }
+        let pts = rep.bench(b.name);
         if pts.is_empty() {
             continue;
         }
-        let front = pareto(&pts);
-        let k = knee(&pts);
+        let front = if b.rule == KneeRule::None {
+            Vec::new()
+        } else {
+            pareto(&pts)
+        };
+        let k = rep
+            .knees
+            .iter()
+            .find(|(n, _)| *n == b.name)
+            .and_then(|(_, k)| match k {
+                Knee::At(i, _) => Some(*i),
+                Knee::NotDetermined(_) => None,
+            });
         for (i, p) in pts.iter().enumerate() {
             let on = front.contains(&i);
             let is_knee = k == Some(i);
+            let signed = p.signed.map_or(String::new(), |s| format!("{s:+.3e}"));
             let _ = writeln!(
                 md,
-                "| {bench} | {} | {} | {} | {:.3e} | {:.3} | {}{} |",
+                "| {} | {} | {}={} | {} | {:.3e} | {signed} | {:.3e} | {}{} |",
+                b.name,
                 p.family,
-                fmt_dx(p.dx),
+                b.knob,
+                fmt_setting(b.name, p.setting),
                 p.particles,
                 p.error,
                 p.wall,
@@ -508,64 +776,73 @@ pub fn run_study(quick: bool, out: &Path) -> anyhow::Result<StudyReport> {
             );
             let _ = writeln!(
                 csv,
-                "{bench},{},{},{},{:e},{:e},{},{}",
-                p.family, p.dx, p.particles, p.error, p.wall, on, is_knee
+                "{},{},{},{},{},{:e},{},{:e},,,{},{}",
+                b.name,
+                p.family,
+                b.knob,
+                p.setting,
+                p.particles,
+                p.error,
+                p.signed.map_or(String::new(), |s| format!("{s:e}")),
+                p.wall,
+                on,
+                is_knee
             );
         }
-        if let Some(k) = k {
-            let p = pts[k];
-            rec.push(format!(
-                "{bench}: {} dx={} (error {:.2e}, {:.2} s)",
-                p.family,
-                fmt_dx(p.dx),
-                p.error,
-                p.wall
-            ));
-        }
-        let mut families: Vec<&str> = Vec::new();
-        for p in &pts {
-            if !families.contains(&p.family.as_str()) {
-                families.push(&p.family);
-            }
-        }
-        let series = families
-            .iter()
-            .enumerate()
-            .map(|(c, f)| Series {
-                label: f.to_string(),
-                color: PALETTE[c % PALETTE.len()],
-                marker: if f.contains("1.3") {
-                    Marker::Square
-                } else {
-                    Marker::Disc
-                },
-                points: pts
-                    .iter()
-                    .filter(|p| p.family == *f)
-                    .map(|p| (p.wall, p.error))
-                    .collect(),
-            })
-            .collect();
-        panels.push(Panel {
-            title: bench.to_string(),
-            xlabel: if bench.starts_with("ftle") {
-                "wall time per frame (s)".into()
+        panels.push(panel(&b, &pts, &front, k));
+    }
+    if !rep.rates.is_empty() {
+        let _ = writeln!(
+            md,
+            "\n| scene | mode | output interval s | frames | steps | solver wall s | steps/s | command wall s |\n|---|---|---|---|---|---|---|---|"
+        );
+        for r in &rep.rates {
+            let iv = if r.interval.is_finite() {
+                format!("{}", r.interval)
             } else {
-                "wall time (s)".into()
-            },
-            ylabel: if bench.starts_with("ftle") {
-                "max |lambda - exact|".into()
-            } else {
-                "relative error".into()
-            },
-            series,
-            front: front.iter().map(|&i| (pts[i].wall, pts[i].error)).collect(),
-        });
+                "scene's".into()
+            };
+            let _ = writeln!(
+                md,
+                "| {} | {} | {iv} | {} | {} | {:.2} | {:.0} | {:.2} |",
+                r.scene,
+                r.mode,
+                r.frames,
+                r.steps,
+                r.solver_wall,
+                r.steps_per_s(),
+                r.wall
+            );
+            let _ = writeln!(
+                csv,
+                "launch-{},{},interval,{},,,,{:e},{},{:e},,",
+                r.scene,
+                r.mode,
+                r.interval,
+                r.solver_wall,
+                r.steps,
+                r.steps_per_s()
+            );
+        }
     }
     for f in &rep.failures {
         let _ = writeln!(md, "\nfailed: {f}");
     }
-    rep.recommended = format!("recommended defaults (knee): {}", rec.join("; "));
+    let _ = writeln!(md, "\n## Knees\n");
+    for (bench, k) in &rep.knees {
+        let _ = match k {
+            Knee::At(i, why) => {
+                let p = rep.bench(bench)[*i];
+                writeln!(
+                    md,
+                    "- {bench}: **{} {}** ({why})",
+                    p.family,
+                    fmt_setting(bench, p.setting)
+                )
+            }
+            Knee::NotDetermined(why) => writeln!(md, "- {bench}: **not determined**: {why}"),
+        };
+    }
     let _ = writeln!(md, "\n{}", rep.recommended);
     let write = |name: &str, text: &str| -> anyhow::Result<()> {
         let p = out.join(name);
@@ -573,8 +850,81 @@ pub fn run_study(quick: bool, out: &Path) -> anyhow::Result<StudyReport> {
     };
     write("study.md", &md)?;
     write("study.csv", &csv)?;
-    crate::plot::write_panels(&panels, 2, &out.join("study.png"))?;
-    Ok(rep)
+    crate::plot::write_panels(&panels, 3, &out.join("study.png"))?;
+    Ok(())
+}
+
+fn families<'a>(pts: impl Iterator<Item = &'a str>) -> Vec<&'a str> {
+    let mut v: Vec<&str> = Vec::new();
+    for f in pts {
+        if !v.contains(&f) {
+            v.push(f);
+        }
+    }
+    v
+}
+
+fn panel(b: &Bench, pts: &[&StudyPoint], front: &[usize], knee: Option<usize>) -> Panel {
+    let x = |p: &StudyPoint| if b.x_is_knob { p.setting } else { p.wall };
+    let series = families(pts.iter().map(|p| p.family.as_str()))
+        .iter()
+        .enumerate()
+        .map(|(c, f)| Series {
+            label: f.to_string(),
+            color: PALETTE[c % PALETTE.len()],
+            marker: if f.contains("1.3") || f.starts_with("f32") || f.starts_with("held") {
+                Marker::Square
+            } else {
+                Marker::Disc
+            },
+            points: pts
+                .iter()
+                .filter(|p| p.family == *f)
+                .map(|p| (x(p), p.error))
+                .collect(),
+        })
+        .collect();
+    Panel {
+        title: b.name.to_string(),
+        xlabel: b.xlabel.into(),
+        ylabel: b.ylabel.into(),
+        series,
+        front: front.iter().map(|&i| (x(pts[i]), pts[i].error)).collect(),
+        knee: knee.map(|i| (x(pts[i]), pts[i].error)),
+    }
+}
+
+fn rate_panel(rep: &StudyReport, b: &Bench) -> Option<Panel> {
+    let rows: Vec<&RateRow> = rep
+        .rates
+        .iter()
+        .filter(|r| r.interval.is_finite())
+        .collect();
+    if rows.is_empty() {
+        return None;
+    }
+    let series = families(rows.iter().map(|r| r.scene.as_str()))
+        .iter()
+        .enumerate()
+        .map(|(c, s)| Series {
+            label: format!("{s} (launch)"),
+            color: PALETTE[c % PALETTE.len()],
+            marker: Marker::Disc,
+            points: rows
+                .iter()
+                .filter(|r| r.scene == *s)
+                .map(|r| (r.interval, r.steps_per_s()))
+                .collect(),
+        })
+        .collect();
+    Some(Panel {
+        title: "launch: steps/s".into(),
+        xlabel: b.xlabel.into(),
+        ylabel: b.ylabel.into(),
+        series,
+        front: Vec::new(),
+        knee: None,
+    })
 }
 
 /// `solver study`: run, print the Markdown table and the recommendation.
