@@ -345,10 +345,11 @@ delta = 0.1
 /// end up in pairs closer than 0.5 Δx (measured 48%, from t ≈ 0.35 s) and the
 /// closest pair falls below 0.5 Δx (measured 0.008 Δx); with Lind shifting
 /// (A = 4) no particle does and the closest pair stays above 0.9 Δx (measured
-/// 0.998 Δx). Shifting slows the instability (its growth is some five times
-/// slower here) rather than removing the tension: run on to t = 2 the shifted
-/// box has lost 4% of its closest spacing; the assertions hold over the
-/// stated ten acoustic times.
+/// 0.998 Δx). Shifting slows the instability rather than removing the
+/// tension: run on to t = 2 (five times as long as the unshifted box takes to
+/// clump) the shifted box is still free of close pairs but has lost 4% of its
+/// closest spacing, and at 5% tension it clumps at t ≈ 0.7 (unshifted: 0.2);
+/// the assertions hold over the stated ten acoustic times.
 #[test]
 fn stretched_patch_clumps_without_shifting_and_not_with_it() {
     let (close_off, dmin_off, p0) = stretched_box(false);
