@@ -3,7 +3,7 @@
 mod common;
 use glam::DVec2;
 use sph_core::{FrameView, NeighborGrid, Periodicity};
-use sph_solver::scene::{Integrator, Viscosity};
+use sph_solver::scene::{ArtificialViscosity, DensityDiffusion, Integrator, Shifting, Viscosity};
 use sph_solver::{Scene, Simulation};
 
 /// Total energy of the fluid: kinetic + gravitational (−g·x) + the internal
@@ -66,9 +66,10 @@ fn violent_impact_stays_finite_inside_the_tank_and_does_not_gain_energy() {
 }
 
 /// Long run: the still tank of `hydrostatic_2d.toml` (1 m of water in a 1 m
-/// wide tank) at Δx = 1/16 (16 × 16 fluid particles, 332 ghosts; 20 × 20 takes
-/// 1.6× longer for the same behaviour), 10⁵ steps of the symplectic scheme (the
-/// cheaper integrator: two evaluations per step; Δt ≈ 1.41 ms, t ≈ 141 s ≈
+/// wide tank; δ = 0.1, α = 0.02, h = 2Δx, free-slip ghost walls) at Δx = 1/16
+/// (16 × 16 fluid particles, 332 ghosts; 20 × 20 takes 1.6× longer for the
+/// same behaviour), 10⁵ steps of the symplectic scheme (the cheaper
+/// integrator: two evaluations per step; Δt ≈ 1.41 ms, t ≈ 141 s ≈
 /// 6,000 acoustic crossings H/c0). ρ̄ (mean fluid density) and max|u| are
 /// sampled every 100 steps and averaged over blocks of 10⁴ steps (averaging
 /// out the acoustic breathing of the column, which is not drift).
@@ -94,8 +95,13 @@ fn still_tank_runs_1e5_steps_without_density_drift_or_spurious_currents() {
     const EVERY: u64 = 100;
     const BLOCK: usize = 100; // samples per block of 10⁴ steps
     let mut scene = common::load("hydrostatic_2d.toml");
+    // Pinned here so that the stated numbers do not move with the shipped scene.
     scene.resolution.dx = 1.0 / 16.0;
+    scene.resolution.h_over_dx = 2.0;
     scene.time.integrator = Integrator::Symplectic;
+    scene.time.cfl = None;
+    scene.effects.density_diffusion = Some(DensityDiffusion { delta: 0.1 });
+    scene.effects.artificial_viscosity = Some(ArtificialViscosity { alpha: 0.02 });
     let (rho0, g, depth, c0) = (1000.0, 9.81, 1.0, scene.c0());
     let mut sim = Simulation::<DVec2>::new(scene);
     let n = sim.fields.n_fluid;
@@ -210,8 +216,15 @@ fn taylor_green_at_re_1e4_stays_finite_with_monotone_energy() {
         length: Some(1.0),
     });
     scene.time.end = 2.0;
+    // Pinned here so that the stated numbers do not move with the shipped scene.
+    scene.resolution.dx = 0.02;
+    scene.resolution.h_over_dx = 2.0;
+    scene.time.integrator = Integrator::Rk4;
+    scene.time.cfl = None;
+    scene.time.output_interval = 0.05;
+    scene.effects.density_diffusion = Some(DensityDiffusion { delta: 0.1 });
+    scene.effects.shifting = Some(Shifting { coefficient: 4.0 });
     let (dx, rho0, c0) = (scene.resolution.dx, 1.0, scene.c0());
-    assert!(scene.effects.shifting.is_some() && scene.effects.density_diffusion.is_some());
     let mut energies = Vec::new();
     let (mut close, mut dmin) = (0.0f64, f64::INFINITY);
     let sim = common::run_with::<DVec2, _>(scene, |f| {
