@@ -1,0 +1,158 @@
+//! `foxglove-bridge`: the frames of a running sph-lcs run, live, in the
+//! Foxglove WebSocket protocol (Foxglove, Lichtblick).
+//!
+//! It subscribes as a lossy [`SubscriberRole::LiveView`] (a slow or absent
+//! client never slows the run) and publishes, per stream, exactly the message
+//! the recorder writes to its MCAP file: a `foxglove.PointCloud` built by
+//! [`recorder::foxglove::point_cloud_prefix`] around the raw record bytes,
+//! on the recorder's topics, with log time = simulation time. So a layout
+//! made for a recording opens the live run too.
+//!
+//! Memory: the WebSocket server queues up to `--backlog` messages per client
+//! (the `foxglove` crate's default of 1024 would be gigabytes at our frame
+//! sizes: a 300k-particle frame is 33 MB) and drops the oldest beyond that;
+//! frames are encoded only while a client is subscribed to the topic.
+#![warn(missing_docs)]
+
+use foxglove::{ChannelBuilder, PartialMetadata, RawChannel, Schema, WebSocketServer};
+use recorder::foxglove::{point_cloud_descriptor_set, point_cloud_prefix, POINT_CLOUD_SCHEMA};
+use recorder::{TOPIC_FTLE_BACKWARD, TOPIC_FTLE_FORWARD, TOPIC_PARTICLES};
+use sph_wire::{
+    FtleRecord, ParticleRecord, Received, Stream, StreamSubscriber, SubscriberRole, WireNode,
+    WireRecord,
+};
+use std::net::IpAddr;
+use std::sync::Arc;
+use std::time::Duration;
+
+/// Messages a client may have queued by default (a few frames per topic).
+pub const DEFAULT_BACKLOG: usize = 8;
+
+/// Errors of the bridge.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum BridgeError {
+    /// The shared-memory side failed.
+    #[error(transparent)]
+    Wire(#[from] sph_wire::WireError),
+    /// The Foxglove server or a channel could not be created.
+    #[error("foxglove: {0}")]
+    Foxglove(String),
+}
+
+/// Command line of `foxglove-bridge`.
+#[derive(Debug, Clone, clap::Parser)]
+#[command(
+    name = "foxglove-bridge",
+    version,
+    about = "Serve a running sph-lcs run over the Foxglove WebSocket protocol"
+)]
+pub struct BridgeOptions {
+    /// iceoryx2 prefix of the run (`launch` prints it).
+    #[arg(long)]
+    pub ipc_prefix: String,
+    /// Address to serve on (default: this machine only).
+    #[arg(long, default_value = "127.0.0.1")]
+    pub bind: IpAddr,
+    /// Port (0 = any free port).
+    #[arg(long, default_value_t = 8766)]
+    pub port: u16,
+    /// Messages queued per client before the oldest are dropped.
+    #[arg(long, default_value_t = DEFAULT_BACKLOG)]
+    pub backlog: usize,
+}
+
+fn channel(topic: &str) -> Result<Arc<RawChannel>, BridgeError> {
+    ChannelBuilder::new(topic)
+        .message_encoding("protobuf")
+        .schema(Schema::new(
+            POINT_CLOUD_SCHEMA,
+            "protobuf",
+            point_cloud_descriptor_set(),
+        ))
+        .build_raw()
+        .map_err(|e| BridgeError::Foxglove(e.to_string()))
+}
+
+/// One stream: subscriber, channel, message buffer.
+struct Topic<R: WireRecord> {
+    sub: StreamSubscriber<R>,
+    channel: Arc<RawChannel>,
+    buf: Vec<u8>,
+    sent: u64,
+}
+
+impl<R: WireRecord> Topic<R> {
+    fn new(node: &WireNode, stream: Stream, topic: &str) -> Result<Self, BridgeError> {
+        Ok(Self {
+            sub: StreamSubscriber::create(node, stream, SubscriberRole::LiveView(2))?,
+            channel: channel(topic)?,
+            buf: Vec::new(),
+            sent: 0,
+        })
+    }
+
+    /// Drain the queue; publish the newest frame when a client listens.
+    /// Returns true when something arrived.
+    fn pump(&mut self) -> Result<bool, BridgeError> {
+        let mut newest = None;
+        let mut got = false;
+        loop {
+            match self.sub.poll()? {
+                Received::Frame(s) => {
+                    got = true;
+                    newest = Some(s);
+                }
+                Received::End { .. } => got = true,
+                Received::Idle | Received::PublisherLost => break,
+            }
+        }
+        if let Some(s) = newest.filter(|_| self.channel.has_sinks()) {
+            let h = *s.user_header();
+            let bytes = R::as_bytes(s.payload());
+            self.buf.clear();
+            self.buf.extend_from_slice(&point_cloud_prefix(
+                h.time,
+                R::STRIDE,
+                R::FIELDS,
+                bytes.len(),
+            ));
+            self.buf.extend_from_slice(bytes);
+            let t = (h.time.max(0.0) * 1e9).round() as u64;
+            self.channel
+                .log_with_meta(&self.buf, PartialMetadata { log_time: Some(t) });
+            self.sent += 1;
+        }
+        Ok(got)
+    }
+}
+
+/// Serve until SIGINT/SIGTERM; prints `foxglove-bridge: ws://HOST:PORT`.
+pub fn run(opts: &BridgeOptions) -> Result<(), BridgeError> {
+    let _ = sph_wire::stop_requested();
+    let server = WebSocketServer::new()
+        .name("sph-lcs")
+        .bind(opts.bind.to_string(), opts.port)
+        .message_backlog_size(opts.backlog.max(1))
+        .start_blocking()
+        .map_err(|e| BridgeError::Foxglove(e.to_string()))?;
+    eprintln!("foxglove-bridge: ws://{}:{}", opts.bind, server.port());
+    let node = WireNode::create(&opts.ipc_prefix, "foxglove-bridge")?;
+    let mut parts = Topic::<ParticleRecord>::new(&node, Stream::Frames, TOPIC_PARTICLES)?;
+    let mut back = Topic::<FtleRecord>::new(&node, Stream::FtleBackward, TOPIC_FTLE_BACKWARD)?;
+    let mut fwd = Topic::<FtleRecord>::new(&node, Stream::FtleForward, TOPIC_FTLE_FORWARD)?;
+    while !sph_wire::stop_requested() {
+        let a = parts.pump()?;
+        let b = back.pump()?;
+        let c = fwd.pump()?;
+        if !(a || b || c) {
+            node.wait_for_data(Duration::from_millis(50));
+        }
+    }
+    eprintln!(
+        "foxglove-bridge: sent {} particle, {} FTLE-, {} FTLE+ frames",
+        parts.sent, back.sent, fwd.sent
+    );
+    server.stop().wait_blocking();
+    Ok(())
+}

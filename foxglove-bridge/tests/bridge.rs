@@ -1,0 +1,181 @@
+//! The bridge end to end with a hand-written WebSocket client: a publisher
+//! sends particle frames, the bridge advertises `/particles` as
+//! `foxglove.PointCloud`, and a subscribed client receives the recorder's
+//! message for a frame, record bytes unchanged.
+
+use recorder::foxglove::parse_point_cloud;
+use sph_wire::{FrameHeader, ParticleRecord, Stream, StreamPublisher, WireNode, WireRecord};
+use std::io::{BufRead, BufReader, Read, Write};
+use std::net::TcpStream;
+use std::process::{Command, Stdio};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+/// Read one WebSocket frame from the server (unmasked): `(opcode, payload)`.
+fn read_frame(s: &mut TcpStream) -> (u8, Vec<u8>) {
+    let mut h = [0u8; 2];
+    s.read_exact(&mut h).expect("frame header");
+    let op = h[0] & 0x0f;
+    let mut len = u64::from(h[1] & 0x7f);
+    if len == 126 {
+        let mut b = [0u8; 2];
+        s.read_exact(&mut b).unwrap();
+        len = u64::from(u16::from_be_bytes(b));
+    } else if len == 127 {
+        let mut b = [0u8; 8];
+        s.read_exact(&mut b).unwrap();
+        len = u64::from_be_bytes(b);
+    }
+    let mut p = vec![0u8; len as usize];
+    s.read_exact(&mut p).expect("frame payload");
+    (op, p)
+}
+
+/// Send a text frame, masked with a zero key (clients must mask).
+fn send_text(s: &mut TcpStream, text: &str) {
+    let b = text.as_bytes();
+    let mut f = vec![0x81u8];
+    if b.len() < 126 {
+        f.push(0x80 | b.len() as u8);
+    } else {
+        f.push(0x80 | 126);
+        f.extend_from_slice(&(b.len() as u16).to_be_bytes());
+    }
+    f.extend_from_slice(&[0, 0, 0, 0]);
+    f.extend_from_slice(b);
+    s.write_all(&f).unwrap();
+}
+
+fn records(k: u64) -> Vec<ParticleRecord> {
+    (0..500)
+        .map(|i| ParticleRecord {
+            pos: [i as f64 * 0.01, k as f64, 0.0],
+            vel: [1.0, 2.0, 3.0],
+            id: i,
+            ..Default::default()
+        })
+        .collect()
+}
+
+#[test]
+fn a_subscribed_client_gets_the_recorders_point_cloud_of_a_live_frame() {
+    let prefix = format!("fgbridge_{}_", std::process::id());
+    let stop = Arc::new(AtomicBool::new(false));
+    let (p, st) = (prefix.clone(), stop.clone());
+    let publisher = std::thread::spawn(move || {
+        let node = WireNode::create(&p, "publisher").unwrap();
+        let mut pb = StreamPublisher::<ParticleRecord>::create(
+            &node,
+            Stream::Frames,
+            0,
+            1000,
+            Duration::from_secs(5),
+        )
+        .unwrap();
+        let t = Instant::now();
+        let mut k = 0;
+        while !st.load(Ordering::SeqCst) && t.elapsed() < Duration::from_secs(60) {
+            let r = records(k);
+            let h = FrameHeader {
+                index: k,
+                time: k as f64 * 0.5,
+                dim: 2,
+                ..Default::default()
+            };
+            pb.send_with(h, r.len(), |i| r[i]).unwrap();
+            k += 1;
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        pb.send_end(FrameHeader::default()).unwrap();
+    });
+    let mut bridge = Command::new(env!("CARGO_BIN_EXE_foxglove-bridge"))
+        .args(["--ipc-prefix", &prefix, "--port", "0", "--backlog", "4"])
+        .stdin(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("bridge starts");
+    let mut err = BufReader::new(bridge.stderr.take().unwrap());
+    let mut line = String::new();
+    let url = loop {
+        line.clear();
+        assert!(err.read_line(&mut line).unwrap() > 0, "bridge ended early");
+        if let Some(u) = line.split_whitespace().find(|w| w.starts_with("ws://")) {
+            break u.to_string();
+        }
+    };
+    std::thread::spawn(move || {
+        for l in err.lines().map_while(Result::ok) {
+            eprintln!("bridge: {l}");
+        }
+    });
+    let host = url.trim_start_matches("ws://");
+    assert!(host.starts_with("127.0.0.1:"), "{host}");
+    let mut s = TcpStream::connect(host).expect("connect");
+    s.set_read_timeout(Some(Duration::from_secs(60))).unwrap();
+    write!(
+        s,
+        "GET / HTTP/1.1\r\nHost: {host}\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n\
+         Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n\
+         Sec-WebSocket-Protocol: foxglove.sdk.v1\r\n\r\n"
+    )
+    .unwrap();
+    let mut head = Vec::new();
+    while !head.ends_with(b"\r\n\r\n") {
+        let mut b = [0u8; 1];
+        s.read_exact(&mut b).unwrap();
+        head.push(b[0]);
+    }
+    let head = String::from_utf8_lossy(&head);
+    assert!(head.starts_with("HTTP/1.1 101"), "{head}");
+    // Wait for the advertisement of /particles.
+    let channel = loop {
+        let (op, p) = read_frame(&mut s);
+        if op != 1 {
+            continue;
+        }
+        let v: serde_json::Value = serde_json::from_slice(&p).unwrap();
+        if v["op"] == "advertise" {
+            let ch = v["channels"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .find(|c| c["topic"] == "/particles")
+                .cloned();
+            if let Some(c) = ch {
+                assert_eq!(c["schemaName"], "foxglove.PointCloud");
+                assert_eq!(c["encoding"], "protobuf");
+                break c["id"].as_u64().unwrap();
+            }
+        }
+    };
+    send_text(
+        &mut s,
+        &format!(r#"{{"op":"subscribe","subscriptions":[{{"id":7,"channelId":{channel}}}]}}"#),
+    );
+    let (log_time, msg) = loop {
+        let (op, p) = read_frame(&mut s);
+        if op == 2 && p.first() == Some(&1) {
+            let sub = u32::from_le_bytes(p[1..5].try_into().unwrap());
+            assert_eq!(sub, 7);
+            let t = u64::from_le_bytes(p[5..13].try_into().unwrap());
+            break (t, p[13..].to_vec());
+        }
+    };
+    stop.store(true, Ordering::SeqCst);
+    let (stride, data) = parse_point_cloud(&msg).expect("a PointCloud");
+    assert_eq!(stride as usize, ParticleRecord::STRIDE);
+    let got = ParticleRecord::from_bytes(data).expect("whole records");
+    let k = got[0].pos[1] as u64;
+    assert_eq!(got, records(k), "record bytes as published");
+    assert_eq!(
+        log_time,
+        (k as f64 * 0.5 * 1e9) as u64,
+        "log time = sim time"
+    );
+    publisher.join().unwrap();
+    // SAFETY: signalling our own child.
+    unsafe { libc::kill(bridge.id() as i32, libc::SIGTERM) };
+    let st = bridge.wait().unwrap();
+    assert!(st.success(), "bridge exit {st:?}");
+}
