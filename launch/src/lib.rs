@@ -11,8 +11,10 @@
 //!
 //! With `--live [PORT]` launch also starts `live-view` (a lossy subscriber
 //! serving a page on 127.0.0.1), prints its URL, and writes a status file it
-//! reads ([`status`]). The live view is optional: if it dies, launch says so
-//! and the run goes on; it is stopped when the run ends.
+//! reads ([`status`]); with `--foxglove [PORT]` it starts `foxglove-bridge`
+//! (the same frames over the Foxglove WebSocket protocol). Both are optional:
+//! if one dies, launch says so and the run goes on; they are stopped when the
+//! run ends.
 #![warn(missing_docs)]
 
 pub mod procs;
@@ -103,15 +105,27 @@ pub struct LaunchOptions {
         default_missing_value = "default"
     )]
     pub live: Option<LivePort>,
+    /// Serve the run to Foxglove/Lichtblick: start `foxglove-bridge` on
+    /// ws://127.0.0.1:8766 (`--foxglove=PORT` another port) and print its URL.
+    /// Its failure does not stop the run.
+    #[arg(
+        long,
+        value_name = "PORT",
+        num_args = 0..=1,
+        require_equals = true,
+        default_missing_value = "default"
+    )]
+    pub foxglove: Option<LivePort>,
     /// Directory holding solver, ftle-daemon and recorder (default: launch's own).
     #[arg(long, hide = true)]
     pub bin_dir: Option<PathBuf>,
 }
 
-/// The port of `--live`.
+/// The port of `--live` and `--foxglove`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum LivePort {
-    /// live-view's default (8765, falling back to a free port).
+    /// The server's default (live-view: 8765, falling back to a free port;
+    /// foxglove-bridge: 8766).
     Default,
     /// This port (0 = any free port).
     Port(u16),
@@ -150,6 +164,8 @@ pub struct LaunchSummary {
     pub failures: Vec<String>,
     /// The live view's URL (with `--live`, once it printed it).
     pub live_url: Option<String>,
+    /// The Foxglove WebSocket URL (with `--foxglove`, once it printed it).
+    pub foxglove_url: Option<String>,
     /// Problems of optional processes (the live view), which did not stop the run.
     pub warnings: Vec<String>,
 }
@@ -332,6 +348,10 @@ pub fn launch(opts: &LaunchOptions) -> Result<LaunchSummary, LaunchError> {
         Some(_) => Some(bin(&dir, "live-view")?),
         None => None,
     };
+    let foxglove_bin = match opts.foxglove {
+        Some(_) => Some(bin(&dir, "foxglove-bridge")?),
+        None => None,
+    };
 
     let prefix = sph_wire::new_run_prefix();
     let run_id = std::time::SystemTime::now()
@@ -401,7 +421,18 @@ pub fn launch(opts: &LaunchOptions) -> Result<LaunchSummary, LaunchError> {
     let mut status_file = live_bin
         .as_ref()
         .map(|_| StatusFile::new(std::env::temp_dir().join(format!("{prefix}status.json"))));
-    let mut live: Option<Proc> = None;
+    // Optional processes: their failure is reported, not fatal.
+    let mut live: Vec<Proc> = Vec::new();
+    if let (Some(fb), Some(port)) = (&foxglove_bin, opts.foxglove) {
+        let mut a = vec!["--ipc-prefix".to_string(), prefix.clone()];
+        if let LivePort::Port(p) = port {
+            a.push("--port".into());
+            a.push(p.to_string());
+        }
+        let (p, _) = Proc::spawn("foxglove-bridge", fb, &a, false)
+            .map_err(io("starting foxglove-bridge"))?;
+        live.push(p);
+    }
     if let (Some(lb), Some(port), Some(sf)) = (&live_bin, opts.live, &status_file) {
         let mut a = vec![
             "--ipc-prefix".into(),
@@ -416,7 +447,7 @@ pub fn launch(opts: &LaunchOptions) -> Result<LaunchSummary, LaunchError> {
             a.push(p.to_string());
         }
         let (p, _) = Proc::spawn("live-view", lb, &a, false).map_err(io("starting live-view"))?;
-        live = Some(p);
+        live.push(p);
     }
     let mut procs: Vec<Proc> = Vec::new();
     let (rec, rec_out) =
@@ -503,12 +534,13 @@ pub fn launch(opts: &LaunchOptions) -> Result<LaunchSummary, LaunchError> {
     let mut failures: Vec<String> = Vec::new();
     let mut warnings: Vec<String> = Vec::new();
     let mut live_url: Option<String> = None;
+    let mut foxglove_url: Option<String> = None;
     let mut rate = StepRate::default();
     let mut interrupted = false;
     let mut stopping: Option<Instant> = None;
     let run_json = |phase: &str,
                     procs: &[Proc],
-                    live: &Option<Proc>,
+                    live: &[Proc],
                     (sim_t, step, frames, fb, ff): (f64, u64, u64, u64, u64),
                     rate: &StepRate,
                     failures: &[String],
@@ -558,25 +590,36 @@ pub fn launch(opts: &LaunchOptions) -> Result<LaunchSummary, LaunchError> {
             }
             stopping.get_or_insert_with(Instant::now);
         }
-        if let Some(lp) = live.as_mut() {
-            if live_url.is_none() {
+        for lp in live.iter_mut() {
+            let (needle, scheme, what, url) = if lp.name == "live-view" {
+                ("live-view: http", "http", "live view", &mut live_url)
+            } else {
+                (
+                    "foxglove-bridge: ws",
+                    "ws",
+                    "Foxglove WebSocket",
+                    &mut foxglove_url,
+                )
+            };
+            if url.is_none() {
                 if let Some(u) = lp
-                    .grep("live-view: http")
+                    .grep(needle)
                     .first()
-                    .and_then(|l| l.split_whitespace().find(|w| w.starts_with("http")))
+                    .and_then(|l| l.split_whitespace().find(|w| w.starts_with(scheme)))
                 {
-                    live_url = Some(u.to_string());
+                    *url = Some(u.to_string());
                     if bar.tty {
                         eprint!("\r\x1b[K");
                     }
-                    eprintln!("launch: live view at {u}");
+                    eprintln!("launch: {what} at {u}");
                 }
             }
             if let Some(st) = lp.poll() {
                 let by_signal = (interrupted && st.code() == Some(130)) || lp.stop_sent;
                 if !by_signal {
                     let w = format!(
-                        "live-view (pid {}) {}; the run goes on without the live view",
+                        "{} (pid {}) {}; the run goes on without it",
+                        lp.name,
                         lp.pid(),
                         describe(&st)
                     );
@@ -653,7 +696,7 @@ pub fn launch(opts: &LaunchOptions) -> Result<LaunchSummary, LaunchError> {
     if bar.tty {
         eprintln!();
     }
-    // The run is over: one last status, then stop the live view.
+    // The run is over: one last status, then stop the optional processes.
     if let Some(sf) = status_file.as_mut() {
         let v = run_json(
             "done",
@@ -666,18 +709,18 @@ pub fn launch(opts: &LaunchOptions) -> Result<LaunchSummary, LaunchError> {
         );
         sf.write(&v);
     }
-    if let Some(lp) = live.as_mut() {
+    for lp in live.iter_mut() {
         lp.signal(libc::SIGTERM);
-        let t = Instant::now();
-        while lp.running() {
-            if lp.poll().is_some() {
-                break;
-            }
+    }
+    let t = Instant::now();
+    while live.iter().any(|p| p.running()) {
+        for lp in live.iter_mut() {
+            lp.poll();
             if t.elapsed() > GRACE {
                 lp.signal(libc::SIGKILL);
             }
-            std::thread::sleep(Duration::from_millis(20));
         }
+        std::thread::sleep(Duration::from_millis(20));
     }
     if let Some(sf) = &status_file {
         sf.remove();
@@ -757,6 +800,7 @@ pub fn launch(opts: &LaunchOptions) -> Result<LaunchSummary, LaunchError> {
         exit_code,
         failures,
         live_url,
+        foxglove_url,
         warnings,
     })
 }
@@ -775,11 +819,14 @@ pub fn print_summary(s: &LaunchSummary) {
         s.ftle_backward, s.ftle_forward
     );
     for (name, wall, how) in &s.processes {
-        println!("process   {name:<12} {wall:>8.2} s  {how}");
+        println!("process   {name:<15} {wall:>8.2} s  {how}");
     }
     println!("wall      {:.2} s", s.wall);
     if let Some(u) = &s.live_url {
         println!("live      {u} (stopped with the run)");
+    }
+    if let Some(u) = &s.foxglove_url {
+        println!("foxglove  {u} (stopped with the run)");
     }
     for w in &s.warnings {
         println!("warning   {w}");
@@ -823,6 +870,11 @@ mod tests {
         assert_eq!(o.live, Some(LivePort::Default));
         assert_eq!(o.scene.as_deref(), Some(Path::new("s.toml")));
         assert!(p(&["launch", "--live=x"]).is_err());
+        let o = LaunchOptions::try_parse_from(["launch", "--foxglove=0", "--live"]).unwrap();
+        assert_eq!(
+            (o.foxglove, o.live),
+            (Some(LivePort::Port(0)), Some(LivePort::Default))
+        );
     }
 
     #[test]
