@@ -101,7 +101,13 @@ fn main() {
                 "{}D {n} particles {:<13} {:<14} {first:7.1} ms (again: {cached:.1} ms), PNG {} kB",
                 snap.particles.as_ref().unwrap().header.dim,
                 field.name(),
-                threshold.map(|t| format!("lambdaT > {t}")).unwrap_or_else(|| if dims[2] > 1 { "slice".into() } else { String::new() }),
+                threshold
+                    .map(|t| format!("lambdaT > {t}"))
+                    .unwrap_or_else(|| if dims[2] > 1 {
+                        "slice".into()
+                    } else {
+                        String::new()
+                    }),
                 r.png.len().max(r2.png.len()) / 1000
             );
         }

@@ -387,3 +387,44 @@ fn a_client_that_stops_reading_neither_slows_the_solver_nor_loses_frames() {
     // the stalled view would not finish at all.
     assert!(ratio > 0.3, "ratio {ratio}");
 }
+
+#[test]
+fn a_live_view_that_cannot_start_is_reported_and_the_run_goes_on() {
+    let dir = tmpdir("busy-port");
+    let sc = scene(&dir);
+    let out = dir.join("run.mcap");
+    // Hold the port the live view is told to use.
+    let taken = std::net::TcpListener::bind("127.0.0.1:0").expect("a port");
+    let port = taken.local_addr().unwrap().port();
+    let live = format!("--live={port}");
+    let mut l = start_launch(
+        &dir,
+        &[
+            sc.to_str().unwrap(),
+            "--end",
+            "0.1",
+            "-o",
+            out.to_str().unwrap(),
+            &live,
+        ],
+    );
+    let st = l.wait(Duration::from_secs(300));
+    assert!(
+        st.success(),
+        "the run failed with the live view: {st:?}\n{}",
+        l.err()
+    );
+    let e = l.err();
+    assert!(
+        e.contains("launch: live-view (pid") && e.contains("the run goes on without it"),
+        "{e}"
+    );
+    assert!(
+        e.contains("cannot listen on 127.0.0.1:"),
+        "live-view's reason shown:\n{e}"
+    );
+    assert!(l.out().contains("warning   live-view"), "{}", l.out());
+    let (_, got, sent) = run_figures(&l);
+    assert_eq!(got, sent);
+    drop(taken);
+}
