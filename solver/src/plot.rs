@@ -349,7 +349,7 @@ fn draw_panel(img: &mut Image, p: &Panel, ox: i64, oy: i64) {
         .map(|s| s.label.chars().count())
         .max()
         .unwrap_or(0)
-        .max(12) as i64;
+        .max(if extra[1] { 15 } else { 12 }) as i64;
     let (lx, ly) = (r - 30 - 8 * wmax, t + 8);
     img.rect(lx - 6, ly - 4, r - 4, ly + 14 * n + 2, [250, 250, 250]);
     for (k, s) in p.series.iter().enumerate() {
@@ -374,6 +374,6 @@ fn draw_panel(img: &mut Image, p: &Panel, ox: i64, oy: i64) {
     }
     if extra[1] {
         img.diamond(lx as f64 + 8.0, y as f64, 5.0, black);
-        img.text(lx + 22, y - 4, 1, "knee (above the point)", black);
+        img.text(lx + 22, y - 4, 1, "knee (above it)", black);
     }
 }
