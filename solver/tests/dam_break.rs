@@ -70,7 +70,7 @@ fn at(hist: &[(f64, f64)], t: f64) -> f64 {
 /// the simulated front runs ahead of both experiments (whose gate is not
 /// removed instantly), and the lead grows slightly as Δx falls because the
 /// coarse runs are more dissipative. Bed friction at the experiments' own
-/// scale closes at most 0.8% of it (see the next test). The bound documents
+/// scale closes at most 1.4 points of it (see the next test). The bound documents
 /// the measured state.
 #[test]
 fn dam_break_front_matches_martin_moyce_and_koshizuka_oka() {
@@ -105,7 +105,8 @@ fn dam_break_front_matches_martin_moyce_and_koshizuka_oka() {
 /// sizes a smooth bed's turbulent wall stress (log law, water ν = 1e-6 m²/s,
 /// `[effects.wall-friction]`) is largest relative to gravity. It slows the
 /// front, never speeds it (asserted to 0.1%: friction only removes momentum), but by
-/// a fraction of the lead only (printed; measured at L/20: ≤ 0.4% of Z), so
+/// a fraction of the lead only (printed; measured at L/20, h = 1.3Δx: ≤ 1.4
+/// points of a 13–17% lead), so
 /// friction is not what separates inviscid runs from these experiments.
 #[test]
 fn bed_friction_at_laboratory_scale_slows_the_front_only_slightly() {
