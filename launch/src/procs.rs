@@ -23,7 +23,13 @@ pub struct Proc {
     /// True once launch asked it to stop.
     pub stop_sent: bool,
     log: Arc<Mutex<VecDeque<String>>>,
+    /// The stderr reader thread; it ends at the pipe's end of file.
+    reader: Option<std::thread::JoinHandle<()>>,
 }
+
+/// How long [`Proc::poll`] waits, after seeing the process end, for its
+/// last stderr lines to be read (so a report quotes them).
+const DRAIN: Duration = Duration::from_secs(1);
 
 /// Name of a signal number.
 pub fn signal_name(sig: i32) -> String {
@@ -67,9 +73,10 @@ impl Proc {
             .stderr(Stdio::piped())
             .spawn()?;
         let log = Arc::new(Mutex::new(VecDeque::new()));
+        let mut reader = None;
         if let Some(err) = child.stderr.take() {
             let log = log.clone();
-            std::thread::spawn(move || {
+            reader = Some(std::thread::spawn(move || {
                 // Progress bars redraw with '\r': split on both.
                 let mut r = BufReader::new(err);
                 let mut buf = Vec::new();
@@ -89,7 +96,7 @@ impl Proc {
                     }
                     buf.clear();
                 }
-            });
+            }));
         }
         let out = child.stdout.take();
         Ok((
@@ -100,6 +107,7 @@ impl Proc {
                 ended: None,
                 stop_sent: false,
                 log,
+                reader,
             },
             out,
         ))
@@ -118,6 +126,17 @@ impl Proc {
         match self.child.try_wait() {
             Ok(Some(st)) => {
                 self.ended = Some((Instant::now(), st));
+                // Let the reader take the last lines the process wrote
+                // before it ended (bounded: a grandchild may hold the pipe).
+                if let Some(r) = self.reader.take() {
+                    let t0 = Instant::now();
+                    while !r.is_finished() && t0.elapsed() < DRAIN {
+                        std::thread::sleep(Duration::from_millis(5));
+                    }
+                    if r.is_finished() {
+                        let _ = r.join();
+                    }
+                }
                 Some(st)
             }
             _ => None,
@@ -161,15 +180,7 @@ impl Proc {
         if !self.running() {
             return (None, None);
         }
-        let s = std::fs::read_to_string(format!("/proc/{}/status", self.pid())).unwrap_or_default();
-        let kb = |key: &str| {
-            s.lines()
-                .find(|l| l.starts_with(key))
-                .and_then(|l| l.split_whitespace().nth(1))
-                .and_then(|v| v.parse::<f64>().ok())
-                .map(|kb| kb / 1e3)
-        };
-        (kb("VmRSS:"), kb("VmHWM:"))
+        sph_wire::proc_memory_mb(&self.pid().to_string())
     }
 
     /// Captured lines containing `needle`.

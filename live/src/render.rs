@@ -255,33 +255,10 @@ impl Snapshot {
 /// evaluated at (when still held); velocity and pressure are NaN.
 fn particles_of_ftle(f: &Frame<FtleRecord>, s: Option<&SurfaceInfo>) -> Frame<ParticleRecord> {
     let volume = s.map(|s| s.volume).unwrap_or(f64::NAN);
-    Frame {
-        header: sph_wire::FrameHeader {
-            kind: sph_wire::kind::PARTICLES,
-            horizon: 0.0,
-            ..f.header
-        },
-        log_time: f.log_time,
-        records: f
-            .records
-            .iter()
-            .map(|r| ParticleRecord {
-                pos: r.pos,
-                vel: [f64::NAN; 3],
-                ref_pos: [f64::NAN; 3],
-                rho: f64::NAN,
-                pressure: f64::NAN,
-                volume,
-                id: r.id,
-                flags: match s {
-                    Some(s) if s.free_surface.contains(&r.id) => FREE_SURFACE,
-                    _ => 0,
-                },
-                reserved: 0,
-            })
-            .collect(),
-        exact_header: f.exact_header,
-    }
+    sph_replay::assemble::particles_from_ftle(f, volume, |id| match s {
+        Some(s) if s.free_surface.contains(&id) => FREE_SURFACE,
+        _ => 0,
+    })
 }
 
 /// Vorticity of a particle frame from the corrected SPH velocity gradient

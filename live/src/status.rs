@@ -30,15 +30,7 @@ fn stream(c: &StreamCounts) -> Value {
 
 /// Resident and peak memory of this process (MB), from /proc.
 pub fn own_memory_mb() -> (Option<f64>, Option<f64>) {
-    let s = std::fs::read_to_string("/proc/self/status").unwrap_or_default();
-    let kb = |key: &str| {
-        s.lines()
-            .find(|l| l.starts_with(key))
-            .and_then(|l| l.split_whitespace().nth(1))
-            .and_then(|v| v.parse::<f64>().ok())
-            .map(|kb| kb / 1e3)
-    };
-    (kb("VmRSS:"), kb("VmHWM:"))
+    sph_wire::proc_memory_mb("self")
 }
 
 /// The launch status file as JSON plus its age (s); `None` without a file.

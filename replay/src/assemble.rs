@@ -41,8 +41,14 @@ fn align(frame: &Frame<ParticleRecord>, ftle: &Frame<FtleRecord>) -> Vec<f64> {
 }
 
 /// A particle frame standing in for a missing one: positions and ids of the
-/// FTLE records; no velocity, pressure or volume (NaN), flags 0.
-fn particles_from_ftle(f: &Frame<FtleRecord>) -> Frame<ParticleRecord> {
+/// FTLE records, the given particle volume and per-id flags; no velocity or
+/// pressure (NaN). Replay passes NaN and no flags; the live view passes what
+/// it still holds of the particle frame the FTLE was evaluated at.
+pub fn particles_from_ftle(
+    f: &Frame<FtleRecord>,
+    volume: f64,
+    flags: impl Fn(u64) -> u32,
+) -> Frame<ParticleRecord> {
     Frame {
         header: sph_wire::FrameHeader {
             kind: sph_wire::kind::PARTICLES,
@@ -59,9 +65,9 @@ fn particles_from_ftle(f: &Frame<FtleRecord>) -> Frame<ParticleRecord> {
                 ref_pos: [f64::NAN; 3],
                 rho: f64::NAN,
                 pressure: f64::NAN,
-                volume: f64::NAN,
+                volume,
                 id: r.id,
-                flags: 0,
+                flags: flags(r.id),
                 reserved: 0,
             })
             .collect(),
@@ -185,7 +191,11 @@ impl Assembler {
                 if backward && !self.held.contains_key(&k) && self.ftle_only() {
                     // `replay ftle --ftle-only` output: the FTLE⁻ records carry
                     // positions and ids, enough for pictures and VTK.
-                    self.on_event(Event::Particles(particles_from_ftle(&frame)));
+                    self.on_event(Event::Particles(particles_from_ftle(
+                        &frame,
+                        f64::NAN,
+                        |_| 0,
+                    )));
                 }
                 match self.held.get_mut(&k) {
                     Some(f) => {

@@ -204,3 +204,18 @@ impl Drop for ShmFrameSink {
         let _ = self.end();
     }
 }
+
+/// Resident and peak resident memory (MB) of process `pid` (`"self"` for this
+/// one) from `/proc/PID/status` (`VmRSS`, `VmHWM`); `None` where unreadable.
+/// Every process of a run reports its peers' and its own memory this way.
+pub fn proc_memory_mb(pid: &str) -> (Option<f64>, Option<f64>) {
+    let s = std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap_or_default();
+    let kb = |key: &str| {
+        s.lines()
+            .find(|l| l.starts_with(key))
+            .and_then(|l| l.split_whitespace().nth(1))
+            .and_then(|v| v.parse::<f64>().ok())
+            .map(|kb| kb / 1e3)
+    };
+    (kb("VmRSS:"), kb("VmHWM:"))
+}
