@@ -81,9 +81,9 @@ impl PostStage {
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum RunError {
-    /// A NaN or ∞ appeared.
+    /// A NaN or ∞ appeared, or a density went to zero or below.
     #[error(
-        "non-finite state at step {step} (t = {time:.6e} s) after stage `{stage}`; first particles: {particles}"
+        "non-finite or non-physical state (NaN, ∞ or ρ ≤ 0) at step {step} (t = {time:.6e} s) after stage `{stage}`; first particles: {particles}"
     )]
     NonFinite {
         /// Step index.

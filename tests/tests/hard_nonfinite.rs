@@ -61,7 +61,8 @@ fn tmpdir(name: &str) -> PathBuf {
     d
 }
 
-/// The solver's report, parsed from its `error: non-finite state at step S
+/// The solver's report, parsed from its `error: non-finite or non-physical
+/// state (NaN, ∞ or ρ ≤ 0) at step S
 /// (t = T s) after stage `STAGE`; first particles: (id I, …), …` line.
 #[derive(Debug)]
 struct Report {
@@ -72,10 +73,8 @@ struct Report {
 }
 
 fn parse_report(text: &str) -> Option<Report> {
-    let line = text
-        .lines()
-        .find(|l| l.contains("non-finite state at step"))?;
-    let rest = line.split("non-finite state at step ").nth(1)?;
+    let line = text.lines().find(|l| l.contains("non-physical state"))?;
+    let rest = line.split(" at step ").nth(1)?;
     let step = rest.split_whitespace().next()?.parse().ok()?;
     let time = rest
         .split("(t = ")
