@@ -214,17 +214,7 @@ pub fn replay_ftle(
     let mut reader = RecordingReader::open(input)?;
     // Metadata and the scene come before any message: read them first so the
     // output's `replay` record can name the parameters actually used.
-    let mut meta = RunMeta::default();
-    let mut first = None;
-    while let Some(ev) = reader.next_event()? {
-        match ev {
-            Event::Metadata { .. } | Event::Attachment { .. } => meta.absorb(&ev),
-            other => {
-                first = Some(other);
-                break;
-            }
-        }
-    }
+    let (meta, first) = RunMeta::read_leading(&mut reader)?;
     let params = resolve_params(opts, &meta);
     let mut sink = McapSink::create(output, &opts.writer)?;
     let mut rmeta = BTreeMap::new();
@@ -304,17 +294,7 @@ pub(crate) fn replay_discard(
     opts: &ReplayOptions,
 ) -> Result<ReplaySummary, ReplayError> {
     let mut reader = RecordingReader::open(input)?;
-    let mut meta = RunMeta::default();
-    let mut first = None;
-    while let Some(ev) = reader.next_event()? {
-        match ev {
-            Event::Metadata { .. } | Event::Attachment { .. } => meta.absorb(&ev),
-            other => {
-                first = Some(other);
-                break;
-            }
-        }
-    }
+    let (meta, first) = RunMeta::read_leading(&mut reader)?;
     let params = resolve_params(opts, &meta);
     pool(opts.threads)?.install(|| run(&mut reader, first, &params, &mut NullSink))
 }

@@ -41,6 +41,22 @@ impl RunMeta {
             .unwrap_or(Periodicity::NONE)
     }
 
+    /// Read the metadata records and attachments that come before a
+    /// recording's first message; returns them and that first other event
+    /// (`None` for a file with no messages).
+    pub fn read_leading(
+        reader: &mut crate::RecordingReader,
+    ) -> Result<(Self, Option<crate::Event>), crate::ReplayError> {
+        let mut meta = Self::default();
+        while let Some(ev) = reader.next_event()? {
+            match ev {
+                crate::Event::Metadata { .. } | crate::Event::Attachment { .. } => meta.absorb(&ev),
+                other => return Ok((meta, Some(other))),
+            }
+        }
+        Ok((meta, None))
+    }
+
     /// Take a metadata record or attachment into account.
     pub fn absorb(&mut self, ev: &crate::Event) {
         match ev {
