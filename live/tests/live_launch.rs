@@ -5,11 +5,11 @@
 //! The browser test fails when chromium is missing, unless
 //! `SPH_LCS_SKIP_BROWSER=1` is set (`SPH_LCS_CHROMIUM` names another binary).
 
-use sph_lcs_tests::procs::pipeline_bins;
+use sph_lcs_tests::procs::{pipeline_bins, Launched};
 use std::io::{Read, Write};
 use std::net::TcpStream;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, ExitStatus, Stdio};
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 fn tmpdir(name: &str) -> PathBuf {
@@ -33,59 +33,8 @@ fn scene(dir: &Path) -> PathBuf {
     p
 }
 
-struct Launched {
-    child: Child,
-    err: PathBuf,
-    out: PathBuf,
-}
-
 fn start_launch(dir: &Path, args: &[&str]) -> Launched {
-    let err = dir.join(format!("launch-{}.err", args.len()));
-    let out = dir.join(format!("launch-{}.out", args.len()));
-    let child = Command::new(bins().join("launch"))
-        .args(args)
-        .stdin(Stdio::null())
-        .stdout(std::fs::File::create(&out).expect("stdout"))
-        .stderr(std::fs::File::create(&err).expect("stderr"))
-        .spawn()
-        .expect("launch starts");
-    Launched { child, err, out }
-}
-
-impl Launched {
-    fn err(&self) -> String {
-        std::fs::read_to_string(&self.err).unwrap_or_default()
-    }
-    fn out(&self) -> String {
-        std::fs::read_to_string(&self.out).unwrap_or_default()
-    }
-    fn wait_line(&self, needle: &str, guard: Duration) -> String {
-        let t = Instant::now();
-        loop {
-            if let Some(l) = self.err().lines().find(|l| l.contains(needle)) {
-                return l.to_string();
-            }
-            assert!(
-                t.elapsed() < guard,
-                "no line with {needle:?} after {guard:?}:\n{}",
-                self.err()
-            );
-            std::thread::sleep(Duration::from_millis(20));
-        }
-    }
-    fn wait(&mut self, guard: Duration) -> ExitStatus {
-        let t = Instant::now();
-        loop {
-            if let Some(st) = self.child.try_wait().expect("wait") {
-                return st;
-            }
-            if t.elapsed() > guard {
-                let _ = self.child.kill();
-                panic!("launch still running after {guard:?}:\n{}", self.err());
-            }
-            std::thread::sleep(Duration::from_millis(50));
-        }
-    }
+    Launched::start(&bins().join("launch"), args, dir, &[], false)
 }
 
 fn http_get(url: &str, path: &str) -> Vec<u8> {

@@ -69,3 +69,120 @@ pub fn synthetic_bin_dir(tmp: &Path) -> PathBuf {
     }
     d
 }
+
+/// A `launch` (or any binary) started by a test, its stdout and stderr going
+/// to files in the test's directory.
+#[derive(Debug)]
+pub struct Launched {
+    /// The process.
+    pub child: std::process::Child,
+    /// Its stderr file.
+    pub stderr: PathBuf,
+    /// Its stdout file.
+    pub stdout: PathBuf,
+}
+
+impl Launched {
+    /// Start `exe args…` with `env`, output to `dir/launch-N.{err,out}` (N:
+    /// the argument count). `own_group`: in a new process group (as a shell
+    /// job), so a Ctrl-C can be simulated by signalling the whole group.
+    pub fn start(
+        exe: &Path,
+        args: &[&str],
+        dir: &Path,
+        env: &[(&str, &str)],
+        own_group: bool,
+    ) -> Self {
+        use std::os::unix::process::CommandExt;
+        use std::process::Stdio;
+        let stderr = dir.join(format!("launch-{}.err", args.len()));
+        let stdout = dir.join(format!("launch-{}.out", args.len()));
+        let _ = std::fs::remove_file(&stderr);
+        let mut cmd = Command::new(exe);
+        if own_group {
+            cmd.process_group(0);
+        }
+        let child = cmd
+            .args(args)
+            .envs(env.iter().copied())
+            .stdin(Stdio::null())
+            .stdout(std::fs::File::create(&stdout).expect("stdout file"))
+            .stderr(std::fs::File::create(&stderr).expect("stderr file"))
+            .spawn()
+            .expect("launch starts");
+        Self {
+            child,
+            stderr,
+            stdout,
+        }
+    }
+
+    /// Wait for the exit; kill it and panic (with its stderr) after `guard`.
+    pub fn wait(&mut self, guard: std::time::Duration) -> std::process::ExitStatus {
+        let t = std::time::Instant::now();
+        loop {
+            if let Some(st) = self.child.try_wait().expect("wait") {
+                return st;
+            }
+            if t.elapsed() > guard {
+                let _ = self.child.kill();
+                panic!("launch still running after {guard:?}:\n{}", self.err());
+            }
+            std::thread::sleep(std::time::Duration::from_millis(20));
+        }
+    }
+
+    /// Its stderr so far.
+    pub fn err(&self) -> String {
+        std::fs::read_to_string(&self.stderr).unwrap_or_default()
+    }
+
+    /// Its stdout so far.
+    pub fn out(&self) -> String {
+        std::fs::read_to_string(&self.stdout).unwrap_or_default()
+    }
+
+    /// `(prefix, name → pid)` from launch's first lines; panics after 30 s.
+    pub fn pids(&self) -> (String, Vec<(String, i32)>) {
+        let t = std::time::Instant::now();
+        loop {
+            let e = self.err();
+            if let Some(line) = e.lines().find(|l| l.starts_with("launch: pids")) {
+                let pids = line
+                    .trim_start_matches("launch: pids")
+                    .split_whitespace()
+                    .filter_map(|kv| kv.split_once('='))
+                    .map(|(k, v)| (k.to_string(), v.parse().expect("pid")))
+                    .collect();
+                let prefix = e
+                    .lines()
+                    .find_map(|l| l.split(" prefix ").nth(1))
+                    .and_then(|r| r.split(':').next())
+                    .expect("prefix line")
+                    .to_string();
+                return (prefix, pids);
+            }
+            assert!(
+                t.elapsed() < std::time::Duration::from_secs(30),
+                "no pids line:\n{e}"
+            );
+            std::thread::sleep(std::time::Duration::from_millis(20));
+        }
+    }
+
+    /// The first stderr line containing `needle`; panics after `guard`.
+    pub fn wait_line(&self, needle: &str, guard: std::time::Duration) -> String {
+        let t = std::time::Instant::now();
+        loop {
+            if let Some(l) = self.err().lines().find(|l| l.contains(needle)) {
+                return l.to_string();
+            }
+            assert!(
+                t.elapsed() < guard,
+                "no line with {needle:?} after {guard:?}:\n{}",
+                self.err()
+            );
+            std::thread::sleep(std::time::Duration::from_millis(20));
+        }
+    }
+}

@@ -1,7 +1,7 @@
 //! End-to-end tests: the real binaries (solver or the synthetic publisher in its
 //! place, ftle-daemon, recorder) under `launch`, each run on its own prefix.
 
-use sph_lcs_tests::procs::{pipeline_bins, synthetic_bin_dir};
+use sph_lcs_tests::procs::{pipeline_bins, synthetic_bin_dir, Launched};
 use sph_lcs_tests::recording::{self, json_field};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
@@ -20,12 +20,6 @@ fn synthetic_scene(dir: &Path) -> PathBuf {
     p
 }
 
-struct Launched {
-    child: Child,
-    stderr: PathBuf,
-    stdout: PathBuf,
-}
-
 fn start_launch(args: &[&str], dir: &Path, env: &[(&str, &str)]) -> Launched {
     start_launch_with(args, dir, env, false)
 }
@@ -33,73 +27,7 @@ fn start_launch(args: &[&str], dir: &Path, env: &[(&str, &str)]) -> Launched {
 /// `own_group`: start launch in a new process group (as a shell job), so a
 /// Ctrl-C can be simulated by signalling the whole group.
 fn start_launch_with(args: &[&str], dir: &Path, env: &[(&str, &str)], own_group: bool) -> Launched {
-    use std::os::unix::process::CommandExt;
-    let stderr = dir.join(format!("launch-{}.err", args.len()));
-    let stdout = dir.join(format!("launch-{}.out", args.len()));
-    let _ = std::fs::remove_file(&stderr);
-    let mut cmd = Command::new(pipeline_bins().join("launch"));
-    if own_group {
-        cmd.process_group(0);
-    }
-    let child = cmd
-        .args(args)
-        .envs(env.iter().copied())
-        .stdin(Stdio::null())
-        .stdout(std::fs::File::create(&stdout).expect("stdout file"))
-        .stderr(std::fs::File::create(&stderr).expect("stderr file"))
-        .spawn()
-        .expect("launch starts");
-    Launched {
-        child,
-        stderr,
-        stdout,
-    }
-}
-
-impl Launched {
-    fn wait(&mut self, guard: Duration) -> ExitStatus {
-        let t = Instant::now();
-        loop {
-            if let Some(st) = self.child.try_wait().expect("wait") {
-                return st;
-            }
-            if t.elapsed() > guard {
-                let _ = self.child.kill();
-                panic!("launch still running after {guard:?}:\n{}", self.err());
-            }
-            std::thread::sleep(Duration::from_millis(20));
-        }
-    }
-    fn err(&self) -> String {
-        std::fs::read_to_string(&self.stderr).unwrap_or_default()
-    }
-    fn out(&self) -> String {
-        std::fs::read_to_string(&self.stdout).unwrap_or_default()
-    }
-    /// `(prefix, name → pid)` from launch's first lines.
-    fn pids(&self) -> (String, Vec<(String, i32)>) {
-        let t = Instant::now();
-        loop {
-            let e = self.err();
-            if let Some(line) = e.lines().find(|l| l.starts_with("launch: pids")) {
-                let pids = line
-                    .trim_start_matches("launch: pids")
-                    .split_whitespace()
-                    .filter_map(|kv| kv.split_once('='))
-                    .map(|(k, v)| (k.to_string(), v.parse().expect("pid")))
-                    .collect();
-                let prefix = e
-                    .lines()
-                    .find_map(|l| l.split(" prefix ").nth(1))
-                    .and_then(|r| r.split(':').next())
-                    .expect("prefix line")
-                    .to_string();
-                return (prefix, pids);
-            }
-            assert!(t.elapsed() < Duration::from_secs(30), "no pids line:\n{e}");
-            std::thread::sleep(Duration::from_millis(20));
-        }
-    }
+    Launched::start(&pipeline_bins().join("launch"), args, dir, env, own_group)
 }
 
 fn alive(pid: i32) -> bool {
