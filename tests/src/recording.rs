@@ -93,3 +93,38 @@ pub fn read(path: &Path) -> Recording {
     }
     rec
 }
+
+/// FNV-1a (64 bit) over bytes, continuing from `h` (start with [`FNV_OFFSET`]).
+pub fn fnv1a(mut h: u64, bytes: &[u8]) -> u64 {
+    for &b in bytes {
+        h ^= u64::from(b);
+        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    h
+}
+
+/// FNV-1a's offset basis.
+pub const FNV_OFFSET: u64 = 0xcbf2_9ce4_8422_2325;
+
+/// Per point-cloud topic: the number of messages and one FNV-1a hash over their
+/// record bytes (the PointCloud `data` field, which is the wire records
+/// unchanged) and log times, in file order. The frame-header JSON is left out:
+/// it carries wall-clock figures.
+pub fn payload_hashes(path: &Path) -> BTreeMap<String, (usize, u64)> {
+    let buf = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let mut out: BTreeMap<String, (usize, u64)> = BTreeMap::new();
+    for m in mcap::MessageStream::new(&buf).expect("mcap header") {
+        let m = m.expect("valid mcap message");
+        if m.channel.topic == recorder::TOPIC_HEADERS {
+            continue;
+        }
+        let (_, data) = parse_point_cloud(&m.data).expect("foxglove.PointCloud message");
+        let e = out
+            .entry(m.channel.topic.clone())
+            .or_insert((0, FNV_OFFSET));
+        e.0 += 1;
+        e.1 = fnv1a(e.1, &m.log_time.to_le_bytes());
+        e.1 = fnv1a(e.1, data);
+    }
+    out
+}
