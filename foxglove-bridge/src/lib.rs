@@ -14,7 +14,7 @@
 //! frames are encoded only while a client is subscribed to the topic.
 #![warn(missing_docs)]
 
-use foxglove::{ChannelBuilder, PartialMetadata, RawChannel, Schema, WebSocketServer};
+use foxglove::{Context, PartialMetadata, RawChannel, Schema};
 use recorder::foxglove::{point_cloud_descriptor_set, point_cloud_prefix, POINT_CLOUD_SCHEMA};
 use recorder::{TOPIC_FTLE_BACKWARD, TOPIC_FTLE_FORWARD, TOPIC_PARTICLES};
 use sph_wire::{
@@ -62,8 +62,9 @@ pub struct BridgeOptions {
     pub backlog: usize,
 }
 
-fn channel(topic: &str) -> Result<Arc<RawChannel>, BridgeError> {
-    ChannelBuilder::new(topic)
+fn channel(context: &Arc<Context>, topic: &str) -> Result<Arc<RawChannel>, BridgeError> {
+    context
+        .channel_builder(topic)
         .message_encoding("protobuf")
         .schema(Schema::new(
             POINT_CLOUD_SCHEMA,
@@ -83,10 +84,15 @@ struct Topic<R: WireRecord> {
 }
 
 impl<R: WireRecord> Topic<R> {
-    fn new(node: &WireNode, stream: Stream, topic: &str) -> Result<Self, BridgeError> {
+    fn new(
+        node: &WireNode,
+        context: &Arc<Context>,
+        stream: Stream,
+        topic: &str,
+    ) -> Result<Self, BridgeError> {
         Ok(Self {
             sub: StreamSubscriber::create(node, stream, SubscriberRole::LiveView(2))?,
-            channel: channel(topic)?,
+            channel: channel(context, topic)?,
             buf: Vec::new(),
             sent: 0,
         })
@@ -127,20 +133,36 @@ impl<R: WireRecord> Topic<R> {
     }
 }
 
-/// Serve until SIGINT/SIGTERM; prints `foxglove-bridge: ws://HOST:PORT`.
+/// Serve until SIGINT/SIGTERM; prints `foxglove-bridge: ws://HOST:PORT`
+/// once everything is in place.
+///
+/// Order matters: the channels exist before the server accepts its first
+/// client. foxglove 0.30's `ConnectedClient::advertise_channels` queues the
+/// `advertise` message before it records the channel in the client's own
+/// channel map; for a channel created while a client is already connected
+/// (the client's poll loop running), a `subscribe` that comes back quickly
+/// finds the channel unknown and is refused with a status message
+/// ("Unknown channel ID"), and no frame ever reaches that client (3 of 30
+/// test runs under load). Channels that exist when a client connects are
+/// advertised during its registration, before its poll loop starts, so the
+/// subscribe cannot overtake the bookkeeping.
 pub fn run(opts: &BridgeOptions) -> Result<(), BridgeError> {
     let _ = sph_wire::stop_requested();
-    let server = WebSocketServer::new()
+    let context = Context::new();
+    let node = WireNode::create(&opts.ipc_prefix, "foxglove-bridge")?;
+    let mut parts = Topic::<ParticleRecord>::new(&node, &context, Stream::Frames, TOPIC_PARTICLES)?;
+    let mut back =
+        Topic::<FtleRecord>::new(&node, &context, Stream::FtleBackward, TOPIC_FTLE_BACKWARD)?;
+    let mut fwd =
+        Topic::<FtleRecord>::new(&node, &context, Stream::FtleForward, TOPIC_FTLE_FORWARD)?;
+    let server = context
+        .websocket_server()
         .name("sph-lcs")
         .bind(opts.bind.to_string(), opts.port)
         .message_backlog_size(opts.backlog.max(1))
         .start_blocking()
         .map_err(|e| BridgeError::Foxglove(e.to_string()))?;
     eprintln!("foxglove-bridge: ws://{}:{}", opts.bind, server.port());
-    let node = WireNode::create(&opts.ipc_prefix, "foxglove-bridge")?;
-    let mut parts = Topic::<ParticleRecord>::new(&node, Stream::Frames, TOPIC_PARTICLES)?;
-    let mut back = Topic::<FtleRecord>::new(&node, Stream::FtleBackward, TOPIC_FTLE_BACKWARD)?;
-    let mut fwd = Topic::<FtleRecord>::new(&node, Stream::FtleForward, TOPIC_FTLE_FORWARD)?;
     while !sph_wire::stop_requested() {
         let a = parts.pump()?;
         let b = back.pump()?;

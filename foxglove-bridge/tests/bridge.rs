@@ -68,12 +68,13 @@ impl Drop for KillOnDrop {
     }
 }
 
-// Ignored in the default run: it failed twice (no message within the read
-// timeout after subscribing, bridge idle, publisher sending) out of about ten
-// runs, both the first run after a rebuild on a loaded machine; not yet
-// understood. Run it with `cargo test --release -p foxglove-bridge -- --ignored`.
+// Was ignored: it failed in about 1 of 10 runs on a loaded machine. The
+// cause was a race in foxglove 0.30 for channels created after a client
+// connected (see `foxglove_bridge::run`): the subscribe was refused with
+// "Unknown channel ID". The bridge now creates its channels before it
+// serves, and this test fails at once on any status message after the
+// subscribe instead of waiting for a frame that cannot come.
 #[test]
-#[ignore = "intermittent: no message after subscribe in 2 of ~10 runs, under investigation"]
 fn a_subscribed_client_gets_the_recorders_point_cloud_of_a_live_frame() {
     let prefix = format!("fgbridge_{}_", std::process::id());
     let stop = Arc::new(AtomicBool::new(false));
@@ -129,7 +130,8 @@ fn a_subscribed_client_gets_the_recorders_point_cloud_of_a_live_frame() {
     let host = url.trim_start_matches("ws://");
     assert!(host.starts_with("127.0.0.1:"), "{host}");
     let mut s = TcpStream::connect(host).expect("connect");
-    s.set_read_timeout(Some(Duration::from_secs(60))).unwrap();
+    // Frames go out every 50 ms: 20 s without one is a failure, not a slow machine.
+    s.set_read_timeout(Some(Duration::from_secs(20))).unwrap();
     write!(
         s,
         "GET / HTTP/1.1\r\nHost: {host}\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n\
@@ -170,8 +172,15 @@ fn a_subscribed_client_gets_the_recorders_point_cloud_of_a_live_frame() {
         &mut s,
         &format!(r#"{{"op":"subscribe","subscriptions":[{{"id":7,"channelId":{channel}}}]}}"#),
     );
+    // The first message for subscription 7. A `status` message the server
+    // sends instead (e.g. "Unknown channel ID" when the subscription was
+    // refused) fails the test at once with its text.
     let (log_time, msg) = loop {
         let (op, p) = read_frame(&mut s);
+        if op == 1 {
+            let v: serde_json::Value = serde_json::from_slice(&p).unwrap();
+            assert_ne!(v["op"], "status", "server status after subscribe: {v}");
+        }
         if op == 2 && p.first() == Some(&1) {
             let sub = u32::from_le_bytes(p[1..5].try_into().unwrap());
             assert_eq!(sub, 7);
