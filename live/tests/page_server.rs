@@ -337,3 +337,264 @@ fn a_live_view_that_stops_reading_never_makes_the_publisher_wait() {
     );
     assert!(queued <= sph_wire::transport::SUBSCRIBER_BUFFER, "{queued}");
 }
+
+/// Send `bytes` on a fresh connection and read the reply until the server
+/// closes (or `wait` passes): `(status, whole reply)`; status `None` when
+/// nothing came back.
+fn raw(addr: std::net::SocketAddr, bytes: &[u8], wait: Duration) -> (Option<u16>, Vec<u8>) {
+    let mut s = TcpStream::connect(addr).expect("connect");
+    s.set_read_timeout(Some(wait)).unwrap();
+    s.write_all(bytes).expect("write");
+    let mut buf = Vec::new();
+    let mut chunk = [0u8; 4096];
+    loop {
+        match s.read(&mut chunk) {
+            Ok(0) => break,
+            Ok(n) => buf.extend_from_slice(&chunk[..n]),
+            Err(_) => break, // timeout or reset: whatever came is the answer
+        }
+    }
+    let status = std::str::from_utf8(&buf[..buf.len().min(12)])
+        .ok()
+        .and_then(|l| l.strip_prefix("HTTP/1.1 "))
+        .and_then(|c| c.get(..3))
+        .and_then(|c| c.parse().ok());
+    (status, buf)
+}
+
+fn plain_app() -> Arc<App> {
+    let store = Arc::new(Store::new());
+    store.lock().particles = Some(Arc::new(block_frame(1, 0.0)));
+    Arc::new(App::new(store, None, None, "http://test/".into()))
+}
+
+/// Issue 12: forty connections sending a byte a second held all 32 slots and
+/// every normal request got `503 busy`.
+#[test]
+fn trickling_connections_do_not_lock_out_the_page() {
+    let (addr, _stop) = serve(plain_app());
+    let mut slow: Vec<TcpStream> = (0..40)
+        .map(|_| TcpStream::connect(addr).expect("connect"))
+        .collect();
+    let head = b"GET / HTTP/1.1\r\nHost: x\r\nX-Slow: aaaaaaaaaaaaaaaaaaaa";
+    // Two bytes each, half a second apart, so every slow connection is
+    // mid-request (and alive) while the normal requests are made.
+    for k in 0..2 {
+        for s in &mut slow {
+            let _ = s.write_all(&head[k..k + 1]);
+        }
+        std::thread::sleep(Duration::from_millis(500));
+    }
+    for path in ["/", "/status.json", "/frame.png?field=speed", "/"] {
+        let (code, _, _) = get(addr, path);
+        assert_eq!(code, 200, "{path} with 40 trickling connections open");
+    }
+    drop(slow);
+}
+
+/// When the connection table is full, the connection that has waited longest
+/// for its head makes room: more trickling clients than the table holds
+/// still do not lock the page out (a table of 8 here, so the test stays small).
+#[test]
+fn a_full_table_drops_the_oldest_incomplete_request_not_the_new_one() {
+    let limits = http::Limits {
+        max_connections: 8,
+        ..http::Limits::default()
+    };
+    let app = plain_app();
+    let l = std::net::TcpListener::bind("127.0.0.1:0").expect("bind");
+    let addr = l.local_addr().unwrap();
+    let stop = Arc::new(AtomicBool::new(false));
+    let st = stop.clone();
+    let server = std::thread::spawn(move || {
+        http::serve_with(l, &st, Arc::new(move |p, q| app.handle(p, q)), &limits)
+    });
+    let mut slow: Vec<TcpStream> = (0..20)
+        .map(|_| {
+            let mut s = TcpStream::connect(addr).expect("connect");
+            s.write_all(b"GET / HTTP/1.1\r\nX-Slow: a").unwrap();
+            s
+        })
+        .collect();
+    std::thread::sleep(Duration::from_millis(300));
+    for path in ["/status.json", "/", "/frame.png?field=speed"] {
+        assert_eq!(
+            get(addr, path).0,
+            200,
+            "{path} with 20 trickling clients, table of 8"
+        );
+    }
+    // The dropped ones were told so (503) or closed (reset when dropped
+    // before their bytes were read); none of them is served.
+    let mut dropped = 0;
+    for s in &mut slow {
+        s.set_read_timeout(Some(Duration::from_millis(50))).unwrap();
+        let mut b = [0u8; 12];
+        match s.read(&mut b) {
+            Ok(n) => {
+                assert!(n == 0 || b.starts_with(b"HTTP/1.1 503"), "{:?}", &b[..n]);
+                dropped += 1;
+            }
+            Err(e)
+                if matches!(
+                    e.kind(),
+                    std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+                ) => {}
+            Err(_) => dropped += 1,
+        }
+    }
+    assert!(
+        dropped >= 20 - 8,
+        "only {dropped} of 20 trickling clients were dropped"
+    );
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    server.join().unwrap().expect("serve ends cleanly on stop");
+}
+
+/// Issue 12: the timeout was per read, so a connection trickling a byte a
+/// second stayed open past 15 s. The whole head must arrive within the
+/// head deadline; then the server answers 408 and closes.
+#[test]
+fn a_trickling_request_is_cut_off_at_the_head_deadline() {
+    let (addr, _stop) = serve(plain_app());
+    let mut s = TcpStream::connect(addr).expect("connect");
+    s.set_read_timeout(Some(Duration::from_millis(200)))
+        .unwrap();
+    s.write_all(b"GET / HTTP/1.1\r\nX-Slow: ").unwrap();
+    let t = Instant::now();
+    // Generous bound: the deadline plus three seconds of slack for a loaded machine.
+    let bound = http::HEAD_TIMEOUT + Duration::from_secs(3);
+    let mut reply = Vec::new();
+    let mut buf = [0u8; 1024];
+    let closed_after = loop {
+        assert!(
+            t.elapsed() < bound,
+            "still open after {:?} of trickling (head deadline {:?})",
+            t.elapsed(),
+            http::HEAD_TIMEOUT
+        );
+        // One byte every 200 ms: each read alone is far inside any per-read timeout.
+        if s.write_all(b"a").is_err() {
+            break t.elapsed();
+        }
+        match s.read(&mut buf) {
+            Ok(0) => break t.elapsed(),
+            Ok(n) => reply.extend_from_slice(&buf[..n]),
+            Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => {}
+            Err(e) if e.kind() == std::io::ErrorKind::TimedOut => {}
+            Err(_) => break t.elapsed(),
+        }
+    };
+    eprintln!("trickling connection closed after {closed_after:?}");
+    assert!(
+        closed_after + Duration::from_millis(300) >= http::HEAD_TIMEOUT,
+        "closed before the deadline: {closed_after:?}"
+    );
+    assert!(
+        reply.starts_with(b"HTTP/1.1 408"),
+        "{:?}",
+        String::from_utf8_lossy(&reply)
+    );
+}
+
+/// Issue 12: malformed requests got wrong or no answers.
+#[test]
+fn malformed_requests_get_the_right_status_promptly() {
+    let (addr, _stop) = serve(plain_app());
+    let wait = Duration::from_secs(3);
+    let big = "a".repeat(17 * 1024);
+    let cases: Vec<(&str, Vec<u8>, u16)> = vec![
+        ("garbage request line", b"garbage\r\n\r\n".to_vec(), 400),
+        ("two words", b"hello world\r\n\r\n".to_vec(), 400),
+        ("control bytes", b"GET /\x01 HTTP/1.1\r\n\r\n".to_vec(), 400),
+        ("unknown method", b"BREW / HTTP/1.1\r\n\r\n".to_vec(), 405),
+        (
+            "POST",
+            b"POST / HTTP/1.1\r\nContent-Length: 0\r\n\r\n".to_vec(),
+            405,
+        ),
+        ("HTTP/2 line", b"GET / HTTP/2.0\r\n\r\n".to_vec(), 505),
+        (
+            "header without colon",
+            b"GET / HTTP/1.1\r\nbroken\r\n\r\n".to_vec(),
+            400,
+        ),
+        ("bare LF head", b"GET / HTTP/1.1\nHost: x\n\n".to_vec(), 200),
+        (
+            "bare LF, no headers",
+            b"GET /status.json HTTP/1.1\n\n".to_vec(),
+            200,
+        ),
+        ("one-line request", b"GET /\n".to_vec(), 200),
+        (
+            "one-line request, CRLF",
+            b"GET /status.json\r\n".to_vec(),
+            200,
+        ),
+        (
+            "a 4 KB header still served",
+            format!("GET / HTTP/1.1\r\nX-A: {}\r\n\r\n", &big[..4096]).into_bytes(),
+            200,
+        ),
+        (
+            "headers over 16 KB",
+            format!("GET / HTTP/1.1\r\nHost: x\r\nX-Big: {big}\r\n\r\n").into_bytes(),
+            431,
+        ),
+        (
+            "many headers over 16 KB",
+            format!(
+                "GET / HTTP/1.1\r\n{}\r\n",
+                "X-Many: aaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaa\r\n".repeat(500)
+            )
+            .into_bytes(),
+            431,
+        ),
+        (
+            "query over 16 KB",
+            format!("GET /frame.png?field=speed&x={big} HTTP/1.1\r\n\r\n").into_bytes(),
+            414,
+        ),
+        (
+            "query over the request-line limit",
+            format!(
+                "GET /frame.png?field=speed&x={} HTTP/1.1\r\n\r\n",
+                &big[..9000]
+            )
+            .into_bytes(),
+            414,
+        ),
+    ];
+    for (what, bytes, want) in cases {
+        let t = Instant::now();
+        let (code, reply) = raw(addr, &bytes, wait);
+        assert_eq!(
+            code,
+            Some(want),
+            "{what}: {:?}",
+            String::from_utf8_lossy(&reply[..reply.len().min(200)])
+        );
+        assert!(t.elapsed() < wait, "{what}: no close after the reply");
+    }
+    // HEAD: the headers of GET, no body.
+    let (code, reply) = raw(addr, b"HEAD /status.json HTTP/1.1\r\n\r\n", wait);
+    assert_eq!(code, Some(200));
+    let text = String::from_utf8_lossy(&reply);
+    assert!(
+        text.ends_with("\r\n\r\n") && text.contains("Content-Length: "),
+        "{text}"
+    );
+    // The head of a one-line request is its request line; the page comes back whole.
+    let (_, reply) = raw(addr, b"GET /\n", wait);
+    assert!(String::from_utf8_lossy(&reply).contains("/status.json"));
+    // A TLS ClientHello (someone opened https://): answered at once, then closed.
+    let mut hello = vec![
+        0x16, 0x03, 0x01, 0x00, 0xc8, 0x01, 0x00, 0x00, 0xc4, 0x03, 0x03,
+    ];
+    hello.extend((0..32u8).map(|i| i.wrapping_mul(37)));
+    hello.extend_from_slice(&[0x00, 0x00, 0x02, 0x13, 0x01, 0x01, 0x00]);
+    let t = Instant::now();
+    let (code, _) = raw(addr, &hello, wait);
+    assert_eq!(code, Some(400), "TLS hello");
+    assert!(t.elapsed() < wait, "TLS hello: not closed");
+}
