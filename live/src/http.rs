@@ -15,11 +15,12 @@
 //! - malformed requests get their status at once: `400` (including a TLS
 //!   hello sent to this plain-HTTP port), `405`, `414`, `431`, `505`.
 //!
-//! Why no crate: the page needs GET on localhost and nothing else of HTTP;
-//! about 400 lines with no dependency to audit do exactly this, and the
-//! small crates that would fit (tiny_http and similar) run a thread per
-//! connection with per-read timeouts, the design that let trickling clients
-//! lock the page out (issue 12).
+//! Why no crate: the page needs GET on localhost and nothing else of HTTP,
+//! and this is a few hundred lines with no dependency to audit. The obvious
+//! small blocking crate (tiny_http 0.12) reads each connection on a pooled
+//! thread with no deadline for the whole head, the design that let trickling
+//! clients lock the page out (issue 12); hyper-based servers would bring
+//! tokio into the live view.
 
 use std::collections::VecDeque;
 use std::io::{ErrorKind, Read, Write};
