@@ -1,6 +1,8 @@
 //! Command line of the `recorder` binary.
 
-use crate::{record, recover, EndReason, RecordOptions, WriterOptions};
+use crate::{
+    default_output, record, recover, EndReason, RecordOptions, RecoverOptions, WriterOptions,
+};
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -48,13 +50,17 @@ pub enum Command {
         #[arg(long, default_value_t = 2)]
         zstd_threads: u32,
     },
-    /// Rebuild the index of a file whose writer was killed.
+    /// Rebuild a killed or damaged recording into a new, indexed file beside
+    /// it (the input is only read); reports everything dropped.
     Recover {
         /// The damaged file.
         file: PathBuf,
-        /// Output (default: replace FILE, keeping the original as FILE.broken).
+        /// Output (default: FILE with `.mcap` replaced by `.recovered.mcap`).
         #[arg(short, long)]
         output: Option<PathBuf>,
+        /// Replace the output if it exists (never the input).
+        #[arg(long)]
+        overwrite: bool,
     },
 }
 
@@ -66,6 +72,9 @@ fn parse_kv(s: &str) -> Result<(String, String), String> {
 
 /// Exit code when a publisher died without ending its stream.
 pub const EXIT_PUBLISHER_LOST: u8 = 3;
+/// Exit code of `recover` when it had to drop damaged data (the recovered
+/// file is written; the report says what is missing).
+pub const EXIT_DATA_DROPPED: u8 = 4;
 /// Exit code after SIGINT/SIGTERM (the file is still finished).
 pub const EXIT_INTERRUPTED: u8 = 130;
 
@@ -128,22 +137,27 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 }
             })
         }
-        Command::Recover { file, output } => {
-            let (out, replace) = match output {
-                Some(o) => (o, false),
-                None => (file.with_extension("recovering.mcap"), true),
+        Command::Recover {
+            file,
+            output,
+            overwrite,
+        } => {
+            let out = output.unwrap_or_else(|| default_output(&file));
+            let opts = RecoverOptions {
+                overwrite,
+                writer: WriterOptions::default(),
             };
-            let s = recover(&file, &out, &WriterOptions::default())?;
-            if replace {
-                let broken = file.with_extension("mcap.broken");
-                std::fs::rename(&file, &broken)?;
-                std::fs::rename(&out, &file)?;
-                eprintln!("recorder: original kept as {}", broken.display());
+            let report = recover(&file, &out, &opts)?;
+            for line in report.lines() {
+                eprintln!("recorder: {line}");
             }
-            eprintln!(
-                "recorder: recovered {} messages, {} metadata, {} attachments",
-                s.messages, s.metadata, s.attachments
-            );
+            if report.damaged() {
+                eprintln!(
+                    "recorder: DAMAGED input: the data listed above was dropped; {} is untouched",
+                    file.display()
+                );
+                return Ok(ExitCode::from(EXIT_DATA_DROPPED));
+            }
             Ok(ExitCode::SUCCESS)
         }
     }

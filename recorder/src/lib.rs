@@ -6,13 +6,18 @@
 //! Payloads are `foxglove.PointCloud` protobuf messages whose `data` is the
 //! received record slice as it is. See `recorder/README.md` for the channels.
 //!
-//! [`recover`] rebuilds a file whose writer was killed (no summary/index).
+//! [`recover`] rebuilds a killed or damaged file into a new, indexed one beside
+//! it, keeping every message it can verify or read and reporting the rest.
 #![warn(missing_docs)]
 
 pub mod cli;
 pub mod foxglove;
+pub mod recover;
 mod writer;
 
+pub use recover::{
+    default_output, recover, DropReason, Dropped, RecoverOptions, RecoverReport, RECOVERY_METADATA,
+};
 pub use writer::{McapSink, WriterOptions};
 
 use sph_wire::{
@@ -21,7 +26,7 @@ use sph_wire::{
 };
 use std::collections::BTreeMap;
 use std::io::Write;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 /// Topic of the particle frames.
@@ -47,6 +52,26 @@ pub enum RecorderError {
         path: PathBuf,
         /// The mcap error.
         source: mcap::McapError,
+    },
+    /// `recover` was given something that is not an MCAP file.
+    #[error("{path} is not an MCAP recording: {detail}")]
+    NotMcap {
+        /// File concerned.
+        path: PathBuf,
+        /// What was found instead.
+        detail: String,
+    },
+    /// `recover` refuses to replace an existing file.
+    #[error("{path} already exists: not overwritten (pass --overwrite to replace it, or -o another path)")]
+    OutputExists {
+        /// File concerned.
+        path: PathBuf,
+    },
+    /// `recover` refuses to write over its own input.
+    #[error("{path}: the output would replace the input; recovery never writes in place")]
+    OutputIsInput {
+        /// File concerned.
+        path: PathBuf,
     },
     /// File I/O failed.
     #[error("{path}: {source}")]
@@ -307,64 +332,4 @@ fn run_loop(
             node.wait_for_data(Duration::from_millis(50));
         }
     }
-}
-
-/// Counts of a recovered file.
-#[derive(Debug, Clone, Copy)]
-pub struct RecoverSummary {
-    /// Messages copied.
-    pub messages: u64,
-    /// Metadata records copied.
-    pub metadata: u64,
-    /// Attachments copied.
-    pub attachments: u64,
-}
-
-/// Rebuild `input` (a file whose writer was killed: no summary, maybe a torn
-/// last chunk) into `output` with a full index. Every complete message is kept.
-pub fn recover(
-    input: &Path,
-    output: &Path,
-    writer: &WriterOptions,
-) -> Result<RecoverSummary, RecorderError> {
-    let buf = std::fs::read(input).map_err(|source| RecorderError::Io {
-        path: input.to_path_buf(),
-        source,
-    })?;
-    let mut sink = McapSink::create(output, writer)?;
-    let mut s = RecoverSummary {
-        messages: 0,
-        metadata: 0,
-        attachments: 0,
-    };
-    // Top-level records first: metadata and attachments are never in chunks.
-    if let Ok(reader) =
-        mcap::read::LinearReader::new_with_options(&buf, mcap::read::Options::IgnoreEndMagic.into())
-    {
-        for rec in reader {
-            match rec {
-                Ok(mcap::records::Record::Metadata(m)) => {
-                    sink.write_metadata(&m.name, m.metadata)?;
-                    s.metadata += 1;
-                }
-                Ok(mcap::records::Record::Attachment { header, data, .. }) => {
-                    sink.attach(&header.name, &header.media_type, &data)?;
-                    s.attachments += 1;
-                }
-                Ok(_) => {}
-                Err(_) => break,
-            }
-        }
-    }
-    if let Ok(stream) =
-        mcap::MessageStream::new_with_options(&buf, mcap::read::Options::IgnoreEndMagic.into())
-    {
-        for msg in stream {
-            let Ok(msg) = msg else { break };
-            sink.copy_message(&msg)?;
-            s.messages += 1;
-        }
-    }
-    sink.finish()?;
-    Ok(s)
 }

@@ -129,7 +129,10 @@ fn kill_9_mid_chunk_then_recover_returns_every_complete_frame_on_disk() {
     let _ = publisher.join();
 
     let on_disk = common::walk(&std::fs::read(&file).expect("read killed file"));
-    assert!(on_disk.ends_in_open_chunk, "the real layout: last chunk open");
+    assert!(
+        on_disk.ends_in_open_chunk,
+        "the real layout: last chunk open"
+    );
     assert!(!on_disk.footer);
     let frames: Vec<&common::Msg> = common::on(&on_disk, recorder::TOPIC_PARTICLES).collect();
     eprintln!(
@@ -150,7 +153,11 @@ fn kill_9_mid_chunk_then_recover_returns_every_complete_frame_on_disk() {
     let err = String::from_utf8_lossy(&o.stderr);
     eprintln!("{err}");
     assert!(o.status.success(), "recover failed: {err}");
-    assert_eq!(std::fs::read(&file).expect("read"), input_before, "input untouched");
+    assert_eq!(
+        std::fs::read(&file).expect("read"),
+        input_before,
+        "input untouched"
+    );
     let back = common::walk(&std::fs::read(&out).expect("recovered file"));
     assert!(back.footer, "the recovered file is finished");
     let got: Vec<&common::Msg> = common::on(&back, recorder::TOPIC_PARTICLES).collect();

@@ -75,8 +75,12 @@ fn inner(records: &[u8], channels: &mut HashMap<u16, String>, out: &mut Vec<Msg>
     let mut n = 0;
     while let (Some(&op), Some(len)) = (records.get(p), u64le(records, p + 1)) {
         let start = p + 9;
-        let Some(end) = start.checked_add(len as usize) else { break };
-        let Some(body) = records.get(start..end) else { break }; // incomplete: cut by the kill
+        let Some(end) = start.checked_add(len as usize) else {
+            break;
+        };
+        let Some(body) = records.get(start..end) else {
+            break;
+        }; // incomplete: cut by the kill
         match op {
             0x04 => {
                 if let (Some(id), Some((topic, _))) = (u16le(body, 0), string(body, 4)) {

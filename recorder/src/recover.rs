@@ -1,0 +1,1142 @@
+//! `recorder recover`: rebuild a damaged or unfinished MCAP file into a new,
+//! finished and indexed one, keeping every message that can be read and
+//! reporting — never hiding — what could not.
+//!
+//! The input is walked record by record from its own bytes (not with the
+//! `mcap` crate's readers, which stop at the first error):
+//! - a **closed chunk** is decompressed and its uncompressed CRC checked; a
+//!   chunk whose CRC fails, or that does not decompress, is dropped whole and
+//!   reported (its bytes are never re-encoded with a fresh CRC);
+//! - the **chunk a killed writer left open** (its length fields still at the
+//!   placeholder `u64::MAX`) is stream-decompressed up to the end of the file
+//!   and every message complete in it is kept; those messages carry no CRC
+//!   yet, so they are counted as *unverified*, and the incomplete record at
+//!   its end is reported as the torn tail;
+//! - after an **unreadable region** the walk resyncs on the next offset that
+//!   frames a plausible record (known opcode, length inside the file, a body
+//!   that parses and is followed by another plausible record; a chunk must
+//!   also pass its CRC), so one damaged chunk or metadata record loses only
+//!   itself;
+//! - metadata records (which MCAP gives no CRC) are verified only through the
+//!   data-section CRC, which exists only in a finished file.
+//!
+//! The output gets a metadata record [`RECOVERY_METADATA`] describing all of
+//! this, so `replay info` tells a recovered file from a clean one.
+
+use crate::{McapSink, RecorderError, WriterOptions};
+use mcap::records::{op, Record};
+use std::borrow::Cow;
+use std::collections::{BTreeMap, HashMap, HashSet};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+/// The MCAP magic (file start and end).
+pub const MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";
+/// Name of the metadata record `recover` writes into its output.
+pub const RECOVERY_METADATA: &str = "recovery";
+/// Largest uncompressed chunk accepted (a guard against lengths that were
+/// damaged into huge values; the recorder's chunks are 16 MiB, a single
+/// message larger than that gets a chunk of its own).
+const MAX_CHUNK: u64 = 8 << 30;
+
+/// Why bytes of the input did not make it into the output.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+#[non_exhaustive]
+pub enum DropReason {
+    /// A chunk whose uncompressed CRC does not match its contents.
+    ChunkCrc,
+    /// A chunk whose data does not decompress to its stated size.
+    ChunkDecompress,
+    /// A chunk header that cannot be read (compression, lengths).
+    ChunkHeader,
+    /// Bytes between records that frame no valid record (skipped to resync).
+    Unreadable,
+    /// A record whose framing is intact but whose body is invalid
+    /// (e.g. an attachment whose CRC fails).
+    BadRecord,
+    /// A message whose channel is defined nowhere readable.
+    UnknownChannel,
+    /// The incomplete record at the very end (cut off by the kill): expected
+    /// after a writer died, not damage.
+    TornTail,
+}
+
+impl DropReason {
+    /// Short name used in reports and the recovery metadata.
+    pub fn name(self) -> &'static str {
+        match self {
+            DropReason::ChunkCrc => "chunk_crc_mismatch",
+            DropReason::ChunkDecompress => "chunk_decompress_failed",
+            DropReason::ChunkHeader => "chunk_header_invalid",
+            DropReason::Unreadable => "unreadable_bytes",
+            DropReason::BadRecord => "invalid_record",
+            DropReason::UnknownChannel => "unknown_channel",
+            DropReason::TornTail => "torn_tail",
+        }
+    }
+
+    /// True for real damage (everything but the torn tail of a killed writer).
+    pub fn is_damage(self) -> bool {
+        self != DropReason::TornTail
+    }
+}
+
+/// One region (or message) that was dropped.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Dropped {
+    /// Byte offset in the input.
+    pub offset: u64,
+    /// Bytes of the input concerned.
+    pub bytes: u64,
+    /// Why.
+    pub reason: DropReason,
+    /// Complete messages lost with it, as far as they could be counted.
+    pub messages: u64,
+    /// Human-readable detail.
+    pub detail: String,
+}
+
+/// What `recover` did.
+#[derive(Debug, Clone, Default)]
+pub struct RecoverReport {
+    /// The input file.
+    pub input: PathBuf,
+    /// The file written.
+    pub output: PathBuf,
+    /// Messages written.
+    pub messages: u64,
+    /// Of those, messages whose chunk CRC was checked and matched.
+    pub verified_messages: u64,
+    /// Of those, messages that carried no CRC to check (the chunk left open by
+    /// a killed writer, or a chunk written without CRC).
+    pub unverified_messages: u64,
+    /// Metadata records copied.
+    pub metadata: u64,
+    /// Attachments copied (their CRC checked when present).
+    pub attachments: u64,
+    /// Chunks whose CRC matched.
+    pub chunks_verified: u64,
+    /// Byte offset of the chunk left open by a killed writer.
+    pub open_chunk: Option<u64>,
+    /// The input had its footer (the writer finished it).
+    pub finished: bool,
+    /// `Some(matched)` when the input's data-section CRC could be checked.
+    pub data_section_crc: Option<bool>,
+    /// Channels whose definition was taken from a chunk that failed its CRC
+    /// (no intact copy anywhere): their messages are intact, their topic and
+    /// schema are not verified.
+    pub channels_from_damaged_chunks: Vec<u16>,
+    /// Everything dropped, in file order.
+    pub dropped: Vec<Dropped>,
+    /// The input was itself a recovered file whose recovery was not clean.
+    pub earlier_recovery_unclean: bool,
+}
+
+impl RecoverReport {
+    /// True when something was damaged: dropped data, a failed data-section
+    /// CRC, unverified channel definitions, or an earlier unclean recovery.
+    pub fn damaged(&self) -> bool {
+        self.dropped.iter().any(|d| d.reason.is_damage())
+            || self.data_section_crc == Some(false)
+            || !self.channels_from_damaged_chunks.is_empty()
+            || self.earlier_recovery_unclean
+    }
+
+    /// Messages known to be lost.
+    pub fn dropped_messages(&self) -> u64 {
+        self.dropped.iter().map(|d| d.messages).sum()
+    }
+
+    /// Per reason: `(regions, bytes, messages)`.
+    pub fn by_reason(&self) -> BTreeMap<&'static str, (u64, u64, u64)> {
+        let mut m = BTreeMap::new();
+        for d in &self.dropped {
+            let e = m.entry(d.reason.name()).or_insert((0, 0, 0));
+            e.0 += 1;
+            e.1 += d.bytes;
+            e.2 += d.messages;
+        }
+        m
+    }
+
+    /// The [`RECOVERY_METADATA`] record written into the output.
+    pub fn metadata_record(&self) -> BTreeMap<String, String> {
+        let mut m = BTreeMap::new();
+        let mut put = |k: &str, v: String| {
+            m.insert(k.to_string(), v);
+        };
+        put("source", self.input.display().to_string());
+        put("clean", (!self.damaged()).to_string());
+        put("messages", self.messages.to_string());
+        put("verified_messages", self.verified_messages.to_string());
+        put("unverified_messages", self.unverified_messages.to_string());
+        put("dropped_messages", self.dropped_messages().to_string());
+        put("source_finished", self.finished.to_string());
+        put(
+            "data_section_crc",
+            match self.data_section_crc {
+                Some(true) => "ok".into(),
+                Some(false) => "mismatch".into(),
+                None => "unavailable".into(),
+            },
+        );
+        if let Some(o) = self.open_chunk {
+            put("open_chunk_offset", o.to_string());
+        }
+        let reasons: Vec<String> = self
+            .by_reason()
+            .iter()
+            .map(|(r, (n, b, msgs))| format!("{r}: {n} regions, {b} bytes, {msgs} messages"))
+            .collect();
+        put("dropped", reasons.join("; "));
+        let offsets: Vec<String> = self
+            .dropped
+            .iter()
+            .take(64)
+            .map(|d| format!("{}+{} {}", d.offset, d.bytes, d.reason.name()))
+            .collect();
+        put("dropped_at", offsets.join(", "));
+        if !self.channels_from_damaged_chunks.is_empty() {
+            put(
+                "channels_from_damaged_chunks",
+                format!("{:?}", self.channels_from_damaged_chunks),
+            );
+        }
+        if self.earlier_recovery_unclean {
+            put("earlier_recovery_unclean", "true".into());
+        }
+        put("recorder_version", env!("CARGO_PKG_VERSION").into());
+        m
+    }
+
+    /// The report as lines for a terminal.
+    pub fn lines(&self) -> Vec<String> {
+        let mut v = vec![format!(
+            "recovered {} messages ({} verified by their chunk CRC, {} unverified), {} metadata, {} attachments -> {}",
+            self.messages,
+            self.verified_messages,
+            self.unverified_messages,
+            self.metadata,
+            self.attachments,
+            self.output.display()
+        )];
+        if let Some(o) = self.open_chunk {
+            v.push(format!(
+                "the writer was killed: its last chunk (byte {o}) was still open; its complete messages are kept but carry no CRC (unverified)"
+            ));
+        }
+        v.push(format!(
+            "input finished: {}; data-section CRC (covers metadata, which has no CRC of its own): {}",
+            if self.finished { "yes" } else { "no" },
+            match self.data_section_crc {
+                Some(true) => "ok",
+                Some(false) => "MISMATCH",
+                None => "unavailable",
+            }
+        ));
+        for (r, (n, b, msgs)) in self.by_reason() {
+            v.push(format!(
+                "dropped ({r}): {n} region(s), {b} bytes, {msgs} complete messages"
+            ));
+        }
+        for d in &self.dropped {
+            v.push(format!(
+                "  at byte {} (+{} bytes) {}: {}",
+                d.offset,
+                d.bytes,
+                d.reason.name(),
+                d.detail
+            ));
+        }
+        if !self.channels_from_damaged_chunks.is_empty() {
+            v.push(format!(
+                "channel definitions {:?} come from a chunk that failed its CRC (topic and schema unverified)",
+                self.channels_from_damaged_chunks
+            ));
+        }
+        if self.earlier_recovery_unclean {
+            v.push("the input is itself a recovery that had dropped data".into());
+        }
+        v
+    }
+}
+
+/// Options of [`recover`].
+#[derive(Debug, Clone, Copy, Default)]
+pub struct RecoverOptions {
+    /// Replace an existing output file.
+    pub overwrite: bool,
+    /// Writer settings of the output.
+    pub writer: WriterOptions,
+}
+
+/// The default output beside `input`: `run.mcap` → `run.recovered.mcap`.
+pub fn default_output(input: &Path) -> PathBuf {
+    let name = input
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "recording".into());
+    let stem = name.strip_suffix(".mcap").unwrap_or(&name);
+    input.with_file_name(format!("{stem}.recovered.mcap"))
+}
+
+fn same_file(a: &Path, b: &Path) -> bool {
+    let canon = |p: &Path| {
+        let dir = p.parent().filter(|d| !d.as_os_str().is_empty());
+        let dir = dir.unwrap_or(Path::new("."));
+        dir.canonicalize()
+            .ok()
+            .map(|d| d.join(p.file_name().unwrap_or_default()))
+    };
+    matches!((canon(a), canon(b)), (Some(x), Some(y)) if x == y)
+}
+
+/// Recover `input` into `output` (never in place; an existing `output` is
+/// refused unless [`RecoverOptions::overwrite`]). The input is only read.
+pub fn recover(
+    input: &Path,
+    output: &Path,
+    opts: &RecoverOptions,
+) -> Result<RecoverReport, RecorderError> {
+    let not_mcap = |detail: String| RecorderError::NotMcap {
+        path: input.to_path_buf(),
+        detail,
+    };
+    if same_file(input, output) {
+        return Err(RecorderError::OutputIsInput {
+            path: output.to_path_buf(),
+        });
+    }
+    if !opts.overwrite && output.exists() {
+        return Err(RecorderError::OutputExists {
+            path: output.to_path_buf(),
+        });
+    }
+    let buf = std::fs::read(input).map_err(|source| RecorderError::Io {
+        path: input.to_path_buf(),
+        source,
+    })?;
+    check_magic(&buf).map_err(not_mcap)?;
+    // Write beside the output, move into place only when complete.
+    let tmp = output.with_file_name(format!(
+        ".{}.partial-{}",
+        output
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default(),
+        std::process::id()
+    ));
+    let result = (|| {
+        let sink = McapSink::create(&tmp, &opts.writer)?;
+        let mut scan = Scan::new(&buf, sink);
+        scan.run()?;
+        let Scan {
+            mut report,
+            mut sink,
+            ..
+        } = scan;
+        if report.messages == 0 && report.metadata == 0 && report.attachments == 0 {
+            return Err(not_mcap(
+                "no complete message, metadata or attachment in it".into(),
+            ));
+        }
+        report.input = input.to_path_buf();
+        report.output = output.to_path_buf();
+        sink.write_metadata(RECOVERY_METADATA, report.metadata_record())?;
+        sink.finish()?;
+        Ok(report)
+    })();
+    let report = match result {
+        Ok(r) => r,
+        Err(e) => {
+            let _ = std::fs::remove_file(&tmp);
+            return Err(e);
+        }
+    };
+    let io = |source| RecorderError::Io {
+        path: output.to_path_buf(),
+        source,
+    };
+    if opts.overwrite {
+        std::fs::rename(&tmp, output).map_err(io)?;
+    } else {
+        // hard_link fails if `output` appeared meanwhile: never clobbered.
+        let linked = std::fs::hard_link(&tmp, output);
+        let _ = std::fs::remove_file(&tmp);
+        linked.map_err(|source| {
+            if source.kind() == std::io::ErrorKind::AlreadyExists {
+                RecorderError::OutputExists {
+                    path: output.to_path_buf(),
+                }
+            } else {
+                io(source)
+            }
+        })?;
+    }
+    Ok(report)
+}
+
+/// The magic, or (magic damaged) a header record right after it.
+fn check_magic(buf: &[u8]) -> Result<(), String> {
+    if buf.is_empty() {
+        return Err("the file is empty".into());
+    }
+    if buf.len() < 8 + 9 {
+        return Err(format!("{} bytes: too short for MCAP", buf.len()));
+    }
+    if &buf[..8] == MAGIC {
+        return Ok(());
+    }
+    match frame_at(buf, 8) {
+        Frame::Whole {
+            op: op::HEADER,
+            end,
+        } if mcap::parse_record(op::HEADER, &buf[17..end]).is_ok() => Ok(()),
+        _ => Err("no MCAP magic (\\x89MCAP0\\r\\n) and no MCAP header record".into()),
+    }
+}
+
+/// The framing of the record at `q`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Frame {
+    Eof,
+    /// Fewer than 9 bytes left.
+    Short,
+    /// Unknown opcode.
+    Invalid,
+    /// A chunk with the placeholder length (writer killed).
+    OpenChunk,
+    /// A record that runs past the end of the file.
+    PastEnd {
+        op: u8,
+    },
+    Whole {
+        op: u8,
+        end: usize,
+    },
+}
+
+fn u64_at(b: &[u8], at: usize) -> Option<u64> {
+    Some(u64::from_le_bytes(
+        b.get(at..at.checked_add(8)?)?.try_into().ok()?,
+    ))
+}
+fn u32_at(b: &[u8], at: usize) -> Option<u32> {
+    Some(u32::from_le_bytes(
+        b.get(at..at.checked_add(4)?)?.try_into().ok()?,
+    ))
+}
+
+fn frame_at(buf: &[u8], q: usize) -> Frame {
+    if q >= buf.len() {
+        return Frame::Eof;
+    }
+    let Some(len) = u64_at(buf, q + 1) else {
+        return Frame::Short;
+    };
+    let op = buf[q];
+    if !(op::HEADER..=op::DATA_END).contains(&op) {
+        return Frame::Invalid;
+    }
+    if op == op::CHUNK && len == u64::MAX {
+        return Frame::OpenChunk;
+    }
+    match usize::try_from(len)
+        .ok()
+        .and_then(|l| (q + 9).checked_add(l))
+    {
+        Some(end) if end <= buf.len() => Frame::Whole { op, end },
+        _ => Frame::PastEnd { op },
+    }
+}
+
+/// A chunk header as written (the fields before the compressed data).
+#[derive(Debug, Clone)]
+struct ChunkHead {
+    start: u64,
+    end: u64,
+    uncompressed: u64,
+    crc: u32,
+    compression: String,
+    compressed: u64,
+    /// Offset of the compressed data in the file.
+    data: usize,
+}
+
+fn chunk_head(buf: &[u8], q: usize) -> Option<ChunkHead> {
+    let b = q + 9;
+    let n = u32_at(buf, b + 28)? as usize;
+    if n > 16 {
+        return None;
+    }
+    let s = buf.get(b + 32..b + 32 + n)?;
+    let compression = std::str::from_utf8(s).ok()?.to_string();
+    if !matches!(compression.as_str(), "" | "zstd" | "lz4") {
+        return None;
+    }
+    Some(ChunkHead {
+        start: u64_at(buf, b)?,
+        end: u64_at(buf, b + 8)?,
+        uncompressed: u64_at(buf, b + 16)?,
+        crc: u32_at(buf, b + 24)?,
+        compression,
+        compressed: u64_at(buf, b + 32 + n)?,
+        data: b + 32 + n + 8,
+    })
+}
+
+/// Decompress `data`. `expect = Some(n)`: a whole chunk, must give exactly n
+/// bytes; `None`: a prefix (open chunk), give what decodes.
+fn decompress(compression: &str, data: &[u8], expect: Option<u64>) -> Result<Vec<u8>, String> {
+    let cap = expect.unwrap_or(MAX_CHUNK);
+    let out = match compression {
+        "" => data.to_vec(),
+        "zstd" => unzstd(data, cap, expect.is_some())?,
+        "lz4" => unlz4(data, cap, expect.is_some())?,
+        other => return Err(format!("unknown compression {other:?}")),
+    };
+    match expect {
+        Some(n) if out.len() as u64 != n => Err(format!(
+            "decompressed to {} bytes, header says {n}",
+            out.len()
+        )),
+        _ => Ok(out),
+    }
+}
+
+fn unzstd(data: &[u8], cap: u64, whole: bool) -> Result<Vec<u8>, String> {
+    use zstd::stream::raw::{Decoder, InBuffer, Operation, OutBuffer};
+    let mut dec = Decoder::new().map_err(|e| e.to_string())?;
+    let mut out = Vec::new();
+    let mut input = InBuffer::around(data);
+    let mut block = vec![0u8; 1 << 20];
+    loop {
+        let before = input.pos();
+        let mut o = OutBuffer::around(&mut block[..]);
+        let r = dec.run(&mut input, &mut o);
+        let produced = o.pos();
+        out.extend_from_slice(&block[..produced]);
+        match r {
+            Err(e) if whole => return Err(format!("zstd: {e}")),
+            Err(e) => return Err(format!("zstd after {} bytes: {e}", out.len())),
+            Ok(_) => {}
+        }
+        if out.len() as u64 > cap {
+            return Err(format!("decompresses to more than {cap} bytes"));
+        }
+        if produced == 0 && input.pos() == before {
+            break;
+        }
+    }
+    if whole && input.pos() != data.len() {
+        return Err("zstd: trailing bytes after the frame".into());
+    }
+    Ok(out)
+}
+
+fn unlz4(data: &[u8], cap: u64, whole: bool) -> Result<Vec<u8>, String> {
+    use std::io::Read;
+    let mut dec = lz4::Decoder::new(data).map_err(|e| format!("lz4: {e}"))?;
+    let mut out = Vec::new();
+    let mut block = vec![0u8; 1 << 16];
+    loop {
+        match dec.read(&mut block) {
+            Ok(0) => break,
+            Ok(n) => out.extend_from_slice(&block[..n]),
+            Err(e) if whole => return Err(format!("lz4: {e}")),
+            Err(_) => break,
+        }
+        if out.len() as u64 > cap {
+            return Err(format!("decompresses to more than {cap} bytes"));
+        }
+    }
+    Ok(out)
+}
+
+/// An attachment body whose lengths add up (`mcap::parse_record` slices
+/// without checking that the CRC field fits).
+fn attachment_ok(body: &[u8]) -> Result<(), String> {
+    let s1 = u32_at(body, 16).ok_or("short")? as usize;
+    let p = 20usize.checked_add(s1).ok_or("length")?;
+    let s2 = u32_at(body, p).ok_or("short")? as usize;
+    let p = p.checked_add(4 + s2).ok_or("length")?;
+    let n = u64_at(body, p).ok_or("short")?;
+    let end = usize::try_from(n)
+        .ok()
+        .and_then(|n| (p + 8).checked_add(n))
+        .and_then(|e| e.checked_add(4))
+        .ok_or("length")?;
+    if end != body.len() {
+        return Err(format!(
+            "attachment lengths add up to {end} bytes, the record has {}",
+            body.len()
+        ));
+    }
+    let crc = u32_at(body, end - 4).ok_or("short")?;
+    if crc != 0 && crc32fast::hash(&body[..end - 4]) != crc {
+        return Err("attachment CRC mismatch".into());
+    }
+    Ok(())
+}
+
+/// Parse a non-chunk record body, with the checks `parse_record` lacks.
+fn parse(op: u8, body: &[u8]) -> Result<Record<'_>, String> {
+    if op == op::ATTACHMENT {
+        attachment_ok(body)?;
+    }
+    mcap::parse_record(op, body).map_err(|e| e.to_string())
+}
+
+/// How far a definition can be trusted.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+enum Trust {
+    /// From a chunk that failed its CRC.
+    Damaged,
+    /// A top-level record (summary section) or an unverified chunk.
+    Plain,
+    /// From a chunk whose CRC matched.
+    Verified,
+}
+
+type Schema = Arc<mcap::Schema<'static>>;
+
+struct Pending {
+    channel: u16,
+    sequence: u32,
+    log_time: u64,
+    publish_time: u64,
+    data: Vec<u8>,
+    verified: bool,
+    offset: u64,
+}
+
+struct Scan<'a> {
+    buf: &'a [u8],
+    sink: McapSink,
+    report: RecoverReport,
+    schemas: HashMap<u16, (Trust, Schema)>,
+    channels: HashMap<u16, (Trust, mcap::records::Channel)>,
+    resolved: HashMap<u16, Arc<mcap::Channel<'static>>>,
+    from_damaged: HashSet<u16>,
+    pending: Vec<Pending>,
+}
+
+/// The records found inside one decompressed chunk.
+struct Inner {
+    messages: u64,
+    /// Offset in the decompressed data where framing stopped (if not at the end).
+    torn: Option<usize>,
+}
+
+impl<'a> Scan<'a> {
+    fn new(buf: &'a [u8], sink: McapSink) -> Self {
+        Self {
+            buf,
+            sink,
+            report: RecoverReport::default(),
+            schemas: HashMap::new(),
+            channels: HashMap::new(),
+            resolved: HashMap::new(),
+            from_damaged: HashSet::new(),
+            pending: Vec::new(),
+        }
+    }
+
+    fn drop(
+        &mut self,
+        offset: usize,
+        bytes: usize,
+        reason: DropReason,
+        messages: u64,
+        detail: String,
+    ) {
+        self.report.dropped.push(Dropped {
+            offset: offset as u64,
+            bytes: bytes as u64,
+            reason,
+            messages,
+            detail,
+        });
+    }
+
+    fn run(&mut self) -> Result<(), RecorderError> {
+        let buf = self.buf;
+        let mut pos = 8usize;
+        if &buf[..8] != MAGIC {
+            self.drop(0, 8, DropReason::Unreadable, 0, "damaged magic".into());
+        }
+        loop {
+            match frame_at(buf, pos) {
+                Frame::Eof => break,
+                Frame::Short => {
+                    self.drop(
+                        pos,
+                        buf.len() - pos,
+                        DropReason::TornTail,
+                        0,
+                        "incomplete record header at the end".into(),
+                    );
+                    break;
+                }
+                Frame::Invalid => pos = self.skip_damaged(pos, "unknown opcode"),
+                Frame::OpenChunk => {
+                    if self.open_chunk(pos)? {
+                        break;
+                    }
+                    pos = self.skip_damaged(pos, "open chunk with an unreadable header");
+                }
+                Frame::PastEnd { op } => {
+                    if op == op::CHUNK && self.truncated_chunk(pos)? {
+                        break;
+                    }
+                    let next = resync(buf, pos + 1);
+                    if next >= buf.len() {
+                        self.drop(
+                            pos,
+                            buf.len() - pos,
+                            DropReason::TornTail,
+                            0,
+                            format!("record (opcode {op:#04x}) cut off by the end of the file"),
+                        );
+                        break;
+                    }
+                    self.drop(
+                        pos,
+                        next - pos,
+                        DropReason::Unreadable,
+                        0,
+                        format!(
+                            "record (opcode {op:#04x}) whose length runs past the end of the file"
+                        ),
+                    );
+                    pos = next;
+                }
+                Frame::Whole { op: op::CHUNK, end } => match self.closed_chunk(pos, end)? {
+                    Ok(()) => pos = end,
+                    Err((reason, messages, detail)) => {
+                        let next = next_after(buf, pos, end);
+                        self.drop(pos, next - pos, reason, messages, detail);
+                        pos = next;
+                    }
+                },
+                Frame::Whole { op, end } => match self.top_level(op, pos, end)? {
+                    Ok(true) => break, // footer
+                    Ok(false) => pos = end,
+                    Err(detail) => {
+                        let next = next_after(buf, pos, end);
+                        self.drop(
+                            pos,
+                            next - pos,
+                            DropReason::BadRecord,
+                            0,
+                            format!("record (opcode {op:#04x}): {detail}"),
+                        );
+                        pos = next;
+                    }
+                },
+            }
+        }
+        self.flush_pending()
+    }
+
+    /// Resync after unreadable bytes at `pos`; returns the next offset.
+    fn skip_damaged(&mut self, pos: usize, what: &str) -> usize {
+        let next = resync(self.buf, pos + 1);
+        self.drop(pos, next - pos, DropReason::Unreadable, 0, what.to_string());
+        next
+    }
+
+    /// A top-level record; `Ok(true)` at the footer.
+    fn top_level(
+        &mut self,
+        op: u8,
+        pos: usize,
+        end: usize,
+    ) -> Result<Result<bool, String>, RecorderError> {
+        let body = &self.buf[pos + 9..end];
+        let rec = match parse(op, body) {
+            Ok(r) => r,
+            Err(e) => return Ok(Err(e)),
+        };
+        match rec {
+            Record::Footer(_) => {
+                self.report.finished = true;
+                return Ok(Ok(true));
+            }
+            Record::DataEnd(d) if d.data_section_crc != 0 => {
+                let ok = crc32fast::hash(&self.buf[..pos]) == d.data_section_crc;
+                self.report.data_section_crc = Some(ok);
+            }
+            Record::Metadata(m) => {
+                if m.name == RECOVERY_METADATA
+                    && m.metadata.get("clean").map(String::as_str) == Some("false")
+                {
+                    self.report.earlier_recovery_unclean = true;
+                }
+                self.sink.write_metadata(&m.name, m.metadata)?;
+                self.report.metadata += 1;
+            }
+            Record::Attachment { header, data, .. } => {
+                self.sink.attach(&header.name, &header.media_type, &data)?;
+                self.report.attachments += 1;
+            }
+            rec => self.definition_or_message(rec, Trust::Plain, pos)?,
+        }
+        Ok(Ok(false))
+    }
+
+    fn definition_or_message(
+        &mut self,
+        rec: Record<'_>,
+        trust: Trust,
+        offset: usize,
+    ) -> Result<(), RecorderError> {
+        match rec {
+            Record::Schema { header, data } => {
+                let better = self.schemas.get(&header.id).is_none_or(|(t, _)| *t < trust);
+                if better {
+                    let s = mcap::Schema {
+                        id: header.id,
+                        name: header.name,
+                        encoding: header.encoding,
+                        data: Cow::Owned(data.into_owned()),
+                    };
+                    self.schemas.insert(header.id, (trust, Arc::new(s)));
+                }
+            }
+            Record::Channel(c) => {
+                let better = self.channels.get(&c.id).is_none_or(|(t, _)| *t < trust);
+                if better {
+                    self.resolved.remove(&c.id);
+                    self.channels.insert(c.id, (trust, c));
+                }
+            }
+            Record::Message { header, data } if trust > Trust::Damaged => {
+                let p = Pending {
+                    channel: header.channel_id,
+                    sequence: header.sequence,
+                    log_time: header.log_time,
+                    publish_time: header.publish_time,
+                    data: Vec::new(),
+                    verified: trust == Trust::Verified,
+                    offset: offset as u64,
+                };
+                if !self.write_message(&p, &data)? {
+                    self.pending.push(Pending {
+                        data: data.into_owned(),
+                        ..p
+                    });
+                }
+            }
+            _ => {}
+        }
+        Ok(())
+    }
+
+    fn channel(&mut self, id: u16) -> Option<Arc<mcap::Channel<'static>>> {
+        if let Some(c) = self.resolved.get(&id) {
+            return Some(c.clone());
+        }
+        let (trust, c) = self.channels.get(&id)?;
+        let mut worst = *trust;
+        let schema = if c.schema_id == 0 {
+            None
+        } else {
+            let (t, s) = self.schemas.get(&c.schema_id)?;
+            worst = worst.min(*t);
+            Some(s.clone())
+        };
+        if worst == Trust::Damaged {
+            self.from_damaged.insert(id);
+        }
+        let ch = Arc::new(mcap::Channel {
+            id,
+            topic: c.topic.clone(),
+            schema,
+            message_encoding: c.message_encoding.clone(),
+            metadata: c.metadata.clone(),
+        });
+        self.resolved.insert(id, ch.clone());
+        Some(ch)
+    }
+
+    /// Write one message; false when its channel is not known (yet).
+    fn write_message(&mut self, p: &Pending, data: &[u8]) -> Result<bool, RecorderError> {
+        let Some(channel) = self.channel(p.channel) else {
+            return Ok(false);
+        };
+        let m = mcap::Message {
+            channel,
+            sequence: p.sequence,
+            log_time: p.log_time,
+            publish_time: p.publish_time,
+            data: Cow::Borrowed(data),
+        };
+        self.sink.copy_message(&m)?;
+        self.report.messages += 1;
+        if p.verified {
+            self.report.verified_messages += 1;
+        } else {
+            self.report.unverified_messages += 1;
+        }
+        Ok(true)
+    }
+
+    fn flush_pending(&mut self) -> Result<(), RecorderError> {
+        for p in std::mem::take(&mut self.pending) {
+            if !self.write_message(&p, &p.data)? {
+                self.drop(
+                    p.offset as usize,
+                    p.data.len(),
+                    DropReason::UnknownChannel,
+                    1,
+                    format!(
+                        "message on channel {} (sequence {}), defined nowhere readable",
+                        p.channel, p.sequence
+                    ),
+                );
+            }
+        }
+        let mut ids: Vec<u16> = self.from_damaged.iter().copied().collect();
+        ids.sort_unstable();
+        self.report.channels_from_damaged_chunks = ids;
+        Ok(())
+    }
+
+    /// Walk the records of a decompressed chunk.
+    fn inner(&mut self, data: &[u8], trust: Trust, offset: usize) -> Result<Inner, RecorderError> {
+        let mut p = 0usize;
+        let mut n = 0;
+        while p < data.len() {
+            let whole = u64_at(data, p + 1)
+                .and_then(|l| usize::try_from(l).ok())
+                .and_then(|l| (p + 9).checked_add(l))
+                .filter(|&e| e <= data.len());
+            let Some(end) = whole else {
+                return Ok(Inner {
+                    messages: n,
+                    torn: Some(p),
+                });
+            };
+            let op = data[p];
+            let Ok(rec) = parse(op, &data[p + 9..end]) else {
+                return Ok(Inner {
+                    messages: n,
+                    torn: Some(p),
+                });
+            };
+            if matches!(rec, Record::Message { .. }) {
+                n += 1;
+            }
+            self.definition_or_message(rec, trust, offset)?;
+            p = end;
+        }
+        Ok(Inner {
+            messages: n,
+            torn: None,
+        })
+    }
+
+    /// A chunk whose record fits in the file. `Err((reason, messages, detail))` when dropped.
+    fn closed_chunk(
+        &mut self,
+        pos: usize,
+        end: usize,
+    ) -> Result<Result<(), (DropReason, u64, String)>, RecorderError> {
+        let Some(h) = chunk_head(self.buf, pos) else {
+            return Ok(Err((
+                DropReason::ChunkHeader,
+                0,
+                "unreadable chunk header".into(),
+            )));
+        };
+        let data_end = (h.data as u64).checked_add(h.compressed);
+        if data_end != Some(end as u64) || h.uncompressed > MAX_CHUNK {
+            return Ok(Err((
+                DropReason::ChunkHeader,
+                0,
+                format!(
+                    "chunk lengths do not add up (record ends at {end}, compressed size {})",
+                    h.compressed
+                ),
+            )));
+        }
+        let times = format!(
+            "log time {:.6}..{:.6} s",
+            h.start as f64 * 1e-9,
+            h.end as f64 * 1e-9
+        );
+        let data = &self.buf[h.data..end];
+        let out = match decompress(&h.compression, data, Some(h.uncompressed)) {
+            Ok(o) => o,
+            Err(e) => {
+                // Count what the damaged data still frames, for the report only.
+                let lost = decompress(&h.compression, data, None)
+                    .map(|o| count_messages(&o))
+                    .unwrap_or(0);
+                return Ok(Err((
+                    DropReason::ChunkDecompress,
+                    lost,
+                    format!("{e} ({times})"),
+                )));
+            }
+        };
+        let trust = if h.crc == 0 {
+            Trust::Plain
+        } else {
+            Trust::Verified
+        };
+        if h.crc != 0 {
+            let got = crc32fast::hash(&out);
+            if got != h.crc {
+                // Its definitions are kept only as a last resort; no message.
+                let lost = count_messages(&out);
+                self.inner(&out, Trust::Damaged, pos)?;
+                return Ok(Err((
+                    DropReason::ChunkCrc,
+                    lost,
+                    format!(
+                        "CRC {got:#010x}, header says {:#010x}; {lost} messages dropped ({times})",
+                        h.crc
+                    ),
+                )));
+            }
+        }
+        let inner = self.inner(&out, trust, pos)?;
+        if trust == Trust::Verified {
+            self.report.chunks_verified += 1;
+        }
+        if let Some(t) = inner.torn {
+            self.drop(
+                pos,
+                end - pos,
+                DropReason::BadRecord,
+                0,
+                format!("chunk records end unframed at {t} of {} bytes", out.len()),
+            );
+        }
+        Ok(Ok(()))
+    }
+
+    /// The chunk a killed writer left open; true when it was read to the end of the file.
+    fn open_chunk(&mut self, pos: usize) -> Result<bool, RecorderError> {
+        let Some(h) = chunk_head(self.buf, pos) else {
+            return Ok(false);
+        };
+        if h.compressed != u64::MAX || h.uncompressed != u64::MAX {
+            return Ok(false);
+        }
+        self.report.open_chunk = Some(pos as u64);
+        self.prefix_chunk(pos, &h, "open chunk")?;
+        Ok(true)
+    }
+
+    /// A closed chunk cut off by the end of the file (consistent header).
+    fn truncated_chunk(&mut self, pos: usize) -> Result<bool, RecorderError> {
+        let Some(h) = chunk_head(self.buf, pos) else {
+            return Ok(false);
+        };
+        let len = u64_at(self.buf, pos + 1).unwrap_or(0);
+        if (h.data - pos - 9) as u64 + h.compressed != len || h.uncompressed > MAX_CHUNK {
+            return Ok(false);
+        }
+        self.prefix_chunk(pos, &h, "chunk cut off by the end of the file")?;
+        Ok(true)
+    }
+
+    /// Keep the complete messages of a chunk that runs to the end of the file.
+    fn prefix_chunk(&mut self, pos: usize, h: &ChunkHead, what: &str) -> Result<(), RecorderError> {
+        let data = &self.buf[h.data.min(self.buf.len())..];
+        let (out, err) = match decompress(&h.compression, data, None) {
+            Ok(o) => (o, None),
+            Err(e) => (Vec::new(), Some(e)),
+        };
+        let inner = self.inner(&out, Trust::Plain, pos)?;
+        let tail = self.buf.len() - pos;
+        match err {
+            Some(e) => self.drop(
+                pos,
+                tail,
+                DropReason::ChunkDecompress,
+                0,
+                format!("{what}: {e}"),
+            ),
+            None => {
+                let torn = inner.torn.map(|t| out.len() - t).unwrap_or(0);
+                self.drop(pos, tail, DropReason::TornTail, 0, format!("{what}: {} complete messages kept (unverified), {torn} decompressed bytes of an incomplete record at its end", inner.messages));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Messages framed in decompressed chunk data (for reporting a drop).
+fn count_messages(data: &[u8]) -> u64 {
+    let mut p = 0usize;
+    let mut n = 0;
+    while let (Some(&op), Some(len)) = (data.get(p), u64_at(data, p + 1)) {
+        let Some(end) = usize::try_from(len)
+            .ok()
+            .and_then(|l| (p + 9).checked_add(l))
+        else {
+            break;
+        };
+        if end > data.len() {
+            break;
+        }
+        n += u64::from(op == op::MESSAGE);
+        p = end;
+    }
+    n
+}
+
+/// After a dropped record at `pos` whose framing says it ends at `end`: go on
+/// there if a plausible record starts there, else resync.
+fn next_after(buf: &[u8], pos: usize, end: usize) -> usize {
+    if end > pos && plausible(buf, end) {
+        end
+    } else {
+        resync(buf, pos + 1)
+    }
+}
+
+/// The first offset ≥ `from` where a plausible record starts (or the end).
+fn resync(buf: &[u8], from: usize) -> usize {
+    (from..buf.len())
+        .find(|&q| plausible(buf, q))
+        .unwrap_or(buf.len())
+}
+
+/// Does a valid record start at `q`? Cheap checks first; a chunk must pass
+/// its CRC, any other record must parse and be followed by a valid framing.
+fn plausible(buf: &[u8], q: usize) -> bool {
+    match frame_at(buf, q) {
+        Frame::Eof => true,
+        Frame::OpenChunk => chunk_head(buf, q)
+            .is_some_and(|h| h.compressed == u64::MAX && h.uncompressed == u64::MAX),
+        Frame::Whole { op: op::CHUNK, end } => {
+            let Some(h) = chunk_head(buf, q) else {
+                return false;
+            };
+            if (h.data as u64).checked_add(h.compressed) != Some(end as u64)
+                || h.uncompressed > MAX_CHUNK
+                || h.crc == 0
+            {
+                return false;
+            }
+            decompress(&h.compression, &buf[h.data..end], Some(h.uncompressed))
+                .is_ok_and(|o| crc32fast::hash(&o) == h.crc)
+        }
+        Frame::Whole { op, end } => {
+            parse(op, &buf[q + 9..end]).is_ok()
+                && matches!(
+                    frame_at(buf, end),
+                    Frame::Eof
+                        | Frame::OpenChunk
+                        | Frame::Whole { .. }
+                        | Frame::PastEnd { op: op::CHUNK }
+                )
+        }
+        _ => false,
+    }
+}
