@@ -23,10 +23,14 @@
 //! The output gets a metadata record [`RECOVERY_METADATA`] describing all of
 //! this, so `replay info` tells a recovered file from a clean one.
 
+mod report;
+
+pub use report::{DropReason, Dropped, RecoverReport};
+
 use crate::{McapSink, RecorderError, WriterOptions};
 use mcap::records::{op, Record};
 use std::borrow::Cow;
-use std::collections::{BTreeMap, HashMap, HashSet};
+use std::collections::{HashMap, HashSet};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
@@ -38,228 +42,6 @@ pub const RECOVERY_METADATA: &str = "recovery";
 /// damaged into huge values; the recorder's chunks are 16 MiB, a single
 /// message larger than that gets a chunk of its own).
 const MAX_CHUNK: u64 = 8 << 30;
-
-/// Why bytes of the input did not make it into the output.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
-#[non_exhaustive]
-pub enum DropReason {
-    /// A chunk whose uncompressed CRC does not match its contents.
-    ChunkCrc,
-    /// A chunk whose data does not decompress to its stated size.
-    ChunkDecompress,
-    /// A chunk header that cannot be read (compression, lengths).
-    ChunkHeader,
-    /// Bytes between records that frame no valid record (skipped to resync).
-    Unreadable,
-    /// A record whose framing is intact but whose body is invalid
-    /// (e.g. an attachment whose CRC fails).
-    BadRecord,
-    /// A message whose channel is defined nowhere readable.
-    UnknownChannel,
-    /// The incomplete record at the very end (cut off by the kill): expected
-    /// after a writer died, not damage.
-    TornTail,
-}
-
-impl DropReason {
-    /// Short name used in reports and the recovery metadata.
-    pub fn name(self) -> &'static str {
-        match self {
-            DropReason::ChunkCrc => "chunk_crc_mismatch",
-            DropReason::ChunkDecompress => "chunk_decompress_failed",
-            DropReason::ChunkHeader => "chunk_header_invalid",
-            DropReason::Unreadable => "unreadable_bytes",
-            DropReason::BadRecord => "invalid_record",
-            DropReason::UnknownChannel => "unknown_channel",
-            DropReason::TornTail => "torn_tail",
-        }
-    }
-
-    /// True for real damage (everything but the torn tail of a killed writer).
-    pub fn is_damage(self) -> bool {
-        self != DropReason::TornTail
-    }
-}
-
-/// One region (or message) that was dropped.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct Dropped {
-    /// Byte offset in the input.
-    pub offset: u64,
-    /// Bytes of the input concerned.
-    pub bytes: u64,
-    /// Why.
-    pub reason: DropReason,
-    /// Complete messages lost with it, as far as they could be counted.
-    pub messages: u64,
-    /// Human-readable detail.
-    pub detail: String,
-}
-
-/// What `recover` did.
-#[derive(Debug, Clone, Default)]
-pub struct RecoverReport {
-    /// The input file.
-    pub input: PathBuf,
-    /// The file written.
-    pub output: PathBuf,
-    /// Messages written.
-    pub messages: u64,
-    /// Of those, messages whose chunk CRC was checked and matched.
-    pub verified_messages: u64,
-    /// Of those, messages that carried no CRC to check (the chunk left open by
-    /// a killed writer, or a chunk written without CRC).
-    pub unverified_messages: u64,
-    /// Metadata records copied.
-    pub metadata: u64,
-    /// Attachments copied (their CRC checked when present).
-    pub attachments: u64,
-    /// Chunks whose CRC matched.
-    pub chunks_verified: u64,
-    /// Byte offset of the chunk left open by a killed writer.
-    pub open_chunk: Option<u64>,
-    /// The input had its footer (the writer finished it).
-    pub finished: bool,
-    /// `Some(matched)` when the input's data-section CRC could be checked.
-    pub data_section_crc: Option<bool>,
-    /// Channels whose definition was taken from a chunk that failed its CRC
-    /// (no intact copy anywhere): their messages are intact, their topic and
-    /// schema are not verified.
-    pub channels_from_damaged_chunks: Vec<u16>,
-    /// Everything dropped, in file order.
-    pub dropped: Vec<Dropped>,
-    /// The input was itself a recovered file whose recovery was not clean.
-    pub earlier_recovery_unclean: bool,
-}
-
-impl RecoverReport {
-    /// True when something was damaged: dropped data, a failed data-section
-    /// CRC, unverified channel definitions, or an earlier unclean recovery.
-    pub fn damaged(&self) -> bool {
-        self.dropped.iter().any(|d| d.reason.is_damage())
-            || self.data_section_crc == Some(false)
-            || !self.channels_from_damaged_chunks.is_empty()
-            || self.earlier_recovery_unclean
-    }
-
-    /// Messages known to be lost.
-    pub fn dropped_messages(&self) -> u64 {
-        self.dropped.iter().map(|d| d.messages).sum()
-    }
-
-    /// Per reason: `(regions, bytes, messages)`.
-    pub fn by_reason(&self) -> BTreeMap<&'static str, (u64, u64, u64)> {
-        let mut m = BTreeMap::new();
-        for d in &self.dropped {
-            let e = m.entry(d.reason.name()).or_insert((0, 0, 0));
-            e.0 += 1;
-            e.1 += d.bytes;
-            e.2 += d.messages;
-        }
-        m
-    }
-
-    /// The [`RECOVERY_METADATA`] record written into the output.
-    pub fn metadata_record(&self) -> BTreeMap<String, String> {
-        let mut m = BTreeMap::new();
-        let mut put = |k: &str, v: String| {
-            m.insert(k.to_string(), v);
-        };
-        put("source", self.input.display().to_string());
-        put("clean", (!self.damaged()).to_string());
-        put("messages", self.messages.to_string());
-        put("verified_messages", self.verified_messages.to_string());
-        put("unverified_messages", self.unverified_messages.to_string());
-        put("dropped_messages", self.dropped_messages().to_string());
-        put("source_finished", self.finished.to_string());
-        put(
-            "data_section_crc",
-            match self.data_section_crc {
-                Some(true) => "ok".into(),
-                Some(false) => "mismatch".into(),
-                None => "unavailable".into(),
-            },
-        );
-        if let Some(o) = self.open_chunk {
-            put("open_chunk_offset", o.to_string());
-        }
-        let reasons: Vec<String> = self
-            .by_reason()
-            .iter()
-            .map(|(r, (n, b, msgs))| format!("{r}: {n} regions, {b} bytes, {msgs} messages"))
-            .collect();
-        put("dropped", reasons.join("; "));
-        let offsets: Vec<String> = self
-            .dropped
-            .iter()
-            .take(64)
-            .map(|d| format!("{}+{} {}", d.offset, d.bytes, d.reason.name()))
-            .collect();
-        put("dropped_at", offsets.join(", "));
-        if !self.channels_from_damaged_chunks.is_empty() {
-            put(
-                "channels_from_damaged_chunks",
-                format!("{:?}", self.channels_from_damaged_chunks),
-            );
-        }
-        if self.earlier_recovery_unclean {
-            put("earlier_recovery_unclean", "true".into());
-        }
-        put("recorder_version", env!("CARGO_PKG_VERSION").into());
-        m
-    }
-
-    /// The report as lines for a terminal.
-    pub fn lines(&self) -> Vec<String> {
-        let mut v = vec![format!(
-            "recovered {} messages ({} verified by their chunk CRC, {} unverified), {} metadata, {} attachments -> {}",
-            self.messages,
-            self.verified_messages,
-            self.unverified_messages,
-            self.metadata,
-            self.attachments,
-            self.output.display()
-        )];
-        if let Some(o) = self.open_chunk {
-            v.push(format!(
-                "the writer was killed: its last chunk (byte {o}) was still open; its complete messages are kept but carry no CRC (unverified)"
-            ));
-        }
-        v.push(format!(
-            "input finished: {}; data-section CRC (covers metadata, which has no CRC of its own): {}",
-            if self.finished { "yes" } else { "no" },
-            match self.data_section_crc {
-                Some(true) => "ok",
-                Some(false) => "MISMATCH",
-                None => "unavailable",
-            }
-        ));
-        for (r, (n, b, msgs)) in self.by_reason() {
-            v.push(format!(
-                "dropped ({r}): {n} region(s), {b} bytes, {msgs} complete messages"
-            ));
-        }
-        for d in &self.dropped {
-            v.push(format!(
-                "  at byte {} (+{} bytes) {}: {}",
-                d.offset,
-                d.bytes,
-                d.reason.name(),
-                d.detail
-            ));
-        }
-        if !self.channels_from_damaged_chunks.is_empty() {
-            v.push(format!(
-                "channel definitions {:?} come from a chunk that failed its CRC (topic and schema unverified)",
-                self.channels_from_damaged_chunks
-            ));
-        }
-        if self.earlier_recovery_unclean {
-            v.push("the input is itself a recovery that had dropped data".into());
-        }
-        v
-    }
-}
 
 /// Options of [`recover`].
 #[derive(Debug, Clone, Copy, Default)]
@@ -485,29 +267,45 @@ fn chunk_head(buf: &[u8], q: usize) -> Option<ChunkHead> {
     })
 }
 
-/// Decompress `data`. `expect = Some(n)`: a whole chunk, must give exactly n
-/// bytes; `None`: a prefix (open chunk), give what decodes.
-fn decompress(compression: &str, data: &[u8], expect: Option<u64>) -> Result<Vec<u8>, String> {
-    let cap = expect.unwrap_or(MAX_CHUNK);
-    let out = match compression {
-        "" => data.to_vec(),
-        "zstd" => unzstd(data, cap, expect.is_some())?,
-        "lz4" => unlz4(data, cap, expect.is_some())?,
+/// Decompress a whole chunk: exactly `expect` bytes or an error.
+fn decompress(compression: &str, data: &[u8], expect: u64) -> Result<Vec<u8>, String> {
+    let (out, err) = match compression {
+        "" => (data.to_vec(), None),
+        "zstd" => unzstd(data, expect, true),
+        "lz4" => unlz4(data, expect, true),
         other => return Err(format!("unknown compression {other:?}")),
     };
-    match expect {
-        Some(n) if out.len() as u64 != n => Err(format!(
-            "decompressed to {} bytes, header says {n}",
+    if let Some(e) = err {
+        return Err(e);
+    }
+    if out.len() as u64 != expect {
+        return Err(format!(
+            "decompressed to {} bytes, header says {expect}",
             out.len()
-        )),
-        _ => Ok(out),
+        ));
+    }
+    Ok(out)
+}
+
+/// Decompress as much of a chunk's data as decodes (a chunk left open or
+/// damaged): the bytes, and the error that stopped it before the end of the
+/// input, if any (running out of input is not an error).
+fn decompress_prefix(compression: &str, data: &[u8]) -> (Vec<u8>, Option<String>) {
+    match compression {
+        "" => (data.to_vec(), None),
+        "zstd" => unzstd(data, MAX_CHUNK, false),
+        "lz4" => unlz4(data, MAX_CHUNK, false),
+        other => (Vec::new(), Some(format!("unknown compression {other:?}"))),
     }
 }
 
-fn unzstd(data: &[u8], cap: u64, whole: bool) -> Result<Vec<u8>, String> {
+fn unzstd(data: &[u8], cap: u64, whole: bool) -> (Vec<u8>, Option<String>) {
     use zstd::stream::raw::{Decoder, InBuffer, Operation, OutBuffer};
-    let mut dec = Decoder::new().map_err(|e| e.to_string())?;
     let mut out = Vec::new();
+    let mut dec = match Decoder::new() {
+        Ok(d) => d,
+        Err(e) => return (out, Some(format!("zstd: {e}"))),
+    };
     let mut input = InBuffer::around(data);
     let mut block = vec![0u8; 1 << 20];
     loop {
@@ -516,41 +314,45 @@ fn unzstd(data: &[u8], cap: u64, whole: bool) -> Result<Vec<u8>, String> {
         let r = dec.run(&mut input, &mut o);
         let produced = o.pos();
         out.extend_from_slice(&block[..produced]);
-        match r {
-            Err(e) if whole => return Err(format!("zstd: {e}")),
-            Err(e) => return Err(format!("zstd after {} bytes: {e}", out.len())),
-            Ok(_) => {}
+        if let Err(e) = r {
+            let at = before;
+            return (out, Some(format!("zstd at compressed byte {at}: {e}")));
         }
         if out.len() as u64 > cap {
-            return Err(format!("decompresses to more than {cap} bytes"));
+            return (out, Some(format!("decompresses to more than {cap} bytes")));
         }
         if produced == 0 && input.pos() == before {
             break;
         }
     }
     if whole && input.pos() != data.len() {
-        return Err("zstd: trailing bytes after the frame".into());
+        return (out, Some("zstd: trailing bytes after the frame".into()));
     }
-    Ok(out)
+    (out, None)
 }
 
-fn unlz4(data: &[u8], cap: u64, whole: bool) -> Result<Vec<u8>, String> {
+/// lz4 frames: an error after the last complete block is indistinguishable
+/// from a cut frame, so prefix decoding keeps what came before it.
+fn unlz4(data: &[u8], cap: u64, whole: bool) -> (Vec<u8>, Option<String>) {
     use std::io::Read;
-    let mut dec = lz4::Decoder::new(data).map_err(|e| format!("lz4: {e}"))?;
     let mut out = Vec::new();
+    let mut dec = match lz4::Decoder::new(data) {
+        Ok(d) => d,
+        Err(e) => return (out, Some(format!("lz4: {e}"))),
+    };
     let mut block = vec![0u8; 1 << 16];
     loop {
         match dec.read(&mut block) {
             Ok(0) => break,
             Ok(n) => out.extend_from_slice(&block[..n]),
-            Err(e) if whole => return Err(format!("lz4: {e}")),
+            Err(e) if whole => return (out, Some(format!("lz4: {e}"))),
             Err(_) => break,
         }
         if out.len() as u64 > cap {
-            return Err(format!("decompresses to more than {cap} bytes"));
+            return (out, Some(format!("decompresses to more than {cap} bytes")));
         }
     }
-    Ok(out)
+    (out, None)
 }
 
 /// An attachment body whose lengths add up (`mcap::parse_record` slices
@@ -689,6 +491,12 @@ impl<'a> Scan<'a> {
                     if op == op::CHUNK && self.truncated_chunk(pos)? {
                         break;
                     }
+                    if op == op::CHUNK {
+                        if let Some(next) = self.chunk_by_header(pos)? {
+                            pos = next;
+                            continue;
+                        }
+                    }
                     let next = resync(buf, pos + 1);
                     if next >= buf.len() {
                         self.drop(
@@ -712,13 +520,25 @@ impl<'a> Scan<'a> {
                     pos = next;
                 }
                 Frame::Whole { op: op::CHUNK, end } => match self.closed_chunk(pos, end)? {
-                    Ok(()) => pos = end,
+                    Ok(next) => pos = next,
                     Err((reason, messages, detail)) => {
                         let next = next_after(buf, pos, end);
                         self.drop(pos, next - pos, reason, messages, detail);
                         pos = next;
                     }
                 },
+                Frame::Whole { op, end } if !followed_well(buf, end) => {
+                    // A damaged length that happens to frame a parsable body.
+                    let next = resync(buf, pos + 1);
+                    self.drop(
+                        pos,
+                        next - pos,
+                        DropReason::BadRecord,
+                        0,
+                        format!("record (opcode {op:#04x}) whose length leads to no valid record"),
+                    );
+                    pos = next;
+                }
                 Frame::Whole { op, end } => match self.top_level(op, pos, end)? {
                     Ok(true) => break, // footer
                     Ok(false) => pos = end,
@@ -937,12 +757,48 @@ impl<'a> Scan<'a> {
         })
     }
 
-    /// A chunk whose record fits in the file. `Err((reason, messages, detail))` when dropped.
+    /// A chunk whose record length is damaged but whose header's compressed
+    /// size frames data that passes the CRC: kept (verified), the damaged
+    /// length reported. Returns where the chunk really ends.
+    fn chunk_by_header(&mut self, pos: usize) -> Result<Option<usize>, RecorderError> {
+        let Some(h) = chunk_head(self.buf, pos) else {
+            return Ok(None);
+        };
+        let end = usize::try_from(h.compressed)
+            .ok()
+            .and_then(|c| h.data.checked_add(c));
+        let Some(end) = end.filter(|&e| e <= self.buf.len()) else {
+            return Ok(None);
+        };
+        if h.crc == 0 || h.uncompressed > MAX_CHUNK {
+            return Ok(None);
+        }
+        let data = &self.buf[h.data..end];
+        let Ok(out) = decompress(&h.compression, data, h.uncompressed) else {
+            return Ok(None);
+        };
+        if crc32fast::hash(&out) != h.crc {
+            return Ok(None);
+        }
+        self.inner(&out, Trust::Verified, pos)?;
+        self.report.chunks_verified += 1;
+        self.drop(
+            pos + 1,
+            8,
+            DropReason::ChunkHeader,
+            0,
+            "chunk record length damaged; its contents pass their CRC and are kept".into(),
+        );
+        Ok(Some(end))
+    }
+
+    /// A chunk whose record fits in the file: `Ok(next offset)`, or
+    /// `Err((reason, messages, detail))` when dropped.
     fn closed_chunk(
         &mut self,
         pos: usize,
         end: usize,
-    ) -> Result<Result<(), (DropReason, u64, String)>, RecorderError> {
+    ) -> Result<Result<usize, (DropReason, u64, String)>, RecorderError> {
         let Some(h) = chunk_head(self.buf, pos) else {
             return Ok(Err((
                 DropReason::ChunkHeader,
@@ -952,6 +808,9 @@ impl<'a> Scan<'a> {
         };
         let data_end = (h.data as u64).checked_add(h.compressed);
         if data_end != Some(end as u64) || h.uncompressed > MAX_CHUNK {
+            if let Some(next) = self.chunk_by_header(pos)? {
+                return Ok(Ok(next));
+            }
             return Ok(Err((
                 DropReason::ChunkHeader,
                 0,
@@ -967,17 +826,18 @@ impl<'a> Scan<'a> {
             h.end as f64 * 1e-9
         );
         let data = &self.buf[h.data..end];
-        let out = match decompress(&h.compression, data, Some(h.uncompressed)) {
+        let out = match decompress(&h.compression, data, h.uncompressed) {
             Ok(o) => o,
             Err(e) => {
-                // Count what the damaged data still frames, for the report only.
-                let lost = decompress(&h.compression, data, None)
-                    .map(|o| count_messages(&o))
-                    .unwrap_or(0);
+                // What the damaged data still frames: counted for the report,
+                // its definitions kept as a last resort, no message.
+                let (prefix, _) = decompress_prefix(&h.compression, data);
+                let lost = count_messages(&prefix);
+                self.inner(&prefix, Trust::Damaged, pos)?;
                 return Ok(Err((
                     DropReason::ChunkDecompress,
                     lost,
-                    format!("{e} ({times})"),
+                    format!("{e}; at least {lost} messages dropped ({times})"),
                 )));
             }
         };
@@ -1015,7 +875,7 @@ impl<'a> Scan<'a> {
                 format!("chunk records end unframed at {t} of {} bytes", out.len()),
             );
         }
-        Ok(Ok(()))
+        Ok(Ok(end))
     }
 
     /// The chunk a killed writer left open; true when it was read to the end of the file.
@@ -1047,10 +907,7 @@ impl<'a> Scan<'a> {
     /// Keep the complete messages of a chunk that runs to the end of the file.
     fn prefix_chunk(&mut self, pos: usize, h: &ChunkHead, what: &str) -> Result<(), RecorderError> {
         let data = &self.buf[h.data.min(self.buf.len())..];
-        let (out, err) = match decompress(&h.compression, data, None) {
-            Ok(o) => (o, None),
-            Err(e) => (Vec::new(), Some(e)),
-        };
+        let (out, err) = decompress_prefix(&h.compression, data);
         let inner = self.inner(&out, Trust::Plain, pos)?;
         let tail = self.buf.len() - pos;
         match err {
@@ -1059,7 +916,10 @@ impl<'a> Scan<'a> {
                 tail,
                 DropReason::ChunkDecompress,
                 0,
-                format!("{what}: {e}"),
+                format!(
+                    "{what}: {e}; the {} complete messages before it are kept (unverified), the rest is lost",
+                    inner.messages
+                ),
             ),
             None => {
                 let torn = inner.torn.map(|t| out.len() - t).unwrap_or(0);
@@ -1124,19 +984,22 @@ fn plausible(buf: &[u8], q: usize) -> bool {
             {
                 return false;
             }
-            decompress(&h.compression, &buf[h.data..end], Some(h.uncompressed))
+            decompress(&h.compression, &buf[h.data..end], h.uncompressed)
                 .is_ok_and(|o| crc32fast::hash(&o) == h.crc)
         }
-        Frame::Whole { op, end } => {
-            parse(op, &buf[q + 9..end]).is_ok()
-                && matches!(
-                    frame_at(buf, end),
-                    Frame::Eof
-                        | Frame::OpenChunk
-                        | Frame::Whole { .. }
-                        | Frame::PastEnd { op: op::CHUNK }
-                )
-        }
+        Frame::Whole { op, end } => parse(op, &buf[q + 9..end]).is_ok() && followed_well(buf, end),
         _ => false,
     }
+}
+
+/// Does a record (or the end of the file, or a torn header) follow at `end`?
+fn followed_well(buf: &[u8], end: usize) -> bool {
+    matches!(
+        frame_at(buf, end),
+        Frame::Eof
+            | Frame::Short
+            | Frame::OpenChunk
+            | Frame::Whole { .. }
+            | Frame::PastEnd { op: op::CHUNK }
+    )
 }

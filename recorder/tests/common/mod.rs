@@ -15,6 +15,8 @@ pub struct Msg {
     pub sequence: u32,
     pub log_time: u64,
     pub data: Vec<u8>,
+    /// Byte offset of the chunk it was found in.
+    pub chunk: usize,
 }
 
 /// What the walk found.
@@ -28,6 +30,35 @@ pub struct Walk {
     /// True when the file ends inside a chunk whose length is `u64::MAX`.
     pub ends_in_open_chunk: bool,
     pub footer: bool,
+    /// Every chunk, in file order.
+    pub chunks: Vec<Chunk>,
+}
+
+/// Where a chunk lies in the file.
+#[derive(Debug, Clone, Copy)]
+pub struct Chunk {
+    /// Offset of its opcode.
+    pub offset: usize,
+    /// Offset of its compressed data.
+    pub data: usize,
+    /// Compressed size from its header (`u64::MAX` as usize when open).
+    pub compressed: usize,
+}
+
+/// The layout a writer killed with -9 leaves, made from a finished file: the
+/// last chunk's length fields back at the placeholder `u64::MAX` (as
+/// `mcap::Writer` writes them before the chunk is closed) and the file cut
+/// `keep` of the way through its compressed data.
+pub fn killed_layout(file: &[u8], keep: f64) -> Vec<u8> {
+    let w = walk(file);
+    let c = *w.chunks.last().expect("a chunk");
+    let mut b = file[..c.data + (c.compressed as f64 * keep) as usize].to_vec();
+    b[c.offset + 1..c.offset + 9].copy_from_slice(&u64::MAX.to_le_bytes());
+    let h = c.offset + 9;
+    b[h + 16..h + 24].copy_from_slice(&u64::MAX.to_le_bytes()); // uncompressed size
+    b[h + 24..h + 28].copy_from_slice(&u32::MAX.to_le_bytes()); // uncompressed crc
+    b[c.data - 8..c.data].copy_from_slice(&u64::MAX.to_le_bytes()); // compressed size
+    b
 }
 
 fn u16le(b: &[u8], at: usize) -> Option<u16> {
@@ -70,7 +101,12 @@ fn unzstd_prefix(data: &[u8]) -> Vec<u8> {
 }
 
 /// Walk the records inside a chunk; returns the number of messages.
-fn inner(records: &[u8], channels: &mut HashMap<u16, String>, out: &mut Vec<Msg>) -> usize {
+fn inner(
+    records: &[u8],
+    chunk: usize,
+    channels: &mut HashMap<u16, String>,
+    out: &mut Vec<Msg>,
+) -> usize {
     let mut p = 0usize;
     let mut n = 0;
     while let (Some(&op), Some(len)) = (records.get(p), u64le(records, p + 1)) {
@@ -94,6 +130,7 @@ fn inner(records: &[u8], channels: &mut HashMap<u16, String>, out: &mut Vec<Msg>
                     sequence: u32le(body, 2).expect("sequence"),
                     log_time: u64le(body, 6).expect("log time"),
                     data: body[22..].to_vec(),
+                    chunk,
                 });
                 n += 1;
             }
@@ -124,7 +161,12 @@ pub fn walk(file: &[u8]) -> Walk {
                 &data[..(csize as usize).min(data.len())]
             };
             assert_eq!(comp, "zstd");
-            let n = inner(&unzstd_prefix(data), &mut channels, &mut w.messages);
+            let n = inner(&unzstd_prefix(data), p, &mut channels, &mut w.messages);
+            w.chunks.push(Chunk {
+                offset: p,
+                data: after + 8,
+                compressed: csize as usize,
+            });
             if open {
                 w.open_chunk_messages += n;
                 w.ends_in_open_chunk = true;
