@@ -143,7 +143,13 @@ pub fn recover(
         std::fs::rename(&tmp, output).map_err(io)?;
     } else {
         // hard_link fails if `output` appeared meanwhile: never clobbered.
-        let linked = std::fs::hard_link(&tmp, output);
+        // (Where hard links are unsupported: rename after a last check.)
+        let linked = match std::fs::hard_link(&tmp, output) {
+            Err(e) if e.kind() != std::io::ErrorKind::AlreadyExists && !output.exists() => {
+                std::fs::rename(&tmp, output)
+            }
+            r => r,
+        };
         let _ = std::fs::remove_file(&tmp);
         linked.map_err(|source| {
             if source.kind() == std::io::ErrorKind::AlreadyExists {
