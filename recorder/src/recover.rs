@@ -903,7 +903,8 @@ impl<'a> Scan<'a> {
             return Ok(false);
         };
         let len = u64_at(self.buf, pos + 1).unwrap_or(0);
-        if (h.data - pos - 9) as u64 + h.compressed != len || h.uncompressed > MAX_CHUNK {
+        let framed = ((h.data - pos - 9) as u64).checked_add(h.compressed);
+        if framed != Some(len) || h.uncompressed > MAX_CHUNK {
             return Ok(false);
         }
         self.prefix_chunk(pos, &h, "chunk cut off by the end of the file")?;

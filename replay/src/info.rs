@@ -178,6 +178,9 @@ impl RecordingInfo {
                 (false, None) => "no summary section".into(),
             }
         );
+        if let Some(line) = self.recovery_line() {
+            let _ = writeln!(s, "{line}");
+        }
         if let (Some(d), Some(h), Some(n)) = (self.dim, self.h, self.particles_first) {
             let _ = writeln!(s, "{d}D, h = {h} m, {n} particles in the first frame");
         }
@@ -219,6 +222,35 @@ impl RecordingInfo {
         s
     }
 
+    /// The `recovery` metadata record `recorder recover` writes, if any.
+    pub fn recovery(&self) -> Option<&BTreeMap<String, String>> {
+        self.metadata.get(recorder::RECOVERY_METADATA)
+    }
+
+    /// One line telling a recovered file (and whether it lost data) from a
+    /// clean recording.
+    pub fn recovery_line(&self) -> Option<String> {
+        let r = self.recovery()?;
+        let get = |k: &str| r.get(k).map(String::as_str).unwrap_or("?");
+        Some(if get("clean") == "true" {
+            format!(
+                "RECOVERED by `recorder recover` from {}: nothing dropped; {} messages, {} of them unverified (no CRC: the chunk a killed writer left open)",
+                get("source"),
+                get("messages"),
+                get("unverified_messages")
+            )
+        } else {
+            format!(
+                "RECOVERED WITH DATA DROPPED by `recorder recover` from {}: {} messages kept ({} unverified), {} dropped; {}",
+                get("source"),
+                get("messages"),
+                get("unverified_messages"),
+                get("dropped_messages"),
+                get("dropped")
+            )
+        })
+    }
+
     /// The same as JSON.
     pub fn json(&self) -> serde_json::Value {
         use serde_json::json;
@@ -241,6 +273,10 @@ impl RecordingInfo {
             "path": self.path.display().to_string(),
             "bytes": self.bytes,
             "indexed": self.indexed,
+            "recovered": self.recovery().map(|r| json!({
+                "clean": r.get("clean").map(|v| v == "true"),
+                "record": r,
+            })),
             "truncated_at": self.truncated_at,
             "dim": self.dim,
             "h": self.h,

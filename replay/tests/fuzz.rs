@@ -1,5 +1,7 @@
-//! The MCAP reading path on truncated and bit-flipped files: errors, never a
-//! panic (proptest).
+//! The MCAP reading path and `recorder recover` on truncated and bit-flipped
+//! files (proptest): errors, never a panic, never a hang, and never silent
+//! wrong data — every frame that comes back is byte-identical to the frame
+//! written, unless `recover` reported it as unverified.
 
 use proptest::prelude::*;
 use recorder::{McapSink, WriterOptions};
@@ -33,19 +35,7 @@ fn synthetic() -> &'static (PathBuf, Vec<u8>) {
         let dx = 0.1;
         for k in 0..8u64 {
             let t = k as f64 * 0.1;
-            let recs: Vec<ParticleRecord> = (0..144)
-                .map(|i| {
-                    let (x, y) = ((i % 12) as f64 * dx, (i / 12) as f64 * dx);
-                    ParticleRecord {
-                        pos: [x * t.exp(), y * (-t).exp(), 0.0],
-                        ref_pos: [x, y, 0.0],
-                        volume: dx * dx,
-                        rho: 1000.0,
-                        id: i as u64,
-                        ..Default::default()
-                    }
-                })
-                .collect();
+            let recs = lattice(k);
             let h = FrameHeader {
                 index: k,
                 time: t,
@@ -71,6 +61,119 @@ fn synthetic() -> &'static (PathBuf, Vec<u8>) {
         let bytes = std::fs::read(&path).expect("read");
         (dir, bytes)
     })
+}
+
+/// Frame `k` of the synthetic file.
+fn lattice(k: u64) -> Vec<ParticleRecord> {
+    let (dx, t) = (0.1, k as f64 * 0.1);
+    (0..144)
+        .map(|i| {
+            let (x, y) = ((i % 12) as f64 * dx, (i / 12) as f64 * dx);
+            ParticleRecord {
+                pos: [x * t.exp(), y * (-t).exp(), 0.0],
+                ref_pos: [x, y, 0.0],
+                volume: dx * dx,
+                rho: 1000.0,
+                id: i as u64,
+                ..Default::default()
+            }
+        })
+        .collect()
+}
+
+/// The synthetic file as a writer killed with -9 leaves it: the last chunk's
+/// length fields at the placeholder `u64::MAX` (as `mcap::Writer` writes them
+/// while a chunk is open), the file cut half-way through its compressed data.
+fn killed() -> &'static Vec<u8> {
+    static K: OnceLock<Vec<u8>> = OnceLock::new();
+    K.get_or_init(|| {
+        let (_, b) = synthetic();
+        let u64_at = |b: &[u8], at: usize| u64::from_le_bytes(b[at..at + 8].try_into().unwrap());
+        let (mut p, mut last) = (8usize, None);
+        while p < b.len() && b[p] != 0x0f {
+            if b[p] == 0x06 {
+                last = Some(p);
+            }
+            p += 9 + u64_at(b, p + 1) as usize;
+        }
+        let c = last.expect("a chunk");
+        let n = u32::from_le_bytes(b[c + 37..c + 41].try_into().unwrap()) as usize;
+        let data = c + 41 + n + 8;
+        let compressed = u64_at(b, data - 8) as usize;
+        let mut k = b[..data + compressed / 2].to_vec();
+        k[c + 1..c + 9].copy_from_slice(&u64::MAX.to_le_bytes());
+        k[c + 25..c + 33].copy_from_slice(&u64::MAX.to_le_bytes());
+        k[c + 33..c + 37].copy_from_slice(&u32::MAX.to_le_bytes());
+        k[data - 8..data].copy_from_slice(&u64::MAX.to_le_bytes());
+        k
+    })
+}
+
+/// The particle frames a reader returns, each checked against the frame
+/// written at its log time: `(frames, frames that differ)`, or the error.
+fn frames_checked(path: &Path, source: impl std::io::Read) -> Result<(usize, usize), String> {
+    let mut r = RecordingReader::new(path, source);
+    let (mut n, mut wrong) = (0, 0);
+    loop {
+        match r.next_event() {
+            Ok(Some(sph_replay::Event::Particles(f))) => {
+                n += 1;
+                let k = (f.log_time as f64 * 1e-8).round() as u64;
+                let genuine = (f.log_time == (k as f64 * 0.1 * 1e9).round() as u64)
+                    && ParticleRecord::as_bytes(&f.records)
+                        == ParticleRecord::as_bytes(&lattice(k));
+                wrong += usize::from(!genuine);
+            }
+            Ok(Some(_)) => {}
+            Ok(None) => return Ok((n, wrong)),
+            Err(e) => return Err(e.to_string()),
+        }
+    }
+}
+
+/// Recover `bytes`; on success check the output: readable whole, and every
+/// frame genuine unless the report counts unverified messages; fewer frames
+/// than the input had only with a report of what is missing.
+fn recover_checked(bytes: &[u8], tag: &str) -> Result<(), TestCaseError> {
+    let (dir, _) = synthetic();
+    let input = dir.join(format!("rec-{tag}-{:?}.mcap", std::thread::current().id()));
+    let output = recorder::default_output(&input);
+    std::fs::write(&input, bytes).expect("write");
+    let opts = recorder::RecoverOptions {
+        overwrite: true,
+        ..Default::default()
+    };
+    let result = recorder::recover(&input, &output, &opts);
+    prop_assert_eq!(
+        std::fs::read(&input).expect("read"),
+        bytes,
+        "input untouched"
+    );
+    let report = match result {
+        Ok(r) => r,
+        Err(e) => {
+            let msg = e.to_string();
+            prop_assert!(msg.contains(&input.display().to_string()), "{}", msg);
+            return Ok(());
+        }
+    };
+    let file = std::fs::File::open(&output).expect("output");
+    let got = frames_checked(&output, file);
+    prop_assert!(got.is_ok(), "the recovered file reads whole: {:?}", got);
+    let (n, wrong) = got.unwrap_or_default();
+    prop_assert!(
+        wrong as u64 <= report.unverified_messages,
+        "{} altered frames but only {} reported unverified: {:?}",
+        wrong,
+        report.unverified_messages,
+        report.lines()
+    );
+    let reported = report.damaged()
+        || !report.finished
+        || report.unverified_messages > 0
+        || !report.dropped.is_empty();
+    prop_assert!(n == 8 || reported, "{} of 8 frames and nothing reported", n);
+    Ok(())
 }
 
 /// Read everything; `Ok(frames)` or the error text.
@@ -114,6 +217,40 @@ proptest! {
     }
 
     #[test]
+    fn truncated_or_flipped_files_never_give_altered_frames(
+        cut in 0usize..100_000,
+        flips in proptest::collection::vec((0usize..100_000, 0u8..8), 0..4)
+    ) {
+        let (_, bytes) = synthetic();
+        let mut b = bytes[..cut % (bytes.len() + 1)].to_vec();
+        for (at, bit) in flips {
+            if !b.is_empty() {
+                let i = at % b.len();
+                b[i] ^= 1 << bit;
+            }
+        }
+        if let Ok((_, wrong)) = frames_checked(Path::new("fuzz.mcap"), std::io::Cursor::new(&b)) {
+            prop_assert_eq!(wrong, 0, "a frame came back altered without an error");
+        }
+    }
+
+    #[test]
+    fn recover_of_truncated_or_flipped_files_reports_what_it_cannot_vouch_for(
+        killed_layout in any::<bool>(),
+        cut in 0usize..100_000,
+        flips in proptest::collection::vec((0usize..100_000, 0u8..8), 0..4)
+    ) {
+        let (_, finished) = synthetic();
+        let src = if killed_layout { killed() } else { finished };
+        let mut b = src[..src.len() - cut % (src.len() / 4 + 1)].to_vec();
+        for (at, bit) in flips {
+            let i = at % b.len();
+            b[i] ^= 1 << bit;
+        }
+        recover_checked(&b, "prop")?;
+    }
+
+    #[test]
     fn bit_flipped_files_give_errors_not_panics(
         flips in proptest::collection::vec((0usize..100_000, 0u8..8), 1..6)
     ) {
@@ -131,14 +268,53 @@ proptest! {
 }
 
 #[test]
+fn the_killed_layout_is_recovered_to_its_complete_frames() {
+    let (_, finished) = synthetic();
+    // Independent of the layout: the killed file's complete frames are those
+    // the finished file holds minus at most the half-chunk that was cut.
+    recover_checked(killed(), "killed").expect("checked");
+    let (dir, _) = synthetic();
+    let input = dir.join("killed.mcap");
+    std::fs::write(&input, killed()).expect("write");
+    let out = dir.join("killed.recovered.mcap");
+    let _ = std::fs::remove_file(&out);
+    let r = recorder::recover(&input, &out, &Default::default()).expect("recover");
+    assert!(r.open_chunk.is_some() && !r.damaged(), "{:?}", r.lines());
+    let (n, wrong) = frames_checked(&out, std::fs::File::open(&out).expect("out")).expect("read");
+    assert_eq!(wrong, 0);
+    assert!((6..=8).contains(&n), "{n} frames");
+    assert_eq!(read_all(finished), Ok(8));
+}
+
+#[test]
 fn damaged_files_through_every_command_give_errors_not_panics() {
+    // No hang: the whole sweep must finish in bounded time.
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        every_command_sweep();
+        let _ = tx.send(());
+    });
+    match rx.recv_timeout(std::time::Duration::from_secs(240)) {
+        Ok(()) => {}
+        Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {
+            panic!("a command hung on a damaged file")
+        }
+        Err(e) => panic!("the sweep panicked: {e}"),
+    }
+}
+
+fn every_command_sweep() {
     let (dir, bytes) = synthetic();
     let mut rng = 0x9e37_79b9_7f4a_7c15u64;
-    for case in 0..40 {
+    for case in 0..60 {
         rng ^= rng << 13;
         rng ^= rng >> 7;
         rng ^= rng << 17;
-        let mut b = bytes.clone();
+        let mut b = if case % 3 == 2 {
+            killed().clone()
+        } else {
+            bytes.clone()
+        };
         if case % 2 == 0 {
             b.truncate((rng as usize) % b.len());
         } else {
@@ -160,6 +336,10 @@ fn damaged_files_through_every_command_give_errors_not_panics() {
             &dir.join("o.png"),
             &sph_replay::RenderOptions::new(sph_replay::Field::Speed),
         );
+        let rec = dir.join(format!("damaged-{case}.recovered.mcap"));
+        let _ = recorder::recover(&p, &rec, &recorder::RecoverOptions::default());
+        let _ = sph_replay::info(&rec);
         let _ = std::fs::remove_file(&p);
+        let _ = std::fs::remove_file(&rec);
     }
 }

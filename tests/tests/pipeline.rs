@@ -221,14 +221,18 @@ fn kill_case(victim: &str) {
         "stale shared memory: {:?}",
         leftovers(&prefix)
     );
-    if victim == "recorder" {
+    let out = if victim == "recorder" {
         let st = Command::new(pipeline_bins().join("recorder"))
             .arg("recover")
             .arg(&out)
             .status()
             .expect("recorder recover");
         assert!(st.success());
-    }
+        // recover writes beside the input and leaves the input untouched.
+        recorder::default_output(&out)
+    } else {
+        out
+    };
     let rec = recording::read(&out);
     assert!(rec.indexed, "file finished or recovered");
     assert!(
