@@ -343,3 +343,49 @@ fn every_command_sweep() {
         let _ = std::fs::remove_file(&rec);
     }
 }
+
+#[test]
+fn info_tells_a_recovered_file_with_dropped_data_from_a_clean_one() {
+    let (dir, finished) = synthetic();
+    let orig = sph_replay::info(&dir.join("synthetic.mcap")).expect("info");
+    assert!(
+        orig.recovery_line().is_none(),
+        "a recording is not 'recovered'"
+    );
+    // A killed file recovers clean (nothing dropped, open chunk unverified).
+    let killed_in = dir.join("info-killed.mcap");
+    std::fs::write(&killed_in, killed()).expect("write");
+    let out = recorder::default_output(&killed_in);
+    let _ = std::fs::remove_file(&out);
+    recorder::recover(&killed_in, &out, &Default::default()).expect("recover");
+    let line = sph_replay::info(&out).expect("info").recovery_line();
+    assert!(
+        line.as_deref()
+            .is_some_and(|l| l.contains("nothing dropped")),
+        "{line:?}"
+    );
+    // A damaged chunk: dropped and said so.
+    let mid = finished.len() / 2;
+    let damaged_in = dir.join("info-damaged.mcap");
+    let mut found = false;
+    for i in 0..64 {
+        let mut b = finished.clone();
+        b[mid + 97 * i] ^= 0x20;
+        std::fs::write(&damaged_in, &b).expect("write");
+        let out = recorder::default_output(&damaged_in);
+        let _ = std::fs::remove_file(&out);
+        let Ok(r) = recorder::recover(&damaged_in, &out, &Default::default()) else {
+            continue;
+        };
+        if r.dropped_messages() > 0 {
+            let info = sph_replay::info(&out).expect("info");
+            let line = info.recovery_line().unwrap_or_default();
+            assert!(line.contains("RECOVERED WITH DATA DROPPED"), "{line}");
+            assert!(info.table().contains("RECOVERED WITH DATA DROPPED"));
+            assert_eq!(info.json()["recovered"]["clean"], false);
+            found = true;
+            break;
+        }
+    }
+    assert!(found, "some flip in the middle of the file drops a chunk");
+}
