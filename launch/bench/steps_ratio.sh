@@ -4,7 +4,7 @@
 set -euo pipefail
 here=$(cd "$(dirname "$0")/../.." && pwd)
 BIN=${BIN:-$here/target/release}
-scene=${1:-$here/launch/scenes/dam_break_2d.toml}
+scene=${1:-$here/scene/scenes/dam_break_2d.toml}
 end=${2:-0.3}
 reps=${3:-3}
 tmp=$(mktemp -d)

@@ -28,8 +28,8 @@ use std::path::{Path, PathBuf};
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
-/// The scene run when no scene is given (`launch/scenes/default.toml`).
-pub const DEFAULT_SCENE: &str = include_str!("../scenes/default.toml");
+/// The scene run when no scene is given (`scene/scenes/default.toml`).
+pub const DEFAULT_SCENE: &str = sph_scene::shipped::DEFAULT;
 
 /// Exit code when a process of the run failed.
 pub const EXIT_PROCESS_FAILED: u8 = 2;
@@ -365,7 +365,7 @@ pub fn launch(opts: &LaunchOptions) -> Result<LaunchSummary, LaunchError> {
         None => {
             if DEFAULT_SCENE.is_empty() {
                 return Err(LaunchError::Scene {
-                    path: "launch/scenes/default.toml".into(),
+                    path: "scene/scenes/default.toml".into(),
                     message: "no default scene was embedded at build time".into(),
                 });
             }

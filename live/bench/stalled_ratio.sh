@@ -7,7 +7,7 @@
 set -euo pipefail
 here=$(cd "$(dirname "$0")/../.." && pwd)
 BIN=${BIN:-$here/target/release}
-scene=${1:-$here/launch/scenes/default.toml}
+scene=${1:-$here/scene/scenes/default.toml}
 end=${2:-0.4}
 reps=${3:-3}
 tmp=$(mktemp -d)

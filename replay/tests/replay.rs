@@ -25,7 +25,7 @@ fn recording() -> &'static Path {
         let dir = tmpdir("rec");
         let out = dir.join("tg.mcap");
         let scene =
-            Path::new(env!("CARGO_MANIFEST_DIR")).join("../launch/scenes/taylor_green_2d.toml");
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("../scene/scenes/taylor_green_2d.toml");
         let st = Command::new(pipeline_bins().join("launch"))
             .arg(&scene)
             .args([
@@ -365,7 +365,7 @@ fn a_recording_from_a_killed_recorder_replays_the_frames_it_holds() {
     let dir = tmpdir("kill9");
     let out = dir.join("gyre.mcap");
     let err = dir.join("launch.err");
-    let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("../launch/scenes/double_gyre_2d.toml");
+    let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scene/scenes/double_gyre_2d.toml");
     let mut child = Command::new(pipeline_bins().join("launch"))
         .arg(&scene)
         .arg("-o")

@@ -25,7 +25,7 @@ pub struct BenchArgs {
     pub sphinxsys: bool,
 }
 
-const SPHINXSYS: &str = include_str!("../../launch/scenes/sphinxsys_dam_break_2d.toml");
+const SPHINXSYS: &str = sph_scene::shipped::SPHINXSYS_DAM_BREAK_2D;
 
 /// SPHinXsys reference: (Δx, wall s, fluid particles) and front x at the times.
 const SPHINXSYS_WALL: [(f64, f64); 2] = [(0.025, 19.6), (0.0125, 175.0)];
@@ -114,8 +114,8 @@ fn sphinxsys(quick: bool) -> anyhow::Result<()> {
     Ok(())
 }
 
-const DAM_2D: &str = include_str!("../../launch/scenes/dam_break_2d.toml");
-const DAM_3D: &str = include_str!("../../launch/scenes/dam_break_3d.toml");
+const DAM_2D: &str = sph_scene::shipped::DAM_BREAK_2D;
+const DAM_3D: &str = sph_scene::shipped::DAM_BREAK_3D;
 
 fn case<V: Vector>(scene: Scene, steps: u64) -> (usize, f64, String) {
     let mut sim = Simulation::<V>::new(scene);

@@ -14,7 +14,7 @@ use std::time::{Duration, Instant};
 #[derive(Debug, Parser)]
 #[command(name = "solver", version, about)]
 pub struct Cli {
-    /// Scene file (TOML), see launch/scenes/.
+    /// Scene file (TOML), see scene/scenes/.
     pub scene: Option<PathBuf>,
     #[command(flatten)]
     /// Run options.
@@ -70,7 +70,7 @@ pub fn main_with(cli: Cli) -> anyhow::Result<()> {
         return crate::study::run(s);
     }
     let Some(path) = cli.scene.as_deref() else {
-        anyhow::bail!("no scene file given; try `solver launch/scenes/dam_break_2d.toml`");
+        anyhow::bail!("no scene file given; try `solver scene/scenes/dam_break_2d.toml`");
     };
     let text = std::fs::read_to_string(path)
         .map_err(|e| anyhow::anyhow!("{}: cannot read scene file: {e}", path.display()))?;

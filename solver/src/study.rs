@@ -149,10 +149,10 @@ impl StudyReport {
     }
 }
 
-const TGV: &str = include_str!("../../launch/scenes/taylor_green_2d.toml");
-const DAM: &str = include_str!("../../launch/scenes/dam_break_2d.toml");
-const DOUBLE_GYRE: &str = include_str!("../../launch/scenes/double_gyre_2d.toml");
-const DEFAULT_SCENE: &str = include_str!("../../launch/scenes/default.toml");
+const TGV: &str = sph_scene::shipped::TAYLOR_GREEN_2D;
+const DAM: &str = sph_scene::shipped::DAM_BREAK_2D;
+const DOUBLE_GYRE: &str = sph_scene::shipped::DOUBLE_GYRE_2D;
+const DEFAULT_SCENE: &str = sph_scene::shipped::DEFAULT;
 
 /// Koshizuka & Oka (1996) surge-front points (T, Z) with T ≤ 2.5, as in
 /// solver/tests/dam_break.rs.

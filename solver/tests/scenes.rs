@@ -5,7 +5,7 @@ use std::path::Path;
 
 #[test]
 fn every_shipped_scene_parses() {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../launch/scenes");
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scene/scenes");
     let mut n = 0;
     for e in std::fs::read_dir(&dir).expect("scenes dir") {
         let p = e.expect("entry").path();
@@ -19,7 +19,7 @@ fn every_shipped_scene_parses() {
 
 fn broken(body: &str) -> String {
     let base = std::fs::read_to_string(
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("../launch/scenes/hydrostatic_2d.toml"),
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../scene/scenes/hydrostatic_2d.toml"),
     )
     .expect("base scene");
     let text = body.replace("{base}", &base);
@@ -45,7 +45,7 @@ fn missing_key_is_named() {
 #[test]
 fn wrong_type_is_named() {
     let text = std::fs::read_to_string(
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("../launch/scenes/hydrostatic_2d.toml"),
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../scene/scenes/hydrostatic_2d.toml"),
     )
     .expect("base")
     .replace("dx = 0.02", "dx = \"fine\"");
@@ -69,7 +69,7 @@ fn unknown_effect_is_named() {
 #[test]
 fn negative_resolution_is_rejected() {
     let text = std::fs::read_to_string(
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("../launch/scenes/hydrostatic_2d.toml"),
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../scene/scenes/hydrostatic_2d.toml"),
     )
     .expect("base")
     .replace("dx = 0.02", "dx = -0.02");
@@ -82,7 +82,7 @@ fn negative_resolution_is_rejected() {
 #[test]
 fn wrong_vector_length_is_rejected() {
     let text = std::fs::read_to_string(
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("../launch/scenes/hydrostatic_2d.toml"),
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../scene/scenes/hydrostatic_2d.toml"),
     )
     .expect("base")
     .replace("g = [0.0, -9.81]", "g = [0.0, -9.81, 0.0]");

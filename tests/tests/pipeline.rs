@@ -131,7 +131,7 @@ fn synthetic_run_records_every_frame_and_ftle_equals_offline_evaluation() {
 #[test]
 fn real_solver_under_launch_records_every_frame_it_sent() {
     let dir = tmpdir("solver");
-    let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("../launch/scenes/taylor_green_2d.toml");
+    let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scene/scenes/taylor_green_2d.toml");
     let out = dir.join("tg.mcap");
     let mut l = start_launch(
         &[
@@ -600,7 +600,7 @@ fn outflow_particles_are_flagged_unmatched_and_sliding_window_matches_by_id() {
 #[test]
 fn real_solver_3d_under_launch_matches_offline_ftle() {
     let dir = tmpdir("solver3d");
-    let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("../launch/scenes/dam_break_3d.toml");
+    let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scene/scenes/dam_break_3d.toml");
     let out = dir.join("db3.mcap");
     let mut l = start_launch(
         &[

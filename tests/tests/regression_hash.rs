@@ -77,7 +77,7 @@ fn default_2d_dam_break_payloads_are_unchanged() {
 
 #[test]
 fn dam_break_3d_payloads_are_unchanged() {
-    let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("../launch/scenes/dam_break_3d.toml");
+    let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scene/scenes/dam_break_3d.toml");
     let got = run("dambreak3d", Some(&scene), "0.1", "2");
     expect(
         &got,

@@ -1,7 +1,7 @@
 //! Output-interval sweeps of `solver study`.
 //!
 //! - `ftle-interval`: how well the backward FTLE of the kinematic double gyre
-//!   (launch/scenes/double_gyre_2d.toml: reference positions at t0 = 0, as
+//!   (scene/scenes/double_gyre_2d.toml: reference positions at t0 = 0, as
 //!   `launch` runs it) is resolved in time when frames come every Δ instead of
 //!   every `FINE` s. Computed in process with [`ftle::FtleEvaluator`] on
 //!   RK4-advected tracers; a coarse interval's frames are a subset of the fine

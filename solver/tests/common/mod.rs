@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 /// Path of a shipped scene.
 pub fn scene_path(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../launch/scenes")
+        .join("../scene/scenes")
         .join(name)
 }
 

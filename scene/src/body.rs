@@ -1,0 +1,241 @@
+//! The scene's solids as a viewer draws them: 2D (x–y) shapes with
+//! inside and bounding-box queries, read from scene text by the typed
+//! [`Shape`](crate::Shape), and the periodic axes of a scene's domain.
+
+use crate::{Domain, Shape, Solid};
+use serde::Deserialize;
+use sph_core::Periodicity;
+
+/// A solid of the scene (`[[solid]] shape`), as drawn in pictures.
+#[derive(Debug, Clone, PartialEq)]
+#[non_exhaustive]
+pub enum Body {
+    /// Box container (walls outside `[min, max]`), x–y of its corners.
+    Container {
+        /// Lower corner.
+        min: [f64; 2],
+        /// Upper corner.
+        max: [f64; 2],
+    },
+    /// Half-space wall through `point` with `normal` into the fluid.
+    Plane {
+        /// A point of the wall.
+        point: [f64; 2],
+        /// Normal into the fluid.
+        normal: [f64; 2],
+    },
+    /// Circle / sphere body.
+    Circle {
+        /// Centre.
+        center: [f64; 2],
+        /// Radius.
+        radius: f64,
+    },
+    /// Axis-aligned rectangle / box body.
+    Rectangle {
+        /// Lower corner.
+        min: [f64; 2],
+        /// Upper corner.
+        max: [f64; 2],
+    },
+    /// Ellipse body.
+    Ellipse {
+        /// Centre.
+        center: [f64; 2],
+        /// Semi-axes.
+        semi_axes: [f64; 2],
+        /// Rotation of the a-axis (degrees, counter-clockwise).
+        angle_deg: f64,
+    },
+    /// Polygon body.
+    Polygon {
+        /// Vertices.
+        vertices: Vec<[f64; 2]>,
+    },
+}
+
+impl Body {
+    /// True when `(x, y)` is inside the solid of a closed body (not containers or planes).
+    pub fn contains(&self, x: f64, y: f64) -> bool {
+        match self {
+            Body::Circle { center, radius } => {
+                (x - center[0]).powi(2) + (y - center[1]).powi(2) <= radius * radius
+            }
+            Body::Rectangle { min, max } => {
+                x >= min[0] && x <= max[0] && y >= min[1] && y <= max[1]
+            }
+            Body::Ellipse {
+                center,
+                semi_axes,
+                angle_deg,
+            } => {
+                let (s, c) = angle_deg.to_radians().sin_cos();
+                let (dx, dy) = (x - center[0], y - center[1]);
+                let (u, v) = (c * dx + s * dy, -s * dx + c * dy);
+                (u / semi_axes[0]).powi(2) + (v / semi_axes[1]).powi(2) <= 1.0
+            }
+            Body::Polygon { vertices } => {
+                let mut inside = false;
+                let n = vertices.len();
+                for i in 0..n {
+                    let (a, b) = (vertices[i], vertices[(i + n - 1) % n]);
+                    if (a[1] > y) != (b[1] > y)
+                        && x < (b[0] - a[0]) * (y - a[1]) / (b[1] - a[1]) + a[0]
+                    {
+                        inside = !inside;
+                    }
+                }
+                inside
+            }
+            Body::Container { .. } | Body::Plane { .. } => false,
+        }
+    }
+
+    /// x–y bounding box of a closed body.
+    pub fn bbox(&self) -> Option<([f64; 2], [f64; 2])> {
+        match self {
+            Body::Circle { center, radius } => Some((
+                [center[0] - radius, center[1] - radius],
+                [center[0] + radius, center[1] + radius],
+            )),
+            Body::Rectangle { min, max } => Some((*min, *max)),
+            Body::Ellipse {
+                center, semi_axes, ..
+            } => {
+                let r = semi_axes[0].max(semi_axes[1]);
+                Some((
+                    [center[0] - r, center[1] - r],
+                    [center[0] + r, center[1] + r],
+                ))
+            }
+            Body::Polygon { vertices } => vertices.iter().fold(None, |acc, v| {
+                let (lo, hi) = acc.unwrap_or((*v, *v));
+                Some((
+                    [lo[0].min(v[0]), lo[1].min(v[1])],
+                    [hi[0].max(v[0]), hi[1].max(v[1])],
+                ))
+            }),
+            Body::Container { .. } | Body::Plane { .. } => None,
+        }
+    }
+}
+
+impl Body {
+    /// The drawn form of a scene shape (x–y of its points; 3D shapes are
+    /// drawn by their x–y section through the first two coordinates).
+    /// `None` for a shape with fewer than two coordinates or a polygon with
+    /// fewer than three vertices.
+    pub fn from_shape(s: &Shape) -> Option<Body> {
+        let xy = |a: &[f64]| -> Option<[f64; 2]> { Some([*a.first()?, *a.get(1)?]) };
+        match s {
+            Shape::Container { min, max } => Some(Body::Container {
+                min: xy(min)?,
+                max: xy(max)?,
+            }),
+            Shape::Plane { point, normal } => Some(Body::Plane {
+                point: xy(point)?,
+                normal: xy(normal)?,
+            }),
+            Shape::Circle { center, radius } => Some(Body::Circle {
+                center: xy(center)?,
+                radius: *radius,
+            }),
+            Shape::Rectangle { min, max } => Some(Body::Rectangle {
+                min: xy(min)?,
+                max: xy(max)?,
+            }),
+            Shape::Ellipse {
+                center,
+                semi_axes,
+                angle_deg,
+            } => Some(Body::Ellipse {
+                center: *center,
+                semi_axes: *semi_axes,
+                angle_deg: *angle_deg,
+            }),
+            Shape::Polygon { vertices } => (vertices.len() >= 3).then(|| Body::Polygon {
+                vertices: vertices.clone(),
+            }),
+        }
+    }
+}
+
+/// The solids of a scene text (`[[solid]] shape = { type = … }`), read with
+/// the typed [`Solid`]; a solid that does not read (or the whole text, when it
+/// is not TOML) is left out: a picture is a picture, the solver validates.
+/// The rest of the scene is not looked at, so a recording's attached scene
+/// from an older version still draws its bodies.
+pub fn bodies_of_scene(text: &str) -> Vec<Body> {
+    #[derive(Deserialize)]
+    struct Solids {
+        #[serde(default)]
+        solid: Vec<toml::Value>,
+    }
+    let Ok(s) = toml::from_str::<Solids>(text) else {
+        return Vec::new();
+    };
+    s.solid
+        .into_iter()
+        .filter_map(|v| Solid::deserialize(v).ok())
+        .filter_map(|s| Body::from_shape(&s.shape))
+        .collect()
+}
+
+/// Periodic axes of a scene text (`[domain] min, max, periodic`), read with
+/// the typed [`Domain`]; none when the table is absent or does not read.
+pub fn periodicity_of_scene(text: &str) -> Periodicity {
+    #[derive(Deserialize)]
+    struct DomainOnly {
+        domain: Domain,
+    }
+    match toml::from_str::<DomainOnly>(text) {
+        Ok(d) => d.domain.periodicity(),
+        Err(_) => Periodicity::NONE,
+    }
+}
+
+impl Domain {
+    /// The periodic axes as `(min, max)` per axis (the first three axes).
+    pub fn periodicity(&self) -> Periodicity {
+        let mut p = Periodicity::NONE;
+        for (k, &flag) in self.periodic.iter().enumerate().take(3) {
+            if let (true, Some(&lo), Some(&hi)) = (flag, self.min.get(k), self.max.get(k)) {
+                p.axes[k] = Some((lo, hi));
+            }
+        }
+        p
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn scene_solids_and_periodic_axes_are_read() {
+        let t = r#"
+[domain]
+min = [0.0, 0.0]
+max = [1, 2.0]
+periodic = [true, false]
+[[solid]]
+shape = { type = "container", min = [0.0, 0.0], max = [4.0, 3.0] }
+[[solid]]
+shape = { type = "circle", center = [1.0, 1.0], radius = 0.5 }
+[[solid]]
+shape = { type = "no-such-shape" }
+"#;
+        let b = bodies_of_scene(t);
+        assert_eq!(b.len(), 2);
+        assert!(b[1].contains(1.2, 1.2) && !b[1].contains(1.6, 1.0));
+        let p = periodicity_of_scene(t);
+        assert_eq!(p.axes[0], Some((0.0, 1.0)));
+        assert_eq!(p.axes[1], None);
+    }
+
+    #[test]
+    fn text_that_is_not_a_scene_gives_no_bodies_and_no_periodic_axes() {
+        assert!(bodies_of_scene("\0\0 not toml [[").is_empty());
+        assert_eq!(periodicity_of_scene("name = 1"), Periodicity::NONE);
+    }
+}

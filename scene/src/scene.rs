@@ -1,0 +1,753 @@
+//! Scene files: typed TOML naming the geometry, fluid, resolution, integrator,
+//! output interval and the list of effects. Unknown keys are errors; every error
+//! names the file, the key and what was expected.
+//!
+//! Units are SI throughout (m, s, kg); 2D densities are per unit depth.
+
+use serde::Deserialize;
+use sph_core::flows::AnalyticFlow;
+use std::path::{Path, PathBuf};
+
+/// A whole scene.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scene {
+    /// Human-readable name (used in output file names and metadata).
+    pub name: String,
+    /// `"sph"` (default): the δ-SPH solver; `"kinematic"`: particles advected by
+    /// an analytic velocity field, no SPH dynamics.
+    #[serde(default)]
+    pub kind: SceneKind,
+    /// Spatial dimension, 2 or 3.
+    pub dim: usize,
+    /// The simulation domain (bounding box, periodic axes).
+    pub domain: Domain,
+    /// Particle spacing and kernel size.
+    pub resolution: Resolution,
+    /// End time, output interval, integrator.
+    pub time: TimeControl,
+    /// Fluid properties (required for `kind = "sph"`).
+    #[serde(default)]
+    pub fluid: Option<Fluid>,
+    /// Regions filled with fluid particles at t = 0.
+    #[serde(default, rename = "fluid-block")]
+    pub fluid_blocks: Vec<FluidBlock>,
+    /// Solid walls and bodies, modelled by fixed ghost particles.
+    #[serde(default, rename = "solid")]
+    pub solids: Vec<Solid>,
+    /// The effects assembled into the step pipeline; absent effects cost nothing.
+    #[serde(default)]
+    pub effects: Effects,
+    /// The analytic flow of a kinematic scene.
+    #[serde(default)]
+    pub flow: Option<AnalyticFlow>,
+}
+
+/// What the scene simulates.
+#[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "kebab-case")]
+pub enum SceneKind {
+    /// Weakly-compressible δ-SPH.
+    #[default]
+    Sph,
+    /// Particles advected by `flow` with RK4.
+    Kinematic,
+}
+
+/// Domain box and periodicity.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Domain {
+    /// Lower corner (m); `dim` entries.
+    pub min: Vec<f64>,
+    /// Upper corner (m); `dim` entries.
+    pub max: Vec<f64>,
+    /// Per axis: wrap particles periodically between `min` and `max`.
+    #[serde(default)]
+    pub periodic: Vec<bool>,
+}
+
+/// Resolution.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Resolution {
+    /// Initial particle spacing Δx (m).
+    pub dx: f64,
+    /// Smoothing length ratio h/Δx; the Wendland C2 support is 2h. Default 2
+    /// (≈50 neighbours in 2D, the paper's choice); 1.3 is the usual cheaper value.
+    #[serde(default = "default_h_over_dx")]
+    pub h_over_dx: f64,
+}
+
+fn default_h_over_dx() -> f64 {
+    2.0
+}
+
+/// Time control.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TimeControl {
+    /// End time (s).
+    pub end: f64,
+    /// Interval between output frames (s).
+    pub output_interval: f64,
+    /// Time integrator.
+    #[serde(default)]
+    pub integrator: Integrator,
+    /// Acoustic Courant number: Δt ≤ cfl · h / (c0 + max|u|). Default 1.0 for
+    /// RK4, 0.5 for the symplectic scheme.
+    #[serde(default)]
+    pub cfl: Option<f64>,
+    /// Fixed time step for kinematic scenes (s); SPH scenes adapt Δt.
+    #[serde(default)]
+    pub dt: Option<f64>,
+}
+
+/// Time integrator.
+#[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "kebab-case")]
+pub enum Integrator {
+    /// Classical 4th-order Runge–Kutta (four evaluations per step), as in the
+    /// δ-SPH papers.
+    #[default]
+    Rk4,
+    /// 2nd-order symplectic position-Verlet predictor–corrector (two
+    /// evaluations per step).
+    Symplectic,
+}
+
+/// Fluid properties.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Fluid {
+    /// Reference density ρ0 (kg/m^D).
+    pub rho0: f64,
+    /// Artificial sound speed c0 (m/s). Give `c0` or `reference_velocity`.
+    #[serde(default)]
+    pub c0: Option<f64>,
+    /// Reference velocity U (m/s); c0 = 10 U (Mach 0.1).
+    #[serde(default)]
+    pub reference_velocity: Option<f64>,
+}
+
+/// A region filled with fluid on a Cartesian lattice of spacing Δx.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FluidBlock {
+    /// Lower corner (m).
+    pub min: Vec<f64>,
+    /// Upper corner (m).
+    pub max: Vec<f64>,
+    /// Initial velocity field.
+    #[serde(default)]
+    pub velocity: InitialVelocity,
+    /// Initial pressure field.
+    #[serde(default)]
+    pub pressure: InitialPressure,
+}
+
+/// Initial velocity of a fluid block.
+#[derive(Clone, Debug, Default, Deserialize)]
+#[serde(tag = "type", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum InitialVelocity {
+    /// At rest.
+    #[default]
+    Rest,
+    /// Uniform velocity (m/s).
+    Uniform {
+        /// Velocity vector.
+        value: Vec<f64>,
+    },
+    /// 2D Taylor–Green vortex on the unit-periodic box of side `length`:
+    /// u = −U cos(2πx/L) sin(2πy/L), v = U sin(2πx/L) cos(2πy/L).
+    TaylorGreen {
+        /// Velocity amplitude U (m/s).
+        u: f64,
+        /// Box side L (m).
+        length: f64,
+    },
+}
+
+/// Initial pressure of a fluid block.
+#[derive(Clone, Debug, Default, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum InitialPressure {
+    /// p = 0 (ρ = ρ0).
+    #[default]
+    Zero,
+    /// Hydrostatic under the scene's gravity, free surface at the block's top.
+    Hydrostatic,
+    /// The Taylor–Green pressure p = −¼ρU²(cos 4πx/L + cos 4πy/L).
+    TaylorGreen,
+}
+
+/// A solid: the region it occupies is filled with fixed ghost particles down to
+/// the kernel support depth (Marrone et al. 2011).
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Solid {
+    /// Geometry.
+    pub shape: Shape,
+    /// Wall condition for the velocity.
+    #[serde(default)]
+    pub wall: WallCondition,
+}
+
+/// Solid shapes. Containers hold the fluid inside; bodies are closed shapes
+/// placed in the flow (the solid is the inside).
+#[derive(Clone, Debug, Deserialize)]
+#[serde(tag = "type", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum Shape {
+    /// Box container: the solid is everything outside `[min, max]`.
+    Container {
+        /// Lower corner (m).
+        min: Vec<f64>,
+        /// Upper corner (m).
+        max: Vec<f64>,
+    },
+    /// Half-space: the solid is on the side opposite to `normal`.
+    Plane {
+        /// A point of the wall (m).
+        point: Vec<f64>,
+        /// Normal pointing into the fluid.
+        normal: Vec<f64>,
+    },
+    /// Circle (2D) or sphere (3D) body.
+    Circle {
+        /// Centre (m).
+        center: Vec<f64>,
+        /// Radius (m).
+        radius: f64,
+    },
+    /// Axis-aligned rectangle / box body.
+    Rectangle {
+        /// Lower corner (m).
+        min: Vec<f64>,
+        /// Upper corner (m).
+        max: Vec<f64>,
+    },
+    /// 2D ellipse body.
+    Ellipse {
+        /// Centre (m).
+        center: [f64; 2],
+        /// Semi-axes (a, b) (m).
+        semi_axes: [f64; 2],
+        /// Rotation of the a-axis from x, degrees counter-clockwise.
+        #[serde(default)]
+        angle_deg: f64,
+    },
+    /// 2D simple polygon body (vertices in order, either orientation).
+    Polygon {
+        /// Vertices (m).
+        vertices: Vec<[f64; 2]>,
+    },
+}
+
+/// Velocity condition at a wall.
+#[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "kebab-case")]
+pub enum WallCondition {
+    /// Tangential velocity mirrored, normal velocity reversed.
+    #[default]
+    FreeSlip,
+    /// Ghost velocity reversed (zero velocity at the wall).
+    NoSlip,
+}
+
+/// The effects a scene may name. Each present table is one stage (or one term
+/// compiled into the interaction pass); absent ones are not in the pipeline.
+#[derive(Clone, Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields, rename_all = "kebab-case")]
+pub struct Effects {
+    /// Body force.
+    pub gravity: Option<Gravity>,
+    /// Laminar viscosity.
+    pub viscosity: Option<Viscosity>,
+    /// Monaghan artificial viscosity.
+    pub artificial_viscosity: Option<ArtificialViscosity>,
+    /// δ-SPH density diffusion.
+    pub density_diffusion: Option<DensityDiffusion>,
+    /// Lind et al. (2012) particle shifting.
+    pub shifting: Option<Shifting>,
+    /// Marrone et al. (2010) free-surface detection.
+    pub free_surface: Option<FreeSurface>,
+    /// Turbulent wall friction by the log law of the wall (a wall function on
+    /// the first particle layer; for free-slip ghost walls).
+    pub wall_friction: Option<WallFriction>,
+}
+
+/// Wall shear stress from the smooth-wall law of the wall, applied to the
+/// fluid particles within Δx of a solid surface: the friction velocity u* of
+/// the particle's tangential velocity u_t at y = Δx/2 solves
+/// u_t/u* = ln(y u*/ν)/κ + B (y⁺ ≥ 11.06; below it the viscous sublayer
+/// u_t/u* = y⁺), and the particle decelerates by u*²/Δx along u_t (the wall
+/// stress on a layer Δx thick). Use with free-slip walls: the ghosts then
+/// carry no shear of their own.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WallFriction {
+    /// Kinematic viscosity of the real fluid ν (m²/s), e.g. 1.0e-6 for water
+    /// at 20 °C (the wall law needs the physical value even when the bulk is
+    /// run inviscid).
+    pub nu: f64,
+    /// von Kármán constant κ (default 0.41).
+    #[serde(default = "default_kappa")]
+    pub kappa: f64,
+    /// Log-law intercept B for a smooth wall (default 5.2).
+    #[serde(default = "default_log_b")]
+    pub b: f64,
+}
+
+fn default_kappa() -> f64 {
+    0.41
+}
+fn default_log_b() -> f64 {
+    5.2
+}
+
+/// Gravity.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Gravity {
+    /// Acceleration vector (m/s²), `dim` entries.
+    pub g: Vec<f64>,
+}
+
+/// Laminar viscosity (Morris, Fox & Zhu 1997 operator).
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Viscosity {
+    /// Kinematic viscosity ν (m²/s). Give `nu` or `reynolds` with `length`.
+    #[serde(default)]
+    pub nu: Option<f64>,
+    /// Reynolds number Re = U L / ν (U: the fluid's reference velocity).
+    #[serde(default)]
+    pub reynolds: Option<f64>,
+    /// Reference length L for `reynolds` (m).
+    #[serde(default)]
+    pub length: Option<f64>,
+}
+
+/// Artificial viscosity α (Monaghan), ν_art = α h c0 / (2(D+2)).
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ArtificialViscosity {
+    /// α (dimensionless), typically 0.01–0.1.
+    pub alpha: f64,
+}
+
+/// δ-SPH density diffusion (Antuono et al. 2010) with renormalised gradients.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DensityDiffusion {
+    /// δ (dimensionless), default 0.1.
+    #[serde(default = "default_delta")]
+    pub delta: f64,
+}
+
+fn default_delta() -> f64 {
+    0.1
+}
+
+/// Particle shifting (Lind et al. 2012) with the free-surface correction.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Shifting {
+    /// Shifting coefficient A in δr = −A h U Δt ∇C (U: reference velocity;
+    /// A = 4 matches the δ⁺-SPH law δr = −CFL·Ma·(2h)²∇C).
+    #[serde(default = "default_shift_a")]
+    pub coefficient: f64,
+}
+
+fn default_shift_a() -> f64 {
+    4.0
+}
+
+/// Free-surface detection (Marrone et al. 2010).
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FreeSurface {
+    /// Below this smallest eigenvalue of the renormalisation matrix a particle is
+    /// on the free surface outright (Marrone: 0.2).
+    #[serde(default = "default_fs_low")]
+    pub lambda_surface: f64,
+    /// Above this it is interior (Marrone: 0.75); in between the scan-region test
+    /// decides.
+    #[serde(default = "default_fs_high")]
+    pub lambda_interior: f64,
+}
+
+fn default_fs_low() -> f64 {
+    0.2
+}
+fn default_fs_high() -> f64 {
+    0.75
+}
+
+/// A scene that could not be loaded: names the file, the key and what was expected.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum SceneLoadError {
+    /// The file could not be read.
+    #[error("{path}: cannot read scene file: {source}")]
+    Read {
+        /// The file.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// TOML syntax or type error (serde names the key).
+    #[error("{path}: {message}")]
+    Parse {
+        /// The file.
+        path: PathBuf,
+        /// The parser's message, naming the key and the expected type.
+        message: String,
+    },
+    /// A value is out of range or inconsistent.
+    #[error("{path}: `{key}`: {message}")]
+    Invalid {
+        /// The file.
+        path: PathBuf,
+        /// The offending key, as a dotted path.
+        key: String,
+        /// What was expected.
+        message: String,
+    },
+}
+
+impl Scene {
+    /// Read and validate a scene file.
+    pub fn load(path: &Path) -> Result<Scene, SceneLoadError> {
+        let text = std::fs::read_to_string(path).map_err(|source| SceneLoadError::Read {
+            path: path.to_owned(),
+            source,
+        })?;
+        Scene::parse(&text, path)
+    }
+
+    /// Parse and validate scene text; `path` is used in messages only.
+    pub fn parse(text: &str, path: &Path) -> Result<Scene, SceneLoadError> {
+        let scene: Scene = toml::from_str(text).map_err(|e| SceneLoadError::Parse {
+            path: path.to_owned(),
+            message: e.to_string().trim_end().to_string(),
+        })?;
+        scene
+            .validate()
+            .map_err(|(key, message)| SceneLoadError::Invalid {
+                path: path.to_owned(),
+                key,
+                message,
+            })?;
+        Ok(scene)
+    }
+
+    /// The sound speed c0 (m/s).
+    pub fn c0(&self) -> f64 {
+        match &self.fluid {
+            Some(f) => {
+                f.c0.or(f.reference_velocity.map(|u| 10.0 * u))
+                    .unwrap_or(0.0)
+            }
+            None => 0.0,
+        }
+    }
+
+    /// The reference velocity U (m/s): given, or c0/10.
+    pub fn reference_velocity(&self) -> f64 {
+        match &self.fluid {
+            Some(f) => f.reference_velocity.unwrap_or(self.c0() / 10.0),
+            None => 0.0,
+        }
+    }
+
+    /// Smoothing length h = (h/Δx) Δx (m).
+    pub fn h(&self) -> f64 {
+        self.resolution.h_over_dx * self.resolution.dx
+    }
+
+    /// Kinematic viscosity ν (m²/s) of the laminar viscosity effect, if present.
+    pub fn nu(&self) -> Option<f64> {
+        let v = self.effects.viscosity.as_ref()?;
+        v.nu.or_else(|| {
+            let re = v.reynolds?;
+            let l = v.length?;
+            Some(self.reference_velocity() * l / re)
+        })
+    }
+
+    fn validate(&self) -> Result<(), (String, String)> {
+        let err = |k: &str, m: String| Err((k.to_string(), m));
+        let d = self.dim;
+        if d != 2 && d != 3 {
+            return err("dim", format!("expected 2 or 3, found {d}"));
+        }
+        let vec_len = |k: &str, v: &[f64]| -> Result<(), (String, String)> {
+            if v.len() != d {
+                return Err((
+                    k.to_string(),
+                    format!("expected {d} numbers (dim = {d}), found {}", v.len()),
+                ));
+            }
+            if v.iter().any(|x| !x.is_finite()) {
+                return Err((k.to_string(), "expected finite numbers".into()));
+            }
+            Ok(())
+        };
+        vec_len("domain.min", &self.domain.min)?;
+        vec_len("domain.max", &self.domain.max)?;
+        for k in 0..d {
+            if self.domain.max[k] <= self.domain.min[k] {
+                return err("domain.max", format!("must exceed domain.min on axis {k}"));
+            }
+        }
+        if !self.domain.periodic.is_empty() && self.domain.periodic.len() != d {
+            return err(
+                "domain.periodic",
+                format!(
+                    "expected {d} booleans, found {}",
+                    self.domain.periodic.len()
+                ),
+            );
+        }
+        let dx = self.resolution.dx;
+        if !(dx.is_finite() && dx > 0.0) {
+            return err(
+                "resolution.dx",
+                format!("expected a positive length, found {dx}"),
+            );
+        }
+        let hr = self.resolution.h_over_dx;
+        if !(hr.is_finite() && (1.0..=4.0).contains(&hr)) {
+            return err(
+                "resolution.h_over_dx",
+                format!("expected a ratio in [1, 4], found {hr}"),
+            );
+        }
+        for (k, &p) in self.domain.periodic.iter().enumerate() {
+            let len = self.domain.max[k] - self.domain.min[k];
+            if p && len < 2.0 * 2.0 * self.h() {
+                return err(
+                    "domain.periodic",
+                    format!(
+                        "periodic axis {k} is {len} long; it must be at least two kernel supports (4h = {})",
+                        4.0 * self.h()
+                    ),
+                );
+            }
+        }
+        let t = &self.time;
+        if !(t.end.is_finite() && t.end > 0.0) {
+            return err(
+                "time.end",
+                format!("expected a positive time, found {}", t.end),
+            );
+        }
+        if !(t.output_interval.is_finite() && t.output_interval > 0.0) {
+            return err(
+                "time.output_interval",
+                format!("expected a positive time, found {}", t.output_interval),
+            );
+        }
+        if let Some(c) = t.cfl {
+            if !(c.is_finite() && c > 0.0 && c <= 3.0) {
+                return err(
+                    "time.cfl",
+                    format!("expected a number in (0, 3], found {c}"),
+                );
+            }
+        }
+        if let Some(w) = &self.effects.wall_friction {
+            if !(w.nu.is_finite() && w.nu > 0.0) {
+                return err(
+                    "effects.wall-friction.nu",
+                    format!(
+                        "expected a positive kinematic viscosity (m²/s), found {}",
+                        w.nu
+                    ),
+                );
+            }
+            if !(w.kappa.is_finite() && w.kappa > 0.0 && w.b.is_finite()) {
+                return err(
+                    "effects.wall-friction.kappa",
+                    format!(
+                        "expected κ > 0 and a finite B, found κ = {}, B = {}",
+                        w.kappa, w.b
+                    ),
+                );
+            }
+            if self.solids.is_empty() {
+                return err(
+                    "effects.wall-friction",
+                    "names wall friction but the scene has no [[solid]]".into(),
+                );
+            }
+        }
+        match self.kind {
+            SceneKind::Kinematic => {
+                let Some(flow) = &self.flow else {
+                    return err("flow", "a kinematic scene needs a [flow] table".into());
+                };
+                if let Some(fd) = flow.dim() {
+                    if fd != d {
+                        return err("flow.type", format!("this flow is {fd}D but dim = {d}"));
+                    }
+                }
+                match t.dt {
+                    Some(dt) if dt.is_finite() && dt > 0.0 => {}
+                    _ => {
+                        return err(
+                            "time.dt",
+                            "a kinematic scene needs a positive fixed time step".into(),
+                        )
+                    }
+                }
+            }
+            SceneKind::Sph => {
+                let Some(f) = &self.fluid else {
+                    return err("fluid", "an SPH scene needs a [fluid] table".into());
+                };
+                if !(f.rho0.is_finite() && f.rho0 > 0.0) {
+                    return err(
+                        "fluid.rho0",
+                        format!("expected a positive density, found {}", f.rho0),
+                    );
+                }
+                match (f.c0, f.reference_velocity) {
+                    (Some(c), None) if c.is_finite() && c > 0.0 => {}
+                    (None, Some(u)) if u.is_finite() && u > 0.0 => {}
+                    (Some(_), Some(_)) => {
+                        return err(
+                            "fluid.c0",
+                            "give either c0 or reference_velocity, not both".into(),
+                        )
+                    }
+                    (None, None) => {
+                        return err(
+                            "fluid.c0",
+                            "expected c0 or reference_velocity (c0 = 10 U)".into(),
+                        )
+                    }
+                    _ => return err("fluid.c0", "expected a positive speed".into()),
+                }
+                if self.fluid_blocks.is_empty() {
+                    return err(
+                        "fluid-block",
+                        "an SPH scene needs at least one [[fluid-block]]".into(),
+                    );
+                }
+            }
+        }
+        for (i, b) in self.fluid_blocks.iter().enumerate() {
+            vec_len(&format!("fluid-block[{i}].min"), &b.min)?;
+            vec_len(&format!("fluid-block[{i}].max"), &b.max)?;
+            if let InitialVelocity::Uniform { value } = &b.velocity {
+                vec_len(&format!("fluid-block[{i}].velocity.value"), value)?;
+            }
+            if matches!(b.velocity, InitialVelocity::TaylorGreen { .. }) && d != 2 {
+                return err(
+                    &format!("fluid-block[{i}].velocity"),
+                    "taylor-green is 2D only".into(),
+                );
+            }
+            if matches!(b.pressure, InitialPressure::Hydrostatic) && self.effects.gravity.is_none()
+            {
+                return err(
+                    &format!("fluid-block[{i}].pressure"),
+                    "hydrostatic initial pressure needs the gravity effect".into(),
+                );
+            }
+        }
+        for (i, s) in self.solids.iter().enumerate() {
+            let k = format!("solid[{i}].shape");
+            match &s.shape {
+                Shape::Container { min, max } | Shape::Rectangle { min, max } => {
+                    vec_len(&format!("{k}.min"), min)?;
+                    vec_len(&format!("{k}.max"), max)?;
+                    if (0..d).any(|a| max[a] <= min[a]) {
+                        return err(&format!("{k}.max"), "must exceed min on every axis".into());
+                    }
+                }
+                Shape::Plane { point, normal } => {
+                    vec_len(&format!("{k}.point"), point)?;
+                    vec_len(&format!("{k}.normal"), normal)?;
+                    if normal.iter().map(|x| x * x).sum::<f64>() == 0.0 {
+                        return err(&format!("{k}.normal"), "must not be zero".into());
+                    }
+                }
+                Shape::Circle { center, radius } => {
+                    vec_len(&format!("{k}.center"), center)?;
+                    if !(radius.is_finite() && *radius > 0.0) {
+                        return err(&format!("{k}.radius"), "expected a positive length".into());
+                    }
+                }
+                Shape::Ellipse { semi_axes, .. } => {
+                    if d != 2 {
+                        return err(&k, "ellipse is 2D only".into());
+                    }
+                    if semi_axes.iter().any(|a| !(a.is_finite() && *a > 0.0)) {
+                        return err(
+                            &format!("{k}.semi_axes"),
+                            "expected positive lengths".into(),
+                        );
+                    }
+                }
+                Shape::Polygon { vertices } => {
+                    if d != 2 {
+                        return err(&k, "polygon is 2D only".into());
+                    }
+                    if vertices.len() < 3 {
+                        return err(
+                            &format!("{k}.vertices"),
+                            "expected at least 3 vertices".into(),
+                        );
+                    }
+                }
+            }
+        }
+        if let Some(g) = &self.effects.gravity {
+            vec_len("effects.gravity.g", &g.g)?;
+        }
+        if let Some(v) = &self.effects.viscosity {
+            match (v.nu, v.reynolds, v.length) {
+                (Some(nu), None, None) if nu.is_finite() && nu > 0.0 => {}
+                (None, Some(re), Some(l))
+                    if re > 0.0 && l > 0.0 && re.is_finite() && l.is_finite() => {}
+                _ => {
+                    return err(
+                        "effects.viscosity",
+                        "expected either `nu` (> 0) or both `reynolds` and `length` (> 0)".into(),
+                    )
+                }
+            }
+        }
+        if let Some(a) = &self.effects.artificial_viscosity {
+            if !(a.alpha.is_finite() && a.alpha >= 0.0) {
+                return err(
+                    "effects.artificial-viscosity.alpha",
+                    "expected α ≥ 0".into(),
+                );
+            }
+        }
+        if let Some(dd) = &self.effects.density_diffusion {
+            if !(dd.delta.is_finite() && (0.0..=1.0).contains(&dd.delta)) {
+                return err(
+                    "effects.density-diffusion.delta",
+                    "expected δ in [0, 1]".into(),
+                );
+            }
+        }
+        if let Some(fs) = &self.effects.free_surface {
+            if !(0.0 < fs.lambda_surface
+                && fs.lambda_surface < fs.lambda_interior
+                && fs.lambda_interior < 1.5)
+            {
+                return err(
+                    "effects.free-surface",
+                    "expected 0 < lambda_surface < lambda_interior < 1.5".into(),
+                );
+            }
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,79 @@
+//! The scenes shipped with sph-lcs (`scene/scenes/*.toml`), embedded at build
+//! time so that the solver's benchmarks and study, `launch` and the tests name
+//! them through this crate instead of `include_str!`-ing another crate's folder.
+
+/// `default.toml`: the scene `launch` runs when none is given (2D dam break at L/40).
+pub const DEFAULT: &str = include_str!("../scenes/default.toml");
+/// `dam_break_2d.toml`.
+pub const DAM_BREAK_2D: &str = include_str!("../scenes/dam_break_2d.toml");
+/// `dam_break_3d.toml`.
+pub const DAM_BREAK_3D: &str = include_str!("../scenes/dam_break_3d.toml");
+/// `double_gyre_2d.toml` (kinematic).
+pub const DOUBLE_GYRE_2D: &str = include_str!("../scenes/double_gyre_2d.toml");
+/// `hydrostatic_2d.toml`.
+pub const HYDROSTATIC_2D: &str = include_str!("../scenes/hydrostatic_2d.toml");
+/// `poiseuille_2d.toml`.
+pub const POISEUILLE_2D: &str = include_str!("../scenes/poiseuille_2d.toml");
+/// `sphinxsys_dam_break_2d.toml`.
+pub const SPHINXSYS_DAM_BREAK_2D: &str = include_str!("../scenes/sphinxsys_dam_break_2d.toml");
+/// `taylor_green_2d.toml`.
+pub const TAYLOR_GREEN_2D: &str = include_str!("../scenes/taylor_green_2d.toml");
+
+/// Every shipped scene as `(file name, text)`.
+pub const ALL: &[(&str, &str)] = &[
+    ("default.toml", DEFAULT),
+    ("dam_break_2d.toml", DAM_BREAK_2D),
+    ("dam_break_3d.toml", DAM_BREAK_3D),
+    ("double_gyre_2d.toml", DOUBLE_GYRE_2D),
+    ("hydrostatic_2d.toml", HYDROSTATIC_2D),
+    ("poiseuille_2d.toml", POISEUILLE_2D),
+    ("sphinxsys_dam_break_2d.toml", SPHINXSYS_DAM_BREAK_2D),
+    ("taylor_green_2d.toml", TAYLOR_GREEN_2D),
+];
+
+/// The text of a shipped scene by file name, with or without `.toml`
+/// (`by_name("dam_break_2d")`).
+pub fn by_name(name: &str) -> Option<&'static str> {
+    let stem = name.strip_suffix(".toml").unwrap_or(name);
+    ALL.iter()
+        .find(|(f, _)| f.strip_suffix(".toml") == Some(stem))
+        .map(|(_, t)| *t)
+}
+
+/// The folder of the shipped scene files in the source tree (for tests and
+/// tools that need a path, e.g. to hand a scene to a process).
+pub fn dir() -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes")
+}
+
+/// The path of a shipped scene file in the source tree.
+pub fn path(file_name: &str) -> std::path::PathBuf {
+    dir().join(file_name)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_file_in_the_folder_is_embedded() {
+        let mut on_disk: Vec<String> = std::fs::read_dir(dir())
+            .expect("scenes folder")
+            .filter_map(|e| e.ok()?.file_name().into_string().ok())
+            .filter(|n| n.ends_with(".toml"))
+            .collect();
+        on_disk.sort();
+        let embedded: Vec<String> = ALL.iter().map(|(n, _)| n.to_string()).collect();
+        assert_eq!(on_disk, embedded);
+        for (n, t) in ALL {
+            assert_eq!(std::fs::read_to_string(path(n)).expect("read"), *t, "{n}");
+        }
+    }
+
+    #[test]
+    fn by_name_finds_with_and_without_extension() {
+        assert_eq!(by_name("dam_break_3d"), Some(DAM_BREAK_3D));
+        assert_eq!(by_name("default.toml"), Some(DEFAULT));
+        assert_eq!(by_name("nope"), None);
+    }
+}
