@@ -207,6 +207,36 @@ impl Domain {
     }
 }
 
+impl Domain {
+    /// `AXIS=LO:HI` for each periodic axis (`x=0:1`), as `launch` passes
+    /// them to the FTLE daemon's `--periodic`.
+    pub fn periodic_axis_specs(&self) -> Vec<String> {
+        let p = self.periodicity();
+        p.axes
+            .iter()
+            .zip(["x", "y", "z"])
+            .filter_map(|(a, name)| a.map(|(lo, hi)| format!("{name}={lo}:{hi}")))
+            .collect()
+    }
+}
+
+impl crate::Scene {
+    /// The scene's name with every character but ASCII letters, digits, `-`
+    /// and `_` replaced by `_` (for output file names).
+    pub fn file_stem(&self) -> String {
+        self.name
+            .chars()
+            .map(|c| {
+                if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
+                    c
+                } else {
+                    '_'
+                }
+            })
+            .collect()
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -231,6 +261,21 @@ shape = { type = "no-such-shape" }
         let p = periodicity_of_scene(t);
         assert_eq!(p.axes[0], Some((0.0, 1.0)));
         assert_eq!(p.axes[1], None);
+        let d: DomainOnlyForTest = toml::from_str(t).expect("domain");
+        assert_eq!(d.domain.periodic_axis_specs(), vec!["x=0:1".to_string()]);
+    }
+
+    #[derive(Deserialize)]
+    struct DomainOnlyForTest {
+        domain: Domain,
+    }
+
+    #[test]
+    fn file_stem_replaces_odd_characters() {
+        let mut s = crate::Scene::parse(crate::shipped::DEFAULT, std::path::Path::new("d"))
+            .expect("default");
+        s.name = "tg 2d/ä".into();
+        assert_eq!(s.file_stem(), "tg_2d__");
     }
 
     #[test]

@@ -2,19 +2,32 @@
 //!
 //! A scene is typed TOML ([`Scene`]) naming the geometry, fluid, resolution,
 //! integrator, output interval and the list of effects. [`Scene::load`] and
-//! [`Scene::parse`] read and validate it; every error ([`SceneLoadError`])
-//! names the file, the key and what was expected. [`body`] holds the 2D shape
-//! queries a viewer draws with ([`Body`]) and the domain's periodic axes;
-//! [`shipped`] embeds the scenes in `scene/scenes/`.
+//! [`Scene::parse`] read (with bounds: [`read_scene_text`]) and validate it;
+//! every error ([`SceneLoadError`]) names the file, the key and what was
+//! expected. [`Scene::preflight`] is what a run calls before it builds
+//! anything: it estimates the particle count and memory ([`SizeEstimate`])
+//! and refuses what cannot run here. [`geometry`] holds the shape queries the
+//! solver's ghost generation uses; [`body`] the 2D shapes a viewer draws
+//! ([`Body`]) and the domain's periodic axes; [`shipped`] embeds the scenes
+//! in `scene/scenes/`.
 //!
 //! This is the only crate that parses scene TOML: the solver, `launch`, replay
-//! and the live view use it. It depends on `sph-core` only (for
-//! [`sph_core::flows::AnalyticFlow`] and [`sph_core::Periodicity`]).
+//! and the live view use it. It depends on `sph-core` (for
+//! [`sph_core::flows::AnalyticFlow`], [`sph_core::Periodicity`], the vector
+//! types and the kernel support), never on the solver, wire or recorder.
 #![warn(missing_docs)]
 
 pub mod body;
+pub mod estimate;
+pub mod geometry;
+pub mod preflight;
+pub mod read;
 mod scene;
 pub mod shipped;
+pub mod validate;
 
 pub use body::{bodies_of_scene, periodicity_of_scene, Body};
+pub use estimate::{BlockSurvey, SizeEstimate};
+pub use preflight::{MachineMemory, Preflight, SceneWarning};
+pub use read::read_scene_text;
 pub use scene::*;

@@ -414,15 +414,54 @@ pub enum SceneLoadError {
         /// What was expected.
         message: String,
     },
+    /// The path is not a file that can hold a scene (a device, directory, socket).
+    #[error("{path}: expected a scene file (TOML text), found {kind}")]
+    NotAFile {
+        /// The path.
+        path: PathBuf,
+        /// What it is instead.
+        kind: &'static str,
+    },
+    /// The file is larger than the scene-file limit.
+    #[error(
+        "{path}: the scene file is larger than {limit} bytes; a scene is a few kilobytes of TOML"
+    )]
+    TooBig {
+        /// The file.
+        path: PathBuf,
+        /// The limit (bytes).
+        limit: u64,
+    },
+    /// The run would be larger than this machine (memory) or than a sane
+    /// output; refused unless the caller allows large runs.
+    #[error("{path}: `{key}`: {message}")]
+    TooLarge {
+        /// The file.
+        path: PathBuf,
+        /// The key that sets the size (`resolution.dx`, `time.output_interval`).
+        key: String,
+        /// The estimate, the limit it exceeds, and how to proceed.
+        message: String,
+        /// The estimate the refusal is based on.
+        estimate: Box<crate::SizeEstimate>,
+    },
+}
+
+impl SceneLoadError {
+    /// The key the error names, if it names one.
+    pub fn key(&self) -> Option<&str> {
+        match self {
+            SceneLoadError::Invalid { key, .. } | SceneLoadError::TooLarge { key, .. } => Some(key),
+            _ => None,
+        }
+    }
 }
 
 impl Scene {
-    /// Read and validate a scene file.
+    /// Read (with the bounds of [`crate::read_scene_text`]) and validate a
+    /// scene file.
     pub fn load(path: &Path) -> Result<Scene, SceneLoadError> {
-        let text = std::fs::read_to_string(path).map_err(|source| SceneLoadError::Read {
-            path: path.to_owned(),
-            source,
-        })?;
+        let text = crate::read_scene_text(path)?;
         Scene::parse(&text, path)
     }
 
@@ -432,14 +471,20 @@ impl Scene {
             path: path.to_owned(),
             message: e.to_string().trim_end().to_string(),
         })?;
-        scene
-            .validate()
+        scene.check(path)?;
+        Ok(scene)
+    }
+
+    /// Validate the scene (again, e.g. after a command-line override of
+    /// `time.end`): every value in range and consistent. Cheap; no lattice
+    /// is walked (see [`Scene::preflight`] for the size checks).
+    pub fn check(&self, path: &Path) -> Result<(), SceneLoadError> {
+        self.validate()
             .map_err(|(key, message)| SceneLoadError::Invalid {
                 path: path.to_owned(),
                 key,
                 message,
-            })?;
-        Ok(scene)
+            })
     }
 
     /// The sound speed c0 (m/s).
@@ -475,279 +520,18 @@ impl Scene {
             Some(self.reference_velocity() * l / re)
         })
     }
+}
 
-    fn validate(&self) -> Result<(), (String, String)> {
-        let err = |k: &str, m: String| Err((k.to_string(), m));
-        let d = self.dim;
-        if d != 2 && d != 3 {
-            return err("dim", format!("expected 2 or 3, found {d}"));
+impl Shape {
+    /// The shape's `type` as written in the scene (`"container"`, `"circle"` …).
+    pub fn kind(&self) -> &'static str {
+        match self {
+            Shape::Container { .. } => "container",
+            Shape::Plane { .. } => "plane",
+            Shape::Circle { .. } => "circle",
+            Shape::Rectangle { .. } => "rectangle",
+            Shape::Ellipse { .. } => "ellipse",
+            Shape::Polygon { .. } => "polygon",
         }
-        let vec_len = |k: &str, v: &[f64]| -> Result<(), (String, String)> {
-            if v.len() != d {
-                return Err((
-                    k.to_string(),
-                    format!("expected {d} numbers (dim = {d}), found {}", v.len()),
-                ));
-            }
-            if v.iter().any(|x| !x.is_finite()) {
-                return Err((k.to_string(), "expected finite numbers".into()));
-            }
-            Ok(())
-        };
-        vec_len("domain.min", &self.domain.min)?;
-        vec_len("domain.max", &self.domain.max)?;
-        for k in 0..d {
-            if self.domain.max[k] <= self.domain.min[k] {
-                return err("domain.max", format!("must exceed domain.min on axis {k}"));
-            }
-        }
-        if !self.domain.periodic.is_empty() && self.domain.periodic.len() != d {
-            return err(
-                "domain.periodic",
-                format!(
-                    "expected {d} booleans, found {}",
-                    self.domain.periodic.len()
-                ),
-            );
-        }
-        let dx = self.resolution.dx;
-        if !(dx.is_finite() && dx > 0.0) {
-            return err(
-                "resolution.dx",
-                format!("expected a positive length, found {dx}"),
-            );
-        }
-        let hr = self.resolution.h_over_dx;
-        if !(hr.is_finite() && (1.0..=4.0).contains(&hr)) {
-            return err(
-                "resolution.h_over_dx",
-                format!("expected a ratio in [1, 4], found {hr}"),
-            );
-        }
-        for (k, &p) in self.domain.periodic.iter().enumerate() {
-            let len = self.domain.max[k] - self.domain.min[k];
-            if p && len < 2.0 * 2.0 * self.h() {
-                return err(
-                    "domain.periodic",
-                    format!(
-                        "periodic axis {k} is {len} long; it must be at least two kernel supports (4h = {})",
-                        4.0 * self.h()
-                    ),
-                );
-            }
-        }
-        let t = &self.time;
-        if !(t.end.is_finite() && t.end > 0.0) {
-            return err(
-                "time.end",
-                format!("expected a positive time, found {}", t.end),
-            );
-        }
-        if !(t.output_interval.is_finite() && t.output_interval > 0.0) {
-            return err(
-                "time.output_interval",
-                format!("expected a positive time, found {}", t.output_interval),
-            );
-        }
-        if let Some(c) = t.cfl {
-            if !(c.is_finite() && c > 0.0 && c <= 3.0) {
-                return err(
-                    "time.cfl",
-                    format!("expected a number in (0, 3], found {c}"),
-                );
-            }
-        }
-        if let Some(w) = &self.effects.wall_friction {
-            if !(w.nu.is_finite() && w.nu > 0.0) {
-                return err(
-                    "effects.wall-friction.nu",
-                    format!(
-                        "expected a positive kinematic viscosity (m²/s), found {}",
-                        w.nu
-                    ),
-                );
-            }
-            if !(w.kappa.is_finite() && w.kappa > 0.0 && w.b.is_finite()) {
-                return err(
-                    "effects.wall-friction.kappa",
-                    format!(
-                        "expected κ > 0 and a finite B, found κ = {}, B = {}",
-                        w.kappa, w.b
-                    ),
-                );
-            }
-            if self.solids.is_empty() {
-                return err(
-                    "effects.wall-friction",
-                    "names wall friction but the scene has no [[solid]]".into(),
-                );
-            }
-        }
-        match self.kind {
-            SceneKind::Kinematic => {
-                let Some(flow) = &self.flow else {
-                    return err("flow", "a kinematic scene needs a [flow] table".into());
-                };
-                if let Some(fd) = flow.dim() {
-                    if fd != d {
-                        return err("flow.type", format!("this flow is {fd}D but dim = {d}"));
-                    }
-                }
-                match t.dt {
-                    Some(dt) if dt.is_finite() && dt > 0.0 => {}
-                    _ => {
-                        return err(
-                            "time.dt",
-                            "a kinematic scene needs a positive fixed time step".into(),
-                        )
-                    }
-                }
-            }
-            SceneKind::Sph => {
-                let Some(f) = &self.fluid else {
-                    return err("fluid", "an SPH scene needs a [fluid] table".into());
-                };
-                if !(f.rho0.is_finite() && f.rho0 > 0.0) {
-                    return err(
-                        "fluid.rho0",
-                        format!("expected a positive density, found {}", f.rho0),
-                    );
-                }
-                match (f.c0, f.reference_velocity) {
-                    (Some(c), None) if c.is_finite() && c > 0.0 => {}
-                    (None, Some(u)) if u.is_finite() && u > 0.0 => {}
-                    (Some(_), Some(_)) => {
-                        return err(
-                            "fluid.c0",
-                            "give either c0 or reference_velocity, not both".into(),
-                        )
-                    }
-                    (None, None) => {
-                        return err(
-                            "fluid.c0",
-                            "expected c0 or reference_velocity (c0 = 10 U)".into(),
-                        )
-                    }
-                    _ => return err("fluid.c0", "expected a positive speed".into()),
-                }
-                if self.fluid_blocks.is_empty() {
-                    return err(
-                        "fluid-block",
-                        "an SPH scene needs at least one [[fluid-block]]".into(),
-                    );
-                }
-            }
-        }
-        for (i, b) in self.fluid_blocks.iter().enumerate() {
-            vec_len(&format!("fluid-block[{i}].min"), &b.min)?;
-            vec_len(&format!("fluid-block[{i}].max"), &b.max)?;
-            if let InitialVelocity::Uniform { value } = &b.velocity {
-                vec_len(&format!("fluid-block[{i}].velocity.value"), value)?;
-            }
-            if matches!(b.velocity, InitialVelocity::TaylorGreen { .. }) && d != 2 {
-                return err(
-                    &format!("fluid-block[{i}].velocity"),
-                    "taylor-green is 2D only".into(),
-                );
-            }
-            if matches!(b.pressure, InitialPressure::Hydrostatic) && self.effects.gravity.is_none()
-            {
-                return err(
-                    &format!("fluid-block[{i}].pressure"),
-                    "hydrostatic initial pressure needs the gravity effect".into(),
-                );
-            }
-        }
-        for (i, s) in self.solids.iter().enumerate() {
-            let k = format!("solid[{i}].shape");
-            match &s.shape {
-                Shape::Container { min, max } | Shape::Rectangle { min, max } => {
-                    vec_len(&format!("{k}.min"), min)?;
-                    vec_len(&format!("{k}.max"), max)?;
-                    if (0..d).any(|a| max[a] <= min[a]) {
-                        return err(&format!("{k}.max"), "must exceed min on every axis".into());
-                    }
-                }
-                Shape::Plane { point, normal } => {
-                    vec_len(&format!("{k}.point"), point)?;
-                    vec_len(&format!("{k}.normal"), normal)?;
-                    if normal.iter().map(|x| x * x).sum::<f64>() == 0.0 {
-                        return err(&format!("{k}.normal"), "must not be zero".into());
-                    }
-                }
-                Shape::Circle { center, radius } => {
-                    vec_len(&format!("{k}.center"), center)?;
-                    if !(radius.is_finite() && *radius > 0.0) {
-                        return err(&format!("{k}.radius"), "expected a positive length".into());
-                    }
-                }
-                Shape::Ellipse { semi_axes, .. } => {
-                    if d != 2 {
-                        return err(&k, "ellipse is 2D only".into());
-                    }
-                    if semi_axes.iter().any(|a| !(a.is_finite() && *a > 0.0)) {
-                        return err(
-                            &format!("{k}.semi_axes"),
-                            "expected positive lengths".into(),
-                        );
-                    }
-                }
-                Shape::Polygon { vertices } => {
-                    if d != 2 {
-                        return err(&k, "polygon is 2D only".into());
-                    }
-                    if vertices.len() < 3 {
-                        return err(
-                            &format!("{k}.vertices"),
-                            "expected at least 3 vertices".into(),
-                        );
-                    }
-                }
-            }
-        }
-        if let Some(g) = &self.effects.gravity {
-            vec_len("effects.gravity.g", &g.g)?;
-        }
-        if let Some(v) = &self.effects.viscosity {
-            match (v.nu, v.reynolds, v.length) {
-                (Some(nu), None, None) if nu.is_finite() && nu > 0.0 => {}
-                (None, Some(re), Some(l))
-                    if re > 0.0 && l > 0.0 && re.is_finite() && l.is_finite() => {}
-                _ => {
-                    return err(
-                        "effects.viscosity",
-                        "expected either `nu` (> 0) or both `reynolds` and `length` (> 0)".into(),
-                    )
-                }
-            }
-        }
-        if let Some(a) = &self.effects.artificial_viscosity {
-            if !(a.alpha.is_finite() && a.alpha >= 0.0) {
-                return err(
-                    "effects.artificial-viscosity.alpha",
-                    "expected α ≥ 0".into(),
-                );
-            }
-        }
-        if let Some(dd) = &self.effects.density_diffusion {
-            if !(dd.delta.is_finite() && (0.0..=1.0).contains(&dd.delta)) {
-                return err(
-                    "effects.density-diffusion.delta",
-                    "expected δ in [0, 1]".into(),
-                );
-            }
-        }
-        if let Some(fs) = &self.effects.free_surface {
-            if !(0.0 < fs.lambda_surface
-                && fs.lambda_surface < fs.lambda_interior
-                && fs.lambda_interior < 1.5)
-            {
-                return err(
-                    "effects.free-surface",
-                    "expected 0 < lambda_surface < lambda_interior < 1.5".into(),
-                );
-            }
-        }
-        Ok(())
     }
 }

@@ -63,7 +63,8 @@ mod tests {
             .filter(|n| n.ends_with(".toml"))
             .collect();
         on_disk.sort();
-        let embedded: Vec<String> = ALL.iter().map(|(n, _)| n.to_string()).collect();
+        let mut embedded: Vec<String> = ALL.iter().map(|(n, _)| n.to_string()).collect();
+        embedded.sort();
         assert_eq!(on_disk, embedded);
         for (n, t) in ALL {
             assert_eq!(std::fs::read_to_string(path(n)).expect("read"), *t, "{n}");

@@ -45,6 +45,10 @@ pub struct RunArgs {
     /// Override the scene's end time (s).
     #[arg(long)]
     pub end: Option<f64>,
+    /// Run even when the scene's estimated memory exceeds this machine's
+    /// available memory, or its frames exceed 1 TB (see sph-scene's preflight).
+    #[arg(long)]
+    pub allow_large: bool,
 }
 
 /// Subcommands.
@@ -72,11 +76,15 @@ pub fn main_with(cli: Cli) -> anyhow::Result<()> {
     let Some(path) = cli.scene.as_deref() else {
         anyhow::bail!("no scene file given; try `solver scene/scenes/dam_break_2d.toml`");
     };
-    let text = std::fs::read_to_string(path)
-        .map_err(|e| anyhow::anyhow!("{}: cannot read scene file: {e}", path.display()))?;
+    let text = sph_scene::read_scene_text(path)?;
     let mut scene = Scene::parse(&text, path)?;
     if let Some(end) = cli.run.end {
         scene.time.end = end;
+    }
+    // Size and sanity checks before anything is allocated (issue 12).
+    let preflight = scene.preflight(path, cli.run.allow_large)?;
+    for w in &preflight.warnings {
+        eprintln!("solver: warning: {}: {w}", path.display());
     }
     let summary = match scene.dim {
         2 => run_dim::<DVec2>(scene, &text, &cli.run)?,

@@ -110,3 +110,70 @@ fn wall_friction_needs_a_positive_viscosity_and_a_wall() {
     );
     assert!(m.contains("no [[solid]]"), "{m}");
 }
+
+/// The preflight's particle counts are the solver's own: every shipped SPH
+/// scene's estimate equals the fluid and ghost counts `Simulation::new`
+/// builds (counted exactly: no shipped lattice exceeds the exact bound).
+#[test]
+fn the_size_estimate_counts_what_the_solver_builds() {
+    use glam::{DVec2, DVec3};
+    for (name, text) in sph_scene::shipped::ALL {
+        let scene = Scene::parse(text, Path::new(name)).expect("parses");
+        let est = scene.estimate();
+        assert!(est.exact, "{name}");
+        let (nf, ng) = match scene.dim {
+            2 => {
+                let s = sph_solver::Simulation::<DVec2>::new(scene);
+                (s.fields.n_fluid, s.fields.ghosts.len())
+            }
+            _ => {
+                let s = sph_solver::Simulation::<DVec3>::new(scene);
+                (s.fields.n_fluid, s.fields.ghosts.len())
+            }
+        };
+        assert_eq!((est.fluid, est.ghosts), (nf as f64, ng as f64), "{name}");
+    }
+}
+
+/// sph-scene does not link the wire; its frame-size constants must match it.
+#[test]
+fn the_estimate_uses_the_wire_record_sizes() {
+    assert_eq!(
+        sph_scene::estimate::WIRE_BYTES_PER_PARTICLE,
+        std::mem::size_of::<sph_wire::ParticleRecord>() as f64
+    );
+    assert_eq!(
+        sph_scene::estimate::WIRE_FRAME_HEADER_BYTES,
+        std::mem::size_of::<sph_wire::FrameHeader>() as f64
+    );
+}
+
+/// `solver` refuses a scene too large for the machine before it allocates
+/// anything (at ba3b8e7, dx = 1e-6 aborted on a 32 TB allocation with a
+/// backtrace), and names the key, the particle count and the memory.
+#[test]
+fn the_solver_refuses_a_huge_scene_before_building_it() {
+    let text = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../scene/scenes/hydrostatic_2d.toml"),
+    )
+    .expect("base")
+    .replace("dx = 0.02", "dx = 1e-6");
+    let p = std::env::temp_dir().join(format!("sph_huge_{}.toml", std::process::id()));
+    std::fs::write(&p, text).expect("write");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_solver"))
+        .arg(&p)
+        .arg("--quiet")
+        .output()
+        .expect("solver runs");
+    let _ = std::fs::remove_file(&p);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "{err}");
+    assert!(
+        err.contains("`resolution.dx`") && err.contains("particles") && err.contains("memory"),
+        "{err}"
+    );
+    assert!(
+        !err.contains("panicked") && !err.contains("memory allocation"),
+        "{err}"
+    );
+}
