@@ -14,12 +14,15 @@
 
 pub mod bench;
 pub mod cli;
+pub mod driver;
 pub mod fields;
 pub mod geometry;
 pub mod plot;
 pub mod scene;
+pub mod setup;
 pub mod sim;
 pub mod stages;
+pub mod stepper;
 pub mod study;
 pub mod timers;
 

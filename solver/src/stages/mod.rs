@@ -1,0 +1,152 @@
+//! The stages of one derivative evaluation and of the post-step corrections,
+//! one file per effect, and the one place where the pipeline is assembled from
+//! the scene ([`Pipeline::assemble`]).
+//!
+//! Every stage has one shape, [`Stage`]: it reads a [`StepCtx`] (stage time,
+//! step length, the run's constants, the solids) and mutates the particle
+//! store; it names the arrays it writes, which the pipeline checks for
+//! non-finite values right after it runs, so a report names the stage that
+//! produced the bad value. Per-particle kernels run through
+//! [`crate::driver::par_for_each`]. Optional terms of a stage (δ density
+//! diffusion, viscosity, …) are const-generic parameters chosen once at
+//! assembly: a term a scene does not name has no per-particle branch. Every sum
+//! over neighbours is evaluated by one thread in the grid's fixed order:
+//! results are bitwise identical for any thread count.
+//!
+//! Adding an effect: a new file here with a type implementing [`Stage`], its
+//! `mod` line below and one `push` in [`Pipeline::assemble`].
+
+mod eos;
+mod free_surface;
+mod ghosts;
+mod gravity;
+mod interact;
+mod neighbours;
+mod renormalise;
+mod shifting;
+mod wall_friction;
+mod wall_guard;
+
+pub use eos::{equation_of_state, EquationOfState};
+pub use free_surface::{free_surface, FreeSurfaceDetection};
+pub use ghosts::{update_ghosts, Ghosts};
+pub use gravity::{gravity, Gravity};
+pub use interact::{effective_viscosity, interact, Interact, InteractCoeffs};
+pub use neighbours::Neighbours;
+pub use renormalise::{
+    min_sym_eigenvalue, renormalise, Renormalise, NEAR_SURFACE_LAMBDA, RENORM_COND_MAX,
+};
+pub use shifting::{shift, Shifting};
+pub use wall_friction::{wall_friction, WallFriction, WallLaw};
+pub use wall_guard::{wall_guard, WallGuard};
+
+use crate::fields::{Array, Ctx, Fields};
+use crate::geometry::SolidGeom;
+use crate::scene::Scene;
+use sph_core::Vector;
+
+/// What every stage may read besides the particle store.
+#[derive(Clone, Copy, Debug)]
+pub struct StepCtx<'a, V: Vector> {
+    /// Time of the state the stage works on (s): the RK4 sub-stage time inside
+    /// an evaluation, t + Δt for the post-step corrections.
+    pub time: f64,
+    /// Length of the step in progress (s).
+    pub dt: f64,
+    /// Index of the step in progress (1 for the first step).
+    pub step: u64,
+    /// Constants of the run (kernel, ρ0, c0, gravity, periodicity, …).
+    pub consts: &'a Ctx<V>,
+    /// The solids of the scene (walls, bodies).
+    pub solids: &'a [SolidGeom<V>],
+}
+
+impl<V: Vector> StepCtx<'_, V> {
+    /// The same context at another time.
+    pub fn at(&self, time: f64) -> Self {
+        StepCtx { time, ..*self }
+    }
+}
+
+/// One stage of the pipeline.
+pub trait Stage<V: Vector>: Send + Sync + std::fmt::Debug {
+    /// Name in reports and timers.
+    fn name(&self) -> &'static str;
+    /// The per-particle arrays it writes (checked for non-finite values after
+    /// it runs).
+    fn writes(&self) -> &'static [Array];
+    /// Run the stage on the whole store.
+    fn run(&self, f: &mut Fields<V>, cx: &StepCtx<'_, V>);
+}
+
+/// The stages a scene names, assembled once: those of one derivative
+/// evaluation (run once per RK4 sub-stage or symplectic half step) and the
+/// corrections applied once after each full step.
+#[derive(Debug)]
+pub struct Pipeline<V: Vector> {
+    /// Stages of one derivative evaluation, in order.
+    pub eval: Vec<Box<dyn Stage<V>>>,
+    /// Corrections after each step, in order.
+    pub post: Vec<Box<dyn Stage<V>>>,
+}
+
+impl<V: Vector> Pipeline<V> {
+    /// The pipeline of an SPH scene: only the effects it names, plus the ghost
+    /// update and wall guard when it has ghost particles.
+    pub fn assemble(scene: &Scene, ctx: &Ctx<V>, has_ghosts: bool) -> Self {
+        let e = &scene.effects;
+        // Shifting needs the free-surface flags and normals: Marrone's defaults.
+        let fs = e.free_surface.clone().or_else(|| {
+            e.shifting.as_ref().map(|_| crate::scene::FreeSurface {
+                lambda_surface: 0.2,
+                lambda_interior: 0.75,
+            })
+        });
+        let mut eval: Vec<Box<dyn Stage<V>>> =
+            vec![Box::new(Neighbours), Box::new(EquationOfState)];
+        if has_ghosts {
+            eval.push(Ghosts::new(e.gravity.is_some()));
+        }
+        if e.density_diffusion.is_some() || fs.is_some() {
+            eval.push(Renormalise::new(fs.is_some()));
+        }
+        eval.push(Interact::from_scene(scene, ctx));
+        if e.gravity.is_some() {
+            eval.push(Box::new(Gravity));
+        }
+        if let Some(w) = &e.wall_friction {
+            eval.push(Box::new(WallFriction(WallLaw {
+                nu: w.nu,
+                kappa: w.kappa,
+                b: w.b,
+            })));
+        }
+        let mut post: Vec<Box<dyn Stage<V>>> = Vec::new();
+        if let Some(fs) = &fs {
+            post.push(Box::new(FreeSurfaceDetection {
+                lambda_surface: fs.lambda_surface,
+                lambda_interior: fs.lambda_interior,
+            }));
+        }
+        if let Some(s) = &e.shifting {
+            post.push(Shifting::new(
+                s.coefficient,
+                scene.reference_velocity(),
+                fs.is_some(),
+            ));
+        }
+        if has_ghosts {
+            post.push(Box::new(WallGuard));
+        }
+        Pipeline { eval, post }
+    }
+
+    /// Names of the evaluation stages, then of the corrections.
+    pub fn names(&self) -> Vec<&'static str> {
+        self.eval
+            .iter()
+            .chain(&self.post)
+            .map(|s| s.name())
+            .collect()
+    }
+}

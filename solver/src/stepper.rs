@@ -1,0 +1,374 @@
+//! Steppers: how one step of a scene advances the particle store. An SPH scene
+//! steps its stage pipeline with RK4 or the symplectic scheme ([`SphStepper`]);
+//! a kinematic scene advects particles by its analytic flow
+//! ([`KinematicStepper`]). The simulation holds one of them and knows nothing
+//! of either.
+//!
+//! After every stage the arrays it wrote are checked for non-finite values
+//! ([`run_stages`]), and after every update of the state (x, u, ρ) the state
+//! is checked, so a report names the stage that produced the bad value.
+
+use crate::driver::{par_for_each, par_max2};
+use crate::fields::{Array, Ctx, Fields};
+use crate::scene::{Integrator, Scene};
+use crate::sim::RunError;
+use crate::stages::{effective_viscosity, Pipeline, Stage, StepCtx};
+use crate::timers::StageTimers;
+use sph_core::flows::AnalyticFlow;
+use sph_core::Vector;
+use std::time::Instant;
+
+/// Timer name of the integration updates.
+pub const INTEGRATION: &str = "integration";
+/// Timer name of the per-stage non-finite checks.
+pub const CHECKS: &str = "non-finite checks";
+
+/// How one step advances the store.
+pub trait Stepper<V: Vector>: Send {
+    /// Names of its stages in order (the run report; an effect the scene does
+    /// not name is not listed).
+    fn stage_names(&self) -> Vec<&'static str>;
+    /// Timer entries it fills, in report order.
+    fn timer_names(&self) -> Vec<&'static str>;
+    /// The time step for the next step (s).
+    fn next_dt(&self, f: &Fields<V>, ctx: &Ctx<V>) -> f64;
+    /// Advance the store by one step of `cx.dt` from `cx.time`.
+    fn step(
+        &mut self,
+        f: &mut Fields<V>,
+        cx: &StepCtx<'_, V>,
+        timers: &mut StageTimers,
+    ) -> Result<(), RunError>;
+    /// Whether the simulation should reorder particles for locality.
+    fn reorders(&self) -> bool;
+}
+
+/// The stepper for a scene: kinematic scenes get their flow, SPH scenes their
+/// assembled pipeline and integrator.
+pub fn for_scene<V: Vector>(scene: &Scene, ctx: &Ctx<V>, has_ghosts: bool) -> Box<dyn Stepper<V>> {
+    if let (crate::scene::SceneKind::Kinematic, Some(flow)) = (scene.kind, scene.flow.clone()) {
+        return Box::new(KinematicStepper {
+            flow,
+            dt: scene.time.dt,
+        });
+    }
+    Box::new(SphStepper::new(scene, ctx, has_ghosts))
+}
+
+/// Check `arrays` after stage `stage` produced them at `time`.
+fn check_arrays<V: Vector>(
+    f: &Fields<V>,
+    arrays: &[Array],
+    stage: &'static str,
+    cx: &StepCtx<'_, V>,
+) -> Result<(), RunError> {
+    if arrays.is_empty() {
+        return Ok(());
+    }
+    let bad = f.non_finite(arrays, 5);
+    if bad.is_empty() {
+        return Ok(());
+    }
+    Err(RunError::non_finite(f, &bad, stage, cx.step, cx.time))
+}
+
+/// Check the state (x, u, ρ finite; with `density`, also ρ > 0) after the
+/// integrator updated it.
+fn check_state<V: Vector>(
+    f: &Fields<V>,
+    cx: &StepCtx<'_, V>,
+    density: bool,
+    timers: &mut StageTimers,
+) -> Result<(), RunError> {
+    let t0 = Instant::now();
+    let mut r = check_arrays(f, &[Array::Pos, Array::Vel, Array::Rho], INTEGRATION, cx);
+    if r.is_ok() && density {
+        let n = f.n_fluid;
+        let bad = crate::driver::first_where(&f.rho[..n], 5, |r| !(*r > 0.0));
+        if !bad.is_empty() {
+            r = Err(RunError::non_finite(f, &bad, INTEGRATION, cx.step, cx.time));
+        }
+    }
+    timers.add(CHECKS, t0.elapsed());
+    r
+}
+
+/// Run `stages` in order, timing each and checking what it wrote.
+pub fn run_stages<V: Vector>(
+    stages: &[Box<dyn Stage<V>>],
+    f: &mut Fields<V>,
+    cx: &StepCtx<'_, V>,
+    timers: &mut StageTimers,
+) -> Result<(), RunError> {
+    for s in stages {
+        let t0 = Instant::now();
+        s.run(f, cx);
+        timers.add(s.name(), t0.elapsed());
+        let t0 = Instant::now();
+        let r = check_arrays(f, s.writes(), s.name(), cx);
+        timers.add(CHECKS, t0.elapsed());
+        r?;
+    }
+    Ok(())
+}
+
+/// Advection of the particles by an analytic flow (RK4 per particle), with the
+/// scene's fixed time step.
+#[derive(Clone, Debug)]
+pub struct KinematicStepper {
+    flow: AnalyticFlow,
+    dt: Option<f64>,
+}
+
+impl<V: Vector> Stepper<V> for KinematicStepper {
+    fn stage_names(&self) -> Vec<&'static str> {
+        vec!["analytic advection (RK4)"]
+    }
+    fn timer_names(&self) -> Vec<&'static str> {
+        vec![INTEGRATION, "reorder"]
+    }
+    fn next_dt(&self, f: &Fields<V>, ctx: &Ctx<V>) -> f64 {
+        // Validated scenes always give one; the adaptive step is the fallback.
+        self.dt.unwrap_or_else(|| adaptive_dt(f, ctx, 1.0, 0.0))
+    }
+    fn step(
+        &mut self,
+        f: &mut Fields<V>,
+        cx: &StepCtx<'_, V>,
+        timers: &mut StageTimers,
+    ) -> Result<(), RunError> {
+        let t0 = Instant::now();
+        self.flow
+            .advect_all(&mut f.pos[..f.n_fluid], cx.time, cx.dt);
+        timers.add(INTEGRATION, t0.elapsed());
+        check_state(f, &cx.at(cx.time + cx.dt), true, timers)
+    }
+    fn reorders(&self) -> bool {
+        false
+    }
+}
+
+/// Δt = min(cfl · h/(c0 + max|u|), 0.125 h²/ν_eff, 0.25 √(h / max|a|)).
+fn adaptive_dt<V: Vector>(f: &Fields<V>, ctx: &Ctx<V>, cfl: f64, nu_eff: f64) -> f64 {
+    let n = f.n_fluid;
+    let h = ctx.kernel.h;
+    let (vel, deriv) = (&f.vel[..n], &f.deriv[..n]);
+    let (umax2, amax2) = par_max2(n, |i| {
+        (vel[i].length_squared(), deriv[i].acc.length_squared())
+    });
+    let mut dt = cfl * h / (ctx.c0 + umax2.sqrt());
+    if nu_eff > 0.0 {
+        dt = dt.min(0.125 * h * h / nu_eff);
+    }
+    if amax2 > 0.0 {
+        dt = dt.min(0.25 * (h / amax2.sqrt()).sqrt());
+    }
+    dt
+}
+
+/// The δ-SPH stepper: the assembled pipeline, integrated by RK4 or the
+/// symplectic scheme, with the adaptive time step.
+#[derive(Debug)]
+pub struct SphStepper<V: Vector> {
+    pipeline: Pipeline<V>,
+    integrator: Integrator,
+    cfl: f64,
+    nu_eff: f64,
+    /// State (x, u, ρ) at the start of the step.
+    y0: (Vec<V>, Vec<V>, Vec<f64>),
+    /// RK4 weighted sums of the stage derivatives.
+    ksum: (Vec<V>, Vec<V>, Vec<f64>),
+}
+
+impl<V: Vector> SphStepper<V> {
+    /// The stepper of an SPH scene.
+    pub fn new(scene: &Scene, ctx: &Ctx<V>, has_ghosts: bool) -> Self {
+        let integrator = scene.time.integrator;
+        SphStepper {
+            pipeline: Pipeline::assemble(scene, ctx, has_ghosts),
+            integrator,
+            cfl: scene.time.cfl.unwrap_or(match integrator {
+                Integrator::Rk4 => 1.0,
+                Integrator::Symplectic => 0.5,
+            }),
+            nu_eff: effective_viscosity(scene, V::DIM, scene.h(), scene.c0()),
+            y0: (Vec::new(), Vec::new(), Vec::new()),
+            ksum: (Vec::new(), Vec::new(), Vec::new()),
+        }
+    }
+
+    /// Copy the fluid state (x, u, ρ) at the start of a step into `y0`.
+    fn save_state(&mut self, f: &Fields<V>) {
+        let n = f.n_fluid;
+        self.y0.0.clear();
+        self.y0.0.extend_from_slice(&f.pos[..n]);
+        self.y0.1.clear();
+        self.y0.1.extend_from_slice(&f.vel[..n]);
+        self.y0.2.clear();
+        self.y0.2.extend_from_slice(&f.rho[..n]);
+    }
+
+    fn evaluate(
+        &self,
+        f: &mut Fields<V>,
+        cx: &StepCtx<'_, V>,
+        timers: &mut StageTimers,
+    ) -> Result<(), RunError> {
+        run_stages(&self.pipeline.eval, f, cx, timers)
+    }
+
+    /// Classical RK4 on (x, u, ρ); evaluation s sees the state at its stage
+    /// time t + (0, ½, ½, 1)[s] Δt.
+    fn rk4(
+        &mut self,
+        f: &mut Fields<V>,
+        cx: &StepCtx<'_, V>,
+        timers: &mut StageTimers,
+    ) -> Result<(), RunError> {
+        let (n, dt) = (f.n_fluid, cx.dt);
+        let t0 = Instant::now();
+        self.save_state(f);
+        for k in [&mut self.ksum.0, &mut self.ksum.1] {
+            k.clear();
+            k.resize(n, V::ZERO);
+        }
+        self.ksum.2.clear();
+        self.ksum.2.resize(n, 0.0);
+        timers.add(INTEGRATION, t0.elapsed());
+        const C: [f64; 4] = [0.5, 0.5, 1.0, 0.0];
+        const T: [f64; 4] = [0.0, 0.5, 0.5, 1.0];
+        const W: [f64; 4] = [1.0, 2.0, 2.0, 1.0];
+        for s in 0..4 {
+            self.evaluate(f, &cx.at(cx.time + T[s] * dt), timers)?;
+            let t0 = Instant::now();
+            let (y0x, y0u, y0r) = (&self.y0.0, &self.y0.1, &self.y0.2);
+            let (kx, ku, kr) = (&mut self.ksum.0, &mut self.ksum.1, &mut self.ksum.2);
+            let (w, c) = (W[s], C[s] * dt);
+            let last = s == 3;
+            let d6 = dt / 6.0;
+            let deriv = &f.deriv;
+            let lanes = (
+                &mut f.pos[..n],
+                &mut f.vel[..n],
+                &mut f.rho[..n],
+                &mut kx[..],
+                &mut ku[..],
+                &mut kr[..],
+            );
+            par_for_each(lanes, |i, (x, u, r, sx, su, sr)| {
+                let d = deriv[i];
+                *sx += *u * w;
+                *su += d.acc * w;
+                *sr += d.drho * w;
+                if last {
+                    *x = y0x[i] + *sx * d6;
+                    *u = y0u[i] + *su * d6;
+                    *r = y0r[i] + *sr * d6;
+                } else {
+                    *x = y0x[i] + *u * c;
+                    *u = y0u[i] + d.acc * c;
+                    *r = y0r[i] + d.drho * c;
+                }
+            });
+            if !last {
+                // Keep intermediate positions inside periodic boxes for the grid,
+                // without touching reference positions (the final wrap does).
+                let per = cx.consts.periodic;
+                if !per.is_none() {
+                    par_for_each(&mut f.pos[..n], |_, x| *x = per.wrap(*x));
+                }
+            }
+            timers.add(INTEGRATION, t0.elapsed());
+            if !last {
+                check_state(f, &cx.at(cx.time + c), false, timers)?;
+            }
+        }
+        // Final positions are y0 + Δt/6 Σ: unwrapped relative to y0; wrap and
+        // carry the reference positions along.
+        let t0 = Instant::now();
+        f.wrap_fluid(&cx.consts.periodic);
+        timers.add(INTEGRATION, t0.elapsed());
+        check_state(f, &cx.at(cx.time + dt), true, timers)
+    }
+
+    /// Symplectic position-Verlet predictor–corrector (as in DualSPHysics;
+    /// Monaghan 2005): a half step with the derivatives at t_n, one evaluation
+    /// at the half step, then u_{n+1} = u_n + Δt a_½,
+    /// x_{n+1} = x_n + Δt/2 (u_n + u_{n+1}), ρ_{n+1} = ρ_n (2 − ε)/(2 + ε) with
+    /// ε = −Δt ρ'_½/ρ_½. Two evaluations per step, at t_n and t_n + Δt/2.
+    fn symplectic(
+        &mut self,
+        f: &mut Fields<V>,
+        cx: &StepCtx<'_, V>,
+        timers: &mut StageTimers,
+    ) -> Result<(), RunError> {
+        self.evaluate(f, cx, timers)?;
+        let (n, dt) = (f.n_fluid, cx.dt);
+        let t0 = Instant::now();
+        let half = 0.5 * dt;
+        self.save_state(f);
+        {
+            let deriv = &f.deriv;
+            let lanes = (&mut f.pos[..n], &mut f.vel[..n], &mut f.rho[..n]);
+            par_for_each(lanes, |i, (x, u, r)| {
+                *x += *u * half;
+                *u += deriv[i].acc * half;
+                *r += deriv[i].drho * half;
+            });
+            let per = cx.consts.periodic;
+            if !per.is_none() {
+                par_for_each(&mut f.pos[..n], |_, x| *x = per.wrap(*x));
+            }
+        }
+        timers.add(INTEGRATION, t0.elapsed());
+        let mid = cx.at(cx.time + half);
+        check_state(f, &mid, false, timers)?;
+        self.evaluate(f, &mid, timers)?;
+        let t0 = Instant::now();
+        {
+            let deriv = &f.deriv;
+            let (x0, u0, r0) = (&self.y0.0, &self.y0.1, &self.y0.2);
+            let lanes = (&mut f.pos[..n], &mut f.vel[..n], &mut f.rho[..n]);
+            par_for_each(lanes, |i, (x, u, r)| {
+                let d = deriv[i];
+                let un = u0[i] + d.acc * dt;
+                *x = x0[i] + (u0[i] + un) * half;
+                *u = un;
+                let eps = -dt * d.drho / *r;
+                *r = r0[i] * (2.0 - eps) / (2.0 + eps);
+            });
+        }
+        f.wrap_fluid(&cx.consts.periodic);
+        timers.add(INTEGRATION, t0.elapsed());
+        check_state(f, &cx.at(cx.time + dt), true, timers)
+    }
+}
+
+impl<V: Vector> Stepper<V> for SphStepper<V> {
+    fn stage_names(&self) -> Vec<&'static str> {
+        self.pipeline.names()
+    }
+    fn timer_names(&self) -> Vec<&'static str> {
+        let mut names = self.pipeline.names();
+        names.extend([INTEGRATION, "reorder", CHECKS]);
+        names
+    }
+    fn next_dt(&self, f: &Fields<V>, ctx: &Ctx<V>) -> f64 {
+        adaptive_dt(f, ctx, self.cfl, self.nu_eff)
+    }
+    fn step(
+        &mut self,
+        f: &mut Fields<V>,
+        cx: &StepCtx<'_, V>,
+        timers: &mut StageTimers,
+    ) -> Result<(), RunError> {
+        match self.integrator {
+            Integrator::Rk4 => self.rk4(f, cx, timers)?,
+            Integrator::Symplectic => self.symplectic(f, cx, timers)?,
+        }
+        run_stages(&self.pipeline.post, f, &cx.at(cx.time + cx.dt), timers)
+    }
+    fn reorders(&self) -> bool {
+        true
+    }
+}
