@@ -120,14 +120,26 @@ pub fn par_max2<F: Fn(usize) -> (f64, f64) + Sync + Send>(n: usize, f: F) -> (f6
     }
 }
 
+/// Below this many elements [`first_where`] scans on the calling thread: the
+/// scan is a branch-free fold, cheaper than waking rayon's pool for it.
+pub const SCAN_SERIAL_BELOW: usize = 1 << 17;
+
 /// The first (up to `limit`) indices of `v` where `bad` holds, in order; the
-/// common all-good case is one parallel scan.
+/// common all-good case is one branch-free scan (parallel in chunks for very
+/// long arrays).
 pub fn first_where<T: Sync, F: Fn(&T) -> bool + Sync + Send>(
     v: &[T],
     limit: usize,
     bad: F,
 ) -> Vec<usize> {
-    if !par_any(v.len(), |i| bad(&v[i])) {
+    let any = if v.len() < SCAN_SERIAL_BELOW {
+        v.iter().fold(false, |acc, x| acc | bad(x))
+    } else {
+        v.par_chunks(SCAN_SERIAL_BELOW / 4)
+            .map(|c| c.iter().fold(false, |acc, x| acc | bad(x)))
+            .reduce(|| false, |a, b| a | b)
+    };
+    if !any {
         return Vec::new();
     }
     (0..v.len()).filter(|&i| bad(&v[i])).take(limit).collect()
@@ -176,5 +188,12 @@ mod tests {
         w[5000] = f64::NAN;
         w[9] = f64::INFINITY;
         assert_eq!(first_where(&w, 5, |x| !x.is_finite()), vec![9, 5000]);
+        let mut long = vec![1.0; 3 * SCAN_SERIAL_BELOW];
+        assert!(first_where(&long, 5, |x| !x.is_finite()).is_empty());
+        long[2 * SCAN_SERIAL_BELOW + 3] = f64::NAN;
+        assert_eq!(
+            first_where(&long, 5, |x| !x.is_finite()),
+            vec![2 * SCAN_SERIAL_BELOW + 3]
+        );
     }
 }

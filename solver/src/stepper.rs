@@ -372,3 +372,87 @@ impl<V: Vector> Stepper<V> for SphStepper<V> {
         true
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use crate::sim::{RunError, Simulation};
+    use crate::Scene;
+    use glam::DVec2;
+
+    /// A 1 × 1 water box of 10 × 10 particles, in a container (ghosts) or
+    /// periodic, with the given integrator.
+    fn scene(container: bool, integrator: &str) -> Scene {
+        let mut text = format!(
+            r#"name = "box"
+dim = 2
+[domain]
+min = [0.0, 0.0]
+max = [1.0, 1.0]
+periodic = [{p}, {p}]
+[resolution]
+dx = 0.1
+[time]
+end = 0.1
+output_interval = 0.05
+integrator = "{integrator}"
+[fluid]
+rho0 = 1000.0
+c0 = 10.0
+[[fluid-block]]
+min = [0.0, 0.0]
+max = [1.0, 1.0]
+[effects.density-diffusion]
+delta = 0.1
+"#,
+            p = !container
+        );
+        if container {
+            text +=
+                "[[solid]]\nshape = { type = \"container\", min = [0.0, 0.0], max = [1.0, 1.0] }\n";
+        }
+        Scene::parse(&text, std::path::Path::new("box.toml")).expect("scene")
+    }
+
+    fn stage_of(r: Result<(), RunError>) -> (String, u64, f64, String) {
+        match r {
+            Err(RunError::NonFinite {
+                stage,
+                step,
+                time,
+                particles,
+            }) => (stage.to_string(), step, time, particles),
+            other => panic!("expected a non-finite report, got {other:?}"),
+        }
+    }
+
+    /// The report names the stage whose output first went non-finite, at its
+    /// stage time, not a fixed stage (before, a NaN mass, which first turns
+    /// the volume non-finite in the equation of state, was reported after
+    /// `continuity + momentum`; a broken ghost normal likewise).
+    #[test]
+    fn non_finite_report_names_the_stage_that_produced_it() {
+        for integrator in ["rk4", "symplectic"] {
+            let mut sim = Simulation::<DVec2>::new(scene(false, integrator));
+            let id = sim.fields.id[7];
+            sim.fields.mass[7] = f64::NAN;
+            let (stage, step, time, particles) = stage_of(sim.step_by(1e-4));
+            assert_eq!(stage, "equation of state", "{integrator}");
+            assert_eq!((step, time), (1, 0.0), "{integrator}");
+            assert!(particles.starts_with(&format!("(id {id},")), "{particles}");
+            assert_eq!(
+                (sim.step, sim.time),
+                (0, 0.0),
+                "a failed step is not counted"
+            );
+
+            let mut sim = Simulation::<DVec2>::new(scene(true, integrator));
+            assert!(!sim.fields.ghosts.is_empty());
+            for g in sim.fields.ghosts.iter_mut() {
+                g.normal = DVec2::new(f64::NAN, 0.0);
+            }
+            let (stage, _, _, particles) = stage_of(sim.step_by(1e-4));
+            assert_eq!(stage, "ghost particles", "{integrator}");
+            assert!(particles.starts_with("(ghost "), "{particles}");
+        }
+    }
+}
