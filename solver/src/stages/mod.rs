@@ -16,7 +16,6 @@
 //! Adding an effect: a new file here with a type implementing [`Stage`], its
 //! `mod` line below and one `push` in [`Pipeline::assemble`].
 
-mod body_force;
 mod eos;
 mod free_surface;
 mod ghosts;
@@ -115,7 +114,6 @@ impl<V: Vector> Pipeline<V> {
         if e.gravity.is_some() {
             eval.push(Box::new(Gravity));
         }
-        eval.push(Box::new(body_force::BodyForce(V::from_xyz([0.1, 0.0, 0.0]))));
         if let Some(w) = &e.wall_friction {
             eval.push(Box::new(WallFriction(WallLaw {
                 nu: w.nu,
