@@ -188,7 +188,7 @@ mod tests {
         w[5000] = f64::NAN;
         w[9] = f64::INFINITY;
         assert_eq!(first_where(&w, 5, |x| !x.is_finite()), vec![9, 5000]);
-        let mut long = vec![1.0; 3 * SCAN_SERIAL_BELOW];
+        let mut long = vec![1.0f64; 3 * SCAN_SERIAL_BELOW];
         assert!(first_where(&long, 5, |x| !x.is_finite()).is_empty());
         long[2 * SCAN_SERIAL_BELOW + 3] = f64::NAN;
         assert_eq!(
