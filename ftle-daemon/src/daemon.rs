@@ -663,6 +663,14 @@ pub fn run_cli(cli: Cli) -> Result<u8, DaemonError> {
                 c.eval_s,
                 s.end
             );
+            let done = sph_wire::messages::Message::DaemonDone(sph_wire::messages::DaemonDone {
+                frames: c.frames as u64,
+                backward: c.backward as u64,
+                forward: c.forward as u64,
+                peak_mb: c.peak_bytes as f64 / 1e6,
+                end: format!("{:?}", s.end),
+            });
+            eprintln!("{}", done.line());
             Ok(match s.end {
                 DaemonEnd::Complete => 0,
                 DaemonEnd::PublisherLost => {

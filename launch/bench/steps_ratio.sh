@@ -13,7 +13,7 @@ rate() { grep -o '[0-9.e+]* particle-steps/s' | tail -1 | cut -d' ' -f1; }
 alone=(); piped=()
 for i in $(seq "$reps"); do
   alone+=("$("$BIN/solver" "$scene" --end "$end" --quiet 2>&1 | rate)")
-  piped+=("$("$BIN/launch" "$scene" --end "$end" -o "$tmp/run.mcap" 2>&1 | rate)")
+  piped+=("$("$BIN/launch" "$scene" --end "$end" -o "$tmp/run-$i.mcap" 2>&1 | rate)")
 done
 echo "standalone particle-steps/s: ${alone[*]}"
 echo "under launch particle-steps/s: ${piped[*]}"

@@ -1,10 +1,12 @@
 //! Child processes: start, capture stderr, describe how they ended, stop them.
 
+use sph_wire::messages::Message;
 use std::collections::VecDeque;
 use std::io::{BufRead, BufReader};
 use std::os::unix::process::ExitStatusExt;
 use std::path::Path;
 use std::process::{Child, Command, ExitStatus, Stdio};
+use std::sync::mpsc::Sender;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
@@ -55,13 +57,16 @@ pub fn describe(status: &ExitStatus) -> String {
 }
 
 impl Proc {
-    /// Start `exe args…` with stderr captured (and stdout piped when `stdout`).
+    /// Start `exe args…` with stderr captured (and stdout read when
+    /// `stdout`). Machine lines ([`Message`]) on either go to `messages`
+    /// with the process's name; every other stderr line is kept for reports.
     pub fn spawn(
         name: &'static str,
         exe: &Path,
         args: &[String],
         stdout: bool,
-    ) -> std::io::Result<(Self, Option<std::process::ChildStdout>)> {
+        messages: Sender<(&'static str, Message)>,
+    ) -> std::io::Result<Self> {
         let mut child = Command::new(exe)
             .args(args)
             .stdin(Stdio::null())
@@ -74,8 +79,22 @@ impl Proc {
             .spawn()?;
         let log = Arc::new(Mutex::new(VecDeque::new()));
         let mut reader = None;
+        if let Some(out) = child.stdout.take() {
+            let tx = messages.clone();
+            std::thread::spawn(move || {
+                for line in BufReader::new(out).lines() {
+                    let Ok(line) = line else { break };
+                    if let Some(m) = Message::parse(&line) {
+                        if tx.send((name, m)).is_err() {
+                            break;
+                        }
+                    }
+                }
+            });
+        }
         if let Some(err) = child.stderr.take() {
             let log = log.clone();
+            let tx = messages;
             reader = Some(std::thread::spawn(move || {
                 // Progress bars redraw with '\r': split on both.
                 let mut r = BufReader::new(err);
@@ -87,6 +106,10 @@ impl Proc {
                 {
                     let text = String::from_utf8_lossy(&buf);
                     for part in text.split(['\r', '\n']).filter(|s| !s.trim().is_empty()) {
+                        if let Some(m) = Message::parse(part) {
+                            let _ = tx.send((name, m));
+                            continue;
+                        }
                         if let Ok(mut l) = log.lock() {
                             if l.len() == LOG_LINES {
                                 l.pop_front();
@@ -98,19 +121,15 @@ impl Proc {
                 }
             }));
         }
-        let out = child.stdout.take();
-        Ok((
-            Self {
-                name,
-                child,
-                started: Instant::now(),
-                ended: None,
-                stop_sent: false,
-                log,
-                reader,
-            },
-            out,
-        ))
+        Ok(Self {
+            name,
+            child,
+            started: Instant::now(),
+            ended: None,
+            stop_sent: false,
+            log,
+            reader,
+        })
     }
 
     /// Process id.

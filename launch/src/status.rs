@@ -3,7 +3,7 @@
 //! half-written document.
 
 use crate::procs::{describe, Proc};
-use serde_json::{json, Value};
+use sph_wire::messages::{ProcessStatus, RunStatus};
 use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -38,23 +38,23 @@ impl StepRate {
 }
 
 /// What the status file says about one process.
-pub fn process_json(p: &Proc, essential: bool) -> Value {
-    let (rss, peak) = p.memory_mb();
+pub fn process_status(p: &Proc, essential: bool) -> ProcessStatus {
+    let (rss_mb, peak_mb) = p.memory_mb();
     let (status, failed) = match &p.ended {
         Some((_, st)) => (describe(st), !st.success() && !p.stop_sent),
         None => ("running".to_string(), false),
     };
-    json!({
-        "name": p.name,
-        "pid": p.pid(),
-        "essential": essential,
-        "alive": p.running(),
-        "status": status,
-        "failed": failed,
-        "rss_mb": rss,
-        "peak_mb": peak,
-        "wall_s": p.wall().as_secs_f64(),
-    })
+    ProcessStatus {
+        name: p.name.to_string(),
+        pid: p.pid(),
+        essential,
+        alive: p.running(),
+        status,
+        failed,
+        rss_mb,
+        peak_mb,
+        wall_s: p.wall().as_secs_f64(),
+    }
 }
 
 /// Writes the status file.
@@ -82,10 +82,13 @@ impl StatusFile {
 
     /// Replace the file with `v` (temp file + rename; errors are ignored: the
     /// status is a convenience and must never stop a run).
-    pub fn write(&mut self, v: &Value) {
+    pub fn write(&mut self, v: &RunStatus) {
         self.last = Some(Instant::now());
         let tmp = self.path.with_extension("json.tmp");
-        if std::fs::write(&tmp, v.to_string()).is_ok() {
+        let Ok(text) = serde_json::to_string(v) else {
+            return;
+        };
+        if std::fs::write(&tmp, text).is_ok() {
             let _ = std::fs::rename(&tmp, &self.path);
         }
     }
@@ -112,15 +115,38 @@ mod tests {
         assert!(v > 100.0 && v < 2100.0, "{v}");
     }
 
+    fn status(frames: u64) -> RunStatus {
+        RunStatus {
+            run_id: "ab".into(),
+            scene: "s.toml".into(),
+            output: "o.mcap".into(),
+            phase: "running".into(),
+            sim_time: 0.5,
+            t_end: 1.0,
+            step: 10,
+            steps_per_s: None,
+            frames,
+            ftle_backward: 0,
+            ftle_forward: 0,
+            ftle: true,
+            forward_lag: 5,
+            wall_s: 1.0,
+            processes: Vec::new(),
+            failures: Vec::new(),
+            live_url: None,
+            stall: None,
+        }
+    }
+
     #[test]
-    fn status_file_is_replaced_whole() {
+    fn status_file_is_replaced_whole_and_reads_back_typed() {
         let p = std::env::temp_dir().join(format!("launch-status-{}.json", std::process::id()));
         let mut f = StatusFile::new(p.clone());
         assert!(f.due());
-        f.write(&json!({"a": 1}));
-        f.write(&json!({"a": 2}));
-        let v: Value = serde_json::from_str(&std::fs::read_to_string(&p).unwrap()).unwrap();
-        assert_eq!(v["a"], 2);
+        f.write(&status(1));
+        f.write(&status(2));
+        let v: RunStatus = serde_json::from_str(&std::fs::read_to_string(&p).unwrap()).unwrap();
+        assert_eq!(v, status(2));
         assert!(!p.with_extension("json.tmp").exists());
         f.remove();
         assert!(!p.exists());

@@ -3,6 +3,7 @@
 
 use crate::store::{Latest, StreamCounts};
 use serde_json::{json, Value};
+use sph_wire::messages::RunStatus;
 use std::path::Path;
 use std::time::SystemTime;
 
@@ -33,8 +34,9 @@ pub fn own_memory_mb() -> (Option<f64>, Option<f64>) {
     sph_wire::proc_memory_mb("self")
 }
 
-/// The launch status file as JSON plus its age (s); `None` without a file.
-pub fn launch_status(path: &Path) -> (Value, Option<f64>) {
+/// The launch status file ([`RunStatus`], the type launch writes) plus its
+/// age (s); `None` without a readable file.
+pub fn read_launch_status(path: &Path) -> (Option<RunStatus>, Option<f64>) {
     let age = std::fs::metadata(path)
         .and_then(|m| m.modified())
         .ok()
@@ -42,7 +44,15 @@ pub fn launch_status(path: &Path) -> (Value, Option<f64>) {
         .map(|d| d.as_secs_f64());
     let v = std::fs::read_to_string(path)
         .ok()
-        .and_then(|t| serde_json::from_str::<Value>(&t).ok())
+        .and_then(|t| serde_json::from_str::<RunStatus>(&t).ok());
+    (v, age)
+}
+
+/// The launch status file as JSON plus its age (s); `Null` without a file.
+pub fn launch_status(path: &Path) -> (Value, Option<f64>) {
+    let (v, age) = read_launch_status(path);
+    let v = v
+        .and_then(|s| serde_json::to_value(s).ok())
         .unwrap_or(Value::Null);
     (v, age)
 }

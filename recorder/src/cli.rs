@@ -38,7 +38,7 @@ pub enum Command {
         /// Seconds to wait for the publishers.
         #[arg(long, default_value_t = 60.0)]
         ready_timeout: f64,
-        /// Print `REC <topic> <index> <time> <step>` per message on stdout.
+        /// Print one `@sph-lcs {"msg":"recorded",…}` line per message on stdout.
         #[arg(long)]
         progress_lines: bool,
         /// zstd level (1 keeps up with the disk here; 3 does not).
@@ -109,6 +109,17 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 s.output.display(),
                 s.end
             );
+            let done =
+                sph_wire::messages::Message::RecorderDone(sph_wire::messages::RecorderDone {
+                    frames: s.frames,
+                    frames_sent: s.frames_sent,
+                    ftle_backward: s.ftle_backward,
+                    ftle_forward: s.ftle_forward,
+                    bytes: s.bytes,
+                    output: s.output.display().to_string(),
+                    end: format!("{:?}", s.end),
+                });
+            eprintln!("{}", done.line());
             Ok(match s.end {
                 EndReason::Complete => ExitCode::SUCCESS,
                 EndReason::PublisherLost(stream) => {

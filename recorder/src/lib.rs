@@ -87,8 +87,8 @@ pub struct RecordOptions {
     pub metadata: BTreeMap<String, String>,
     /// How long to wait for the publishers to appear.
     pub ready_timeout: Duration,
-    /// Print one `REC <topic> <index> <time>` line per recorded message on stdout
-    /// (for `launch`'s progress bar).
+    /// Print one [`sph_wire::messages::Recorded`] line per recorded message on
+    /// stdout (for `launch`'s progress bar).
     pub progress_lines: bool,
     /// MCAP writer settings.
     pub writer: WriterOptions,
@@ -151,7 +151,13 @@ impl<R: WireRecord> Tracked<R> {
                 sink.write_header(&header_json(self.topic, &h), &h)?;
                 self.count += 1;
                 if progress {
-                    println!("REC {} {} {:e} {}", self.topic, h.index, h.time, h.step);
+                    let m = sph_wire::messages::Message::Recorded(sph_wire::messages::Recorded {
+                        topic: self.topic.to_string(),
+                        index: h.index,
+                        time: h.time,
+                        step: h.step,
+                    });
+                    println!("{}", m.line());
                     let _ = std::io::stdout().flush();
                 }
                 Ok(true)

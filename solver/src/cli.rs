@@ -6,9 +6,8 @@ use crate::sim::{Progress, RunSummary, Simulation};
 use clap::{Args, Parser, Subcommand};
 use glam::{DVec2, DVec3};
 use sph_core::{FrameSink, Vector};
-use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 /// δ-SPH solver of sph-lcs.
 #[derive(Debug, Parser)]
@@ -92,6 +91,15 @@ pub fn main_with(cli: Cli) -> anyhow::Result<()> {
         summary.wall,
         summary.particle_steps_per_second()
     );
+    let done = sph_wire::messages::Message::SolverDone(sph_wire::messages::SolverDone {
+        fluid_particles: summary.fluid_particles as u64,
+        ghost_particles: summary.ghost_particles as u64,
+        steps: summary.steps,
+        frames: summary.frames,
+        wall_s: summary.wall,
+        particle_steps_per_s: summary.particle_steps_per_second(),
+    });
+    eprintln!("{}", done.line());
     eprint!("{}", summary.timers.table());
     Ok(())
 }
@@ -134,85 +142,55 @@ fn run_dim<V: Vector>(scene: Scene, text: &str, args: &RunArgs) -> anyhow::Resul
     Ok(summary)
 }
 
-/// A one-line progress bar on stderr: sim time, steps/s, ETA.
+/// The progress bar of a standalone run: the shared [`sph_wire::progress`]
+/// bar fed from the solver's [`Progress`] callback.
 pub struct ProgressLine {
-    start: Instant,
-    last: Instant,
-    quiet: bool,
-    last_step: u64,
+    bar: sph_wire::progress::ProgressBar,
 }
 
 impl ProgressLine {
-    /// A new progress line; `quiet` prints a plain line every 5 s instead.
+    /// A new progress line; `quiet` prints a plain line every 5 s instead
+    /// of redrawing (as it does anyway when stderr is not a terminal).
     pub fn new(quiet: bool) -> Self {
-        let now = Instant::now();
+        use std::io::IsTerminal;
+        let tty = !quiet && std::io::stderr().is_terminal();
         ProgressLine {
-            start: now,
-            last: now,
-            quiet,
-            last_step: 0,
+            bar: sph_wire::progress::ProgressBar::new(tty),
         }
     }
 
-    /// Redraw (at most 5 times a second).
+    /// Redraw when due (and at the end time).
     pub fn update(&mut self, p: &Progress) {
-        let now = Instant::now();
-        let period = if self.quiet { 5.0 } else { 0.2 };
-        if (now - self.last).as_secs_f64() < period && p.time < p.end {
-            return;
-        }
-        let wall = (now - self.start).as_secs_f64();
-        let rate = (p.step - self.last_step) as f64 / (now - self.last).as_secs_f64().max(1e-9);
-        self.last = now;
-        self.last_step = p.step;
-        let frac = (p.time / p.end).clamp(0.0, 1.0);
-        let eta = if frac > 0.0 {
-            wall * (1.0 - frac) / frac
-        } else {
-            f64::NAN
+        let st = sph_wire::progress::ProgressState {
+            time: p.time,
+            end: p.end,
+            step: p.step,
+            frames: p.frames,
+            ftle: None,
         };
-        let width = 30;
-        let filled = (frac * width as f64) as usize;
-        let bar: String = "#".repeat(filled) + &"-".repeat(width - filled);
-        let mut err = std::io::stderr().lock();
-        if self.quiet {
-            let _ = writeln!(
-                err,
-                "progress t={:.4} end={} step={} frames={} steps_per_s={:.1} eta_s={:.0}",
-                p.time, p.end, p.step, p.frames, rate, eta
-            );
-        } else {
-            let _ = write!(
-                err,
-                "\r[{bar}] t = {:.4}/{} s  step {}  {:.0} steps/s  frames {}  ETA {}   ",
-                p.time,
-                p.end,
-                p.step,
-                rate,
-                p.frames,
-                fmt_eta(eta)
-            );
-        }
-        let _ = err.flush();
+        self.bar.draw(&st, p.time >= p.end);
     }
 
     /// End the line.
     pub fn finish(&mut self) {
-        if !self.quiet {
-            eprintln!();
-        }
+        self.bar.finish();
     }
-}
-
-fn fmt_eta(s: f64) -> String {
-    if !s.is_finite() {
-        return "--".into();
-    }
-    let s = s.round() as u64;
-    format!("{}:{:02}", s / 60, s % 60)
 }
 
 /// Load a scene file (convenience for tests and tools).
 pub fn load_scene(path: &Path) -> Result<Scene, crate::scene::SceneLoadError> {
     Scene::load(path)
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn a_sink_error_is_printed_once_in_the_error_chain() {
+        let e = crate::sim::RunError::from(sph_core::SinkWriteError {
+            sink: "shm".into(),
+            message: "interrupted by SIGINT/SIGTERM".into(),
+        });
+        let text = format!("{:#}", anyhow::Error::from(e));
+        assert_eq!(text, "output: shm: interrupted by SIGINT/SIGTERM");
+    }
 }

@@ -95,9 +95,17 @@ pub enum RunError {
         /// The first offending particles, formatted.
         particles: String,
     },
-    /// An output sink failed (or asked the run to stop).
+    /// An output sink failed (or asked the run to stop). Its message is in
+    /// this one's text, so it is not also a `source` (an error chain would
+    /// print it twice: "shm: interrupted …: shm: interrupted …").
     #[error("output: {0}")]
-    Sink(#[from] SinkWriteError),
+    Sink(SinkWriteError),
+}
+
+impl From<SinkWriteError> for RunError {
+    fn from(e: SinkWriteError) -> Self {
+        RunError::Sink(e)
+    }
 }
 
 /// Progress of a run, passed to the progress callback.

@@ -35,8 +35,8 @@ fn alive(pid: i32) -> bool {
     unsafe { libc::kill(pid, 0) == 0 }
 }
 
-/// Shared-memory and iceoryx2 files left by a run prefix (the one 16-byte
-/// `…global_mgmt` file per prefix is expected to remain).
+/// Shared-memory and iceoryx2 files left by a run prefix (the 16-byte
+/// `…global_mgmt` file included) and launch's run directory in the temp dir.
 fn leftovers(prefix: &str) -> Vec<String> {
     fn walk(dir: &Path, prefix: &str, depth: usize, out: &mut Vec<String>) {
         let Ok(rd) = std::fs::read_dir(dir) else {
@@ -45,7 +45,7 @@ fn leftovers(prefix: &str) -> Vec<String> {
         for e in rd.flatten() {
             let path = e.path();
             let n = e.file_name().to_string_lossy().into_owned();
-            if n.contains(prefix) && !n.contains("global_mgmt") {
+            if n.contains(prefix) {
                 out.push(path.display().to_string());
             } else if depth > 0 && path.is_dir() {
                 walk(&path, prefix, depth - 1, out);
@@ -55,6 +55,7 @@ fn leftovers(prefix: &str) -> Vec<String> {
     let mut v = Vec::new();
     walk(Path::new("/dev/shm"), prefix, 0, &mut v);
     walk(Path::new("/tmp/iceoryx2"), prefix, 3, &mut v);
+    walk(&std::env::temp_dir(), prefix, 0, &mut v);
     v
 }
 
@@ -222,6 +223,21 @@ fn kill_case(victim: &str) {
         leftovers(&prefix)
     );
     if victim == "recorder" {
+        // The summary says what is in the file, not what was recorded.
+        let out_text = l.out();
+        assert!(
+            out_text.contains("NOT FINISHED: the recorder killed by SIGKILL"),
+            "{out_text}"
+        );
+        let readable = recording_readable_frames(&out);
+        assert!(
+            out_text.contains(&format!("frames    {readable} readable as it is")),
+            "the count a reader gets ({readable}):\n{out_text}"
+        );
+        assert!(
+            out_text.contains(&format!("recover   recorder recover {}", out.display())),
+            "{out_text}"
+        );
         let st = Command::new(pipeline_bins().join("recorder"))
             .arg("recover")
             .arg(&out)
@@ -633,4 +649,234 @@ fn real_solver_3d_under_launch_matches_offline_ftle() {
     );
     assert!(n > 0);
     assert!(worst <= 1e-12, "daemon vs offline FTLE differ by {worst}");
+}
+
+/// Particle frames an MCAP reader gets from `path` as it is, before the first
+/// unreadable record (independent of launch and the recorder).
+fn recording_readable_frames(path: &Path) -> usize {
+    let buf = std::fs::read(path).expect("file");
+    let Ok(stream) = mcap::MessageStream::new(&buf) else {
+        return 0;
+    };
+    stream
+        .map_while(Result::ok)
+        .filter(|m| m.channel.topic == "/particles")
+        .count()
+}
+
+fn synthetic_args<'a>(scene: &'a Path, out: &'a Path, bins: &'a Path) -> Vec<&'a str> {
+    vec![
+        scene.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "--bin-dir",
+        bins.to_str().unwrap(),
+    ]
+}
+
+const ENDLESS: &[(&str, &str)] = &[
+    ("SYNTH_FRAMES", "100000"),
+    ("SYNTH_SLEEP_MS", "20"),
+    ("SYNTH_NX", "40"),
+];
+
+/// SIGSTOP of a lossless subscriber: launch names it within seconds, then
+/// stops the run at `--stall-limit` with exit code 4, every frame received kept.
+fn stall_case(victim: &str) {
+    let dir = tmpdir(&format!("stall-{victim}"));
+    let bins = synthetic_bin_dir(&dir);
+    let scene = synthetic_scene(&dir);
+    let out = dir.join("run.mcap");
+    let mut args = synthetic_args(&scene, &out, &bins);
+    args.extend(["--stall-limit", "4"]);
+    let mut l = start_launch(&args, &dir, ENDLESS);
+    let (prefix, pids) = l.pids();
+    std::thread::sleep(Duration::from_millis(1500));
+    let pid = pids.iter().find(|(n, _)| n == victim).expect("victim").1;
+    // SAFETY: kill(2) of a child of the launch we started.
+    unsafe { libc::kill(pid, libc::SIGSTOP) };
+    let t = Instant::now();
+    let line = l.wait_line(
+        &format!("held back by {victim} (pid {pid})"),
+        Duration::from_secs(20),
+    );
+    let detected = t.elapsed();
+    eprintln!("SIGSTOP {victim}: named after {detected:?}: {line}");
+    let st = l.wait(Duration::from_secs(60));
+    let stopped = t.elapsed();
+    eprintln!("SIGSTOP {victim}: run stopped after {stopped:?}");
+    let err = l.err();
+    assert_eq!(st.code(), Some(4), "exit code of a stalled run:\n{err}");
+    assert!(
+        err.contains(&format!("{victim} (pid {pid}) stalled the run")),
+        "{err}"
+    );
+    assert!(stopped >= Duration::from_secs(4), "not before the limit");
+    for (n, p) in &pids {
+        assert!(!alive(*p), "{n} still alive");
+    }
+    assert!(leftovers(&prefix).is_empty(), "{:?}", leftovers(&prefix));
+    let rec = recording::read(&out);
+    assert!(rec.indexed, "the recorder finished its file");
+    assert!(!rec.particles.is_empty());
+    let summary = l.out();
+    assert!(
+        summary.contains(&format!("frames    {}\n", rec.particles.len())),
+        "summary counts what is in the file:\n{summary}"
+    );
+}
+
+#[test]
+fn a_stopped_ftle_daemon_is_named_and_the_run_stops_at_the_stall_limit() {
+    stall_case("ftle-daemon");
+}
+
+#[test]
+fn a_stopped_recorder_is_named_and_the_run_stops_at_the_stall_limit() {
+    stall_case("recorder");
+}
+
+#[test]
+fn an_existing_output_is_refused_unless_overwrite() {
+    let dir = tmpdir("exists");
+    let bins = synthetic_bin_dir(&dir);
+    let scene = synthetic_scene(&dir);
+    let out = dir.join("run.mcap");
+    std::fs::write(&out, b"an earlier recording").expect("file");
+    let mut l = start_launch(
+        &synthetic_args(&scene, &out, &bins),
+        &dir,
+        &[("SYNTH_FRAMES", "5")],
+    );
+    let st = l.wait(Duration::from_secs(30));
+    assert_eq!(st.code(), Some(1), "{}", l.err());
+    assert!(l.err().contains("--overwrite"), "{}", l.err());
+    assert!(!l.err().contains("launch: pids"), "nothing started");
+    assert_eq!(std::fs::read(&out).unwrap(), b"an earlier recording");
+    let mut args = synthetic_args(&scene, &out, &bins);
+    args.push("--overwrite");
+    let mut l = start_launch(&args, &dir, &[("SYNTH_FRAMES", "5")]);
+    let st = l.wait(Duration::from_secs(60));
+    assert!(st.success(), "{}", l.err());
+    assert_eq!(recording::read(&out).particles.len(), 5);
+}
+
+#[test]
+fn a_second_launch_on_the_same_output_is_refused_even_with_overwrite() {
+    let dir = tmpdir("same-out");
+    let bins = synthetic_bin_dir(&dir);
+    let scene = synthetic_scene(&dir);
+    let out = dir.join("run.mcap");
+    let mut first = start_launch(&synthetic_args(&scene, &out, &bins), &dir, ENDLESS);
+    let _ = first.pids();
+    let sub = dir.join("second");
+    std::fs::create_dir_all(&sub).unwrap();
+    let mut args = synthetic_args(&scene, &out, &bins);
+    args.push("--overwrite");
+    let mut second = start_launch(&args, &sub, ENDLESS);
+    let st = second.wait(Duration::from_secs(30));
+    assert_eq!(st.code(), Some(1), "{}", second.err());
+    assert!(
+        second.err().contains("another launch is writing"),
+        "{}",
+        second.err()
+    );
+    // SAFETY: kill(2) of the launch we started.
+    unsafe { libc::kill(first.child.id() as i32, libc::SIGTERM) };
+    assert_eq!(first.wait(Duration::from_secs(30)).code(), Some(130));
+    let rec = recording::read(&out);
+    assert!(rec.indexed && !rec.particles.is_empty());
+}
+
+#[test]
+fn a_scene_from_a_pipe_or_fifo_is_read_once_and_handed_on() {
+    let dir = tmpdir("fifo");
+    let fifo = dir.join("scene.toml");
+    let c = std::ffi::CString::new(fifo.to_str().unwrap()).unwrap();
+    // SAFETY: mkfifo on a path in our own temp dir.
+    assert_eq!(unsafe { libc::mkfifo(c.as_ptr(), 0o600) }, 0);
+    let out = dir.join("tg.mcap");
+    let mut l = start_launch(
+        &[
+            fifo.to_str().unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+            "--end",
+            "0.02",
+            "--no-ftle",
+        ],
+        &dir,
+        &[],
+    );
+    std::thread::sleep(Duration::from_millis(300));
+    let text = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../launch/scenes/taylor_green_2d.toml"),
+    )
+    .unwrap();
+    // Opening the FIFO for writing only returns once launch has it open.
+    std::fs::write(&fifo, &text).expect("write the scene into the FIFO");
+    let st = l.wait(Duration::from_secs(300));
+    assert!(st.success(), "{}", l.err());
+    let rec = recording::read(&out);
+    assert!(!rec.particles.is_empty());
+    assert!(
+        rec.attachments.iter().any(|a| a == "scene.toml"),
+        "{:?}",
+        rec.attachments
+    );
+}
+
+#[test]
+fn sigterm_to_launch_waiting_on_a_fifo_scene_stops_it() {
+    let dir = tmpdir("fifo-wait");
+    let fifo = dir.join("scene.toml");
+    let c = std::ffi::CString::new(fifo.to_str().unwrap()).unwrap();
+    // SAFETY: mkfifo on a path in our own temp dir.
+    assert_eq!(unsafe { libc::mkfifo(c.as_ptr(), 0o600) }, 0);
+    let mut l = start_launch(&[fifo.to_str().unwrap()], &dir, &[]);
+    std::thread::sleep(Duration::from_millis(500));
+    // SAFETY: kill(2) of the launch we started.
+    unsafe { libc::kill(l.child.id() as i32, libc::SIGTERM) };
+    let t = Instant::now();
+    let st = l.wait(Duration::from_secs(10));
+    eprintln!(
+        "launch on a FIFO without writer stopped {:?} after SIGTERM",
+        t.elapsed()
+    );
+    assert_eq!(st.code(), Some(130), "{}", l.err());
+}
+
+#[test]
+fn what_a_killed_launch_left_is_removed_by_the_next_run() {
+    let dir = tmpdir("stale");
+    let bins = synthetic_bin_dir(&dir);
+    let scene = synthetic_scene(&dir);
+    let out = dir.join("run.mcap");
+    let mut l = start_launch(&synthetic_args(&scene, &out, &bins), &dir, ENDLESS);
+    let (prefix, pids) = l.pids();
+    std::thread::sleep(Duration::from_millis(500));
+    // kill -9 of launch, then of its orphans (as a user's `kill -9` of the group would).
+    l.child.kill().expect("kill -9 launch");
+    let _ = l.child.wait();
+    for (_, p) in &pids {
+        // SAFETY: kill(2) of processes the killed launch started.
+        unsafe { libc::kill(*p, libc::SIGKILL) };
+    }
+    std::thread::sleep(Duration::from_millis(300));
+    assert!(
+        !leftovers(&prefix).is_empty(),
+        "a killed launch leaves files"
+    );
+    let out2 = dir.join("run2.mcap");
+    let mut next = start_launch(
+        &synthetic_args(&scene, &out2, &bins),
+        &dir.join("."),
+        &[("SYNTH_FRAMES", "3")],
+    );
+    assert!(
+        next.wait(Duration::from_secs(60)).success(),
+        "{}",
+        next.err()
+    );
+    assert!(leftovers(&prefix).is_empty(), "{:?}", leftovers(&prefix));
 }

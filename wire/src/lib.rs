@@ -6,10 +6,16 @@
 //! - [`transport`]: the one place where `Config` (per-run prefix), service
 //!   names, QoS and the ready handshake are defined; [`StreamPublisher`] and
 //!   [`StreamSubscriber`] used by every process.
+//! - [`messages`]: the lines and the status file the processes exchange,
+//!   as serde types (one definition for writer and reader).
+//! - [`progress`]: the progress bar of `solver` and `launch`.
 //! - [`ShmFrameSink`]: the solver's [`sph_core::FrameSink`] that writes each
 //!   frame straight into a loaned shared-memory slice.
 #![warn(missing_docs)]
 
+pub mod leftovers;
+pub mod messages;
+pub mod progress;
 pub mod records;
 pub mod transport;
 

@@ -59,6 +59,9 @@ pub const SUBSCRIBER_BORROWED: usize = 2;
 pub const MAX_SUBSCRIBERS: usize = 8;
 /// How often blocking loops check for dead peers.
 pub const LIVENESS_PERIOD: Duration = Duration::from_millis(200);
+/// A publisher waiting this long on a full lossless subscriber says so on
+/// stderr (a [`crate::messages::Stall`] line), and again every period.
+pub const STALL_REPORT_PERIOD: Duration = Duration::from_secs(1);
 /// Ready event ids from here on belong to lossy live views (ignored by the handshake).
 const LIVE_VIEW_EVENT_IDS: usize = 40;
 /// Port name of lossy subscribers.
@@ -150,12 +153,13 @@ impl SubscriberRole {
     }
 
     /// Port name of the subscriber; the publisher recognises lossy
-    /// subscribers by the [`LIVE_VIEW_PORT`] name.
-    fn port_name(self) -> &'static str {
+    /// subscribers by the [`LIVE_VIEW_PORT`] name, and names a lossless one
+    /// that holds it back by its port name (the role's node name).
+    fn port_name(self) -> String {
         if self.is_lossy() {
-            LIVE_VIEW_PORT
+            LIVE_VIEW_PORT.into()
         } else {
-            "lossless"
+            self.node_name()
         }
     }
 
@@ -225,6 +229,7 @@ pub fn any_dead_node(config: &Config) -> bool {
 #[derive(Debug, Clone)]
 pub struct WireNode {
     node: Rc<Node<ipc::Service>>,
+    name: String,
     config: Config,
     prefix: String,
     data_listener: Rc<std::cell::OnceCell<Listener<ipc::Service>>>,
@@ -244,6 +249,7 @@ impl WireNode {
         let _ = stop_requested(); // make sure the signal handler is installed
         Ok(Self {
             node: Rc::new(node),
+            name: name.to_string(),
             config,
             prefix: prefix.to_string(),
             data_listener: Rc::new(std::cell::OnceCell::new()),
@@ -355,6 +361,9 @@ pub struct PublisherStats {
     /// views are known before their queue can fill (the list is re-read
     /// before every send).
     pub waited_on_live_view: bool,
+    /// Stall lines printed (one per [`STALL_REPORT_PERIOD`] of a wait on a
+    /// lossless subscriber).
+    pub stall_reports: u64,
 }
 
 #[derive(Debug, Default)]
@@ -362,6 +371,10 @@ struct HandlerCounts {
     live_view_discards: std::sync::atomic::AtomicU64,
     lossless_retries: std::sync::atomic::AtomicU64,
     retried_on: Mutex<HashSet<u128>>,
+    /// Port name of every connected subscriber by id (for stall reports).
+    names: Mutex<std::collections::HashMap<u128, String>>,
+    /// Stall reports printed.
+    stall_reports: std::sync::atomic::AtomicU64,
 }
 
 /// Publisher of one stream with the ready handshake, bounded backpressure and
@@ -416,6 +429,7 @@ impl<R: WireRecord> StreamPublisher<R> {
             peer_died.clone(),
             lossy.clone(),
             counts.clone(),
+            (node.name.clone(), stream.service_name()),
         );
         let publisher = service
             .publisher_builder()
@@ -480,6 +494,7 @@ impl<R: WireRecord> StreamPublisher<R> {
     /// number of lossless subscribers.
     fn refresh_lossy(&self) -> usize {
         let mut ids = HashSet::new();
+        let mut names = std::collections::HashMap::new();
         let mut lossless = 0;
         self.service.dynamic_config().list_subscribers(|d| {
             if d.subscriber_name.as_str() == LIVE_VIEW_PORT {
@@ -487,10 +502,17 @@ impl<R: WireRecord> StreamPublisher<R> {
             } else {
                 lossless += 1;
             }
+            names.insert(
+                d.subscriber_id.value(),
+                d.subscriber_name.as_str().to_string(),
+            );
             CallbackProgression::Continue
         });
         if let Ok(mut l) = self.lossy.lock() {
             *l = ids;
+        }
+        if let Ok(mut n) = self.counts.names.lock() {
+            *n = names;
         }
         lossless
     }
@@ -510,6 +532,7 @@ impl<R: WireRecord> StreamPublisher<R> {
             live_view_discards: self.counts.live_view_discards.load(Ordering::Relaxed),
             lossless_retries: self.counts.lossless_retries.load(Ordering::Relaxed),
             waited_on_live_view,
+            stall_reports: self.counts.stall_reports.load(Ordering::Relaxed),
         }
     }
 
@@ -622,15 +645,50 @@ impl<R: WireRecord> StreamPublisher<R> {
     }
 }
 
+/// Say on stderr that this publisher waits on `info`'s receiver, at most once
+/// per [`STALL_REPORT_PERIOD`] (the line launch turns into "held back by …").
+fn report_stall(
+    info: &BackpressureInfo,
+    counts: &HandlerCounts,
+    last: &Mutex<Option<Instant>>,
+    (publisher, stream): (&str, &str),
+) {
+    if info.elapsed_time < STALL_REPORT_PERIOD {
+        return;
+    }
+    let Ok(mut t) = last.lock() else { return };
+    if t.is_some_and(|t| t.elapsed() < STALL_REPORT_PERIOD) {
+        return;
+    }
+    *t = Some(Instant::now());
+    let subscriber = counts
+        .names
+        .lock()
+        .ok()
+        .and_then(|n| n.get(&info.receiver_port_id).cloned())
+        .unwrap_or_else(|| format!("subscriber {:x}", info.receiver_port_id));
+    let m = crate::messages::Message::Stall(crate::messages::Stall {
+        publisher: publisher.to_string(),
+        stream: stream.to_string(),
+        subscriber,
+        waited_s: info.elapsed_time.as_secs_f64(),
+    });
+    counts.stall_reports.fetch_add(1, Ordering::Relaxed);
+    eprintln!("{}", m.line());
+}
+
 /// Live views: discard. Everyone else lossless with a bound: retry while the receiver is alive; give up on this
 /// delivery (and flag it) when a node of the run died or a stop was requested.
+/// A wait over [`STALL_REPORT_PERIOD`] is reported ([`report_stall`]).
 fn backpressure_handler(
     config: Config,
     peer_died: Arc<AtomicBool>,
     lossy: Arc<Mutex<HashSet<u128>>>,
     counts: Arc<HandlerCounts>,
+    (publisher, stream): (String, &'static str),
 ) -> impl Fn(&BackpressureInfo) -> BackpressureAction + Send + 'static {
     let last = Mutex::new(Instant::now());
+    let last_stall = Mutex::new(None);
     move |info: &BackpressureInfo| {
         if lossy
             .lock()
@@ -647,6 +705,7 @@ fn backpressure_handler(
         if let Ok(mut r) = counts.retried_on.lock() {
             r.insert(info.receiver_port_id);
         }
+        report_stall(info, &counts, &last_stall, (&publisher, stream));
         if info.elapsed_time < LIVENESS_PERIOD {
             return BackpressureAction::Retry;
         }
@@ -713,7 +772,7 @@ impl<R: WireRecord> StreamSubscriber<R> {
         let service = node.open::<R>(stream)?;
         node.listen_for_data()?;
         let port =
-            PortName::new(role.port_name()).map_err(|e| WireError::iceoryx("port name", e))?;
+            PortName::new(&role.port_name()).map_err(|e| WireError::iceoryx("port name", e))?;
         let subscriber = service
             .subscriber_builder()
             .name(&port)

@@ -10,7 +10,10 @@ fn main() -> ExitCode {
         }
         Err(e) => {
             eprintln!("launch: error: {e}");
-            ExitCode::FAILURE
+            match e {
+                launch::LaunchError::Interrupted => ExitCode::from(launch::EXIT_INTERRUPTED),
+                _ => ExitCode::FAILURE,
+            }
         }
     }
 }

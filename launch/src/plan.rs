@@ -1,0 +1,391 @@
+//! Plan: everything decided before a process starts — which binaries, the
+//! scene (read once, checked), the output file (refused when it exists or
+//! another run holds it), and each process's command line. Pure except for
+//! [`Plan::make`]'s file system look-ups, so the command lines are unit-tested.
+
+use crate::scene_input::{RunDir, SceneFacts, SceneText};
+use crate::{LaunchError, LaunchOptions, LivePort};
+use std::path::{Path, PathBuf};
+
+/// One process to start.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ProcSpec {
+    /// Short name (`solver`, `ftle-daemon`, `recorder`, `live-view`, `foxglove-bridge`).
+    pub name: &'static str,
+    /// The executable.
+    pub exe: PathBuf,
+    /// Its arguments.
+    pub args: Vec<String>,
+    /// The run fails when an essential process fails; optional ones are reported.
+    pub essential: bool,
+    /// Pipe its stdout to launch (the recorder's progress lines).
+    pub stdout: bool,
+}
+
+/// The whole run, decided.
+#[derive(Debug)]
+pub struct Plan {
+    /// iceoryx2 prefix of the run.
+    pub prefix: String,
+    /// Run id (headers, metadata).
+    pub run_id: u64,
+    /// The scene as the user named it (for messages).
+    pub scene_label: String,
+    /// The private copy every process reads.
+    pub scene_path: PathBuf,
+    /// End time of the run (s).
+    pub t_end: f64,
+    /// The MCAP file.
+    pub output: PathBuf,
+    /// Status file for the live view (with `--live`).
+    pub status_file: Option<PathBuf>,
+    /// Processes in start order: optional ones first (so they are connected
+    /// before the first frame), then recorder, daemon, solver.
+    pub procs: Vec<ProcSpec>,
+    /// Stall limit (s).
+    pub stall_limit: f64,
+    /// The FTLE daemon runs.
+    pub ftle: bool,
+    /// FTLE⁽⁺⁾ lag (frames).
+    pub forward_lag: usize,
+}
+
+/// The binaries of a run, found next to launch (or in `--bin-dir`).
+#[derive(Debug, Clone)]
+pub struct Bins {
+    dir: PathBuf,
+}
+
+impl Bins {
+    /// `--bin-dir` or launch's own directory.
+    pub fn locate(opts: &LaunchOptions) -> Result<Self, LaunchError> {
+        let dir = match &opts.bin_dir {
+            Some(d) => d.clone(),
+            None => std::env::current_exe()
+                .map_err(crate::io("locating launch's executable"))?
+                .parent()
+                .map(Path::to_path_buf)
+                .unwrap_or_default(),
+        };
+        Ok(Self { dir })
+    }
+
+    /// A binary; an error naming it when it is missing.
+    pub fn get(&self, name: &str) -> Result<PathBuf, LaunchError> {
+        let p = self.dir.join(name);
+        if p.is_file() {
+            Ok(p)
+        } else {
+            Err(LaunchError::MissingBinary(p))
+        }
+    }
+}
+
+/// The identity of a run: its prefix, id and private directory.
+#[derive(Debug, Clone)]
+pub struct RunIds {
+    /// iceoryx2 prefix (`sphlcs_<pid>_<nanos>_`).
+    pub prefix: String,
+    /// Run id.
+    pub run_id: u64,
+    /// The command line recorded in the file's metadata.
+    pub cmdline: String,
+}
+
+impl RunIds {
+    /// A fresh identity for this process.
+    pub fn fresh() -> Self {
+        let run_id = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map(|d| d.as_secs())
+            .unwrap_or(0)
+            ^ (u64::from(std::process::id()) << 32);
+        Self {
+            prefix: sph_wire::new_run_prefix(),
+            run_id,
+            cmdline: std::env::args().collect::<Vec<_>>().join(" "),
+        }
+    }
+}
+
+impl Plan {
+    /// Decide the run: `scene` was read once ([`SceneText`]) and copied into
+    /// the run's directory; `facts` are what launch needs from it.
+    pub fn build(
+        opts: &LaunchOptions,
+        bins: &Bins,
+        ids: &RunIds,
+        scene: &SceneText,
+        facts: &SceneFacts,
+        dir: &RunDir,
+    ) -> Result<Self, LaunchError> {
+        let solver = bins.get("solver")?;
+        let recorder = bins.get("recorder")?;
+        let daemon = (!opts.no_ftle)
+            .then(|| bins.get("ftle-daemon"))
+            .transpose()?;
+        let live_bin = opts.live.map(|_| bins.get("live-view")).transpose()?;
+        let fox_bin = opts
+            .foxglove
+            .map(|_| bins.get("foxglove-bridge"))
+            .transpose()?;
+        let t_end = opts.end.unwrap_or(facts.end);
+        let output = opts.output.clone().unwrap_or_else(|| {
+            PathBuf::from(format!("{}-{:x}.mcap", facts.file_stem(), ids.run_id))
+        });
+        let scene_path = dir.scene_path(scene);
+        let sp = scene_path.display().to_string();
+        let status_file = live_bin.as_ref().map(|_| dir.path().join("status.json"));
+        let prefix = ids.prefix.clone();
+        let mut procs = Vec::new();
+        if let (Some(exe), Some(port)) = (fox_bin, opts.foxglove) {
+            let mut args = vec!["--ipc-prefix".to_string(), prefix.clone()];
+            push_port(&mut args, port);
+            procs.push(optional("foxglove-bridge", exe, args));
+        }
+        if let (Some(exe), Some(port), Some(sf)) = (live_bin, opts.live, &status_file) {
+            let mut args = vec![
+                "--ipc-prefix".into(),
+                prefix.clone(),
+                "--status-file".into(),
+                sf.display().to_string(),
+                "--scene".into(),
+                sp.clone(),
+            ];
+            push_port(&mut args, port);
+            procs.push(optional("live-view", exe, args));
+        }
+        let mut rec = ProcSpec {
+            stdout: true,
+            ..optional(
+                "recorder",
+                recorder,
+                recorder_args(
+                    opts,
+                    ids,
+                    &scene.label,
+                    &sp,
+                    &output,
+                    t_end,
+                    daemon.is_some(),
+                ),
+            )
+        };
+        rec.essential = true;
+        procs.push(rec);
+        if let Some(exe) = daemon.clone() {
+            let mut args = vec![
+                "--ipc-prefix".into(),
+                prefix.clone(),
+                "--forward-lag".into(),
+                opts.forward_lag.to_string(),
+                "--threads".into(),
+                opts.ftle_threads.to_string(),
+            ];
+            if let Some(w) = opts.backward_window {
+                args.extend(["--backward-window".into(), w.to_string()]);
+            }
+            for p in &facts.periodic {
+                args.extend(["--periodic".into(), p.clone()]);
+            }
+            procs.push(ProcSpec {
+                essential: true,
+                ..optional("ftle-daemon", exe, args)
+            });
+        }
+        let mut args = vec![
+            sp,
+            "--ipc-prefix".into(),
+            prefix.clone(),
+            "--ipc-subscribers".into(),
+            if daemon.is_some() { "2" } else { "1" }.into(),
+            "--run-id".into(),
+            ids.run_id.to_string(),
+            "--quiet".into(),
+        ];
+        if let Some(e) = opts.end {
+            args.extend(["--end".into(), e.to_string()]);
+        }
+        if let Some(t) = opts.solver_threads {
+            args.extend(["--threads".into(), t.to_string()]);
+        }
+        if opts.allow_large {
+            args.push(crate::SOLVER_ALLOW_LARGE_FLAG.into());
+        }
+        procs.push(ProcSpec {
+            essential: true,
+            ..optional("solver", solver, args)
+        });
+        Ok(Plan {
+            prefix,
+            run_id: ids.run_id,
+            scene_label: scene.label.clone(),
+            scene_path,
+            t_end,
+            output,
+            status_file,
+            procs,
+            stall_limit: opts.stall_limit,
+            ftle: daemon.is_some(),
+            forward_lag: opts.forward_lag,
+        })
+    }
+}
+
+fn optional(name: &'static str, exe: PathBuf, args: Vec<String>) -> ProcSpec {
+    ProcSpec {
+        name,
+        exe,
+        args,
+        essential: false,
+        stdout: false,
+    }
+}
+
+fn push_port(args: &mut Vec<String>, port: LivePort) {
+    if let LivePort::Port(p) = port {
+        args.extend(["--port".into(), p.to_string()]);
+    }
+}
+
+fn recorder_args(
+    opts: &LaunchOptions,
+    ids: &RunIds,
+    scene_label: &str,
+    scene_path: &str,
+    output: &Path,
+    t_end: f64,
+    ftle: bool,
+) -> Vec<String> {
+    let mut a: Vec<String> = vec![
+        "record".into(),
+        "--ipc-prefix".into(),
+        ids.prefix.clone(),
+        "-o".into(),
+        output.display().to_string(),
+        "--scene".into(),
+        scene_path.into(),
+        "--progress-lines".into(),
+    ];
+    if ftle {
+        a.push("--ftle".into());
+    }
+    for (k, v) in [
+        ("launch_command_line", ids.cmdline.clone()),
+        ("launch_version", env!("CARGO_PKG_VERSION").to_string()),
+        ("run_id", ids.run_id.to_string()),
+        ("scene_path", scene_label.to_string()),
+        ("scene_end", t_end.to_string()),
+        ("ftle", ftle.to_string()),
+        ("forward_lag_frames", opts.forward_lag.to_string()),
+        (
+            "backward_window_frames",
+            opts.backward_window
+                .map(|w| w.to_string())
+                .unwrap_or_else(|| "solver-ref-pos".into()),
+        ),
+    ] {
+        a.push("--meta".into());
+        a.push(format!("{k}={v}"));
+    }
+    a
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    fn fake_bins(names: &[&str]) -> (tempdir::Dir, Bins) {
+        let d = tempdir::Dir::new("plan-bins");
+        for n in names {
+            std::fs::write(d.0.join(n), "").unwrap();
+        }
+        let b = Bins { dir: d.0.clone() };
+        (d, b)
+    }
+
+    mod tempdir {
+        /// A directory removed on drop.
+        pub struct Dir(pub std::path::PathBuf);
+        impl Dir {
+            pub fn new(tag: &str) -> Self {
+                let p = std::env::temp_dir().join(format!(
+                    "launch-test-{tag}-{}-{:?}",
+                    std::process::id(),
+                    std::thread::current().id()
+                ));
+                let _ = std::fs::remove_dir_all(&p);
+                std::fs::create_dir_all(&p).unwrap();
+                Self(p)
+            }
+        }
+        impl Drop for Dir {
+            fn drop(&mut self) {
+                let _ = std::fs::remove_dir_all(&self.0);
+            }
+        }
+    }
+
+    fn plan_for(args: &[&str], bins: &[&str]) -> Result<Plan, LaunchError> {
+        let (_d, b) = fake_bins(bins);
+        let opts = LaunchOptions::try_parse_from(args).unwrap();
+        let ids = RunIds {
+            prefix: "sphlcs_1_2_".into(),
+            run_id: 0xab,
+            cmdline: "launch x".into(),
+        };
+        let text = "name = \"tg 2d\"\n[domain]\nmin = [0.0, -1]\nmax = [1.0, 2.5]\nperiodic = [true, false]\n[time]\nend = 2\n";
+        let scene = SceneText {
+            label: "s.toml".into(),
+            file_name: "s.toml".into(),
+            text: text.into(),
+        };
+        let facts = SceneFacts::read(&scene).unwrap();
+        let dir = RunDir::at(_d.0.join("run"));
+        Plan::build(&opts, &b, &ids, &scene, &facts, &dir)
+    }
+
+    const ALL: &[&str] = &["solver", "recorder", "ftle-daemon", "live-view"];
+
+    #[test]
+    fn plan_starts_recorder_daemon_solver_with_the_run_prefix() {
+        let p = plan_for(&["launch", "s.toml", "--end", "0.5"], ALL).unwrap();
+        let names: Vec<_> = p.procs.iter().map(|s| s.name).collect();
+        assert_eq!(names, ["recorder", "ftle-daemon", "solver"]);
+        assert!(p.procs.iter().all(|s| s.essential));
+        assert_eq!(p.t_end, 0.5);
+        assert_eq!(p.output, PathBuf::from("tg_2d-ab.mcap"));
+        let solver = &p.procs[2].args;
+        assert_eq!(solver[0], p.scene_path.display().to_string());
+        let at = |a: &[String], k: &str| a.iter().position(|x| x == k).map(|i| a[i + 1].clone());
+        assert_eq!(at(solver, "--ipc-subscribers").as_deref(), Some("2"));
+        assert_eq!(at(solver, "--end").as_deref(), Some("0.5"));
+        assert_eq!(at(&p.procs[1].args, "--periodic").as_deref(), Some("x=0:1"));
+        for s in &p.procs {
+            assert_eq!(at(&s.args, "--ipc-prefix").as_deref(), Some("sphlcs_1_2_"));
+        }
+        let rec = &p.procs[0];
+        assert!(rec.stdout && rec.args.contains(&"--ftle".to_string()));
+        assert!(rec.args.contains(&"scene_path=s.toml".to_string()));
+    }
+
+    #[test]
+    fn plan_without_ftle_waits_for_one_subscriber_and_live_starts_first() {
+        let p = plan_for(&["launch", "s.toml", "--no-ftle", "--live=0"], ALL).unwrap();
+        let names: Vec<_> = p.procs.iter().map(|s| s.name).collect();
+        assert_eq!(names, ["live-view", "recorder", "solver"]);
+        assert!(!p.procs[0].essential);
+        let s = &p.procs[2].args;
+        let i = s.iter().position(|x| x == "--ipc-subscribers").unwrap();
+        assert_eq!(s[i + 1], "1");
+        assert!(p.status_file.is_some());
+        assert!(p.procs[0].args.contains(&"0".to_string()));
+    }
+
+    #[test]
+    fn plan_names_a_missing_binary() {
+        let e = plan_for(&["launch", "s.toml"], &["solver", "recorder"]).unwrap_err();
+        assert!(e.to_string().contains("ftle-daemon: not found"), "{e}");
+    }
+}
