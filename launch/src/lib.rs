@@ -34,8 +34,8 @@ pub use report::{print_summary, LaunchSummary};
 use std::path::PathBuf;
 use std::time::Instant;
 
-/// The scene run when no scene is given (`launch/scenes/default.toml`).
-pub const DEFAULT_SCENE: &str = include_str!("../scenes/default.toml");
+/// The scene run when no scene is given (`scene/scenes/default.toml`).
+pub const DEFAULT_SCENE: &str = sph_scene::shipped::DEFAULT;
 
 /// Exit code when a process of the run failed.
 pub const EXIT_PROCESS_FAILED: u8 = 2;
@@ -69,6 +69,9 @@ pub enum LaunchError {
         /// What is wrong.
         message: String,
     },
+    /// The scene is invalid (its file, key and what was expected).
+    #[error(transparent)]
+    InvalidScene(#[from] sph_scene::SceneLoadError),
     /// The output file exists (a recording is never overwritten silently).
     #[error("{0}: exists; refusing to overwrite a recording (pass --overwrite to replace it)")]
     OutputExists(PathBuf),

@@ -335,11 +335,10 @@ mod tests {
             run_id: 0xab,
             cmdline: "launch x".into(),
         };
-        let text = "name = \"tg 2d\"\n[domain]\nmin = [0.0, -1]\nmax = [1.0, 2.5]\nperiodic = [true, false]\n[time]\nend = 2\n";
         let scene = SceneText {
             label: "s.toml".into(),
             file_name: "s.toml".into(),
-            text: text.into(),
+            text: sph_scene::shipped::TAYLOR_GREEN_2D.into(),
         };
         let facts = SceneFacts::read(&scene).unwrap();
         let dir = RunDir::at(_d.0.join("run"));
@@ -355,13 +354,14 @@ mod tests {
         assert_eq!(names, ["recorder", "ftle-daemon", "solver"]);
         assert!(p.procs.iter().all(|s| s.essential));
         assert_eq!(p.t_end, 0.5);
-        assert_eq!(p.output, PathBuf::from("tg_2d-ab.mcap"));
+        assert_eq!(p.output, PathBuf::from("taylor-green-2d-ab.mcap"));
         let solver = &p.procs[2].args;
         assert_eq!(solver[0], p.scene_path.display().to_string());
         let at = |a: &[String], k: &str| a.iter().position(|x| x == k).map(|i| a[i + 1].clone());
         assert_eq!(at(solver, "--ipc-subscribers").as_deref(), Some("2"));
         assert_eq!(at(solver, "--end").as_deref(), Some("0.5"));
-        assert_eq!(at(&p.procs[1].args, "--periodic").as_deref(), Some("x=0:1"));
+        let per: Vec<_> = p.procs[1].args.windows(2).filter(|w| w[0] == "--periodic").map(|w| w[1].as_str()).collect();
+        assert_eq!(per, ["x=0:1", "y=0:1"]);
         for s in &p.procs {
             assert_eq!(at(&s.args, "--ipc-prefix").as_deref(), Some("sphlcs_1_2_"));
         }

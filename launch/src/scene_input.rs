@@ -29,7 +29,7 @@ impl SceneText {
     /// The embedded default scene.
     pub fn default_scene() -> Self {
         Self {
-            label: "launch/scenes/default.toml (embedded)".into(),
+            label: "scene/scenes/default.toml (embedded)".into(),
             file_name: "default.toml".into(),
             text: crate::DEFAULT_SCENE.into(),
         }
@@ -115,30 +115,21 @@ pub struct SceneFacts {
 }
 
 impl SceneFacts {
-    /// Read the facts from the scene text (only these keys; the solver
-    /// validates the rest).
+    /// Parse and validate the scene with [`sph_scene::Scene::parse`] (the one
+    /// scene parser) before any process starts, and take launch's facts from it.
     pub fn read(scene: &SceneText) -> Result<Self, LaunchError> {
-        let err = |message: String| LaunchError::Scene {
-            path: PathBuf::from(&scene.label),
-            message,
-        };
-        let v: toml::Table = toml::from_str(&scene.text).map_err(|e| err(e.to_string()))?;
-        let name = v
-            .get("name")
-            .and_then(|n| n.as_str())
-            .unwrap_or("scene")
-            .to_string();
-        let end = v
-            .get("time")
-            .and_then(|t| t.get("end"))
-            .and_then(|e| e.as_float().or_else(|| e.as_integer().map(|i| i as f64)))
-            .ok_or_else(|| {
-                err("key `time.end` (simulation end time, s) missing or not a number".into())
-            })?;
+        let s = sph_scene::Scene::parse(&scene.text, Path::new(&scene.label))?;
+        let per = s.domain.periodicity();
+        let periodic = per
+            .axes
+            .iter()
+            .zip(["x", "y", "z"])
+            .filter_map(|(a, name)| a.map(|(lo, hi)| format!("{name}={lo}:{hi}")))
+            .collect();
         Ok(Self {
-            name,
-            end,
-            periodic: periodic_axes(&v),
+            name: s.name.clone(),
+            end: s.time.end,
+            periodic,
         })
     }
 
@@ -155,31 +146,6 @@ impl SceneFacts {
             })
             .collect()
     }
-}
-
-/// `AXIS=LO:HI` for each periodic axis of `[domain]` (`min`, `max`, `periodic`).
-fn periodic_axes(v: &toml::Table) -> Vec<String> {
-    let Some(d) = v.get("domain") else {
-        return Vec::new();
-    };
-    let arr = |k: &str| -> Vec<toml::Value> {
-        d.get(k)
-            .and_then(|a| a.as_array())
-            .cloned()
-            .unwrap_or_default()
-    };
-    let num = |x: &toml::Value| x.as_float().or_else(|| x.as_integer().map(|i| i as f64));
-    let (min, max, per) = (arr("min"), arr("max"), arr("periodic"));
-    per.iter()
-        .enumerate()
-        .filter(|(_, p)| p.as_bool() == Some(true))
-        .filter_map(|(k, _)| {
-            let lo = num(min.get(k)?)?;
-            let hi = num(max.get(k)?)?;
-            let axis = ["x", "y", "z"].get(k)?;
-            Some(format!("{axis}={lo}:{hi}"))
-        })
-        .collect()
 }
 
 /// The run's private directory (`$TMPDIR/<prefix>launch/`: the scene copy,
@@ -289,22 +255,24 @@ mod tests {
     }
 
     #[test]
-    fn facts_read_name_end_and_periodic_axes() {
-        let text = "name = \"tg 2d\"\n[domain]\nmin = [0.0, -1]\nmax = [1.0, 2.5]\nperiodic = [true, false]\n[time]\nend = 2\n";
+    fn facts_read_name_end_and_periodic_axes_from_the_typed_scene() {
         let s = SceneText {
-            label: "x.toml".into(),
-            file_name: "x.toml".into(),
-            text: text.into(),
+            label: "tg.toml".into(),
+            file_name: "tg.toml".into(),
+            text: sph_scene::shipped::TAYLOR_GREEN_2D.into(),
         };
         let f = SceneFacts::read(&s).unwrap();
-        assert_eq!((f.file_stem().as_str(), f.end), ("tg_2d", 2.0));
-        assert_eq!(f.periodic, vec!["x=0:1".to_string()]);
-        let s = SceneText {
-            text: "name = \"a\"\n".into(),
+        assert_eq!((f.file_stem().as_str(), f.end), ("taylor-green-2d", 1.0));
+        assert_eq!(f.periodic, ["x=0:1", "y=0:1"]);
+        let f = SceneFacts::read(&SceneText::default_scene()).unwrap();
+        assert!(f.periodic.is_empty());
+        // An invalid scene is refused with the key named.
+        let bad = SceneText {
+            text: sph_scene::shipped::TAYLOR_GREEN_2D.replace("end = 1.0", "end = -1.0"),
             ..s
         };
-        let e = SceneFacts::read(&s).unwrap_err();
-        assert!(e.to_string().contains("time.end"), "{e}");
+        let e = SceneFacts::read(&bad).unwrap_err().to_string();
+        assert!(e.contains("tg.toml") && e.contains("time.end"), "{e}");
     }
 
     #[test]

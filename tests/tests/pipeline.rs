@@ -16,7 +16,15 @@ fn tmpdir(name: &str) -> PathBuf {
 
 fn synthetic_scene(dir: &Path) -> PathBuf {
     let p = dir.join("synthetic.toml");
-    std::fs::write(&p, "name = \"synthetic\"\n[time]\nend = 1.0\n").expect("scene");
+    // launch validates the scene: a valid one (the default dam break, not
+    // periodic, renamed); the synthetic solver ignores it.
+    let text = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../scene/scenes/default.toml"),
+    )
+    .expect("default scene")
+    .replace("name = \"default-dam-break-2d\"", "name = \"synthetic\"");
+    assert!(text.contains("name = \"synthetic\""));
+    std::fs::write(&p, text).expect("scene");
     p
 }
 
@@ -132,7 +140,7 @@ fn synthetic_run_records_every_frame_and_ftle_equals_offline_evaluation() {
 #[test]
 fn real_solver_under_launch_records_every_frame_it_sent() {
     let dir = tmpdir("solver");
-    let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("../launch/scenes/taylor_green_2d.toml");
+    let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scene/scenes/taylor_green_2d.toml");
     let out = dir.join("tg.mcap");
     let mut l = start_launch(
         &[
@@ -616,7 +624,7 @@ fn outflow_particles_are_flagged_unmatched_and_sliding_window_matches_by_id() {
 #[test]
 fn real_solver_3d_under_launch_matches_offline_ftle() {
     let dir = tmpdir("solver3d");
-    let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("../launch/scenes/dam_break_3d.toml");
+    let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scene/scenes/dam_break_3d.toml");
     let out = dir.join("db3.mcap");
     let mut l = start_launch(
         &[
@@ -810,7 +818,7 @@ fn a_scene_from_a_pipe_or_fifo_is_read_once_and_handed_on() {
     );
     std::thread::sleep(Duration::from_millis(300));
     let text = std::fs::read_to_string(
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("../launch/scenes/taylor_green_2d.toml"),
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../scene/scenes/taylor_green_2d.toml"),
     )
     .unwrap();
     // Opening the FIFO for writing only returns once launch has it open.
@@ -879,4 +887,28 @@ fn what_a_killed_launch_left_is_removed_by_the_next_run() {
         next.err()
     );
     assert!(leftovers(&prefix).is_empty(), "{:?}", leftovers(&prefix));
+}
+
+#[test]
+fn an_invalid_scene_is_refused_before_any_process_starts() {
+    let dir = tmpdir("invalid");
+    let scene = dir.join("bad.toml");
+    let text = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../scene/scenes/default.toml"),
+    )
+    .expect("default scene")
+    .replace("end = 1.0", "end = -1.0");
+    std::fs::write(&scene, text).expect("scene");
+    let out = dir.join("run.mcap");
+    let mut l = start_launch(
+        &[scene.to_str().unwrap(), "-o", out.to_str().unwrap()],
+        &dir,
+        &[],
+    );
+    let st = l.wait(Duration::from_secs(30));
+    let err = l.err();
+    assert_eq!(st.code(), Some(1), "{err}");
+    assert!(err.contains("bad.toml") && err.contains("time.end"), "{err}");
+    assert!(!err.contains("launch: pids"), "no process started:\n{err}");
+    assert!(!out.exists(), "no 0-frame recording left behind");
 }
