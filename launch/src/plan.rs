@@ -360,7 +360,12 @@ mod tests {
         let at = |a: &[String], k: &str| a.iter().position(|x| x == k).map(|i| a[i + 1].clone());
         assert_eq!(at(solver, "--ipc-subscribers").as_deref(), Some("2"));
         assert_eq!(at(solver, "--end").as_deref(), Some("0.5"));
-        let per: Vec<_> = p.procs[1].args.windows(2).filter(|w| w[0] == "--periodic").map(|w| w[1].as_str()).collect();
+        let per: Vec<_> = p.procs[1]
+            .args
+            .windows(2)
+            .filter(|w| w[0] == "--periodic")
+            .map(|w| w[1].as_str())
+            .collect();
         assert_eq!(per, ["x=0:1", "y=0:1"]);
         for s in &p.procs {
             assert_eq!(at(&s.args, "--ipc-prefix").as_deref(), Some("sphlcs_1_2_"));

@@ -99,12 +99,34 @@ impl StallWatch {
             .max_by(|a, b| a.waited_s.total_cmp(&b.waited_s))
     }
 
-    /// The current stall that has lasted `limit` seconds or more (`limit` 0: never).
+    /// The subscriber at the root of the current stalls: one that is not
+    /// itself held back as a publisher (a recorder stopped holds back the
+    /// daemon, which in turn holds back the solver: the recorder is the
+    /// cause). The longest such stall; any current one when there is a cycle.
+    pub fn culprit(&self, now: Instant) -> Option<&Stall> {
+        let current: Vec<&Stall> = self
+            .seen
+            .values()
+            .filter(|(_, t, _)| now - *t < STALL_FRESH)
+            .map(|(s, _, _)| s)
+            .collect();
+        let held = |name: &str| current.iter().any(|s| s.publisher == name);
+        let by_wait = |a: &&&Stall, b: &&&Stall| a.waited_s.total_cmp(&b.waited_s);
+        current
+            .iter()
+            .filter(|s| !held(&s.subscriber))
+            .max_by(by_wait)
+            .or_else(|| current.iter().max_by(by_wait))
+            .copied()
+    }
+
+    /// The stall to stop the run for: when the longest current wait has
+    /// lasted `limit` seconds or more (`limit` 0: never), the [`culprit`](Self::culprit).
     pub fn over_limit(&self, now: Instant, limit: f64) -> Option<&Stall> {
-        (limit > 0.0)
-            .then(|| self.current(now))
+        let longest = self.current(now)?;
+        (limit > 0.0 && longest.waited_s >= limit)
+            .then(|| self.culprit(now))
             .flatten()
-            .filter(|s| s.waited_s >= limit)
     }
 }
 
@@ -533,5 +555,24 @@ mod tests {
         assert!(w.over_limit(later, 5.0).is_none());
         // A new stall after the gap is told again.
         assert!(w.report(stall("ftle-daemon", 1.0), later));
+    }
+
+    #[test]
+    fn the_culprit_is_the_subscriber_not_itself_held_back() {
+        let mut w = StallWatch::default();
+        let now = Instant::now();
+        // A stopped recorder holds back the daemon (FTLE), which holds back the solver.
+        w.report(stall("ftle-daemon", 9.0), now);
+        let mut held = stall("recorder", 7.0);
+        held.publisher = "ftle-daemon".into();
+        w.report(held, now);
+        assert_eq!(
+            w.culprit(now).map(|s| s.subscriber.as_str()),
+            Some("recorder")
+        );
+        let s = w
+            .over_limit(now, 8.0)
+            .expect("the longest wait is over the limit");
+        assert_eq!(s.subscriber, "recorder");
     }
 }

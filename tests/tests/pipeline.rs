@@ -908,7 +908,10 @@ fn an_invalid_scene_is_refused_before_any_process_starts() {
     let st = l.wait(Duration::from_secs(30));
     let err = l.err();
     assert_eq!(st.code(), Some(1), "{err}");
-    assert!(err.contains("bad.toml") && err.contains("time.end"), "{err}");
+    assert!(
+        err.contains("bad.toml") && err.contains("time.end"),
+        "{err}"
+    );
     assert!(!err.contains("launch: pids"), "no process started:\n{err}");
     assert!(!out.exists(), "no 0-frame recording left behind");
 }
