@@ -3,7 +3,7 @@
 //! `cargo run --release -p sph-live --example render_300k`.
 use sph_live::render::{render, FrameQuery, LiveField, Snapshot};
 use sph_live::store::SurfaceInfo;
-use sph_replay::read::Frame;
+use sph_wire::frame::Frame;
 use sph_wire::{FrameHeader, FtleRecord, ParticleRecord};
 use std::sync::Arc;
 use std::time::Instant;

@@ -1,14 +1,13 @@
-//! Pictures of the latest frames, drawn on the server with replay's renderer
-//! ([`sph_replay::render::draw`]) so the page only ever loads one PNG, however
+//! Pictures of the latest frames, drawn on the server with
+//! [`sph_render::draw`] so the page only ever loads one PNG, however
 //! many particles the run has.
 
 use crate::store::{Latest, SurfaceInfo};
 use sph_core::frame::flags::FREE_SURFACE;
 use sph_core::{NeighborGrid, Periodicity, WendlandC2};
-use sph_replay::assemble::FullFrame;
-use sph_replay::read::Frame;
-use sph_replay::render::{self, Field, Image, RenderOptions};
-use sph_replay::run_meta::Body;
+use sph_render::draw::{self as render, Field, RenderOptions};
+use sph_render::{Body, Image, PngCompression};
+use sph_wire::frame::{Frame, FullFrame};
 use sph_wire::{FtleRecord, ParticleRecord};
 use std::sync::Arc;
 use std::time::Instant;
@@ -255,7 +254,7 @@ impl Snapshot {
 /// evaluated at (when still held); velocity and pressure are NaN.
 fn particles_of_ftle(f: &Frame<FtleRecord>, s: Option<&SurfaceInfo>) -> Frame<ParticleRecord> {
     let volume = s.map(|s| s.volume).unwrap_or(f64::NAN);
-    sph_replay::assemble::particles_from_ftle(f, volume, |id| match s {
+    sph_wire::frame::particles_from_ftle(f, volume, |id| match s {
         Some(s) if s.free_surface.contains(&id) => FREE_SURFACE,
         _ => 0,
     })
@@ -360,17 +359,8 @@ fn slab(p: &Frame<ParticleRecord>, q: &FrameQuery) -> Option<(f64, f64)> {
 
 /// Encode an image as PNG (fast compression: these pictures live for a second).
 pub fn encode_png(img: &Image) -> Vec<u8> {
-    let mut out = Vec::with_capacity(img.px.len() / 4);
-    let mut enc = png::Encoder::new(&mut out, img.w, img.h);
-    enc.set_color(png::ColorType::Rgb);
-    enc.set_depth(png::BitDepth::Eight);
-    enc.set_compression(png::Compression::Fast);
     // Writing into a Vec cannot fail for a well-formed RGB buffer.
-    if let Ok(mut w) = enc.write_header() {
-        let _ = w.write_image_data(&img.px);
-        let _ = w.finish();
-    }
-    out
+    img.encode_png(PngCompression::Fast).unwrap_or_default()
 }
 
 /// Draw `q` from the frames of `snap`, with `bodies` as the solids.

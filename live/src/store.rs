@@ -4,7 +4,7 @@
 //! browser has asked for a picture recently.
 
 use sph_core::frame::flags::FREE_SURFACE;
-use sph_replay::read::Frame;
+use sph_wire::frame::Frame;
 use sph_wire::{FrameHeader, FtleRecord, ParticleRecord};
 use std::collections::{HashSet, VecDeque};
 use std::sync::atomic::{AtomicU64, Ordering};

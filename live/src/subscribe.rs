@@ -3,7 +3,7 @@
 
 use crate::store::{Store, StreamCounts, SurfaceInfo};
 use crate::LiveError;
-use sph_replay::read::Frame;
+use sph_wire::frame::Frame;
 use sph_wire::{
     FrameHeader, FtleRecord, ParticleRecord, Received, Stream, StreamSubscriber, SubscriberRole,
     WireNode, WireRecord,

@@ -3,7 +3,7 @@
 //! joins mid-run and never reads does not make the publisher wait).
 
 use sph_live::{app::App, http, store::Store, LiveOptions};
-use sph_replay::read::Frame;
+use sph_wire::frame::Frame;
 use sph_wire::{
     FrameHeader, ParticleRecord, Received, Stream, StreamPublisher, StreamSubscriber,
     SubscriberRole, WireNode,

@@ -6,26 +6,9 @@
 use crate::read::{Event, Frame, RecordingReader};
 use crate::run_meta::RunMeta;
 use crate::ReplayError;
+pub use sph_wire::frame::{particles_from_ftle, FullFrame};
 use sph_wire::{FtleRecord, ParticleRecord};
 use std::collections::BTreeMap;
-
-/// One frame with whatever FTLE the file holds for it.
-#[derive(Debug, Clone)]
-pub struct FullFrame {
-    /// The particles.
-    pub particles: Frame<ParticleRecord>,
-    /// FTLE⁽⁻⁾ λ per particle (same order), and the window |T| (s).
-    pub backward: Option<(Vec<f64>, f64)>,
-    /// FTLE⁽⁺⁾ λ per particle and its window.
-    pub forward: Option<(Vec<f64>, f64)>,
-}
-
-impl FullFrame {
-    /// The frame's index.
-    pub fn index(&self) -> u64 {
-        self.particles.header.index
-    }
-}
 
 /// λ per particle of `frame`, matched by id when the order differs.
 fn align(frame: &Frame<ParticleRecord>, ftle: &Frame<FtleRecord>) -> Vec<f64> {
@@ -38,41 +21,6 @@ fn align(frame: &Frame<ParticleRecord>, ftle: &Frame<FtleRecord>) -> Vec<f64> {
     p.iter()
         .map(|r| by_id.get(&r.id).copied().unwrap_or(f64::NAN))
         .collect()
-}
-
-/// A particle frame standing in for a missing one: positions and ids of the
-/// FTLE records, the given particle volume and per-id flags; no velocity or
-/// pressure (NaN). Replay passes NaN and no flags; the live view passes what
-/// it still holds of the particle frame the FTLE was evaluated at.
-pub fn particles_from_ftle(
-    f: &Frame<FtleRecord>,
-    volume: f64,
-    flags: impl Fn(u64) -> u32,
-) -> Frame<ParticleRecord> {
-    Frame {
-        header: sph_wire::FrameHeader {
-            kind: sph_wire::kind::PARTICLES,
-            horizon: 0.0,
-            ..f.header
-        },
-        log_time: f.log_time,
-        records: f
-            .records
-            .iter()
-            .map(|r| ParticleRecord {
-                pos: r.pos,
-                vel: [f64::NAN; 3],
-                ref_pos: [f64::NAN; 3],
-                rho: f64::NAN,
-                pressure: f64::NAN,
-                volume,
-                id: r.id,
-                flags: flags(r.id),
-                reserved: 0,
-            })
-            .collect(),
-        exact_header: f.exact_header,
-    }
 }
 
 /// Streams [`FullFrame`]s in index order.

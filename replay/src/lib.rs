@@ -86,12 +86,10 @@ impl From<ftle::daemon::DaemonError> for ReplayError {
     }
 }
 
-impl From<sph_solver::plot::PlotWriteError> for ReplayError {
-    fn from(e: sph_solver::plot::PlotWriteError) -> Self {
+impl From<sph_render::PngWriteError> for ReplayError {
+    fn from(e: sph_render::PngWriteError) -> Self {
         match e {
-            sph_solver::plot::PlotWriteError::Io { path, source } => {
-                ReplayError::Io { path, source }
-            }
+            sph_render::PngWriteError::Io { path, source } => ReplayError::Io { path, source },
             other => ReplayError::Io {
                 path: PathBuf::new(),
                 source: std::io::Error::other(other.to_string()),

@@ -9,6 +9,7 @@
 use mcap::records::Record;
 use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
 use recorder::foxglove::parse_point_cloud;
+pub use sph_wire::frame::Frame;
 use sph_wire::{FrameHeader, FtleRecord, ParticleRecord, WireRecord};
 use std::collections::{BTreeMap, HashMap};
 use std::fs::File;
@@ -72,20 +73,6 @@ pub struct ChannelInfo {
     pub schema: String,
     /// Channel metadata (`record_stride`, `dim`, `kind`).
     pub metadata: BTreeMap<String, String>,
-}
-
-/// One decoded point-cloud message.
-#[derive(Debug, Clone)]
-pub struct Frame<R> {
-    /// The wire header (from `/frame_headers`, or approximated, see `exact_header`).
-    pub header: FrameHeader,
-    /// MCAP log time (ns) = simulation time.
-    pub log_time: u64,
-    /// The records.
-    pub records: Vec<R>,
-    /// False when no `/frame_headers` line followed the cloud (a torn file):
-    /// `time` then comes from the log time and `h` from the previous header.
-    pub exact_header: bool,
 }
 
 /// What the reader yields, in file order.

@@ -6,13 +6,17 @@
 //! - [`transport`]: the one place where `Config` (per-run prefix), service
 //!   names, QoS and the ready handshake are defined; [`StreamPublisher`] and
 //!   [`StreamSubscriber`] used by every process.
+//! - [`frame`]: decoded [`Frame`]s and the [`FullFrame`] (particles with their
+//!   FTLE) that replay and the live view assemble and `sph-render` draws.
 //! - [`ShmFrameSink`]: the solver's [`sph_core::FrameSink`] that writes each
 //!   frame straight into a loaned shared-memory slice.
 #![warn(missing_docs)]
 
+pub mod frame;
 pub mod records;
 pub mod transport;
 
+pub use frame::{particles_from_ftle, Frame, FullFrame};
 pub use records::{
     ftle_flags, kind, FieldType, FrameHeader, FtleRecord, PackedField, ParticleRecord, WireRecord,
     HEADER_ABORTED, HEADER_END,

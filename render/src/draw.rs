@@ -1,0 +1,412 @@
+//! A frame's λT (FTLE⁽⁻⁾ / FTLE⁽⁺⁾), speed or pressure as splats coloured
+//! with viridis, a colour bar with range labels, the free-surface particles
+//! dotted and the scene's solids drawn. 3D frames: a slice `|z − z0| < Δx`, or
+//! with a threshold the particles with λT above it projected (the paper's
+//! Fig. 12).
+
+use crate::body::Body;
+use crate::colormap::viridis;
+use crate::image::Image;
+use sph_core::frame::flags::FREE_SURFACE;
+use sph_wire::frame::FullFrame;
+
+/// Which scalar to colour by.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Field {
+    /// λ⁻|T| from `/ftle/backward`.
+    FtleBackward,
+    /// λ⁺|T| from `/ftle/forward`.
+    FtleForward,
+    /// |u| (m/s).
+    Speed,
+    /// p (Pa).
+    Pressure,
+}
+
+impl std::str::FromStr for Field {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "ftle-backward" => Ok(Field::FtleBackward),
+            "ftle-forward" => Ok(Field::FtleForward),
+            "speed" => Ok(Field::Speed),
+            "pressure" => Ok(Field::Pressure),
+            _ => Err(format!(
+                "expected ftle-backward, ftle-forward, speed or pressure, got {s:?}"
+            )),
+        }
+    }
+}
+
+impl Field {
+    /// The label drawn in titles and error messages.
+    pub fn label(self) -> &'static str {
+        match self {
+            Field::FtleBackward => "FTLE- lambda*T",
+            Field::FtleForward => "FTLE+ lambda*T",
+            Field::Speed => "speed m/s",
+            Field::Pressure => "pressure Pa",
+        }
+    }
+}
+
+/// How to draw.
+#[derive(Debug, Clone)]
+pub struct RenderOptions {
+    /// Field.
+    pub field: Field,
+    /// Image width in pixels (the height follows the aspect ratio).
+    pub width: u32,
+    /// 3D: draw only particles with value > threshold, projected (Fig. 12).
+    /// 2D: particles at or below it are drawn grey.
+    pub threshold: Option<f64>,
+    /// 3D slice centre z0 (m); default the middle of the z range.
+    pub slice_z: Option<f64>,
+    /// Colour range; default [min, max] of the drawn values (λT from 0).
+    pub range: Option<(f64, f64)>,
+    /// Title drawn in the top left.
+    pub title: Option<String>,
+    /// Solids to draw (from the attached scene): bodies filled grey, walls
+    /// as dark lines.
+    pub bodies: Vec<Body>,
+}
+
+impl RenderOptions {
+    /// Defaults for `field`: 1000 px wide, no threshold, automatic range.
+    pub fn new(field: Field) -> Self {
+        Self {
+            field,
+            width: 1000,
+            threshold: None,
+            slice_z: None,
+            range: None,
+            title: None,
+            bodies: Vec::new(),
+        }
+    }
+}
+
+/// The values of `field` on frame `f` (NaN where unavailable).
+pub fn values(f: &FullFrame, field: Field) -> Option<Vec<f64>> {
+    let p = &f.particles.records;
+    match field {
+        Field::FtleBackward | Field::FtleForward => {
+            let src = if field == Field::FtleBackward {
+                &f.backward
+            } else {
+                &f.forward
+            };
+            src.as_ref().map(|(l, w)| l.iter().map(|x| x * w).collect())
+        }
+        Field::Speed => Some(
+            p.iter()
+                .map(|r| (r.vel[0].powi(2) + r.vel[1].powi(2) + r.vel[2].powi(2)).sqrt())
+                .collect(),
+        ),
+        Field::Pressure => Some(p.iter().map(|r| r.pressure).collect()),
+    }
+}
+
+fn fmt_num(v: f64) -> String {
+    if v == 0.0 {
+        "0".into()
+    } else if v.abs() >= 1e4 || v.abs() < 1e-2 {
+        format!("{v:.2e}")
+    } else {
+        format!("{v:.3}")
+    }
+}
+
+/// Draw frame `f` with `values` (one per particle).
+pub fn draw(f: &FullFrame, vals: &[f64], o: &RenderOptions) -> Image {
+    let p = &f.particles.records;
+    let dim = f.particles.header.dim;
+    // Particle spacing from the volumes.
+    let mut vol: Vec<f64> = p.iter().map(|r| r.volume).filter(|v| *v > 0.0).collect();
+    vol.sort_by(f64::total_cmp);
+    // Without volumes (an FTLE-only file) the spacing is h / 2 (h/Δx = 2).
+    let h2 = f.particles.header.h * 0.5;
+    let fallback = if h2.is_finite() && h2 > 0.0 { h2 } else { 0.01 };
+    let dx = match vol.get(vol.len() / 2) {
+        Some(&dv) if dim == 3 => dv.cbrt(),
+        Some(&dv) => dv.sqrt(),
+        None => fallback,
+    };
+    // Which particles, drawn in which order.
+    let zs: Vec<f64> = p.iter().map(|r| r.pos[2]).collect();
+    let (zmin, zmax) = zs
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &z| {
+            (a.min(z), b.max(z))
+        });
+    let z0 = o.slice_z.unwrap_or(0.5 * (zmin + zmax));
+    let mut sel: Vec<usize> = (0..p.len())
+        .filter(|&i| p[i].pos[0].is_finite() && p[i].pos[1].is_finite())
+        .filter(|&i| {
+            if dim != 3 {
+                return true;
+            }
+            match o.threshold {
+                Some(t) => vals[i] > t,
+                None => (zs[i] - z0).abs() < dx,
+            }
+        })
+        .collect();
+    // Larger values on top (the ridges stay visible in a projection).
+    sel.sort_by(|&a, &b| vals[a].total_cmp(&vals[b]));
+    let all: Vec<usize> = (0..p.len()).filter(|&i| p[i].pos[0].is_finite()).collect();
+    let bbox = |ids: &[usize]| {
+        ids.iter().fold(
+            (
+                f64::INFINITY,
+                f64::INFINITY,
+                f64::NEG_INFINITY,
+                f64::NEG_INFINITY,
+            ),
+            |(a, b, c, d), &i| {
+                let q = p[i].pos;
+                (a.min(q[0]), b.min(q[1]), c.max(q[0]), d.max(q[1]))
+            },
+        )
+    };
+    let (x0, y0, x1, y1) = bbox(&all);
+    let (mut x0, mut y0, mut x1, mut y1) = if x0.is_finite() {
+        (x0 - dx, y0 - dx, x1 + dx, y1 + dx)
+    } else {
+        (0.0, 0.0, 1.0, 1.0)
+    };
+    for (lo, hi) in o.bodies.iter().filter_map(Body::bbox) {
+        (x0, y0) = (x0.min(lo[0] - dx), y0.min(lo[1] - dx));
+        (x1, y1) = (x1.max(hi[0] + dx), y1.max(hi[1] + dx));
+    }
+    let finite: Vec<f64> = sel
+        .iter()
+        .map(|&i| vals[i])
+        .filter(|v| v.is_finite())
+        .collect();
+    let (mut lo, mut hi) = o.range.unwrap_or_else(|| {
+        finite
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
+                (a.min(v), b.max(v))
+            })
+    });
+    if matches!(o.field, Field::FtleBackward | Field::FtleForward) && o.range.is_none() {
+        lo = 0.0; // λT ≥ 0: the colour scale starts at 0
+    }
+    if !(lo.is_finite() && hi.is_finite()) {
+        (lo, hi) = (0.0, 1.0);
+    }
+    if hi <= lo {
+        hi = lo + 1.0;
+    }
+    let margin = 40u32;
+    let bar_w = 150u32;
+    let plot_w = o.width.saturating_sub(2 * margin + bar_w).max(100);
+    let scale = f64::from(plot_w) / (x1 - x0).max(1e-12);
+    let plot_h = (((y1 - y0) * scale).round() as u32).clamp(60, 4000);
+    let title_h = 30u32;
+    let height = (plot_h + 2 * margin + title_h).max(260);
+    let mut img = Image::new(o.width, height);
+    let ox = f64::from(margin);
+    let oy = f64::from(margin + title_h + plot_h);
+    let to_px = |q: [f64; 3]| (ox + (q[0] - x0) * scale, oy - (q[1] - y0) * scale);
+    let r = (0.62 * dx * scale).max(1.0);
+    // Frame of the plot area.
+    let gray = [200, 200, 200];
+    img.rect(
+        margin as i64 - 1,
+        (margin + title_h) as i64 - 1,
+        (margin + plot_w) as i64 + 1,
+        (margin + title_h + plot_h) as i64 + 1,
+        [235, 235, 235],
+    );
+    draw_bodies(
+        &mut img,
+        &o.bodies,
+        (x0, y0),
+        (ox, oy),
+        scale,
+        (margin, title_h, plot_w, plot_h),
+    );
+    if dim == 3 && o.threshold.is_some() {
+        // Context: every particle's footprint, light grey.
+        for &i in &all {
+            let (cx, cy) = to_px(p[i].pos);
+            img.disc(cx, cy, r.max(0.7), [220, 220, 220]);
+        }
+    }
+    for &i in &sel {
+        let (cx, cy) = to_px(p[i].pos);
+        let v = vals[i];
+        let c = if !v.is_finite() {
+            [255, 0, 255] // unmatched
+        } else if dim != 3 && o.threshold.is_some_and(|t| v <= t) {
+            gray
+        } else {
+            viridis((v - lo) / (hi - lo))
+        };
+        img.disc(cx, cy, r.max(0.7), c);
+    }
+    // Free surface: a dark dot on each free-surface particle.
+    for &i in &sel {
+        if p[i].flags & FREE_SURFACE != 0 {
+            let (cx, cy) = to_px(p[i].pos);
+            img.disc(cx, cy, (r * 0.45).max(0.8), [20, 20, 20]);
+        }
+    }
+    // Colour bar.
+    let bx = (margin + plot_w + 30) as i64;
+    let (by0, by1) = (
+        (margin + title_h) as i64,
+        (margin + title_h + plot_h.max(200)) as i64,
+    );
+    let by1 = by1.min(height as i64 - 20);
+    for y in by0..by1 {
+        let t = 1.0 - (y - by0) as f64 / (by1 - by0 - 1).max(1) as f64;
+        img.rect(bx, y, bx + 24, y + 1, viridis(t));
+    }
+    let black = [0, 0, 0];
+    img.text(bx + 30, by0, 1, &fmt_num(hi), black);
+    img.text(
+        bx + 30,
+        (by0 + by1) / 2 - 4,
+        1,
+        &fmt_num(0.5 * (lo + hi)),
+        black,
+    );
+    img.text(bx + 30, by1 - 8, 1, &fmt_num(lo), black);
+    // Title.
+    let h = &f.particles.header;
+    let mut title = o.title.clone().unwrap_or_else(|| {
+        format!(
+            "{}  frame {}  t = {:.4} s",
+            o.field.label(),
+            h.index,
+            h.time
+        )
+    });
+    if o.title.is_none() && matches!(o.field, Field::FtleBackward | Field::FtleForward) {
+        let w = if o.field == Field::FtleBackward {
+            &f.backward
+        } else {
+            &f.forward
+        };
+        if let Some((_, w)) = w {
+            title.push_str(&format!("  |T| = {w:.4} s"));
+        }
+    }
+    if dim == 3 {
+        title.push_str(&match o.threshold {
+            Some(t) => format!("  (lambda*T > {t}, projected on x-y)"),
+            None => format!("  (slice |z - {z0:.3}| < {dx:.4})"),
+        });
+    }
+    let ts = if (title.len() as u32) * 16 + margin < o.width {
+        2
+    } else {
+        1
+    };
+    img.text(margin as i64, 12, ts, &title, black);
+    let axis = format!(
+        "x {:.2}..{:.2} m   y {:.2}..{:.2} m   dark dots: free surface, dark lines: walls",
+        x0, x1, y0, y1
+    );
+    img.text(
+        margin as i64,
+        (height - margin / 2 - 4) as i64,
+        1,
+        &axis,
+        black,
+    );
+    img
+}
+
+/// Bodies filled grey, container walls and planes as dark lines, clipped to
+/// the plot area.
+fn draw_bodies(
+    img: &mut Image,
+    bodies: &[Body],
+    (x0, y0): (f64, f64),
+    (ox, oy): (f64, f64),
+    scale: f64,
+    (margin, title_h, plot_w, plot_h): (u32, u32, u32, u32),
+) {
+    let (px0, py0) = (margin as i64, (margin + title_h) as i64);
+    let (px1, py1) = (px0 + plot_w as i64, py0 + plot_h as i64);
+    let world = |px: i64, py: i64| {
+        (
+            x0 + (px as f64 + 0.5 - ox) / scale,
+            y0 + (oy - py as f64 - 0.5) / scale,
+        )
+    };
+    let to_px = |x: f64, y: f64| (ox + (x - x0) * scale, oy - (y - y0) * scale);
+    let wall = [60, 60, 60];
+    for b in bodies {
+        match b {
+            Body::Container { min, max } => {
+                let (a, c) = (to_px(min[0], min[1]), to_px(max[0], max[1]));
+                let (l, r) = (a.0.round() as i64, c.0.round() as i64);
+                let (bot, top) = (a.1.round() as i64, c.1.round() as i64);
+                let clip = |v: i64, lo: i64, hi: i64| v.clamp(lo, hi);
+                // Left, right, bottom and top walls, 3 px thick, outside the box.
+                img.rect(
+                    clip(l - 3, px0, px1),
+                    clip(top, py0, py1),
+                    clip(l, px0, px1),
+                    clip(bot + 3, py0, py1),
+                    wall,
+                );
+                img.rect(
+                    clip(r, px0, px1),
+                    clip(top, py0, py1),
+                    clip(r + 3, px0, px1),
+                    clip(bot + 3, py0, py1),
+                    wall,
+                );
+                img.rect(
+                    clip(l - 3, px0, px1),
+                    clip(bot, py0, py1),
+                    clip(r + 3, px0, px1),
+                    clip(bot + 3, py0, py1),
+                    wall,
+                );
+                img.rect(
+                    clip(l - 3, px0, px1),
+                    clip(top - 3, py0, py1),
+                    clip(r + 3, px0, px1),
+                    clip(top, py0, py1),
+                    wall,
+                );
+            }
+            Body::Plane { point, normal } => {
+                // Pixels within 1.5 px of the line, on the solid side.
+                for py in py0..py1 {
+                    for px in px0..px1 {
+                        let (x, y) = world(px, py);
+                        let d = (x - point[0]) * normal[0] + (y - point[1]) * normal[1];
+                        let n = (normal[0].hypot(normal[1])).max(1e-300);
+                        let dpx = d / n * scale;
+                        if (-3.0..=0.0).contains(&dpx) {
+                            img.set(px, py, wall);
+                        }
+                    }
+                }
+            }
+            _ => {
+                let Some((lo, hi)) = b.bbox() else { continue };
+                let (a, c) = (to_px(lo[0], lo[1]), to_px(hi[0], hi[1]));
+                let (qx0, qx1) = ((a.0.floor() as i64).max(px0), (c.0.ceil() as i64).min(px1));
+                let (qy0, qy1) = ((c.1.floor() as i64).max(py0), (a.1.ceil() as i64).min(py1));
+                for py in qy0..qy1 {
+                    for px in qx0..qx1 {
+                        let (x, y) = world(px, py);
+                        if b.contains(x, y) {
+                            img.set(px, py, [120, 120, 120]);
+                        }
+                    }
+                }
+            }
+        }
+    }
+}

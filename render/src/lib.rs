@@ -1,0 +1,25 @@
+//! `sph-render`: pictures of sph-lcs frames and plots, with no dependency on
+//! the solver, the FTLE operator or the recording format.
+//!
+//! - [`image`]: the RGB raster [`Image`] (discs, lines, rectangles, 8×8
+//!   bitmap-font text) and the one PNG encoder ([`Image::encode_png`],
+//!   [`Image::write_png`]).
+//! - [`colormap`]: [`viridis`].
+//! - [`draw`]: a [`sph_wire::FullFrame`]'s λT, speed or pressure as coloured
+//!   splats with a colour bar, free surface and solids ([`draw::draw`]); used
+//!   by `replay png` and the live view.
+//! - [`plot`]: log–log [`plot::Panel`]s written as one PNG (the accuracy
+//!   study's `study.png`).
+//! - [`body`]: the solids of a scene as drawn ([`Body`]).
+#![warn(missing_docs)]
+
+pub mod body;
+pub mod colormap;
+pub mod draw;
+pub mod image;
+pub mod plot;
+
+pub use body::{bodies_of_scene, Body};
+pub use colormap::viridis;
+pub use draw::{draw, values, Field, RenderOptions};
+pub use image::{Image, PngCompression, PngWriteError};

@@ -1,0 +1,211 @@
+//! A small log–log scatter/line plotter: [`Panel`]s of [`Series`] with an
+//! optional Pareto front and knee, drawn in a grid and written as one PNG
+//! (the accuracy study's `study.png`).
+
+use crate::image::{Image, PngWriteError};
+use std::path::Path;
+
+/// Marker shape of a series.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Marker {
+    /// Filled disc.
+    Disc,
+    /// Filled square.
+    Square,
+}
+
+/// One curve: points joined in the given order, with markers.
+#[derive(Clone, Debug)]
+pub struct Series {
+    /// Legend text (ASCII).
+    pub label: String,
+    /// RGB colour.
+    pub color: [u8; 3],
+    /// Marker shape.
+    pub marker: Marker,
+    /// (x, y) points; non-positive or non-finite ones are skipped.
+    pub points: Vec<(f64, f64)>,
+}
+
+/// One log–log panel.
+#[derive(Clone, Debug, Default)]
+pub struct Panel {
+    /// Title (ASCII).
+    pub title: String,
+    /// x-axis label.
+    pub xlabel: String,
+    /// y-axis label.
+    pub ylabel: String,
+    /// The curves.
+    pub series: Vec<Series>,
+    /// Pareto-front points, drawn as a dashed black staircase with rings.
+    pub front: Vec<(f64, f64)>,
+    /// The recommended setting, drawn as a black diamond.
+    pub knee: Option<(f64, f64)>,
+}
+
+/// A palette of distinguishable colours.
+pub const PALETTE: [[u8; 3]; 8] = [
+    [31, 119, 180],
+    [214, 39, 40],
+    [44, 160, 44],
+    [255, 127, 14],
+    [148, 103, 189],
+    [140, 86, 75],
+    [227, 119, 194],
+    [23, 190, 207],
+];
+
+const PW: u32 = 640;
+const PH: u32 = 520;
+
+fn ok(p: &(f64, f64)) -> bool {
+    p.0.is_finite() && p.1.is_finite() && p.0 > 0.0 && p.1 > 0.0
+}
+
+/// Draw panels in a grid of `cols` columns and write the PNG.
+pub fn write_panels(panels: &[Panel], cols: usize, path: &Path) -> Result<(), PngWriteError> {
+    let cols = cols.max(1);
+    let rows = panels.len().div_ceil(cols).max(1);
+    let mut img = Image::new(PW * cols as u32, PH * rows as u32);
+    for (k, p) in panels.iter().enumerate() {
+        let (ox, oy) = ((k % cols) as i64 * PW as i64, (k / cols) as i64 * PH as i64);
+        draw_panel(&mut img, p, ox, oy);
+    }
+    img.write_png(path)
+}
+
+fn decade_range(vals: impl Iterator<Item = f64>) -> (f64, f64) {
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for v in vals {
+        lo = lo.min(v.log10());
+        hi = hi.max(v.log10());
+    }
+    if !lo.is_finite() {
+        return (0.0, 1.0);
+    }
+    let (lo, hi) = (lo.floor(), hi.ceil());
+    (lo, hi.max(lo + 1.0))
+}
+
+fn draw_panel(img: &mut Image, p: &Panel, ox: i64, oy: i64) {
+    let black = [0, 0, 0];
+    let grey = [215, 215, 215];
+    let (l, r, t, b) = (ox + 90, ox + PW as i64 - 20, oy + 40, oy + PH as i64 - 60);
+    let pts = || {
+        p.series
+            .iter()
+            .flat_map(|s| s.points.iter())
+            .filter(|q| ok(q))
+    };
+    let (x0, x1) = decade_range(pts().map(|q| q.0));
+    let (y0, y1) = decade_range(pts().map(|q| q.1));
+    let sx = |x: f64| l as f64 + (x.log10() - x0) / (x1 - x0) * (r - l) as f64;
+    let sy = |y: f64| b as f64 - (y.log10() - y0) / (y1 - y0) * (b - t) as f64;
+    // Grid and tick labels at every decade (every other one when crowded).
+    let xstep = if x1 - x0 > 8.0 { 2 } else { 1 };
+    let ystep = if y1 - y0 > 10.0 { 2 } else { 1 };
+    for d in (x0 as i64..=x1 as i64).step_by(xstep) {
+        let x = sx(10f64.powi(d as i32));
+        img.line((x, t as f64), (x, b as f64), 1.0, grey);
+        let s = format!("1e{d}");
+        img.text(x as i64 - 4 * s.len() as i64, b + 8, 1, &s, black);
+    }
+    for d in (y0 as i64..=y1 as i64).step_by(ystep) {
+        let y = sy(10f64.powi(d as i32));
+        img.line((l as f64, y), (r as f64, y), 1.0, grey);
+        let s = format!("1e{d}");
+        img.text(l - 8 - 8 * s.len() as i64, y as i64 - 4, 1, &s, black);
+    }
+    // Frame.
+    img.rect(l, t, r + 1, t + 1, black);
+    img.rect(l, b, r + 1, b + 1, black);
+    img.rect(l, t, l + 1, b + 1, black);
+    img.rect(r, t, r + 1, b + 1, black);
+    // Title and axis labels.
+    img.text(l, oy + 12, 2, &p.title, black);
+    let xl = &p.xlabel;
+    img.text(
+        (l + r) / 2 - 4 * xl.chars().count() as i64,
+        b + 28,
+        1,
+        xl,
+        black,
+    );
+    let yl = &p.ylabel;
+    img.text_up(
+        ox + 12,
+        (t + b) / 2 + 4 * yl.chars().count() as i64,
+        1,
+        yl,
+        black,
+    );
+    // Pareto front: dashed staircase, then rings.
+    let mut front: Vec<(f64, f64)> = p.front.iter().copied().filter(ok).collect();
+    front.sort_by(|a, b| a.0.total_cmp(&b.0));
+    for w in front.windows(2) {
+        let (a, c) = ((sx(w[0].0), sy(w[0].1)), (sx(w[1].0), sy(w[1].1)));
+        img.dashed(a, (c.0, a.1), 5.0, 1.0, black);
+        img.dashed((c.0, a.1), c, 5.0, 1.0, black);
+    }
+    // Curves.
+    for s in &p.series {
+        let q: Vec<(f64, f64)> = s
+            .points
+            .iter()
+            .filter(|q| ok(q))
+            .map(|q| (sx(q.0), sy(q.1)))
+            .collect();
+        for w in q.windows(2) {
+            img.line(w[0], w[1], 2.0, s.color);
+        }
+        for &(x, y) in &q {
+            match s.marker {
+                Marker::Disc => img.disc(x, y, 4.5, s.color),
+                Marker::Square => img.square(x, y, 4.0, s.color),
+            }
+        }
+    }
+    for &(x, y) in &front {
+        img.ring(sx(x), sy(y), 9.0, 2.0, black);
+    }
+    if let Some((x, y)) = p.knee.filter(ok) {
+        img.diamond(sx(x), sy(y) - 16.0, 6.0, black);
+    }
+    // Legend (top right inside the frame).
+    let extra = [!front.is_empty(), p.knee.filter(ok).is_some()];
+    let n = p.series.len() as i64 + extra.iter().filter(|&&e| e).count() as i64;
+    let wmax = p
+        .series
+        .iter()
+        .map(|s| s.label.chars().count())
+        .max()
+        .unwrap_or(0)
+        .max(if extra[1] { 15 } else { 12 }) as i64;
+    let (lx, ly) = (r - 30 - 8 * wmax, t + 8);
+    img.rect(lx - 6, ly - 4, r - 4, ly + 14 * n + 2, [250, 250, 250]);
+    for (k, s) in p.series.iter().enumerate() {
+        let y = ly + 14 * k as i64 + 4;
+        img.line(
+            (lx as f64, y as f64),
+            (lx as f64 + 16.0, y as f64),
+            2.0,
+            s.color,
+        );
+        match s.marker {
+            Marker::Disc => img.disc(lx as f64 + 8.0, y as f64, 3.5, s.color),
+            Marker::Square => img.square(lx as f64 + 8.0, y as f64, 3.0, s.color),
+        }
+        img.text(lx + 22, y - 4, 1, &s.label, black);
+    }
+    let mut y = ly + 14 * p.series.len() as i64 + 4;
+    if extra[0] {
+        img.ring(lx as f64 + 8.0, y as f64, 6.0, 1.5, black);
+        img.text(lx + 22, y - 4, 1, "Pareto front", black);
+        y += 14;
+    }
+    if extra[1] {
+        img.diamond(lx as f64 + 8.0, y as f64, 5.0, black);
+        img.text(lx + 22, y - 4, 1, "knee (above it)", black);
+    }
+}
