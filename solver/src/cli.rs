@@ -52,8 +52,6 @@ pub struct RunArgs {
 pub enum Command {
     /// Benchmark particle-steps per second on the standard cases.
     Bench(crate::bench::BenchArgs),
-    /// Accuracy against wall time: error vs reference for each knob setting.
-    Study(crate::study::StudyArgs),
 }
 
 /// Entry point of the `solver` binary.
@@ -65,9 +63,6 @@ pub fn main_with(cli: Cli) -> anyhow::Result<()> {
     }
     if let Some(Command::Bench(b)) = &cli.command {
         return crate::bench::run(b);
-    }
-    if let Some(Command::Study(s)) = &cli.command {
-        return crate::study::run(s);
     }
     let Some(path) = cli.scene.as_deref() else {
         anyhow::bail!("no scene file given; try `solver launch/scenes/dam_break_2d.toml`");

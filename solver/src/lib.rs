@@ -16,12 +16,11 @@ pub mod bench;
 pub mod cli;
 pub mod fields;
 pub mod geometry;
-pub mod plot;
 pub mod scene;
 pub mod sim;
 pub mod stages;
-pub mod study;
 pub mod timers;
+pub mod validation;
 
 pub use scene::{Scene, SceneLoadError};
 pub use sim::{Progress, RunError, RunSummary, Simulation};

@@ -1,20 +1,11 @@
 //! 2D dam break against the surge-front experiments of Martin & Moyce (1952,
 //! Phil. Trans. R. Soc. A 244) and Koshizuka & Oka (1996, Nucl. Sci. Eng. 123),
-//! data as tabulated in shared/reference/validation.md.
+//! data as tabulated in shared/reference/validation.md
+//! ([`sph_solver::validation`], shared with the accuracy study).
 mod common;
 use glam::DVec2;
 use sph_solver::scene::{Shape, WallFriction};
-
-/// (T, Z) points with T ≤ 2.5 from both experiments.
-const MARTIN_MOYCE: [(f64, f64); 3] = [(0.832, 1.217), (1.219, 1.474), (1.997, 2.292)];
-const KOSHIZUKA_OKA: [(f64, f64); 6] = [
-    (0.381, 1.111),
-    (0.769, 1.252),
-    (1.153, 1.505),
-    (1.537, 1.892),
-    (1.935, 2.241),
-    (2.323, 2.615),
-];
+use sph_solver::validation::{interp as at, KOSHIZUKA_OKA, MARTIN_MOYCE};
 
 /// Front history Z(T) for resolution L/n: the largest x of the fluid.
 fn front(dx: f64) -> Vec<(f64, f64)> {
@@ -56,12 +47,6 @@ fn front_at_scale(dx_over_l: f64, l: f64, friction_nu: Option<f64>) -> Vec<(f64,
         out.push((f.time * t_scale, x / l));
     });
     out
-}
-
-fn at(hist: &[(f64, f64)], t: f64) -> f64 {
-    let k = hist.partition_point(|p| p.0 < t).clamp(1, hist.len() - 1);
-    let (a, b) = (hist[k - 1], hist[k]);
-    a.1 + (b.1 - a.1) * (t - a.0) / (b.0 - a.0)
 }
 
 /// Reports the deviation at every data point for L/20 and L/40 and asserts it

@@ -1,4 +1,4 @@
-//! FTLE operator sweeps of `solver study`: particle resolution × kernel radius
+//! FTLE operator sweeps of `study`: particle resolution × kernel radius
 //! on the exact shear oracle and the nonlinear map, FTLE⁽⁻⁾ alone vs both
 //! directions; and the helpers (lattices, timed evaluation) the interval and
 //! precision sweeps share.

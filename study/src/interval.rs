@@ -1,4 +1,4 @@
-//! Output-interval sweeps of `solver study`.
+//! Output-interval sweeps of `study`.
 //!
 //! - `ftle-interval`: how well the backward FTLE of the kinematic double gyre
 //!   (launch/scenes/double_gyre_2d.toml: reference positions at t0 = 0, as
@@ -13,9 +13,9 @@
 //!   skipped with a note.
 
 use super::{push, RateRow, StudyPoint, StudyReport, DEFAULT_SCENE, DOUBLE_GYRE};
-use crate::scene::Scene;
 use ftle::{Configuration, FtleEvaluator, FtleInput, FtleOutput, FtleParams};
 use glam::DVec2;
+use sph_solver::scene::Scene;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::Instant;
@@ -53,7 +53,7 @@ pub(super) fn ridge_sweep(quick: bool, rep: &mut StudyReport) -> anyhow::Result<
     };
     let lo = DVec2::from_array([scene.domain.min[0], scene.domain.min[1]]);
     let hi = DVec2::from_array([scene.domain.max[0], scene.domain.max[1]]);
-    let x0: Vec<DVec2> = crate::geometry::lattice(lo, hi, dx);
+    let x0: Vec<DVec2> = sph_solver::geometry::lattice(lo, hi, dx);
     let vol = vec![dx * dx; x0.len()];
     let mut x = x0.clone();
     let mut ev = FtleEvaluator::<DVec2>::new(FtleParams::new(h))?;
@@ -165,6 +165,21 @@ fn find_bins() -> Option<(PathBuf, PathBuf)> {
     None
 }
 
+/// A binary as the study's notes print it: relative to the workspace when it
+/// lies in it (`target/release/launch`), else by its name alone: committed
+/// outputs name no machine's paths.
+fn shown(bin: &Path) -> String {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).parent();
+    let root = root.and_then(|r| r.canonicalize().ok());
+    let bin_c = bin.canonicalize().unwrap_or_else(|_| bin.to_path_buf());
+    match root.as_deref().and_then(|r| bin_c.strip_prefix(r).ok()) {
+        Some(rel) => rel.display().to_string(),
+        None => bin
+            .file_name()
+            .map_or_else(|| "launch".into(), |n| n.to_string_lossy().into_owned()),
+    }
+}
+
 /// `(steps, frames, wall s)` from the solver's closing line
 /// `N fluid + G ghost particles, S steps, F frames in W s: …` (as echoed by
 /// launch: `launch: solver: …`).
@@ -245,7 +260,7 @@ pub(super) fn launch_sweep(quick: bool, rep: &mut StudyReport) -> anyhow::Result
     };
     rep.notes.push(format!(
         "launch-*: `{}` (solver -> ftle-daemon (1 thread, FTLE- with the solver's reference positions and FTLE+ at the default lag of 5 frames) -> recorder) on default.toml (dam break L/40) and double_gyre_2d.toml with [time] output_interval = Δ and --end as listed; steps/s = the solver's steps / its own wall time from its closing line; 'solver alone' = the solver binary without the pipeline at the scene's own interval; one run each, noisy on a shared machine: compare within one run",
-        launch.display()
+        shown(&launch)
     ));
     for (name, text, end, ivs) in cases {
         let scene_path = tmp.join(format!("{name}.toml"));
@@ -304,6 +319,18 @@ mod tests {
         let l =
             format!("launch: pids x\nlaunch: solver: {l}\nlaunch: recorder: 11 particle frames");
         assert_eq!(parse_closing(&l), Some((812, 11, 4.52)));
+    }
+
+    #[test]
+    fn binaries_are_shown_relative_to_the_workspace_or_by_name() {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+        let inside = root.join("study").join("Cargo.toml");
+        assert_eq!(
+            shown(&inside),
+            Path::new("study").join("Cargo.toml").display().to_string()
+        );
+        let outside = Path::new("/nonexistent-sph-study-dir/release/launch");
+        assert_eq!(shown(outside), "launch");
     }
 
     #[test]

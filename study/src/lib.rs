@@ -1,4 +1,4 @@
-//! `solver study`: what accuracy costs in time. Sweeps the knobs a user turns
+//! `study`: what accuracy costs in time. Sweeps the knobs a user turns
 //! and measures, per setting, the error against an exact, published or
 //! self-convergence reference and the wall time on this machine:
 //!
@@ -14,23 +14,56 @@
 //! It writes `study.md`, `study.csv` and `study.png` (log–log error against
 //! wall time, Pareto front marked) and ends with the recommended defaults,
 //! chosen by the rule of [`knee`].
+//!
+//! It drives the solver library ([`sph_solver::Simulation`]), the FTLE
+//! operator ([`ftle::FtleEvaluator`]) and, for the throughput rows, the
+//! `launch` binary; the reference data it shares with the solver's tests are
+//! in [`sph_solver::validation`].
+#![warn(missing_docs)]
 
-mod ftle;
+mod ftle_sweep;
 mod interval;
 mod precision;
 
-use crate::plot::{Marker, Panel, Series, PALETTE};
-use crate::scene::{Integrator, Scene};
-use crate::sim::Simulation;
 use anyhow::Context;
 use clap::Args;
 use glam::DVec2;
 use sph_core::{FrameSink, FrameView, SinkWriteError};
+use sph_render::plot::{Marker, Panel, Series, PALETTE};
+use sph_solver::scene::{Integrator, Scene};
+use sph_solver::validation::{interp, KOSHIZUKA_OKA};
+use sph_solver::Simulation;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-/// Options of `solver study`.
+/// The `study` command line.
+#[derive(Debug, clap::Parser)]
+#[command(
+    name = "study",
+    version,
+    about = "Accuracy against wall time: error vs reference for each knob setting"
+)]
+pub struct Cli {
+    /// What to run.
+    #[command(flatten)]
+    pub study: StudyArgs,
+    /// Rayon worker threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+}
+
+/// Entry point of the `study` binary.
+pub fn main_with(cli: Cli) -> anyhow::Result<()> {
+    if let Some(t) = cli.threads {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(t)
+            .build_global()?;
+    }
+    run(&cli.study)
+}
+
+/// Options of `study`.
 #[derive(Debug, Args, Clone)]
 pub struct StudyArgs {
     /// Coarse grids and short end times (about a minute on 2 cores) instead
@@ -154,17 +187,6 @@ const DAM: &str = include_str!("../../launch/scenes/dam_break_2d.toml");
 const DOUBLE_GYRE: &str = include_str!("../../launch/scenes/double_gyre_2d.toml");
 const DEFAULT_SCENE: &str = include_str!("../../launch/scenes/default.toml");
 
-/// Koshizuka & Oka (1996) surge-front points (T, Z) with T ≤ 2.5, as in
-/// solver/tests/dam_break.rs.
-const KOSHIZUKA_OKA: [(f64, f64); 6] = [
-    (0.381, 1.111),
-    (0.769, 1.252),
-    (1.153, 1.505),
-    (1.537, 1.892),
-    (1.935, 2.241),
-    (2.323, 2.615),
-];
-
 const INTEGRATORS: [(Integrator, &str); 2] = [
     (Integrator::Rk4, "rk4"),
     (Integrator::Symplectic, "symplectic"),
@@ -254,15 +276,6 @@ fn push(rep: &mut StudyReport, p: StudyPoint) {
             fmt_setting(p.bench, p.setting)
         ));
     }
-}
-
-fn interp(hist: &[(f64, f64)], t: f64) -> f64 {
-    if hist.len() < 2 {
-        return f64::NAN;
-    }
-    let k = hist.partition_point(|p| p.0 < t).clamp(1, hist.len() - 1);
-    let (a, b) = (hist[k - 1], hist[k]);
-    a.1 + (b.1 - a.1) * (t - a.0) / (b.0 - a.0)
 }
 
 fn dam_sweep(quick: bool, rep: &mut StudyReport) -> anyhow::Result<()> {
@@ -651,7 +664,7 @@ pub fn run_study(quick: bool, out: &Path) -> anyhow::Result<StudyReport> {
     let sweeps: [(&str, Sweep); 6] = [
         ("tgv", tgv_sweep),
         ("dam-break", dam_sweep),
-        ("ftle", ftle::ftle_sweep),
+        ("ftle", ftle_sweep::ftle_sweep),
         ("ftle-interval", interval::ridge_sweep),
         ("launch", interval::launch_sweep),
         ("f32", precision::precision_sweep),
@@ -713,7 +726,7 @@ fn write_outputs(rep: &StudyReport, quick: bool, out: &Path) -> anyhow::Result<(
     let mut md = String::new();
     let _ = writeln!(
         md,
-        "# solver study{} ({} rayon threads, total {:.1} s)\n",
+        "# study{} ({} rayon threads, total {:.1} s)\n",
         if quick { " --quick" } else { "" },
         rayon::current_num_threads(),
         rep.total_wall
@@ -850,7 +863,7 @@ fn write_outputs(rep: &StudyReport, quick: bool, out: &Path) -> anyhow::Result<(
     };
     write("study.md", &md)?;
     write("study.csv", &csv)?;
-    crate::plot::write_panels(&panels, 3, &out.join("study.png"))?;
+    sph_render::plot::write_panels(&panels, 3, &out.join("study.png"))?;
     Ok(())
 }
 
@@ -927,7 +940,7 @@ fn rate_panel(rep: &StudyReport, b: &Bench) -> Option<Panel> {
     })
 }
 
-/// `solver study`: run, print the Markdown table and the recommendation.
+/// `study`: run, print the Markdown table and the recommendation.
 pub fn run(args: &StudyArgs) -> anyhow::Result<()> {
     run_study(args.quick, &args.out)?;
     let md_path = args.out.join("study.md");

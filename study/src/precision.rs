@@ -1,4 +1,4 @@
-//! `f32-*` benchmarks of `solver study`: what f32 positions would cost the
+//! `f32-*` benchmarks of `study`: what f32 positions would cost the
 //! FTLE operator.
 //!
 //! The code offers no f32 path: the solver state, the wire payload and the
@@ -8,11 +8,11 @@
 //! (half the bytes). These sweeps round both to f32 before an otherwise
 //! identical f64 evaluation and compare with f64, as λT grows.
 
-use super::ftle::{lattice, timed_eval};
+use super::ftle_sweep::{lattice, timed_eval};
 use super::{push, StudyPoint, StudyReport, DOUBLE_GYRE};
-use crate::scene::Scene;
 use ftle::{Configuration, FtleEvaluator, FtleInput, FtleParams, Validity};
 use glam::DVec2;
+use sph_solver::scene::Scene;
 use std::path::Path;
 
 fn to_f32(v: &[DVec2]) -> Vec<DVec2> {
@@ -84,7 +84,7 @@ pub(super) fn precision_sweep(quick: bool, rep: &mut StudyReport) -> anyhow::Res
     };
     let lo = DVec2::from_array([scene.domain.min[0], scene.domain.min[1]]);
     let hi = DVec2::from_array([scene.domain.max[0], scene.domain.max[1]]);
-    let x0: Vec<DVec2> = crate::geometry::lattice(lo, hi, gdx);
+    let x0: Vec<DVec2> = sph_solver::geometry::lattice(lo, hi, gdx);
     let x0_32 = to_f32(&x0);
     let vol = vec![gdx * gdx; x0.len()];
     rep.notes.push(format!(

@@ -1,11 +1,11 @@
-//! `solver study --quick` through the library: errors fall with resolution
+//! `study --quick` through the library: errors fall with resolution
 //! where the method converges (Taylor–Green with RK4, the dam-break front
 //! against the finest run, the FTLE on the nonlinear map x = 1.5X, y = X² + Y,
 //! the double-gyre ridge as the output interval shrinks), f64 positions stay
 //! exact where f32 overflows, every knee lies in a converging family, and the
 //! Markdown, CSV and PNG outputs are written. Plus the knee rule on made-up
 //! points (no timing assertions anywhere).
-use sph_solver::study::{divergence, knee, run_study, Knee, KneeRule, StudyPoint, StudyReport};
+use sph_study::{divergence, knee, run_study, Knee, KneeRule, StudyPoint, StudyReport};
 
 fn series<'a>(rep: &'a StudyReport, bench: &str, family: &str) -> Vec<&'a StudyPoint> {
     let mut v: Vec<&StudyPoint> = rep
@@ -43,7 +43,7 @@ fn quick_study_errors_fall_with_resolution_and_files_are_written() {
         assert!(p.wall > 0.0, "wall time of {p:?}");
         assert!(p.error.is_finite(), "error of {p:?}");
     }
-    for b in sph_solver::study::BENCHES {
+    for b in sph_study::BENCHES {
         if b.name == "launch" {
             continue; // needs the launch binary, checked below when present
         }
