@@ -78,7 +78,7 @@ pub enum Command {
     Png {
         /// The recording.
         file: PathBuf,
-        /// Frame index (default: the last frame).
+        /// Frame index (default: the last frame that has the field).
         #[arg(long)]
         frame: Option<u64>,
         /// ftle-backward, ftle-forward, speed or pressure.

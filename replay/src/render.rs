@@ -7,7 +7,27 @@ pub use sph_render::draw::{draw, values, Field, RenderOptions};
 pub use sph_render::{viridis, Image};
 use std::path::Path;
 
-/// Render frame index `frame` (`None` = the last frame) of `input` to `output`.
+/// Why frame `k` (or, with `None`, every frame) has no values of `field`,
+/// and what gets them.
+fn missing(field: Field, k: Option<u64>) -> String {
+    let which = match k {
+        Some(k) => format!("frame {k} has no"),
+        None => "no particle frame has".into(),
+    };
+    match field {
+        Field::FtleBackward => format!(
+            "{which} FTLE⁽⁻⁾ values (the run recorded none for it: FTLE off, or the daemon's messages are missing); `replay ftle FILE -o OUT` computes them"
+        ),
+        Field::FtleForward => format!(
+            "{which} FTLE⁽⁺⁾ values (FTLE⁽⁺⁾ of a frame needs the next L frames, so the last L frames never get it; pick an earlier frame, or `replay ftle FILE -o OUT --forward-lag N` with a shorter lag)"
+        ),
+        Field::Speed | Field::Pressure => format!("{which} {} values", field.label()),
+    }
+}
+
+/// Render frame index `frame` of `input` to `output`; `None` = the last frame
+/// that has values of the requested field (FTLE⁽⁺⁾ of the last L frames is
+/// never computed). Returns the frame index drawn.
 pub fn render_png(
     input: &Path,
     frame: Option<u64>,
@@ -15,32 +35,36 @@ pub fn render_png(
     o: &RenderOptions,
 ) -> Result<u64, ReplayError> {
     let mut a = Assembler::open(input)?;
-    let mut last = None;
+    let content = |what: String| ReplayError::Content {
+        path: input.to_path_buf(),
+        what,
+    };
+    // (frame, its values): the requested frame, or the last with the field.
+    let mut found = None;
+    let mut any = false;
     while let Some(f) = a.next_frame()? {
-        let k = f.index();
-        let hit = frame == Some(k);
-        last = Some(f);
-        if hit {
-            break;
+        any = true;
+        match frame {
+            Some(k) if f.index() == k => {
+                let vals = values(&f, o.field).ok_or_else(|| content(missing(o.field, Some(k))))?;
+                found = Some((f, vals));
+                break;
+            }
+            Some(_) => {}
+            None => {
+                if let Some(vals) = values(&f, o.field) {
+                    found = Some((f, vals));
+                }
+            }
         }
     }
-    let Some(f) = last.filter(|f| frame.is_none_or(|k| f.index() == k)) else {
-        return Err(ReplayError::Content {
-            path: input.to_path_buf(),
-            what: match frame {
-                Some(k) => format!("no particle frame with index {k}"),
-                None => "no particle frame".into(),
-            },
-        });
+    let Some((f, vals)) = found else {
+        return Err(content(match frame {
+            Some(k) => format!("no particle frame with index {k}"),
+            None if !any => "no particle frame".into(),
+            None => missing(o.field, None),
+        }));
     };
-    let vals = values(&f, o.field).ok_or_else(|| ReplayError::Content {
-        path: input.to_path_buf(),
-        what: format!(
-            "frame {} has no {} values (FTLE⁽⁺⁾ of the last L frames is never computed; try `replay ftle` first, or an earlier frame)",
-            f.index(),
-            o.field.label()
-        ),
-    })?;
     let mut o = o.clone();
     if o.bodies.is_empty() {
         if let Some((_, text)) = &a.meta.scene {

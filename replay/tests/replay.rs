@@ -417,3 +417,94 @@ fn a_recording_from_a_killed_recorder_replays_the_frames_it_holds() {
     assert_eq!(s.backward, s.frames);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// A recording of `n` particle frames (a 10×10 lattice) and no FTLE at all,
+/// written with the recorder's own sink (a `launch --no-ftle` file).
+fn particles_only(path: &Path, n: u64) {
+    use sph_wire::{kind, FrameHeader, ParticleRecord, WireRecord};
+    let mut sink =
+        recorder::McapSink::create(path, &recorder::WriterOptions::default()).expect("sink");
+    for k in 0..n {
+        let recs: Vec<ParticleRecord> = (0..100)
+            .map(|i| ParticleRecord {
+                pos: [(i % 10) as f64 * 0.1, (i / 10) as f64 * 0.1, 0.0],
+                volume: 0.01,
+                rho: 1000.0,
+                id: i as u64,
+                ..Default::default()
+            })
+            .collect();
+        let h = FrameHeader {
+            index: k,
+            time: k as f64 * 0.1,
+            h: 0.2,
+            count: 100,
+            dim: 2,
+            kind: kind::PARTICLES,
+            ..Default::default()
+        };
+        sink.write_cloud::<ParticleRecord>(
+            recorder::TOPIC_PARTICLES,
+            &h,
+            ParticleRecord::as_bytes(&recs),
+        )
+        .expect("cloud");
+        sink.write_header(
+            &sph_replay::read::header_json(recorder::TOPIC_PARTICLES, &h),
+            &h,
+        )
+        .expect("header");
+    }
+    sink.finish().expect("finish");
+}
+
+/// Issue 12: `replay png` without `--frame` draws the last frame that has the
+/// requested field (FTLE⁽⁺⁾ of the last L frames is never computed), and a
+/// frame without FTLE⁽⁻⁾ gets an error about FTLE⁽⁻⁾, not FTLE⁽⁺⁾'s lag.
+#[test]
+fn png_default_frame_is_the_last_with_the_field_and_errors_name_the_field() {
+    let dir = tmpdir("png-default");
+    let out = dir.join("f.png");
+    let last_forward = ftle_messages(recording())
+        .keys()
+        .filter(|(t, _)| t == "/ftle/forward")
+        .map(|(_, k)| *k)
+        .max()
+        .expect("the recording has FTLE+");
+    let k = sph_replay::render_png(
+        recording(),
+        None,
+        &out,
+        &sph_replay::RenderOptions::new(sph_replay::Field::FtleForward),
+    )
+    .expect("the last frame with FTLE+ is drawn");
+    assert_eq!(k, last_forward);
+    assert_eq!(png_size(&out).0, 1000);
+
+    let none = dir.join("no-ftle.mcap");
+    particles_only(&none, 3);
+    let backward = sph_replay::RenderOptions::new(sph_replay::Field::FtleBackward);
+    for frame in [Some(1), None] {
+        let e = sph_replay::render_png(&none, frame, &out, &backward)
+            .expect_err("no FTLE- in the file")
+            .to_string();
+        assert!(e.contains("FTLE⁽⁻⁾"), "{frame:?}: names FTLE-: {e}");
+        assert!(!e.contains("FTLE⁽⁺⁾"), "{frame:?}: not FTLE+: {e}");
+        assert!(
+            e.contains("replay ftle"),
+            "{frame:?}: says how to get it: {e}"
+        );
+        if frame.is_some() {
+            assert!(e.contains("frame 1"), "names the frame: {e}");
+        }
+    }
+    // Speed exists on every frame: the default is the last frame.
+    let k = sph_replay::render_png(
+        &none,
+        None,
+        &out,
+        &sph_replay::RenderOptions::new(sph_replay::Field::Speed),
+    )
+    .expect("speed");
+    assert_eq!(k, 2);
+}
