@@ -4,10 +4,10 @@
 //! with a threshold the particles with λT above it projected (the paper's
 //! Fig. 12).
 
-use crate::body::Body;
 use crate::colormap::viridis;
 use crate::image::Image;
 use sph_core::frame::flags::FREE_SURFACE;
+use sph_scene::Body;
 use sph_wire::frame::FullFrame;
 
 /// Which scalar to colour by.

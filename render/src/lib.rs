@@ -10,16 +10,16 @@
 //!   by `replay png` and the live view.
 //! - [`plot`]: log–log [`plot::Panel`]s written as one PNG (the accuracy
 //!   study's `study.png`).
-//! - [`body`]: the solids of a scene as drawn ([`Body`]).
+//!
+//! The solids drawn are `sph-scene`'s [`sph_scene::Body`] (re-exported).
 #![warn(missing_docs)]
 
-pub mod body;
 pub mod colormap;
 pub mod draw;
 pub mod image;
 pub mod plot;
 
-pub use body::{bodies_of_scene, Body};
+pub use sph_scene::{bodies_of_scene, Body};
 pub use colormap::viridis;
 pub use draw::{draw, values, Field, RenderOptions};
 pub use image::{Image, PngCompression, PngWriteError};

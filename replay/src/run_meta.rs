@@ -1,8 +1,8 @@
 //! What a recording says about its run: the live FTLE parameters (metadata
-//! `run`) and the scene's periodic axes (the attached scene file).
+//! `run`) and the scene's periodic axes (the attached scene file, read by
+//! `sph-scene`).
 
 use sph_core::Periodicity;
-pub use sph_render::body::{bodies_of_scene, Body};
 use std::collections::BTreeMap;
 
 /// The live daemon's parameters as the recording states them.
@@ -78,56 +78,6 @@ impl RunMeta {
     }
 }
 
-/// Periodic axes of a scene text (`[domain] min, max, periodic`); none when the
-/// keys are absent or malformed.
-pub fn periodicity_of_scene(text: &str) -> Periodicity {
-    let mut p = Periodicity::NONE;
-    let Ok(v) = toml::from_str::<toml::Table>(text) else {
-        return p;
-    };
-    let Some(d) = v.get("domain") else {
-        return p;
-    };
-    let arr = |k: &str| -> Vec<toml::Value> {
-        d.get(k)
-            .and_then(|a| a.as_array())
-            .cloned()
-            .unwrap_or_default()
-    };
-    let num = |x: &toml::Value| x.as_float().or_else(|| x.as_integer().map(|i| i as f64));
-    let (min, max, per) = (arr("min"), arr("max"), arr("periodic"));
-    for (k, flag) in per.iter().enumerate().take(3) {
-        if flag.as_bool() != Some(true) {
-            continue;
-        }
-        if let (Some(lo), Some(hi)) = (min.get(k).and_then(num), max.get(k).and_then(num)) {
-            p.axes[k] = Some((lo, hi));
-        }
-    }
-    p
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn scene_solids_and_periodic_axes_are_read() {
-        let t = r#"
-[domain]
-min = [0.0, 0.0]
-max = [1.0, 2.0]
-periodic = [true, false]
-[[solid]]
-shape = { type = "container", min = [0.0, 0.0], max = [4.0, 3.0] }
-[[solid]]
-shape = { type = "circle", center = [1.0, 1.0], radius = 0.5 }
-"#;
-        let b = bodies_of_scene(t);
-        assert_eq!(b.len(), 2);
-        assert!(b[1].contains(1.2, 1.2) && !b[1].contains(1.6, 1.0));
-        let p = periodicity_of_scene(t);
-        assert_eq!(p.axes[0], Some((0.0, 1.0)));
-        assert_eq!(p.axes[1], None);
-    }
-}
+/// The drawn solids and the periodic axes of the attached scene are read by
+/// the typed scene of `sph-scene`; re-exported here for existing callers.
+pub use sph_scene::{bodies_of_scene, periodicity_of_scene, Body};
