@@ -17,14 +17,13 @@ pub mod cli;
 pub mod driver;
 pub mod fields;
 pub mod geometry;
-pub mod plot;
 pub mod scene;
 pub mod setup;
 pub mod sim;
 pub mod stages;
 pub mod stepper;
-pub mod study;
 pub mod timers;
+pub mod validation;
 
 pub use scene::{Scene, SceneLoadError};
 pub use sim::{Progress, RunError, RunSummary, Simulation};

@@ -9,6 +9,8 @@
 //! - [`messages`]: the lines and the status file the processes exchange,
 //!   as serde types (one definition for writer and reader).
 //! - [`progress`]: the progress bar of `solver` and `launch`.
+//! - [`frame`]: decoded [`Frame`]s and the [`FullFrame`] (particles with their
+//!   FTLE) that replay and the live view assemble and `sph-render` draws.
 //! - [`ShmFrameSink`]: the solver's [`sph_core::FrameSink`] that writes each
 //!   frame straight into a loaned shared-memory slice.
 #![warn(missing_docs)]
@@ -16,9 +18,11 @@
 pub mod leftovers;
 pub mod messages;
 pub mod progress;
+pub mod frame;
 pub mod records;
 pub mod transport;
 
+pub use frame::{particles_from_ftle, Frame, FullFrame};
 pub use records::{
     ftle_flags, kind, FieldType, FrameHeader, FtleRecord, PackedField, ParticleRecord, WireRecord,
     HEADER_ABORTED, HEADER_END,
