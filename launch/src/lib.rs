@@ -191,7 +191,7 @@ pub fn launch(opts: &LaunchOptions) -> Result<LaunchSummary, LaunchError> {
         Some(p) => scene_input::SceneText::read(p)?,
         None => scene_input::SceneText::default_scene(),
     };
-    let facts = scene_input::SceneFacts::read(&scene)?;
+    let facts = scene_input::SceneFacts::read_for_run(&scene, opts.end, opts.allow_large)?;
     let ids = plan::RunIds::fresh();
     let dir = scene_input::RunDir::create(&ids.prefix)?;
     let plan = plan::Plan::build(opts, &bins, &ids, &scene, &facts, &dir)?;

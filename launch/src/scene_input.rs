@@ -108,6 +108,8 @@ impl SceneText {
 pub struct SceneFacts {
     /// Scene name.
     pub name: String,
+    /// The name as a file-name fragment.
+    pub stem: String,
     /// End time (s).
     pub end: f64,
     /// `AXIS=LO:HI` per periodic axis (the daemon's `--periodic`).
@@ -118,7 +120,24 @@ impl SceneFacts {
     /// Parse and validate the scene with [`sph_scene::Scene::parse`] (the one
     /// scene parser) before any process starts, and take launch's facts from it.
     pub fn read(scene: &SceneText) -> Result<Self, LaunchError> {
-        let s = sph_scene::Scene::parse(&scene.text, Path::new(&scene.label))?;
+        Self::read_for_run(scene, None, false)
+    }
+
+    /// [`SceneFacts::read`] plus the solver's own preflight
+    /// ([`sph_scene::Scene::preflight`]: size estimate, empty blocks, frame
+    /// count) with launch's `--end` applied, so that a scene the solver would
+    /// refuse is refused before any process starts. The solver prints the
+    /// preflight's warnings; launch only refuses.
+    pub fn read_for_run(
+        scene: &SceneText,
+        end: Option<f64>,
+        allow_large: bool,
+    ) -> Result<Self, LaunchError> {
+        let mut s = sph_scene::Scene::parse(&scene.text, Path::new(&scene.label))?;
+        if let Some(e) = end {
+            s.time.end = e;
+        }
+        s.preflight(Path::new(&scene.label), allow_large)?;
         let per = s.domain.periodicity();
         let periodic = per
             .axes
@@ -128,23 +147,15 @@ impl SceneFacts {
             .collect();
         Ok(Self {
             name: s.name.clone(),
+            stem: s.file_stem(),
             end: s.time.end,
             periodic,
         })
     }
 
-    /// The scene name as a file-name fragment.
+    /// The scene name as a file-name fragment ([`sph_scene::Scene::file_stem`]).
     pub fn file_stem(&self) -> String {
-        self.name
-            .chars()
-            .map(|c| {
-                if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
-                    c
-                } else {
-                    '_'
-                }
-            })
-            .collect()
+        self.stem.clone()
     }
 }
 
@@ -249,7 +260,7 @@ mod tests {
     use super::*;
 
     fn tmp(name: &str) -> PathBuf {
-        let p = std::env::temp_dir().join(format!("launch-scene-{name}-{}", std::process::id()));
+        let p = std::env::temp_dir().join(format!("launch-scene-{}-{name}", std::process::id()));
         let _ = std::fs::remove_file(&p);
         p
     }
@@ -269,10 +280,18 @@ mod tests {
         // An invalid scene is refused with the key named.
         let bad = SceneText {
             text: sph_scene::shipped::TAYLOR_GREEN_2D.replace("end = 1.0", "end = -1.0"),
-            ..s
+            label: s.label.clone(),
+            file_name: s.file_name.clone(),
         };
         let e = SceneFacts::read(&bad).unwrap_err().to_string();
         assert!(e.contains("tg.toml") && e.contains("time.end"), "{e}");
+        // launch's --end goes through the solver's preflight: an output
+        // interval (0.05 s) longer than the run is refused before any process.
+        let e = SceneFacts::read_for_run(&s, Some(0.02), false)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("output_interval"), "{e}");
+        assert!(SceneFacts::read_for_run(&s, Some(0.1), false).is_ok());
     }
 
     #[test]
@@ -286,7 +305,7 @@ mod tests {
         std::fs::write(&p, "name = \"x\"\n").unwrap();
         let s = SceneText::read(&p).unwrap();
         assert_eq!(s.text, "name = \"x\"\n");
-        assert!(s.file_name.starts_with("launch-scene-empty"));
+        assert!(s.file_name.ends_with("-empty.toml"), "{}", s.file_name);
         let _ = std::fs::remove_file(&p);
     }
 

@@ -110,11 +110,38 @@ fn binds_to_loopback_unless_told_otherwise() {
 fn page_status_and_pictures_are_served() {
     let store = Arc::new(Store::new());
     let status = std::env::temp_dir().join(format!("live-status-{}.json", std::process::id()));
-    std::fs::write(
-        &status,
-        r#"{"phase":"running","frames":3,"processes":[{"name":"solver","alive":true,"essential":true}]}"#,
-    )
-    .unwrap();
+    // The file as launch writes it: the one RunStatus type both sides use.
+    let run = sph_wire::messages::RunStatus {
+        run_id: "0123abcd".into(),
+        scene: "scene.toml".into(),
+        output: "run.mcap".into(),
+        phase: "running".into(),
+        sim_time: 0.3,
+        t_end: 1.0,
+        step: 30,
+        steps_per_s: Some(100.0),
+        frames: 3,
+        ftle_backward: 3,
+        ftle_forward: 0,
+        ftle: true,
+        forward_lag: 5,
+        wall_s: 1.0,
+        processes: vec![sph_wire::messages::ProcessStatus {
+            name: "solver".into(),
+            pid: 1,
+            essential: true,
+            alive: true,
+            status: "running".into(),
+            failed: false,
+            rss_mb: None,
+            peak_mb: None,
+            wall_s: 1.0,
+        }],
+        failures: Vec::new(),
+        live_url: None,
+        stall: None,
+    };
+    std::fs::write(&status, serde_json::to_string(&run).unwrap()).unwrap();
     let scene = "[[solid]]\nshape = { type = \"container\", min = [0.0, 0.0], max = [1.0, 1.0] }\n";
     let app = Arc::new(App::new(
         store.clone(),

@@ -19,7 +19,7 @@ pub mod draw;
 pub mod image;
 pub mod plot;
 
-pub use sph_scene::{bodies_of_scene, Body};
 pub use colormap::viridis;
 pub use draw::{draw, values, Field, RenderOptions};
 pub use image::{Image, PngCompression, PngWriteError};
+pub use sph_scene::{bodies_of_scene, Body};

@@ -159,6 +159,14 @@ fn recover_checked(bytes: &[u8], tag: &str) -> Result<(), TestCaseError> {
     };
     let file = std::fs::File::open(&output).expect("output");
     let got = frames_checked(&output, file);
+    // A message recover could not verify (the open or cut-off chunk has no
+    // CRC, and zstd without a content checksum can decode a flipped bit into
+    // other bytes) may be garbage; the reader then stops with an error on it,
+    // which is loud, not silent. Only a file with nothing unverified must
+    // read whole.
+    if report.unverified_messages > 0 && got.is_err() {
+        return Ok(());
+    }
     prop_assert!(got.is_ok(), "the recovered file reads whole: {:?}", got);
     let (n, wrong) = got.unwrap_or_default();
     prop_assert!(

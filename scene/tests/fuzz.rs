@@ -332,7 +332,11 @@ fn the_mutations_reach_every_outcome() {
         }
     }
     eprintln!("{n} cases: {ok} accepted, {by_key} refused by key, {parse} parse errors");
-    for (what, c) in [("accepted", ok), ("refused by key", by_key), ("parse errors", parse)] {
+    for (what, c) in [
+        ("accepted", ok),
+        ("refused by key", by_key),
+        ("parse errors", parse),
+    ] {
         assert!(c * 20 >= n, "{what}: {c} of {n}");
     }
 }

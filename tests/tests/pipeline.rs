@@ -781,6 +781,10 @@ fn a_second_launch_on_the_same_output_is_refused_even_with_overwrite() {
     let out = dir.join("run.mcap");
     let mut first = start_launch(&synthetic_args(&scene, &out, &bins), &dir, ENDLESS);
     let _ = first.pids();
+    // The pids line comes before the first frame: give the first run time to
+    // record some (a frame every 20 ms), as the stall tests do, so that its
+    // file has frames to lose.
+    std::thread::sleep(Duration::from_millis(1500));
     let sub = dir.join("second");
     std::fs::create_dir_all(&sub).unwrap();
     let mut args = synthetic_args(&scene, &out, &bins);
@@ -814,7 +818,7 @@ fn a_scene_from_a_pipe_or_fifo_is_read_once_and_handed_on() {
             "-o",
             out.to_str().unwrap(),
             "--end",
-            "0.02",
+            "0.1",
             "--no-ftle",
         ],
         &dir,

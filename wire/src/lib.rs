@@ -15,10 +15,10 @@
 //!   frame straight into a loaned shared-memory slice.
 #![warn(missing_docs)]
 
+pub mod frame;
 pub mod leftovers;
 pub mod messages;
 pub mod progress;
-pub mod frame;
 pub mod records;
 pub mod transport;
 
