@@ -779,12 +779,17 @@ fn a_second_launch_on_the_same_output_is_refused_even_with_overwrite() {
     let bins = synthetic_bin_dir(&dir);
     let scene = synthetic_scene(&dir);
     let out = dir.join("run.mcap");
-    let mut first = start_launch(&synthetic_args(&scene, &out, &bins), &dir, ENDLESS);
+    // The first run lasts about 8 s (400 frames, one every 20 ms) and ends by
+    // itself, so the second launch meets it while it writes; its file must
+    // then hold every frame, untouched by the refused second launch.
+    let first_env = &[
+        ("SYNTH_FRAMES", "400"),
+        ("SYNTH_SLEEP_MS", "20"),
+        ("SYNTH_NX", "40"),
+    ];
+    let mut first = start_launch(&synthetic_args(&scene, &out, &bins), &dir, first_env);
     let _ = first.pids();
-    // The pids line comes before the first frame: give the first run time to
-    // record some (a frame every 20 ms), as the stall tests do, so that its
-    // file has frames to lose.
-    std::thread::sleep(Duration::from_millis(1500));
+    std::thread::sleep(Duration::from_millis(500));
     let sub = dir.join("second");
     std::fs::create_dir_all(&sub).unwrap();
     let mut args = synthetic_args(&scene, &out, &bins);
@@ -797,11 +802,11 @@ fn a_second_launch_on_the_same_output_is_refused_even_with_overwrite() {
         "{}",
         second.err()
     );
-    // SAFETY: kill(2) of the launch we started.
-    unsafe { libc::kill(first.child.id() as i32, libc::SIGTERM) };
-    assert_eq!(first.wait(Duration::from_secs(30)).code(), Some(130));
+    let st = first.wait(Duration::from_secs(120));
+    assert!(st.success(), "first run: {st:?}\n{}", first.err());
     let rec = recording::read(&out);
-    assert!(rec.indexed && !rec.particles.is_empty());
+    assert!(rec.indexed, "the first run's file is finished");
+    assert_eq!(rec.particles.len(), 400, "every frame of the first run");
 }
 
 #[test]
