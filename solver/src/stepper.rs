@@ -4,9 +4,14 @@
 //! ([`KinematicStepper`]). The simulation holds one of them and knows nothing
 //! of either.
 //!
-//! After every stage the arrays it wrote are checked for non-finite values
-//! ([`run_stages`]), and after every update of the state (x, u, ρ) the state
-//! is checked, so a report names the stage that produced the bad value.
+//! The published state (x, u, ρ, p, X) is checked for non-finite values once
+//! per step. When that check fails, the SPH stepper restores the state of the
+//! start of the step and runs the step again with every stage's output checked
+//! ([`run_stages`] with checks on) and every update of the state checked, so
+//! the report names the stage that produced the bad value at its stage time.
+//! The step is deterministic (bitwise the same for any thread count), so the
+//! replay meets the same value; checking every stage of every step instead
+//! cost 13–14% of a 2D step.
 
 use crate::driver::{par_for_each, par_max2};
 use crate::fields::{Array, Ctx, Fields};
@@ -22,6 +27,9 @@ use std::time::Instant;
 pub const INTEGRATION: &str = "integration";
 /// Timer name of the per-stage non-finite checks.
 pub const CHECKS: &str = "non-finite checks";
+
+/// The arrays checked once at the end of every SPH step: what is published.
+const END_OF_STEP: &[Array] = &[Array::Pos, Array::Vel, Array::Rho, Array::Pressure, Array::RefPos];
 
 /// How one step advances the store.
 pub trait Stepper<V: Vector>: Send {
@@ -93,21 +101,25 @@ fn check_state<V: Vector>(
     r
 }
 
-/// Run `stages` in order, timing each and checking what it wrote.
+/// Run `stages` in order, timing each and, with `checked`, checking what it
+/// wrote.
 pub fn run_stages<V: Vector>(
     stages: &[Box<dyn Stage<V>>],
     f: &mut Fields<V>,
     cx: &StepCtx<'_, V>,
     timers: &mut StageTimers,
+    checked: bool,
 ) -> Result<(), RunError> {
     for s in stages {
         let t0 = Instant::now();
         s.run(f, cx);
         timers.add(s.name(), t0.elapsed());
-        let t0 = Instant::now();
-        let r = check_arrays(f, s.writes(), s.name(), cx);
-        timers.add(CHECKS, t0.elapsed());
-        r?;
+        if checked {
+            let t0 = Instant::now();
+            let r = check_arrays(f, s.writes(), s.name(), cx);
+            timers.add(CHECKS, t0.elapsed());
+            r?;
+        }
     }
     Ok(())
 }
@@ -166,6 +178,26 @@ fn adaptive_dt<V: Vector>(f: &Fields<V>, ctx: &Ctx<V>, cfl: f64, nu_eff: f64) ->
     dt
 }
 
+/// The arrays a step reads before it writes them: the per-particle state of
+/// fluid and ghosts (ghost values are inputs of the first stages), the
+/// reference positions and the flags. Restoring them makes a replayed step
+/// bitwise the step that failed.
+#[derive(Debug, Default)]
+struct Snapshot<V> {
+    pos: Vec<V>,
+    vel: Vec<V>,
+    rho: Vec<f64>,
+    pressure: Vec<f64>,
+    vol: Vec<f64>,
+    ref_pos: Vec<V>,
+    flags: Vec<u32>,
+}
+
+fn copy_into<T: Copy>(dst: &mut Vec<T>, src: &[T]) {
+    dst.clear();
+    dst.extend_from_slice(src);
+}
+
 /// The δ-SPH stepper: the assembled pipeline, integrated by RK4 or the
 /// symplectic scheme, with the adaptive time step.
 #[derive(Debug)]
@@ -178,6 +210,12 @@ pub struct SphStepper<V: Vector> {
     y0: (Vec<V>, Vec<V>, Vec<f64>),
     /// RK4 weighted sums of the stage derivatives.
     ksum: (Vec<V>, Vec<V>, Vec<f64>),
+    /// What the step reads before it writes it, as at the start of the step,
+    /// to replay a failed step with every stage checked.
+    snapshot: Snapshot<V>,
+    /// Whether every stage's output and every state update is checked (only
+    /// while a failed step is replayed).
+    checked: bool,
 }
 
 impl<V: Vector> SphStepper<V> {
@@ -194,6 +232,62 @@ impl<V: Vector> SphStepper<V> {
             nu_eff: effective_viscosity(scene, V::DIM, scene.h(), scene.c0()),
             y0: (Vec::new(), Vec::new(), Vec::new()),
             ksum: (Vec::new(), Vec::new(), Vec::new()),
+            snapshot: Snapshot::default(),
+            checked: false,
+        }
+    }
+
+    /// Keep what a step reads before it writes it, for a replay of the step.
+    fn take_snapshot(&mut self, f: &Fields<V>) {
+        let s = &mut self.snapshot;
+        copy_into(&mut s.pos, &f.pos);
+        copy_into(&mut s.vel, &f.vel);
+        copy_into(&mut s.rho, &f.rho);
+        copy_into(&mut s.pressure, &f.pressure);
+        copy_into(&mut s.vol, &f.vol);
+        copy_into(&mut s.ref_pos, &f.ref_pos);
+        copy_into(&mut s.flags, &f.flags);
+    }
+
+    /// Put back the state kept by [`Self::take_snapshot`].
+    fn restore_snapshot(&self, f: &mut Fields<V>) {
+        let s = &self.snapshot;
+        f.pos.copy_from_slice(&s.pos);
+        f.vel.copy_from_slice(&s.vel);
+        f.rho.copy_from_slice(&s.rho);
+        f.pressure.copy_from_slice(&s.pressure);
+        f.vol.copy_from_slice(&s.vol);
+        f.ref_pos.copy_from_slice(&s.ref_pos);
+        f.flags.copy_from_slice(&s.flags);
+    }
+
+    /// One step: integration, then the stages after it.
+    fn advance(
+        &mut self,
+        f: &mut Fields<V>,
+        cx: &StepCtx<'_, V>,
+        timers: &mut StageTimers,
+    ) -> Result<(), RunError> {
+        match self.integrator {
+            Integrator::Rk4 => self.rk4(f, cx, timers)?,
+            Integrator::Symplectic => self.symplectic(f, cx, timers)?,
+        }
+        let end = cx.at(cx.time + cx.dt);
+        run_stages(&self.pipeline.post, f, &end, timers, self.checked)
+    }
+
+    /// A state check while a failed step is replayed; nothing otherwise.
+    fn check_state_replaying(
+        &self,
+        f: &Fields<V>,
+        cx: &StepCtx<'_, V>,
+        density: bool,
+        timers: &mut StageTimers,
+    ) -> Result<(), RunError> {
+        if self.checked {
+            check_state(f, cx, density, timers)
+        } else {
+            Ok(())
         }
     }
 
@@ -214,7 +308,7 @@ impl<V: Vector> SphStepper<V> {
         cx: &StepCtx<'_, V>,
         timers: &mut StageTimers,
     ) -> Result<(), RunError> {
-        run_stages(&self.pipeline.eval, f, cx, timers)
+        run_stages(&self.pipeline.eval, f, cx, timers, self.checked)
     }
 
     /// Classical RK4 on (x, u, ρ); evaluation s sees the state at its stage
@@ -280,7 +374,7 @@ impl<V: Vector> SphStepper<V> {
             }
             timers.add(INTEGRATION, t0.elapsed());
             if !last {
-                check_state(f, &cx.at(cx.time + c), false, timers)?;
+                self.check_state_replaying(f, &cx.at(cx.time + c), false, timers)?;
             }
         }
         // Final positions are y0 + Δt/6 Σ: unwrapped relative to y0; wrap and
@@ -288,7 +382,7 @@ impl<V: Vector> SphStepper<V> {
         let t0 = Instant::now();
         f.wrap_fluid(&cx.consts.periodic);
         timers.add(INTEGRATION, t0.elapsed());
-        check_state(f, &cx.at(cx.time + dt), true, timers)
+        self.check_state_replaying(f, &cx.at(cx.time + dt), true, timers)
     }
 
     /// Symplectic position-Verlet predictor–corrector (as in DualSPHysics;
@@ -322,7 +416,7 @@ impl<V: Vector> SphStepper<V> {
         }
         timers.add(INTEGRATION, t0.elapsed());
         let mid = cx.at(cx.time + half);
-        check_state(f, &mid, false, timers)?;
+        self.check_state_replaying(f, &mid, false, timers)?;
         self.evaluate(f, &mid, timers)?;
         let t0 = Instant::now();
         {
@@ -340,7 +434,7 @@ impl<V: Vector> SphStepper<V> {
         }
         f.wrap_fluid(&cx.consts.periodic);
         timers.add(INTEGRATION, t0.elapsed());
-        check_state(f, &cx.at(cx.time + dt), true, timers)
+        self.check_state_replaying(f, &cx.at(cx.time + dt), true, timers)
     }
 }
 
@@ -362,11 +456,32 @@ impl<V: Vector> Stepper<V> for SphStepper<V> {
         cx: &StepCtx<'_, V>,
         timers: &mut StageTimers,
     ) -> Result<(), RunError> {
-        match self.integrator {
-            Integrator::Rk4 => self.rk4(f, cx, timers)?,
-            Integrator::Symplectic => self.symplectic(f, cx, timers)?,
+        let t0 = Instant::now();
+        self.take_snapshot(f);
+        timers.add(CHECKS, t0.elapsed());
+        let ran = self.advance(f, cx, timers);
+        let t0 = Instant::now();
+        let end = cx.at(cx.time + cx.dt);
+        let bad = ran.is_ok()
+            && (!f.non_finite(END_OF_STEP, 1).is_empty()
+                || !crate::driver::first_where(&f.rho[..f.n_fluid], 1, |r| !(*r > 0.0))
+                    .is_empty());
+        timers.add(CHECKS, t0.elapsed());
+        if !bad {
+            return ran;
         }
-        run_stages(&self.pipeline.post, f, &cx.at(cx.time + cx.dt), timers)
+        // Replay the step with every stage checked, to name the stage that
+        // produced the value; the end-of-step check is the fallback.
+        self.restore_snapshot(f);
+        self.checked = true;
+        let replay = self.advance(f, cx, timers);
+        self.checked = false;
+        replay?;
+        let t0 = Instant::now();
+        let r = check_state(f, &end, true, timers)
+            .and_then(|()| check_arrays(f, END_OF_STEP, INTEGRATION, &end));
+        timers.add(CHECKS, t0.elapsed());
+        r
     }
     fn reorders(&self) -> bool {
         true
