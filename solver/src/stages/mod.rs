@@ -4,9 +4,10 @@
 //!
 //! Every stage has one shape, [`Stage`]: it reads a [`StepCtx`] (stage time,
 //! step length, the run's constants, the solids) and mutates the particle
-//! store; it names the arrays it writes, which the pipeline checks for
-//! non-finite values right after it runs, so a report names the stage that
-//! produced the bad value. Per-particle kernels run through
+//! store; it names the arrays it writes, which are checked for non-finite
+//! values right after it runs when a failed step is replayed (see
+//! [`crate::stepper`]), so a report names the stage that produced the bad
+//! value. Per-particle kernels run through
 //! [`crate::driver::par_for_each`]. Optional terms of a stage (δ density
 //! diffusion, viscosity, …) are const-generic parameters chosen once at
 //! assembly: a term a scene does not name has no per-particle branch. Every sum
@@ -73,7 +74,7 @@ pub trait Stage<V: Vector>: Send + Sync + std::fmt::Debug {
     /// Name in reports and timers.
     fn name(&self) -> &'static str;
     /// The per-particle arrays it writes (checked for non-finite values after
-    /// it runs).
+    /// it runs when a failed step is replayed).
     fn writes(&self) -> &'static [Array];
     /// Run the stage on the whole store.
     fn run(&self, f: &mut Fields<V>, cx: &StepCtx<'_, V>);
