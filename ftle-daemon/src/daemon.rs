@@ -19,7 +19,7 @@
 //! with frames read from an MCAP file instead of iceoryx2.
 
 use crate::daemon_store::{FrameRing, StoredFrame};
-use crate::{
+use ftle::{
     Configuration, FtleEvaluator, FtleInput, FtleOutput, FtleParams, FtleVector,
     KernelConfiguration, Validity,
 };

@@ -4,7 +4,7 @@ use crate::read::{Event, RecordingReader};
 use crate::replay::{read_only, replay_discard, resolve_params, ReplayOptions};
 use crate::run_meta::RunMeta;
 use crate::ReplayError;
-use ftle::daemon::FtleBookkeeper;
+use ftle_daemon::daemon::FtleBookkeeper;
 use glam::{DVec2, DVec3};
 use sph_wire::{FrameHeader, ParticleRecord};
 use std::path::Path;

@@ -3,7 +3,7 @@
 //!
 //! - [`info`]: channels, message counts, time range, scene and run metadata.
 //! - [`replay_ftle`]: stream the recorded particle frames through the live
-//!   daemon's own bookkeeping ([`ftle::daemon::FtleBookkeeper`]) with other
+//!   daemon's own bookkeeping ([`ftle_daemon::daemon::FtleBookkeeper`]) with other
 //!   parameters (window, lag, eq. 16 vs 18, kernel radius) and write a new MCAP
 //!   with the same channels and layouts as the recorder's. With the live
 //!   parameters it reproduces the live FTLE channels bit for bit.
@@ -54,7 +54,7 @@ pub enum ReplayError {
         /// The recording.
         path: PathBuf,
         /// The daemon library's error.
-        source: ftle::daemon::DaemonError,
+        source: ftle_daemon::daemon::DaemonError,
     },
     /// Writing an output file failed.
     #[error("{path}: {source}")]
@@ -77,8 +77,8 @@ pub enum ReplayError {
     Argument(String),
 }
 
-impl From<ftle::daemon::DaemonError> for ReplayError {
-    fn from(source: ftle::daemon::DaemonError) -> Self {
+impl From<ftle_daemon::daemon::DaemonError> for ReplayError {
+    fn from(source: ftle_daemon::daemon::DaemonError) -> Self {
         ReplayError::Ftle {
             path: PathBuf::new(),
             source,

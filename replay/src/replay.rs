@@ -3,8 +3,8 @@
 use crate::read::{header_json, Event, RecordingReader};
 use crate::run_meta::RunMeta;
 use crate::ReplayError;
-use ftle::daemon::{BookkeepingOptions, DaemonError, FtleBookkeeper, FtleMessage};
 use ftle::{FtleVector, KernelConfiguration};
+use ftle_daemon::daemon::{BookkeepingOptions, DaemonError, FtleBookkeeper, FtleMessage};
 use glam::{DVec2, DVec3};
 use recorder::{McapSink, WriterOptions, TOPIC_FTLE_BACKWARD, TOPIC_FTLE_FORWARD, TOPIC_PARTICLES};
 use sph_wire::{kind, FrameHeader, FtleRecord, ParticleRecord, WireRecord};

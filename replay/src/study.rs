@@ -3,7 +3,7 @@
 //! table of how the ridge field changes with T.
 //!
 //! The frames stream through one [`FrameRing`] of `max(W) + 1` frames; each
-//! window is evaluated with the daemon's own [`ftle::daemon::against_frame`]
+//! window is evaluated with the daemon's own [`ftle_daemon::daemon::against_frame`]
 //! (the same matching by id and flags as the live sliding window).
 
 use crate::assemble::FullFrame;
@@ -11,9 +11,9 @@ use crate::read::{Event, RecordingReader};
 use crate::render::{draw, Field, RenderOptions};
 use crate::run_meta::RunMeta;
 use crate::{io_err, ReplayError};
-use ftle::daemon::{against_frame, DirectionResult};
-use ftle::daemon_store::{FrameRing, StoredFrame};
 use ftle::{FtleEvaluator, FtleParams, FtleVector};
+use ftle_daemon::daemon::{against_frame, DirectionResult};
+use ftle_daemon::daemon_store::{FrameRing, StoredFrame};
 use glam::{DVec2, DVec3};
 use sph_wire::{FrameHeader, ParticleRecord};
 use std::fmt::Write as _;

@@ -29,7 +29,13 @@ pub const INTEGRATION: &str = "integration";
 pub const CHECKS: &str = "non-finite checks";
 
 /// The arrays checked once at the end of every SPH step: what is published.
-const END_OF_STEP: &[Array] = &[Array::Pos, Array::Vel, Array::Rho, Array::Pressure, Array::RefPos];
+const END_OF_STEP: &[Array] = &[
+    Array::Pos,
+    Array::Vel,
+    Array::Rho,
+    Array::Pressure,
+    Array::RefPos,
+];
 
 /// How one step advances the store.
 pub trait Stepper<V: Vector>: Send {
@@ -464,8 +470,7 @@ impl<V: Vector> Stepper<V> for SphStepper<V> {
         let end = cx.at(cx.time + cx.dt);
         let bad = ran.is_ok()
             && (!f.non_finite(END_OF_STEP, 1).is_empty()
-                || !crate::driver::first_where(&f.rho[..f.n_fluid], 1, |r| !(*r > 0.0))
-                    .is_empty());
+                || !crate::driver::first_where(&f.rho[..f.n_fluid], 1, |r| !(*r > 0.0)).is_empty());
         timers.add(CHECKS, t0.elapsed());
         if !bad {
             return ran;

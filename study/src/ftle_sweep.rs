@@ -23,7 +23,7 @@ impl Rng {
 }
 
 /// Lattice on [−1, 1]² of spacing `dx`, jittered by `jitter·dx` and smoothly
-/// distorted by `smooth` (as in ftle-daemon/tests/nonlinear_convergence.rs).
+/// distorted by `smooth` (as in ftle/tests/nonlinear_convergence.rs).
 pub(super) fn lattice(dx: f64, jitter: f64, smooth: f64) -> Vec<DVec2> {
     let n = (2.0 / dx).round() as usize + 1;
     let mut rng = Rng(5);

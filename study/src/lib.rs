@@ -502,7 +502,7 @@ pub const BENCHES: [Bench; 9] = [
 
 /// Tolerance of the `ftle-interval` knee: 1% of the ridge λT, below the
 /// FTLE's own spatial error at the scene's Δx = 0.01 once T ≥ 2 (0.7% at
-/// T = 2, 9% at T = 4 on the double-gyre saddle; ftle-daemon/README.md).
+/// T = 2, 9% at T = 4 on the double-gyre saddle; ftle/README.md).
 pub const INTERVAL_TOL: f64 = 0.01;
 
 /// Why `family` does not converge over the sweep, or `None` when it does:

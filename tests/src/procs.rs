@@ -34,7 +34,7 @@ pub fn pipeline_bins() -> &'static Path {
                 "-p",
                 "sph-solver",
                 "-p",
-                "ftle",
+                "ftle-daemon",
                 "-p",
                 "recorder",
                 "-p",

@@ -3,7 +3,7 @@ use clap::Parser;
 use std::process::ExitCode;
 
 fn main() -> ExitCode {
-    match ftle::daemon::run_cli(ftle::daemon::Cli::parse()) {
+    match ftle_daemon::daemon::run_cli(ftle_daemon::daemon::Cli::parse()) {
         Ok(code) => ExitCode::from(code),
         Err(e) => {
             eprintln!("ftle-daemon: error: {:#}", anyhow::Error::from(e));
