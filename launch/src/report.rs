@@ -5,6 +5,7 @@
 
 use crate::supervise::{Ending, Supervisor};
 use crate::{EXIT_INTERRUPTED, EXIT_PROCESS_FAILED, EXIT_STALLED};
+use sph_wire::messages::Message;
 use std::path::{Path, PathBuf};
 
 /// What a reader gets from the output file as it is.
@@ -162,6 +163,19 @@ pub fn report(sup: &mut Supervisor<'_>, output: &Path, wall: f64) -> LaunchSumma
                 );
             }
         }
+    }
+    // The same summaries as typed message lines, for tools that drive launch
+    // (the accuracy study reads the solver's steps and wall time from it).
+    let t = &sup.tally;
+    for m in [
+        t.solver.clone().map(Message::SolverDone),
+        t.daemon.clone().map(Message::DaemonDone),
+        t.recorder.clone().map(Message::RecorderDone),
+    ]
+    .into_iter()
+    .flatten()
+    {
+        eprintln!("launch: {}", m.line());
     }
     let processes = sup
         .procs

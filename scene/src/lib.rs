@@ -18,6 +18,7 @@
 #![warn(missing_docs)]
 
 pub mod body;
+pub mod edit;
 pub mod estimate;
 pub mod geometry;
 pub mod preflight;

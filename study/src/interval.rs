@@ -15,7 +15,9 @@
 use super::{push, RateRow, StudyPoint, StudyReport, DEFAULT_SCENE, DOUBLE_GYRE};
 use ftle::{Configuration, FtleEvaluator, FtleInput, FtleOutput, FtleParams};
 use glam::DVec2;
+use sph_scene::edit::with_output_interval;
 use sph_solver::scene::Scene;
+use sph_wire::messages::Message;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::Instant;
@@ -180,30 +182,14 @@ fn shown(bin: &Path) -> String {
     }
 }
 
-/// `(steps, frames, wall s)` from the solver's closing line
-/// `N fluid + G ghost particles, S steps, F frames in W s: …` (as echoed by
-/// launch: `launch: solver: …`).
+/// `(steps, frames, wall s)` from the solver's closing summary, the typed
+/// [`SolverDone`] message line the solver writes to stderr (and `launch`
+/// repeats in its closing lines).
 fn parse_closing(text: &str) -> Option<(u64, u64, f64)> {
-    text.lines().rev().find_map(|l| {
-        let l = l.trim_start_matches("launch: solver: ");
-        let (_, rest) = l.split_once(" particles, ")?;
-        let (steps, rest) = rest.split_once(" steps, ")?;
-        let (frames, rest) = rest.split_once(" frames in ")?;
-        let (wall, _) = rest.split_once(" s: ")?;
-        let num = |s: &str| s.trim().parse::<u64>().ok();
-        Some((num(steps)?, num(frames)?, wall.trim().parse().ok()?))
+    text.lines().rev().find_map(|l| match Message::parse(l)? {
+        Message::SolverDone(d) => Some((d.steps, d.frames, d.wall_s)),
+        _ => None,
     })
-}
-
-/// The scene text with `[time] output_interval` replaced.
-fn with_interval(text: &str, iv: f64) -> anyhow::Result<String> {
-    let mut v: toml::Table = toml::from_str(text)?;
-    let time = v
-        .get_mut("time")
-        .and_then(|t| t.as_table_mut())
-        .ok_or_else(|| anyhow::anyhow!("scene without [time]"))?;
-    time.insert("output_interval".into(), toml::Value::Float(iv));
-    Ok(toml::to_string(&v)?)
 }
 
 struct Run {
@@ -259,7 +245,7 @@ pub(super) fn launch_sweep(quick: bool, rep: &mut StudyReport) -> anyhow::Result
         ]
     };
     rep.notes.push(format!(
-        "launch-*: `{}` (solver -> ftle-daemon (1 thread, FTLE- with the solver's reference positions and FTLE+ at the default lag of 5 frames) -> recorder) on default.toml (dam break L/40) and double_gyre_2d.toml with [time] output_interval = Δ and --end as listed; steps/s = the solver's steps / its own wall time from its closing line; 'solver alone' = the solver binary without the pipeline at the scene's own interval; one run each, noisy on a shared machine: compare within one run",
+        "launch-*: `{}` (solver -> ftle-daemon (1 thread, FTLE- with the solver's reference positions and FTLE+ at the default lag of 5 frames) -> recorder) on default.toml (dam break L/40) and double_gyre_2d.toml with [time] output_interval = Δ and --end as listed; steps/s = the solver's steps / its own wall time from its closing summary (the SolverDone message); 'solver alone' = the solver binary without the pipeline at the scene's own interval; one run each, noisy on a shared machine: compare within one run",
         shown(&launch)
     ));
     for (name, text, end, ivs) in cases {
@@ -275,7 +261,7 @@ pub(super) fn launch_sweep(quick: bool, rep: &mut StudyReport) -> anyhow::Result
         record(rep, name, "solver alone", f64::NAN, r);
         for &iv in ivs {
             let p = tmp.join(format!("{name}-{iv}.toml"));
-            std::fs::write(&p, with_interval(text, iv)?)?;
+            std::fs::write(&p, with_output_interval(text, iv, &p)?)?;
             let mcap = tmp.join(format!("{name}-{iv}.mcap"));
             let what = format!("launch {name} Δ = {iv}");
             let r = run_bin(
@@ -311,14 +297,27 @@ fn record(rep: &mut StudyReport, scene: &str, mode: &str, iv: f64, r: anyhow::Re
 #[cfg(test)]
 mod tests {
     use super::*;
+    use sph_wire::messages::SolverDone;
 
     #[test]
-    fn closing_line_parses_direct_and_through_launch() {
-        let l = "3200 fluid + 1480 ghost particles, 812 steps, 11 frames in 4.52 s: 5.7e5 particle-steps/s";
-        assert_eq!(parse_closing(l), Some((812, 11, 4.52)));
-        let l =
-            format!("launch: pids x\nlaunch: solver: {l}\nlaunch: recorder: 11 particle frames");
-        assert_eq!(parse_closing(&l), Some((812, 11, 4.52)));
+    fn closing_summary_is_read_direct_and_through_launch() {
+        let done = Message::SolverDone(SolverDone {
+            fluid_particles: 3200,
+            ghost_particles: 1480,
+            steps: 812,
+            frames: 11,
+            wall_s: 4.52,
+            particle_steps_per_s: 5.7e5,
+        })
+        .line();
+        let human = "3200 fluid + 1480 ghost particles, 812 steps, 11 frames in 4.52 s";
+        assert_eq!(
+            parse_closing(&format!("{human}\n{done}\n")),
+            Some((812, 11, 4.52))
+        );
+        let through = format!("launch: pids x\nlaunch: solver: {human}\nlaunch: {done}\n");
+        assert_eq!(parse_closing(&through), Some((812, 11, 4.52)));
+        assert_eq!(parse_closing(human), None, "the human line is not parsed");
     }
 
     #[test]
@@ -331,15 +330,5 @@ mod tests {
         );
         let outside = Path::new("/nonexistent-sph-study-dir/release/launch");
         assert_eq!(shown(outside), "launch");
-    }
-
-    #[test]
-    fn interval_is_replaced() {
-        let t = with_interval(
-            "name = \"a\"\n[time]\nend = 1.0\noutput_interval = 0.25\n",
-            0.5,
-        )
-        .unwrap();
-        assert!(t.contains("output_interval = 0.5"), "{t}");
     }
 }

@@ -1,0 +1,63 @@
+//! Edits of scene text that keep everything else the author wrote (the
+//! accuracy study runs the shipped scenes with other output intervals).
+
+use crate::{Scene, SceneLoadError};
+use std::path::Path;
+
+/// `text` with `[time] output_interval` set to `interval` (s), validated as a
+/// scene; `path` names the scene in messages.
+pub fn with_output_interval(
+    text: &str,
+    interval: f64,
+    path: &Path,
+) -> Result<String, SceneLoadError> {
+    let invalid = |message: String| SceneLoadError::Invalid {
+        path: path.to_owned(),
+        key: "time.output_interval".into(),
+        message,
+    };
+    let mut v: toml::Table = toml::from_str(text).map_err(|e| SceneLoadError::Parse {
+        path: path.to_owned(),
+        message: e.to_string(),
+    })?;
+    let time = v
+        .get_mut("time")
+        .and_then(|t| t.as_table_mut())
+        .ok_or_else(|| invalid("the scene has no [time] table".into()))?;
+    time.insert("output_interval".into(), toml::Value::Float(interval));
+    let out = toml::to_string(&v).map_err(|e| invalid(e.to_string()))?;
+    // The edited text must still be a valid scene (an interval of 0 or one
+    // longer than the run is refused here, naming the key).
+    Scene::parse(&out, path)?;
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::shipped;
+
+    /// The interval changes and nothing else does.
+    #[test]
+    fn only_the_output_interval_changes() {
+        let p = Path::new("default.toml");
+        let before = Scene::parse(shipped::DEFAULT, p).expect("default scene");
+        let text = with_output_interval(shipped::DEFAULT, 0.01, p).expect("edit");
+        let after = Scene::parse(&text, p).expect("edited scene");
+        assert_eq!(after.time.output_interval, 0.01);
+        assert_ne!(before.time.output_interval, 0.01);
+        let mut same = after.clone();
+        same.time.output_interval = before.time.output_interval;
+        assert_eq!(format!("{same:?}"), format!("{before:?}"));
+    }
+
+    /// A bad interval and a scene without `[time]` are errors naming the key.
+    #[test]
+    fn a_bad_interval_names_the_key() {
+        let p = Path::new("default.toml");
+        let e = with_output_interval(shipped::DEFAULT, -1.0, p).expect_err("negative");
+        assert_eq!(e.key(), Some("time.output_interval"), "{e}");
+        let e = with_output_interval("name = \"x\"\ndim = 2\n", 0.1, p).expect_err("no [time]");
+        assert!(e.to_string().contains("time.output_interval"), "{e}");
+    }
+}
