@@ -117,27 +117,30 @@ fn fmt_num(v: f64) -> String {
     }
 }
 
-/// Draw frame `f` with `values` (one per particle).
-pub fn draw(f: &FullFrame, vals: &[f64], o: &RenderOptions) -> Image {
+/// The particle spacing of frame `f`, from the median volume; without volumes
+/// (an FTLE-only file) h / 2 (h/Δx = 2).
+fn spacing(f: &FullFrame) -> f64 {
     let p = &f.particles.records;
-    let dim = f.particles.header.dim;
-    // Particle spacing from the volumes.
     let mut vol: Vec<f64> = p.iter().map(|r| r.volume).filter(|v| *v > 0.0).collect();
     vol.sort_by(f64::total_cmp);
-    // Without volumes (an FTLE-only file) the spacing is h / 2 (h/Δx = 2).
     let h2 = f.particles.header.h * 0.5;
     let fallback = if h2.is_finite() && h2 > 0.0 { h2 } else { 0.01 };
-    let dx = match vol.get(vol.len() / 2) {
-        Some(&dv) if dim == 3 => dv.cbrt(),
+    match vol.get(vol.len() / 2) {
+        Some(&dv) if f.particles.header.dim == 3 => dv.cbrt(),
         Some(&dv) => dv.sqrt(),
         None => fallback,
-    };
-    // Which particles, drawn in which order.
-    let zs: Vec<f64> = p.iter().map(|r| r.pos[2]).collect();
-    let (zmin, zmax) = zs
+    }
+}
+
+/// The particles drawn, smallest value first (larger values on top keep the
+/// ridges visible in a projection), and the 3D slice centre z0.
+fn selection(f: &FullFrame, vals: &[f64], o: &RenderOptions, dx: f64) -> (Vec<usize>, f64) {
+    let p = &f.particles.records;
+    let dim = f.particles.header.dim;
+    let (zmin, zmax) = p
         .iter()
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &z| {
-            (a.min(z), b.max(z))
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), r| {
+            (a.min(r.pos[2]), b.max(r.pos[2]))
         });
     let z0 = o.slice_z.unwrap_or(0.5 * (zmin + zmax));
     let mut sel: Vec<usize> = (0..p.len())
@@ -148,46 +151,49 @@ pub fn draw(f: &FullFrame, vals: &[f64], o: &RenderOptions) -> Image {
             }
             match o.threshold {
                 Some(t) => vals[i] > t,
-                None => (zs[i] - z0).abs() < dx,
+                None => (p[i].pos[2] - z0).abs() < dx,
             }
         })
         .collect();
-    // Larger values on top (the ridges stay visible in a projection).
     sel.sort_by(|&a, &b| vals[a].total_cmp(&vals[b]));
-    let all: Vec<usize> = (0..p.len()).filter(|&i| p[i].pos[0].is_finite()).collect();
-    let bbox = |ids: &[usize]| {
-        ids.iter().fold(
-            (
-                f64::INFINITY,
-                f64::INFINITY,
-                f64::NEG_INFINITY,
-                f64::NEG_INFINITY,
-            ),
-            |(a, b, c, d), &i| {
-                let q = p[i].pos;
-                (a.min(q[0]), b.min(q[1]), c.max(q[0]), d.max(q[1]))
-            },
-        )
-    };
-    let (x0, y0, x1, y1) = bbox(&all);
+    (sel, z0)
+}
+
+/// The x–y extent drawn: every particle and every body, one spacing around.
+fn extent(f: &FullFrame, all: &[usize], bodies: &[Body], dx: f64) -> (f64, f64, f64, f64) {
+    let p = &f.particles.records;
+    let (x0, y0, x1, y1) = all.iter().fold(
+        (
+            f64::INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NEG_INFINITY,
+        ),
+        |(a, b, c, d), &i| {
+            let q = p[i].pos;
+            (a.min(q[0]), b.min(q[1]), c.max(q[0]), d.max(q[1]))
+        },
+    );
     let (mut x0, mut y0, mut x1, mut y1) = if x0.is_finite() {
         (x0 - dx, y0 - dx, x1 + dx, y1 + dx)
     } else {
         (0.0, 0.0, 1.0, 1.0)
     };
-    for (lo, hi) in o.bodies.iter().filter_map(Body::bbox) {
+    for (lo, hi) in bodies.iter().filter_map(Body::bbox) {
         (x0, y0) = (x0.min(lo[0] - dx), y0.min(lo[1] - dx));
         (x1, y1) = (x1.max(hi[0] + dx), y1.max(hi[1] + dx));
     }
-    let finite: Vec<f64> = sel
-        .iter()
-        .map(|&i| vals[i])
-        .filter(|v| v.is_finite())
-        .collect();
+    (x0, y0, x1, y1)
+}
+
+/// The colour range: the option's, else [min, max] of the finite drawn
+/// values (λT from 0); never empty.
+fn colour_range(sel: &[usize], vals: &[f64], o: &RenderOptions) -> (f64, f64) {
     let (mut lo, mut hi) = o.range.unwrap_or_else(|| {
-        finite
-            .iter()
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
+        sel.iter()
+            .map(|&i| vals[i])
+            .filter(|v| v.is_finite())
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
                 (a.min(v), b.max(v))
             })
     });
@@ -200,6 +206,67 @@ pub fn draw(f: &FullFrame, vals: &[f64], o: &RenderOptions) -> Image {
     if hi <= lo {
         hi = lo + 1.0;
     }
+    (lo, hi)
+}
+
+/// The vertical colour bar at x = `bx` from `by0` to `by1`, with its labels.
+fn draw_colour_bar(img: &mut Image, bx: i64, (by0, by1): (i64, i64), (lo, hi): (f64, f64)) {
+    for y in by0..by1 {
+        let t = 1.0 - (y - by0) as f64 / (by1 - by0 - 1).max(1) as f64;
+        img.rect(bx, y, bx + 24, y + 1, viridis(t));
+    }
+    let black = [0, 0, 0];
+    img.text(bx + 30, by0, 1, &fmt_num(hi), black);
+    img.text(
+        bx + 30,
+        (by0 + by1) / 2 - 4,
+        1,
+        &fmt_num(0.5 * (lo + hi)),
+        black,
+    );
+    img.text(bx + 30, by1 - 8, 1, &fmt_num(lo), black);
+}
+
+/// The title: the option's, else field, frame, time and window; 3D frames
+/// say what was drawn.
+fn title(f: &FullFrame, o: &RenderOptions, z0: f64, dx: f64) -> String {
+    let h = &f.particles.header;
+    let mut title = o.title.clone().unwrap_or_else(|| {
+        format!(
+            "{}  frame {}  t = {:.4} s",
+            o.field.label(),
+            h.index,
+            h.time
+        )
+    });
+    if o.title.is_none() && matches!(o.field, Field::FtleBackward | Field::FtleForward) {
+        let w = if o.field == Field::FtleBackward {
+            &f.backward
+        } else {
+            &f.forward
+        };
+        if let Some((_, w)) = w {
+            title.push_str(&format!("  |T| = {w:.4} s"));
+        }
+    }
+    if h.dim == 3 {
+        title.push_str(&match o.threshold {
+            Some(t) => format!("  (lambda*T > {t}, projected on x-y)"),
+            None => format!("  (slice |z - {z0:.3}| < {dx:.4})"),
+        });
+    }
+    title
+}
+
+/// Draw frame `f` with `values` (one per particle).
+pub fn draw(f: &FullFrame, vals: &[f64], o: &RenderOptions) -> Image {
+    let p = &f.particles.records;
+    let dim = f.particles.header.dim;
+    let dx = spacing(f);
+    let (sel, z0) = selection(f, vals, o, dx);
+    let all: Vec<usize> = (0..p.len()).filter(|&i| p[i].pos[0].is_finite()).collect();
+    let (x0, y0, x1, y1) = extent(f, &all, &o.bodies, dx);
+    let (lo, hi) = colour_range(&sel, vals, o);
     let margin = 40u32;
     let bar_w = 150u32;
     let plot_w = o.width.saturating_sub(2 * margin + bar_w).max(100);
@@ -255,53 +322,12 @@ pub fn draw(f: &FullFrame, vals: &[f64], o: &RenderOptions) -> Image {
             img.disc(cx, cy, (r * 0.45).max(0.8), [20, 20, 20]);
         }
     }
-    // Colour bar.
     let bx = (margin + plot_w + 30) as i64;
-    let (by0, by1) = (
-        (margin + title_h) as i64,
-        (margin + title_h + plot_h.max(200)) as i64,
-    );
-    let by1 = by1.min(height as i64 - 20);
-    for y in by0..by1 {
-        let t = 1.0 - (y - by0) as f64 / (by1 - by0 - 1).max(1) as f64;
-        img.rect(bx, y, bx + 24, y + 1, viridis(t));
-    }
+    let by0 = (margin + title_h) as i64;
+    let by1 = ((margin + title_h + plot_h.max(200)) as i64).min(height as i64 - 20);
+    draw_colour_bar(&mut img, bx, (by0, by1), (lo, hi));
     let black = [0, 0, 0];
-    img.text(bx + 30, by0, 1, &fmt_num(hi), black);
-    img.text(
-        bx + 30,
-        (by0 + by1) / 2 - 4,
-        1,
-        &fmt_num(0.5 * (lo + hi)),
-        black,
-    );
-    img.text(bx + 30, by1 - 8, 1, &fmt_num(lo), black);
-    // Title.
-    let h = &f.particles.header;
-    let mut title = o.title.clone().unwrap_or_else(|| {
-        format!(
-            "{}  frame {}  t = {:.4} s",
-            o.field.label(),
-            h.index,
-            h.time
-        )
-    });
-    if o.title.is_none() && matches!(o.field, Field::FtleBackward | Field::FtleForward) {
-        let w = if o.field == Field::FtleBackward {
-            &f.backward
-        } else {
-            &f.forward
-        };
-        if let Some((_, w)) = w {
-            title.push_str(&format!("  |T| = {w:.4} s"));
-        }
-    }
-    if dim == 3 {
-        title.push_str(&match o.threshold {
-            Some(t) => format!("  (lambda*T > {t}, projected on x-y)"),
-            None => format!("  (slice |z - {z0:.3}| < {dx:.4})"),
-        });
-    }
+    let title = title(f, o, z0, dx);
     let ts = if (title.len() as u32) * 16 + margin < o.width {
         2
     } else {
