@@ -18,11 +18,11 @@ mod writer;
 pub use recover::{
     default_output, recover, DropReason, Dropped, RecoverOptions, RecoverReport, RECOVERY_METADATA,
 };
-pub use writer::{McapSink, WriterOptions};
+pub use writer::{header_json, McapSink, WriterOptions};
 
 use sph_wire::{
-    FrameHeader, FtleRecord, ParticleRecord, Received, Stream, StreamSubscriber, SubscriberRole,
-    WireError, WireNode, WireRecord,
+    FtleRecord, ParticleRecord, Received, Stream, StreamSubscriber, SubscriberRole, WireError,
+    WireNode, WireRecord,
 };
 use std::collections::BTreeMap;
 use std::io::Write;
@@ -147,13 +147,6 @@ struct Tracked<R: WireRecord> {
     count: u64,
 }
 
-fn header_json(topic: &str, h: &FrameHeader) -> String {
-    format!(
-        "{{\"topic\":\"{topic}\",\"run_id\":{},\"scene_hash\":{},\"index\":{},\"step\":{},\"time\":{:e},\"dt\":{:e},\"h\":{:e},\"horizon\":{:e},\"count\":{},\"dim\":{},\"kind\":{}}}",
-        h.run_id, h.scene_hash, h.index, h.step, h.time, h.dt, h.h, h.horizon, h.count, h.dim, h.kind
-    )
-}
-
 impl<R: WireRecord> Tracked<R> {
     /// Record at most one message; returns true when something happened.
     fn step(
@@ -171,9 +164,8 @@ impl<R: WireRecord> Tracked<R> {
             Received::Frame(sample) => {
                 let h = *sample.user_header();
                 first.get_or_insert_with(Instant::now);
-                sink.write_cloud::<R>(self.topic, &h, R::as_bytes(sample.payload()))?;
+                sink.write_frame::<R>(self.topic, &h, R::as_bytes(sample.payload()))?;
                 drop(sample);
-                sink.write_header(&header_json(self.topic, &h), &h)?;
                 self.count += 1;
                 if progress {
                     let m = sph_wire::messages::Message::Recorded(sph_wire::messages::Recorded {

@@ -191,6 +191,19 @@ impl McapSink {
         r.map_err(|e| self.err(e))
     }
 
+    /// Write one frame: its records as a `foxglove.PointCloud` on `topic`
+    /// ([`Self::write_cloud`]) and its header as JSON on [`TOPIC_HEADERS`]
+    /// ([`header_json`]), the pair every reader of the file expects.
+    pub fn write_frame<R: WireRecord>(
+        &mut self,
+        topic: &str,
+        h: &FrameHeader,
+        records: &[u8],
+    ) -> Result<(), RecorderError> {
+        self.write_cloud::<R>(topic, h, records)?;
+        self.write_header(&header_json(topic, h), h)
+    }
+
     /// Copy a message read from another file (used by recovery).
     pub fn copy_message(&mut self, m: &mcap::Message<'_>) -> Result<(), RecorderError> {
         let schema = m
@@ -257,4 +270,14 @@ fn mcap_err(path: &Path, source: mcap::McapError) -> RecorderError {
         path: path.to_path_buf(),
         source,
     }
+}
+
+/// The JSON header line written on [`TOPIC_HEADERS`] for each frame: every
+/// header field, floats in `{:e}` form (shortest round-trip), so a reader
+/// gets the exact bits back.
+pub fn header_json(topic: &str, h: &FrameHeader) -> String {
+    format!(
+        "{{\"topic\":\"{topic}\",\"run_id\":{},\"scene_hash\":{},\"index\":{},\"step\":{},\"time\":{:e},\"dt\":{:e},\"h\":{:e},\"horizon\":{:e},\"count\":{},\"dim\":{},\"kind\":{}}}",
+        h.run_id, h.scene_hash, h.index, h.step, h.time, h.dt, h.h, h.horizon, h.count, h.dim, h.kind
+    )
 }

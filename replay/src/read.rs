@@ -526,13 +526,9 @@ impl<R: Read> RecordingReader<R> {
     }
 }
 
-/// The JSON header line the recorder writes on `/frame_headers`.
-pub fn header_json(topic: &str, h: &FrameHeader) -> String {
-    format!(
-        "{{\"topic\":\"{topic}\",\"run_id\":{},\"scene_hash\":{},\"index\":{},\"step\":{},\"time\":{:e},\"dt\":{:e},\"h\":{:e},\"horizon\":{:e},\"count\":{},\"dim\":{},\"kind\":{}}}",
-        h.run_id, h.scene_hash, h.index, h.step, h.time, h.dt, h.h, h.horizon, h.count, h.dim, h.kind
-    )
-}
+/// The JSON header line the recorder writes on `/frame_headers` (its own
+/// function, so writer and reader agree by construction).
+pub use recorder::header_json;
 
 fn json_raw<'a>(json: &'a str, key: &str) -> Option<&'a str> {
     let pat = format!("\"{key}\":");

@@ -1,6 +1,6 @@
 //! `replay ftle`: recorded particle frames through the daemon's bookkeeping.
 
-use crate::read::{header_json, Event, RecordingReader};
+use crate::read::{Event, RecordingReader};
 use crate::run_meta::RunMeta;
 use crate::ReplayError;
 use ftle::{FtleVector, KernelConfiguration};
@@ -124,20 +124,17 @@ struct Mcap {
 impl FtleSink for Mcap {
     fn particles(&mut self, h: &FrameHeader, r: &[ParticleRecord]) -> Result<(), ReplayError> {
         if self.copy_particles {
-            self.sink.write_cloud::<ParticleRecord>(
+            self.sink.write_frame::<ParticleRecord>(
                 TOPIC_PARTICLES,
                 h,
                 ParticleRecord::as_bytes(r),
             )?;
-            self.sink
-                .write_header(&header_json(TOPIC_PARTICLES, h), h)?;
         }
         Ok(())
     }
     fn ftle(&mut self, topic: &str, h: &FrameHeader, r: &[FtleRecord]) -> Result<(), ReplayError> {
         self.sink
-            .write_cloud::<FtleRecord>(topic, h, FtleRecord::as_bytes(r))?;
-        self.sink.write_header(&header_json(topic, h), h)?;
+            .write_frame::<FtleRecord>(topic, h, FtleRecord::as_bytes(r))?;
         Ok(())
     }
 }

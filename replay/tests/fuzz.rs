@@ -45,17 +45,12 @@ fn synthetic() -> &'static (PathBuf, Vec<u8>) {
                 kind: kind::PARTICLES,
                 ..Default::default()
             };
-            sink.write_cloud::<ParticleRecord>(
+            sink.write_frame::<ParticleRecord>(
                 recorder::TOPIC_PARTICLES,
                 &h,
                 ParticleRecord::as_bytes(&recs),
             )
-            .expect("cloud");
-            sink.write_header(
-                &sph_replay::read::header_json(recorder::TOPIC_PARTICLES, &h),
-                &h,
-            )
-            .expect("header");
+            .expect("frame");
         }
         sink.finish().expect("finish");
         let bytes = std::fs::read(&path).expect("read");
