@@ -78,6 +78,14 @@ pub enum LaunchError {
     /// Another run is writing the output file.
     #[error("{0}: another launch is writing this file; choose another -o")]
     OutputInUse(PathBuf),
+    /// A command-line value that cannot be used (the flag and why).
+    #[error("{flag}: {message}")]
+    Argument {
+        /// The flag, e.g. `--forward-horizon`.
+        flag: &'static str,
+        /// What is wrong with its value.
+        message: String,
+    },
     /// SIGINT/SIGTERM before the run started.
     #[error("interrupted by SIGINT/SIGTERM before the run started")]
     Interrupted,
@@ -99,12 +107,22 @@ pub struct LaunchOptions {
     /// Run without the FTLE daemon.
     #[arg(long)]
     pub no_ftle: bool,
-    /// FTLE⁽⁺⁾ lag in output frames.
-    #[arg(long, default_value_t = 5)]
-    pub forward_lag: usize,
-    /// Sliding FTLE⁽⁻⁾ window in frames (default: the solver's reference positions).
-    #[arg(long)]
+    /// FTLE⁽⁺⁾ lag in output frames (default: the scene's
+    /// `ftle.forward_horizon`, else a tenth of the run).
+    #[arg(long, conflicts_with = "forward_horizon")]
+    pub forward_lag: Option<usize>,
+    /// FTLE⁽⁺⁾ horizon T in seconds, a whole number of output intervals
+    /// (overrides the scene's `ftle.forward_horizon`).
+    #[arg(long, value_name = "SECONDS")]
+    pub forward_horizon: Option<f64>,
+    /// Sliding FTLE⁽⁻⁾ window in frames (default: the scene's
+    /// `ftle.backward_horizon`, else the solver's reference positions).
+    #[arg(long, conflicts_with = "backward_horizon")]
     pub backward_window: Option<usize>,
+    /// Sliding FTLE⁽⁻⁾ window in seconds, a whole number of output intervals
+    /// (overrides the scene's `ftle.backward_horizon`).
+    #[arg(long, value_name = "SECONDS")]
+    pub backward_horizon: Option<f64>,
     /// Override the scene's end time (s).
     #[arg(long)]
     pub end: Option<f64>,

@@ -130,6 +130,7 @@ impl Plan {
             .map(|_| bins.get("foxglove-bridge"))
             .transpose()?;
         let t_end = opts.end.unwrap_or(facts.end);
+        let win = FtleWindows::resolve(opts, facts)?;
         let output = opts.output.clone().unwrap_or_else(|| {
             PathBuf::from(format!("{}-{:x}.mcap", facts.file_stem(), ids.run_id))
         });
@@ -161,7 +162,7 @@ impl Plan {
                 "recorder",
                 recorder,
                 recorder_args(
-                    opts,
+                    &win,
                     ids,
                     &scene.label,
                     &sp,
@@ -178,11 +179,11 @@ impl Plan {
                 "--ipc-prefix".into(),
                 prefix.clone(),
                 "--forward-lag".into(),
-                opts.forward_lag.to_string(),
+                win.forward_lag.to_string(),
                 "--threads".into(),
                 opts.ftle_threads.to_string(),
             ];
-            if let Some(w) = opts.backward_window {
+            if let Some(w) = win.backward_window {
                 args.extend(["--backward-window".into(), w.to_string()]);
             }
             for p in &facts.periodic {
@@ -227,7 +228,7 @@ impl Plan {
             procs,
             stall_limit: opts.stall_limit,
             ftle: daemon.is_some(),
-            forward_lag: opts.forward_lag,
+            forward_lag: win.forward_lag,
         })
     }
 }
@@ -248,8 +249,75 @@ fn push_port(args: &mut Vec<String>, port: LivePort) {
     }
 }
 
+/// The FTLE windows of a run, in frames and seconds: a frames flag, else a
+/// seconds flag, else the scene's `[ftle]` (with its default).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FtleWindows {
+    /// FTLE⁽⁺⁾ lag (frames, ≥ 1).
+    pub forward_lag: usize,
+    /// Sliding FTLE⁽⁻⁾ window (frames); `None`: the solver's reference positions.
+    pub backward_window: Option<usize>,
+    /// The scene's output interval (s): T = frames × interval.
+    pub output_interval: f64,
+}
+
+impl FtleWindows {
+    /// Resolve the flags against the scene.
+    pub fn resolve(opts: &LaunchOptions, facts: &SceneFacts) -> Result<Self, LaunchError> {
+        let iv = facts.output_interval;
+        let secs = |flag: &'static str, s: f64| {
+            sph_scene::ftle::frames_of(s, iv)
+                .map_err(|message| LaunchError::Argument { flag, message })
+        };
+        let forward_lag = match (opts.forward_lag, opts.forward_horizon) {
+            (Some(0), _) => {
+                return Err(LaunchError::Argument {
+                    flag: "--forward-lag",
+                    message: "expected at least 1 frame".into(),
+                })
+            }
+            (Some(l), _) => l,
+            (None, Some(s)) => secs("--forward-horizon", s)?,
+            (None, None) => facts.forward_lag,
+        };
+        let backward_window = match (opts.backward_window, opts.backward_horizon) {
+            (Some(0), _) => {
+                return Err(LaunchError::Argument {
+                    flag: "--backward-window",
+                    message: "expected at least 1 frame".into(),
+                })
+            }
+            (Some(w), _) => Some(w),
+            (None, Some(s)) => Some(secs("--backward-horizon", s)?),
+            (None, None) => facts.backward_window,
+        };
+        Ok(Self {
+            forward_lag,
+            backward_window,
+            output_interval: iv,
+        })
+    }
+
+    /// FTLE⁽⁺⁾ horizon T (s).
+    pub fn forward_horizon(&self) -> f64 {
+        seconds(self.forward_lag, self.output_interval)
+    }
+
+    /// Sliding FTLE⁽⁻⁾ window (s), if any.
+    pub fn backward_horizon(&self) -> Option<f64> {
+        self.backward_window
+            .map(|w| seconds(w, self.output_interval))
+    }
+}
+
+/// `frames` output intervals in seconds, rounded to 1 ns so that 7 × 0.05
+/// reads 0.35 and not 0.35000000000000003.
+fn seconds(frames: usize, interval: f64) -> f64 {
+    (frames as f64 * interval * 1e9).round() / 1e9
+}
+
 fn recorder_args(
-    opts: &LaunchOptions,
+    win: &FtleWindows,
     ids: &RunIds,
     scene_label: &str,
     scene_path: &str,
@@ -277,11 +345,18 @@ fn recorder_args(
         ("scene_path", scene_label.to_string()),
         ("scene_end", t_end.to_string()),
         ("ftle", ftle.to_string()),
-        ("forward_lag_frames", opts.forward_lag.to_string()),
+        ("forward_lag_frames", win.forward_lag.to_string()),
+        ("forward_horizon_s", win.forward_horizon().to_string()),
         (
             "backward_window_frames",
-            opts.backward_window
+            win.backward_window
                 .map(|w| w.to_string())
+                .unwrap_or_else(|| "solver-ref-pos".into()),
+        ),
+        (
+            "backward_horizon_s",
+            win.backward_horizon()
+                .map(|s| s.to_string())
                 .unwrap_or_else(|| "solver-ref-pos".into()),
         ),
     ] {
@@ -392,5 +467,69 @@ mod tests {
     fn plan_names_a_missing_binary() {
         let e = plan_for(&["launch", "s.toml"], &["solver", "recorder"]).unwrap_err();
         assert!(e.to_string().contains("ftle-daemon: not found"), "{e}");
+    }
+
+    /// The daemon's lag and window, and the recorded metadata, from the
+    /// flags in frames, the flags in seconds or the scene (Taylor–Green:
+    /// end 1 s, output every 0.05 s, no `[ftle]`: a tenth of the run, 2 frames).
+    #[test]
+    fn ftle_windows_come_from_frames_seconds_or_the_scene() {
+        let at = |a: &[String], k: &str| a.iter().position(|x| x == k).map(|i| a[i + 1].clone());
+        let meta = |p: &Plan, k: &str| {
+            p.procs[0]
+                .args
+                .iter()
+                .find_map(|a| a.strip_prefix(&format!("{k}=")).map(str::to_string))
+        };
+        let p = plan_for(&["launch", "s.toml"], ALL).unwrap();
+        assert_eq!(p.forward_lag, 2);
+        assert_eq!(at(&p.procs[1].args, "--forward-lag").as_deref(), Some("2"));
+        assert_eq!(at(&p.procs[1].args, "--backward-window"), None);
+        assert_eq!(meta(&p, "forward_horizon_s").as_deref(), Some("0.1"));
+        assert_eq!(
+            meta(&p, "backward_horizon_s").as_deref(),
+            Some("solver-ref-pos")
+        );
+        // --end does not shrink the scene's window.
+        let p = plan_for(&["launch", "s.toml", "--end", "0.2"], ALL).unwrap();
+        assert_eq!(p.forward_lag, 2);
+        let p = plan_for(
+            &[
+                "launch",
+                "s.toml",
+                "--forward-horizon",
+                "0.25",
+                "--backward-horizon",
+                "0.5",
+            ],
+            ALL,
+        )
+        .unwrap();
+        assert_eq!(at(&p.procs[1].args, "--forward-lag").as_deref(), Some("5"));
+        assert_eq!(
+            at(&p.procs[1].args, "--backward-window").as_deref(),
+            Some("10")
+        );
+        assert_eq!(meta(&p, "backward_window_frames").as_deref(), Some("10"));
+        assert_eq!(meta(&p, "backward_horizon_s").as_deref(), Some("0.5"));
+        let p = plan_for(&["launch", "s.toml", "--forward-lag", "7"], ALL).unwrap();
+        assert_eq!(p.forward_lag, 7);
+        assert_eq!(meta(&p, "forward_horizon_s").as_deref(), Some("0.35"));
+        let e = plan_for(&["launch", "s.toml", "--forward-horizon", "0.12"], ALL).unwrap_err();
+        assert!(
+            e.to_string()
+                .starts_with("--forward-horizon: 0.12 s is 2.4000 output intervals"),
+            "{e}"
+        );
+        let e = plan_for(&["launch", "s.toml", "--forward-lag", "0"], ALL).unwrap_err();
+        assert!(e.to_string().contains("--forward-lag"), "{e}");
+        assert!(LaunchOptions::try_parse_from([
+            "launch",
+            "--forward-lag",
+            "3",
+            "--forward-horizon",
+            "1"
+        ])
+        .is_err());
     }
 }

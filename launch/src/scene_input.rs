@@ -114,6 +114,12 @@ pub struct SceneFacts {
     pub end: f64,
     /// `AXIS=LO:HI` per periodic axis (the daemon's `--periodic`).
     pub periodic: Vec<String>,
+    /// Output interval (s).
+    pub output_interval: f64,
+    /// The scene's FTLE⁽⁺⁾ lag in frames ([`sph_scene::Scene::forward_lag_frames`]).
+    pub forward_lag: usize,
+    /// The scene's sliding FTLE⁽⁻⁾ window in frames, if it names one.
+    pub backward_window: Option<usize>,
 }
 
 impl SceneFacts {
@@ -134,6 +140,9 @@ impl SceneFacts {
         allow_large: bool,
     ) -> Result<Self, LaunchError> {
         let mut s = sph_scene::Scene::parse(&scene.text, Path::new(&scene.label))?;
+        // FTLE windows are the scene's (its default is a tenth of the scene's
+        // own end time): a shorter `--end` does not shrink them.
+        let (forward_lag, backward_window) = (s.forward_lag_frames(), s.backward_window_frames());
         if let Some(e) = end {
             s.time.end = e;
         }
@@ -150,6 +159,9 @@ impl SceneFacts {
             stem: s.file_stem(),
             end: s.time.end,
             periodic,
+            output_interval: s.time.output_interval,
+            forward_lag,
+            backward_window,
         })
     }
 

@@ -47,7 +47,7 @@ pub fn bench(input: &Path, threads: usize) -> Result<(), ReplayError> {
             _ => {}
         }
     }
-    let params = resolve_params(&opts, &meta);
+    let params = resolve_params(&opts, &meta)?;
     if let Some((h0, _)) = frames.first() {
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(threads.max(1))

@@ -51,8 +51,12 @@ pub enum Command {
         #[arg(long, default_value = "live")]
         backward_window: WindowSpec,
         /// Forward lag in frames (default: the live lag).
-        #[arg(long)]
+        #[arg(long, conflicts_with = "forward_horizon")]
         forward_lag: Option<usize>,
+        /// Forward horizon T in seconds, a whole number of the recorded
+        /// scene's output intervals.
+        #[arg(long, value_name = "SECONDS")]
+        forward_horizon: Option<f64>,
         /// Kernel of FTLE⁽⁻⁾: eq. (18) `present` or eq. (16) `reference`.
         #[arg(long, value_enum, default_value_t = Kernel::Present)]
         kernel: Kernel,
@@ -147,6 +151,7 @@ pub fn run(cli: Cli) -> Result<(), ReplayError> {
             output,
             backward_window,
             forward_lag,
+            forward_horizon,
             kernel,
             h_factor,
             ftle_only,
@@ -163,6 +168,7 @@ pub fn run(cli: Cli) -> Result<(), ReplayError> {
             let opts = ReplayOptions {
                 backward_window,
                 forward_lag,
+                forward_horizon,
                 kernel: match kernel {
                     Kernel::Present => KernelConfiguration::Present,
                     Kernel::Reference => KernelConfiguration::Reference,

@@ -46,6 +46,9 @@ pub struct ReplayOptions {
     pub backward_window: WindowSpec,
     /// Forward lag in frames (≥ 1); `None` = the live lag.
     pub forward_lag: Option<usize>,
+    /// Forward horizon in seconds (a whole number of the attached scene's
+    /// output intervals); used when `forward_lag` is `None`.
+    pub forward_horizon: Option<f64>,
     /// Kernel configuration of FTLE⁽⁻⁾ (eq. 18 `Present` live, eq. 16 `Reference`).
     pub kernel: KernelConfiguration,
     /// Operator smoothing length as a multiple of the recorded h.
@@ -66,6 +69,7 @@ impl Default for ReplayOptions {
         Self {
             backward_window: WindowSpec::Live,
             forward_lag: None,
+            forward_horizon: None,
             kernel: KernelConfiguration::Present,
             h_factor: 1.0,
             periodicity: None,
@@ -167,22 +171,39 @@ fn emit_into<V: FtleVector>(
     sink.ftle(topic, &m.header(), buf)
 }
 
-/// The bookkeeping parameters for `opts` on a recording that says `meta`.
-pub fn resolve_params(opts: &ReplayOptions, meta: &RunMeta) -> BookkeepingOptions {
-    BookkeepingOptions {
+/// The bookkeeping parameters for `opts` on a recording that says `meta`;
+/// a horizon in seconds is turned into frames of the attached scene's output
+/// interval (an error when the recording has no scene or the horizon is not
+/// a whole number of intervals).
+pub fn resolve_params(
+    opts: &ReplayOptions,
+    meta: &RunMeta,
+) -> Result<BookkeepingOptions, ReplayError> {
+    let horizon_lag = match (opts.forward_lag, opts.forward_horizon) {
+        (None, Some(s)) => {
+            let iv = meta.output_interval().ok_or_else(|| {
+                ReplayError::Argument(
+                    "--forward-horizon: the recording has no readable scene attached, so its output interval is unknown; give --forward-lag in frames".into(),
+                )
+            })?;
+            Some(
+                sph_scene::ftle::frames_of(s, iv)
+                    .map_err(|m| ReplayError::Argument(format!("--forward-horizon: {m}")))?,
+            )
+        }
+        (lag, _) => lag,
+    };
+    Ok(BookkeepingOptions {
         backward_window: match opts.backward_window {
             WindowSpec::Live => meta.backward_window(),
             WindowSpec::RefPos => None,
             WindowSpec::Frames(w) => Some(w),
         },
-        forward_lag: opts
-            .forward_lag
-            .unwrap_or_else(|| meta.forward_lag())
-            .max(1),
+        forward_lag: horizon_lag.unwrap_or_else(|| meta.forward_lag()).max(1),
         periodicity: opts.periodicity.unwrap_or_else(|| meta.periodicity()),
         kernel: opts.kernel,
         h_factor: opts.h_factor,
-    }
+    })
 }
 
 fn pool(threads: usize) -> Result<rayon::ThreadPool, ReplayError> {
@@ -212,7 +233,7 @@ pub fn replay_ftle(
     // Metadata and the scene come before any message: read them first so the
     // output's `replay` record can name the parameters actually used.
     let (meta, first) = RunMeta::read_leading(&mut reader)?;
-    let params = resolve_params(opts, &meta);
+    let params = resolve_params(opts, &meta)?;
     let mut sink = McapSink::create(output, &opts.writer)?;
     let mut rmeta = BTreeMap::new();
     rmeta.insert("source".into(), input.display().to_string());
@@ -292,7 +313,7 @@ pub(crate) fn replay_discard(
 ) -> Result<ReplaySummary, ReplayError> {
     let mut reader = RecordingReader::open(input)?;
     let (meta, first) = RunMeta::read_leading(&mut reader)?;
-    let params = resolve_params(opts, &meta);
+    let params = resolve_params(opts, &meta)?;
     pool(opts.threads)?.install(|| run(&mut reader, first, &params, &mut NullSink))
 }
 

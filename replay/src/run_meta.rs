@@ -22,6 +22,14 @@ impl RunMeta {
             .unwrap_or(5)
     }
 
+    /// The output interval of the attached scene (s), if it parses.
+    pub fn output_interval(&self) -> Option<f64> {
+        let (name, text) = self.scene.as_ref()?;
+        sph_scene::Scene::parse(text, std::path::Path::new(name))
+            .ok()
+            .map(|s| s.time.output_interval)
+    }
+
     /// The live backward window: `None` = solver reference positions.
     pub fn backward_window(&self) -> Option<usize> {
         self.run("backward_window_frames")

@@ -503,3 +503,27 @@ fn png_default_frame_is_the_last_with_the_field_and_errors_name_the_field() {
     .expect("speed");
     assert_eq!(k, 2);
 }
+
+/// `--forward-horizon` in seconds: 0.1 s is two of Taylor–Green's 0.05 s
+/// intervals, so the FTLE⁺ of frame 0 has horizon 0.1 s and the bookkeeping
+/// lag is 2; 0.12 s (2.4 intervals) is refused, naming the flag.
+#[test]
+fn a_forward_horizon_in_seconds_becomes_frames_of_the_recorded_interval() {
+    let rec = recording();
+    let dir = tmpdir("horizon");
+    let out = dir.join("h.mcap");
+    let opts = |s: f64| ReplayOptions {
+        forward_horizon: Some(s),
+        copy_particles: false,
+        ..ReplayOptions::default()
+    };
+    let s = sph_replay::replay_ftle(rec, &out, &opts(0.1)).expect("replay");
+    assert_eq!(s.params.forward_lag, 2);
+    let m = ftle_messages(&out);
+    let (_, w, _) = &m[&("/ftle/forward".to_string(), 0)];
+    assert!((w - 0.1).abs() < 1e-9, "horizon {w}");
+    let e = sph_replay::replay_ftle(rec, &dir.join("bad.mcap"), &opts(0.12)).expect_err("2.4");
+    assert!(e.to_string().contains("--forward-horizon"), "{e}");
+    assert!(e.to_string().contains("2.4000 output intervals"), "{e}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

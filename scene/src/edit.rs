@@ -32,6 +32,25 @@ pub fn with_output_interval(
     Ok(out)
 }
 
+/// `text` without its `[ftle]` table (the windows in seconds), validated as
+/// a scene: for a caller that gives the FTLE windows in frames on the command
+/// line and changes the output interval, which the seconds might not divide.
+pub fn without_ftle_windows(text: &str, path: &Path) -> Result<String, SceneLoadError> {
+    let mut v: toml::Table = toml::from_str(text).map_err(|e| SceneLoadError::Parse {
+        path: path.to_owned(),
+        message: e.to_string(),
+    })?;
+    if v.remove("ftle").is_none() {
+        return Ok(text.to_string());
+    }
+    let out = toml::to_string(&v).map_err(|e| SceneLoadError::Parse {
+        path: path.to_owned(),
+        message: e.to_string(),
+    })?;
+    Scene::parse(&out, path)?;
+    Ok(out)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -59,5 +78,25 @@ mod tests {
         assert_eq!(e.key(), Some("time.output_interval"), "{e}");
         let e = with_output_interval("name = \"x\"\ndim = 2\n", 0.1, p).expect_err("no [time]");
         assert!(e.to_string().contains("time.output_interval"), "{e}");
+    }
+
+    /// The double gyre's FTLE⁺ horizon (2.5 s) is not a whole number of 1 s
+    /// intervals: the edit is refused naming the window; without the
+    /// `[ftle]` table the same edit is a valid scene with the default window.
+    #[test]
+    fn an_interval_that_breaks_the_ftle_window_is_refused_unless_it_is_dropped() {
+        let p = Path::new("double_gyre_2d.toml");
+        let e = with_output_interval(shipped::DOUBLE_GYRE_2D, 1.0, p).expect_err("2.5 s / 1 s");
+        assert_eq!(e.key(), Some("ftle.forward_horizon"), "{e}");
+        let bare = without_ftle_windows(shipped::DOUBLE_GYRE_2D, p).expect("drop [ftle]");
+        let s =
+            Scene::parse(&with_output_interval(&bare, 1.0, p).expect("edit"), p).expect("scene");
+        assert_eq!(s.ftle, crate::FtleWindows::default());
+        assert_eq!(s.time.output_interval, 1.0);
+        // A scene without [ftle] comes back unchanged.
+        assert_eq!(
+            without_ftle_windows(shipped::DEFAULT, p).expect("default"),
+            shipped::DEFAULT
+        );
     }
 }

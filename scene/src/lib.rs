@@ -20,6 +20,7 @@
 pub mod body;
 pub mod edit;
 pub mod estimate;
+pub mod ftle;
 pub mod geometry;
 pub mod preflight;
 pub mod read;
@@ -29,6 +30,7 @@ pub mod validate;
 
 pub use body::{bodies_of_scene, periodicity_of_scene, Body};
 pub use estimate::{BlockSurvey, SizeEstimate};
+pub use ftle::FtleWindows;
 pub use preflight::{MachineMemory, Preflight, SceneWarning};
 pub use read::read_scene_text;
 pub use scene::*;

@@ -158,6 +158,7 @@ impl Scene {
                 });
             }
         }
+        warnings.extend(self.ftle_warnings());
         let t = &self.time;
         if t.output_interval < est.max_dt {
             warnings.push(SceneWarning {

@@ -41,6 +41,9 @@ pub struct Scene {
     /// The analytic flow of a kinematic scene.
     #[serde(default)]
     pub flow: Option<AnalyticFlow>,
+    /// FTLE windows in seconds ([`crate::ftle`]).
+    #[serde(default)]
+    pub ftle: crate::ftle::FtleWindows,
 }
 
 /// What the scene simulates.

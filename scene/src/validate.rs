@@ -50,6 +50,7 @@ impl Scene {
         self.validate_blocks()?;
         self.validate_solids()?;
         self.validate_effects()?;
+        self.validate_ftle()?;
         self.validate_run_length()
     }
 

@@ -15,7 +15,7 @@
 use super::{push, RateRow, StudyPoint, StudyReport, DEFAULT_SCENE, DOUBLE_GYRE};
 use ftle::{Configuration, FtleEvaluator, FtleInput, FtleOutput, FtleParams};
 use glam::DVec2;
-use sph_scene::edit::with_output_interval;
+use sph_scene::edit::{with_output_interval, without_ftle_windows};
 use sph_solver::scene::Scene;
 use sph_wire::messages::Message;
 use std::path::{Path, PathBuf};
@@ -245,7 +245,7 @@ pub(super) fn launch_sweep(quick: bool, rep: &mut StudyReport) -> anyhow::Result
         ]
     };
     rep.notes.push(format!(
-        "launch-*: `{}` (solver -> ftle-daemon (1 thread, FTLE- with the solver's reference positions and FTLE+ at the default lag of 5 frames) -> recorder) on default.toml (dam break L/40) and double_gyre_2d.toml with [time] output_interval = Δ and --end as listed; steps/s = the solver's steps / its own wall time from its closing summary (the SolverDone message); 'solver alone' = the solver binary without the pipeline at the scene's own interval; one run each, noisy on a shared machine: compare within one run",
+        "launch-*: `{}` (solver -> ftle-daemon (1 thread, FTLE- with the solver's reference positions and FTLE+ at a lag of 5 frames, --forward-lag 5) -> recorder) on default.toml (dam break L/40) and double_gyre_2d.toml (its [ftle] table dropped) with [time] output_interval = Δ and --end as listed; steps/s = the solver's steps / its own wall time from its closing summary (the SolverDone message); 'solver alone' = the solver binary without the pipeline at the scene's own interval; one run each, noisy on a shared machine: compare within one run",
         shown(&launch)
     ));
     for (name, text, end, ivs) in cases {
@@ -261,13 +261,16 @@ pub(super) fn launch_sweep(quick: bool, rep: &mut StudyReport) -> anyhow::Result
         record(rep, name, "solver alone", f64::NAN, r);
         for &iv in ivs {
             let p = tmp.join(format!("{name}-{iv}.toml"));
-            std::fs::write(&p, with_output_interval(text, iv, &p)?)?;
+            // The lag is given in frames (5, below), so the scene's own
+            // window in seconds, which Δ might not divide, is dropped.
+            let bare = without_ftle_windows(text, &p)?;
+            std::fs::write(&p, with_output_interval(&bare, iv, &p)?)?;
             let mcap = tmp.join(format!("{name}-{iv}.mcap"));
             let what = format!("launch {name} Δ = {iv}");
             let r = run_bin(
                 Command::new(&launch)
                     .arg(&p)
-                    .args(["--end", &end.to_string(), "-o"])
+                    .args(["--end", &end.to_string(), "--forward-lag", "5", "-o"])
                     .arg(&mcap),
                 &what,
             );

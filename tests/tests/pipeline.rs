@@ -137,6 +137,42 @@ fn synthetic_run_records_every_frame_and_ftle_equals_offline_evaluation() {
     assert!(l.out().contains("frames    25"));
 }
 
+/// The scene names its FTLE⁺ horizon in seconds (`[ftle] forward_horizon =
+/// 0.08`, four of default.toml's 0.02 s frames): with no lag flag the daemon
+/// runs at lag 4, so 25 frames give 21 FTLE⁺ frames (the old fixed default of
+/// 5 frames gave 20), and the metadata states the window in frames and seconds.
+#[test]
+fn the_scenes_ftle_horizon_in_seconds_sets_the_daemons_lag() {
+    let dir = tmpdir("horizon");
+    let bins = synthetic_bin_dir(&dir);
+    let scene = synthetic_scene(&dir);
+    let text =
+        std::fs::read_to_string(&scene).expect("scene") + "\n[ftle]\nforward_horizon = 0.08\n";
+    std::fs::write(&scene, text).expect("scene");
+    let out = dir.join("run.mcap");
+    let mut l = start_launch(
+        &[
+            scene.to_str().unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+            "--bin-dir",
+            bins.to_str().unwrap(),
+        ],
+        &dir,
+        &[("SYNTH_FRAMES", "25"), ("SYNTH_NX", "30")],
+    );
+    let st = l.wait(Duration::from_secs(120));
+    assert!(st.success(), "launch failed: {st:?}\n{}", l.err());
+    let rec = recording::read(&out);
+    assert_eq!(rec.particles.len(), 25);
+    assert_eq!(rec.forward.len(), 21, "FTLE+ at a lag of 4 frames");
+    let run = &rec.metadata["run"];
+    assert_eq!(run["forward_lag_frames"], "4");
+    assert_eq!(run["forward_horizon_s"], "0.08");
+    assert_eq!(run["backward_horizon_s"], "solver-ref-pos");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 #[test]
 fn real_solver_under_launch_records_every_frame_it_sent() {
     let dir = tmpdir("solver");
