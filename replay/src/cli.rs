@@ -7,7 +7,7 @@ use crate::ReplayError;
 use ftle::KernelConfiguration;
 use std::path::PathBuf;
 
-/// `replay info|ftle|export|png|study-windows|bench FILE …`.
+/// `replay info|ftle|export|png|probe|study-windows|bench FILE …`.
 #[derive(Debug, clap::Parser)]
 #[command(
     name = "replay",
@@ -120,6 +120,24 @@ pub enum Command {
         /// Output directory.
         #[arg(short, long)]
         output: PathBuf,
+    },
+    /// A field's time series at points, interpolated from the recorded
+    /// frames (first-order moving least squares over the fluid within 2h), as CSV.
+    Probe {
+        /// The recording.
+        file: PathBuf,
+        /// A probe point `X,Y` or `X,Y,Z` (m); repeat for more.
+        #[arg(long = "at", value_name = "X,Y[,Z]")]
+        at: Vec<String>,
+        /// A line probe `X0,Y0:X1,Y1:N` (N points, ends included); repeat for more.
+        #[arg(long, value_name = "A:B:N")]
+        line: Vec<String>,
+        /// The field.
+        #[arg(long, value_enum, default_value_t = crate::probe::ProbeField::Pressure)]
+        field: crate::probe::ProbeField,
+        /// CSV file to write (default: standard output).
+        #[arg(long, value_name = "FILE")]
+        csv: Option<PathBuf>,
     },
     /// Throughput: read only, read + FTLE bookkeeping, full replay to a file.
     Bench {
@@ -245,6 +263,51 @@ pub fn run(cli: Cli) -> Result<(), ReplayError> {
             let (rows, md) = crate::study_windows(&file, &output, &o)?;
             out(&crate::study::table(&rows, &o, &file));
             eprintln!("replay: table -> {}", md.display());
+        }
+        Command::Probe {
+            file,
+            at,
+            line,
+            field,
+            csv,
+        } => {
+            let mut points = Vec::new();
+            for a in &at {
+                points.push(
+                    crate::probe::parse_point(a)
+                        .map_err(|m| ReplayError::Argument(format!("--at {m}")))?,
+                );
+            }
+            for l in &line {
+                points.extend(
+                    crate::probe::parse_line(l)
+                        .map_err(|m| ReplayError::Argument(format!("--line {m}")))?,
+                );
+            }
+            let s = crate::probe::probe(&file, &points, field)?;
+            let text = s.csv();
+            match &csv {
+                Some(p) => std::fs::write(p, text).map_err(|source| ReplayError::Io {
+                    path: p.clone(),
+                    source,
+                })?,
+                None => out(&text),
+            }
+            eprintln!(
+                "replay: {} frames x {} columns{}{}{}",
+                s.times.len(),
+                s.columns.len(),
+                csv.as_ref().map(|p| format!(" -> {}", p.display())).unwrap_or_default(),
+                match s.empty_cells() {
+                    0 => String::new(),
+                    n => format!("; {n} empty cells (no particle within 2h)"),
+                },
+                match s.shepard_fallbacks {
+                    0 => String::new(),
+                    n => format!("; {n} values from the Shepard average (too few particles for the linear fit)"),
+                }
+            );
+            warn_truncated(&file, s.truncated_at, 0);
         }
         Command::Bench { file, threads } => crate::bench::bench(&file, threads)?,
     }

@@ -9,6 +9,8 @@
 //!   parameters it reproduces the live FTLE channels bit for bit.
 //! - [`export_vtk`]: one `.vtp` per frame plus a `.pvd` time series (ParaView).
 //! - [`render_png`]: a frame's λT, speed or pressure as a PNG with a colour bar.
+//! - [`probe`]: a field's time series at points (first-order MLS over the
+//!   recorded fluid particles), as CSV.
 //! - [`study_windows`]: FTLE⁽⁻⁾ for several windows T from one recording
 //!   (the paper's Fig. 9), pictures and a Markdown table.
 //!
@@ -22,6 +24,7 @@ pub mod assemble;
 pub mod bench;
 pub mod cli;
 pub mod info;
+pub mod probe;
 pub mod read;
 pub mod render;
 pub mod replay;
@@ -30,6 +33,7 @@ pub mod study;
 pub mod vtk;
 
 pub use info::{info, RecordingInfo};
+pub use probe::{probe, ProbeField, ProbeSeries};
 pub use read::{Event, Frame, RecordingReadError, RecordingReader};
 pub use render::{render_png, Field, RenderOptions};
 pub use replay::{replay_ftle, ReplayOptions, ReplaySummary, WindowSpec};

@@ -527,3 +527,99 @@ fn a_forward_horizon_in_seconds_becomes_frames_of_the_recorded_interval() {
     assert!(e.to_string().contains("2.4000 output intervals"), "{e}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// `replay probe` on a real run of the still tank (`hydrostatic_2d.toml`:
+/// H = 1 m of water, Δx = 0.02 m, h = 0.04 m, to t = 2 s) at five points,
+/// including one on the left wall and one on the bottom, where the kernel
+/// support holds fluid on one side only (the recording has no ghosts).
+///
+/// - Time mean over t ∈ [0.5, 2] s within 0.5% of ρ0 g (H − y): the issue's
+///   tolerance. Measured +0.11% to +0.31%.
+/// - Every frame within 1%: the weakly compressible tank rings acoustically
+///   (period ≈ 1 s here, ±0.35% about the mean), a physical oscillation of
+///   the run, not of the probe.
+///
+/// A Shepard average alone (no linear correction; checked by forcing the
+/// fallback) reads the bottom 1.6% low (9651 vs 9810 Pa at t = 2 s: the
+/// one-sided support averages particles about 0.4h above the point) and
+/// fails both bounds there.
+#[test]
+fn probe_reads_the_hydrostatic_pressure_in_the_bulk_on_the_wall_and_the_bottom() {
+    let dir = tmpdir("probe");
+    let out = dir.join("hs.mcap");
+    let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scene/scenes/hydrostatic_2d.toml");
+    let st = Command::new(pipeline_bins().join("launch"))
+        .arg(&scene)
+        .args(["--no-ftle", "-o"])
+        .arg(&out)
+        .stdin(std::process::Stdio::null())
+        .output()
+        .expect("launch runs");
+    assert!(
+        st.status.success(),
+        "launch: {}",
+        String::from_utf8_lossy(&st.stderr)
+    );
+    let points = [
+        [0.5, 0.0, 0.0],
+        [0.0, 0.5, 0.0],
+        [0.5, 0.25, 0.0],
+        [0.5, 0.5, 0.0],
+        [0.5, 0.75, 0.0],
+    ];
+    let s = sph_replay::probe(&out, &points, sph_replay::ProbeField::Pressure).expect("probe");
+    assert_eq!(s.columns[1], "p@(0,0.5)");
+    assert_eq!(s.times.len(), 21);
+    assert_eq!(s.empty_cells(), 0);
+    assert_eq!(s.shepard_fallbacks, 0);
+    let (rho0, g, h) = (1000.0, 9.81, 1.0);
+    for (k, p) in points.iter().enumerate() {
+        let exact = rho0 * g * (h - p[1]);
+        let late: Vec<f64> = s
+            .times
+            .iter()
+            .zip(&s.rows)
+            .filter(|(t, _)| **t >= 0.5 - 1e-9)
+            .map(|(_, r)| r[k].expect("value"))
+            .collect();
+        let mean = late.iter().sum::<f64>() / late.len() as f64;
+        assert!(
+            (mean / exact - 1.0).abs() < 5e-3,
+            "{p:?}: mean {mean} vs {exact}"
+        );
+        for v in &late {
+            assert!((v / exact - 1.0).abs() < 1e-2, "{p:?}: {v} vs {exact}");
+        }
+    }
+    // The CLI writes the same numbers as CSV.
+    let csv = dir.join("p.csv");
+    let st = Command::new(pipeline_bins().join("replay"))
+        .args(["probe"])
+        .arg(&out)
+        .args(["--at", "0.5,0", "--line", "0.5,0.25:0.5,0.75:3", "--csv"])
+        .arg(&csv)
+        .output()
+        .expect("replay runs");
+    assert!(
+        st.status.success(),
+        "{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
+    let text = std::fs::read_to_string(&csv).expect("csv");
+    let last: Vec<f64> = text
+        .lines()
+        .last()
+        .expect("rows")
+        .split(',')
+        .map(|x| x.parse().expect("number"))
+        .collect();
+    let want = s.rows.last().expect("rows");
+    assert_eq!(last[0], 2.0);
+    assert_eq!(last[1], want[0].expect("p"));
+    assert_eq!(
+        last[2..],
+        [want[2].unwrap(), want[3].unwrap(), want[4].unwrap()]
+    );
+    assert!(text.starts_with("t,p@(0.5;0),p@(0.5;0.25)"), "{text:.60}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -1,0 +1,382 @@
+//! `replay probe`: a field's time series at fixed points, interpolated from
+//! the recorded particle frames after the fact.
+//!
+//! At a probe point x the value is the first-order (linear) moving-least-
+//! squares fit over the fluid particles within the kernel support 2h:
+//! minimise Σ_j W(|x_j − x|) ΔV_j (f_j − a − g·(x_j − x))² and report a. It
+//! reproduces a linear field exactly, also on a wall or the bottom where the
+//! support holds particles on one side only (the recording has no ghost
+//! particles, so a wall probe is a one-sided linear extrapolation). Where the
+//! fit is ill-conditioned (fewer than D + 1 particles spread over the support,
+//! e.g. a lone droplet) it falls back to the Shepard average
+//! Σ W ΔV f / Σ W ΔV; with no particle in the support the cell is empty.
+//!
+//! The kernel is the solver's Wendland C2 with the frame's recorded h.
+
+use crate::read::{Event, RecordingReader};
+use crate::ReplayError;
+use sph_core::kernel::WendlandC2;
+use sph_wire::ParticleRecord;
+use std::path::Path;
+
+/// What a probe reads.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum ProbeField {
+    /// p (Pa).
+    Pressure,
+    /// ρ (kg/m^D).
+    Density,
+    /// |u| (m/s) of the interpolated velocity.
+    Speed,
+    /// The velocity components (m/s): D columns per point.
+    Velocity,
+}
+
+impl ProbeField {
+    /// Column name stems.
+    fn names(self, dim: usize) -> &'static [&'static str] {
+        match self {
+            ProbeField::Pressure => &["p"],
+            ProbeField::Density => &["rho"],
+            ProbeField::Speed => &["speed"],
+            ProbeField::Velocity => {
+                if dim == 3 {
+                    &["u", "v", "w"]
+                } else {
+                    &["u", "v"]
+                }
+            }
+        }
+    }
+}
+
+/// One probe series: a row per frame, a column per point and component.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ProbeSeries {
+    /// Column names, e.g. `p@(0.5,0.25)`.
+    pub columns: Vec<String>,
+    /// Frame times (s).
+    pub times: Vec<f64>,
+    /// Values per frame and column; `None` where no particle was within 2h.
+    pub rows: Vec<Vec<Option<f64>>>,
+    /// Values that used the Shepard fallback (ill-conditioned linear fit).
+    pub shepard_fallbacks: u64,
+    /// `Some(byte)` when the input was truncated.
+    pub truncated_at: Option<u64>,
+}
+
+/// Parse `X,Y` or `X,Y,Z` (m).
+pub fn parse_point(s: &str) -> Result<[f64; 3], String> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|t| t.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .map_err(|e| format!("{s:?}: expected X,Y or X,Y,Z in metres ({e})"))?;
+    if !(2..=3).contains(&v.len()) || v.iter().any(|x| !x.is_finite()) {
+        return Err(format!("{s:?}: expected X,Y or X,Y,Z as finite numbers"));
+    }
+    Ok([v[0], v[1], v.get(2).copied().unwrap_or(0.0)])
+}
+
+/// Parse a line probe `X0,Y0[,Z0]:X1,Y1[,Z1]:N` into its N points (ends
+/// included, N ≥ 2).
+pub fn parse_line(s: &str) -> Result<Vec<[f64; 3]>, String> {
+    let parts: Vec<&str> = s.split(':').collect();
+    let [a, b, n] = parts.as_slice() else {
+        return Err(format!("{s:?}: expected A:B:N, e.g. 0.5,0:0.5,1:11"));
+    };
+    let (a, b) = (parse_point(a)?, parse_point(b)?);
+    let n: usize = n
+        .trim()
+        .parse()
+        .map_err(|e| format!("{s:?}: N must be a whole number ({e})"))?;
+    if !(2..=10_000).contains(&n) {
+        return Err(format!("{s:?}: N must be 2 to 10000, got {n}"));
+    }
+    Ok((0..n)
+        .map(|i| {
+            let t = i as f64 / (n - 1) as f64;
+            [0, 1, 2].map(|k| a[k] + t * (b[k] - a[k]))
+        })
+        .collect())
+}
+
+/// The interpolated value of `f` at `x`: `(value, used_shepard)`, or `None`
+/// with no particle within the support.
+fn interpolate(
+    recs: &[ParticleRecord],
+    dim: usize,
+    kernel: &WendlandC2,
+    x: [f64; 3],
+    f: impl Fn(&ParticleRecord) -> f64,
+) -> Option<(f64, bool)> {
+    let (s2, h) = (kernel.support2(), 0.5 * kernel.support());
+    let n = dim + 1;
+    // Normal equations of the weighted linear fit, offsets scaled by 1/h so
+    // the matrix entries are O(1).
+    let mut m = [[0.0f64; 4]; 4];
+    let mut rhs = [0.0f64; 4];
+    let (mut sw, mut swf) = (0.0, 0.0);
+    for r in recs {
+        let d = [r.pos[0] - x[0], r.pos[1] - x[1], r.pos[2] - x[2]];
+        let d2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+        if d2 >= s2 {
+            continue;
+        }
+        let w = kernel.w(d2.sqrt()) * r.volume;
+        if !(w > 0.0 && w.is_finite()) {
+            continue;
+        }
+        let fj = f(r);
+        let basis = [1.0, d[0] / h, d[1] / h, d[2] / h];
+        for a in 0..n {
+            for b in 0..n {
+                m[a][b] += w * basis[a] * basis[b];
+            }
+            rhs[a] += w * fj * basis[a];
+        }
+        sw += w;
+        swf += w * fj;
+    }
+    if sw <= 0.0 {
+        return None;
+    }
+    match solve_first(&mut m, &mut rhs, n) {
+        Some(a) if a.is_finite() => Some((a, false)),
+        _ => Some((swf / sw, true)),
+    }
+}
+
+/// Pivot below this fraction of the largest diagonal entry: the fit is
+/// ill-conditioned (the particles do not span the D + 1 basis functions).
+const PIVOT_MIN: f64 = 1e-6;
+
+/// The first unknown of the n × n system `m c = rhs` by Gaussian elimination
+/// with partial pivoting; `None` when a pivot is below [`PIVOT_MIN`] of the
+/// scale.
+fn solve_first(m: &mut [[f64; 4]; 4], rhs: &mut [f64; 4], n: usize) -> Option<f64> {
+    let scale = (0..n).map(|i| m[i][i].abs()).fold(0.0, f64::max);
+    if !(scale > 0.0) {
+        return None;
+    }
+    for c in 0..n {
+        let p = (c..n).max_by(|&a, &b| m[a][c].abs().total_cmp(&m[b][c].abs()))?;
+        if m[p][c].abs() < PIVOT_MIN * scale {
+            return None;
+        }
+        m.swap(c, p);
+        rhs.swap(c, p);
+        for r in c + 1..n {
+            let k = m[r][c] / m[c][c];
+            for j in c..n {
+                m[r][j] -= k * m[c][j];
+            }
+            rhs[r] -= k * rhs[c];
+        }
+    }
+    let mut x = [0.0f64; 4];
+    for r in (0..n).rev() {
+        let s: f64 = (r + 1..n).map(|j| m[r][j] * x[j]).sum();
+        x[r] = (rhs[r] - s) / m[r][r];
+    }
+    Some(x[0])
+}
+
+/// Interpolate `field` at `points` on every particle frame of `file`.
+pub fn probe(
+    file: &Path,
+    points: &[[f64; 3]],
+    field: ProbeField,
+) -> Result<ProbeSeries, ReplayError> {
+    if points.is_empty() {
+        return Err(ReplayError::Argument(
+            "no probe point: give --at X,Y[,Z] or --line A:B:N".into(),
+        ));
+    }
+    let content = |what: String| ReplayError::Content {
+        path: file.to_owned(),
+        what,
+    };
+    let mut reader = RecordingReader::open(file)?;
+    let mut s = ProbeSeries {
+        columns: Vec::new(),
+        times: Vec::new(),
+        rows: Vec::new(),
+        shepard_fallbacks: 0,
+        truncated_at: None,
+    };
+    let mut dim = 0usize;
+    while let Some(ev) = reader.next_event()? {
+        let Event::Particles(fr) = ev else { continue };
+        let d = fr.header.dim as usize;
+        if !(2..=3).contains(&d) || !(fr.header.h.is_finite() && fr.header.h > 0.0) {
+            return Err(content(format!(
+                "frame {} has dim {} and h {}: cannot interpolate",
+                fr.header.index, fr.header.dim, fr.header.h
+            )));
+        }
+        if dim == 0 {
+            dim = d;
+            if d == 2 {
+                if let Some(p) = points.iter().find(|p| p[2] != 0.0) {
+                    return Err(ReplayError::Argument(format!(
+                        "probe point {p:?} has z ≠ 0 but the recording is 2D"
+                    )));
+                }
+            }
+            let names = field.names(d);
+            for p in points {
+                let at = if d == 2 {
+                    format!("({},{})", p[0], p[1])
+                } else {
+                    format!("({},{},{})", p[0], p[1], p[2])
+                };
+                s.columns.extend(names.iter().map(|n| format!("{n}@{at}")));
+            }
+        }
+        let kernel = WendlandC2::new(d, fr.header.h);
+        let recs = &fr.records;
+        let mut row = Vec::with_capacity(s.columns.len());
+        for &x in points {
+            let mut one = |f: &dyn Fn(&ParticleRecord) -> f64| {
+                let v = interpolate(recs, d, &kernel, x, f);
+                if let Some((_, true)) = v {
+                    s.shepard_fallbacks += 1;
+                }
+                v.map(|(a, _)| a)
+            };
+            match field {
+                ProbeField::Pressure => row.push(one(&|r| r.pressure)),
+                ProbeField::Density => row.push(one(&|r| r.rho)),
+                ProbeField::Velocity | ProbeField::Speed => {
+                    let u: Vec<Option<f64>> = (0..d).map(|k| one(&move |r| r.vel[k])).collect();
+                    if field == ProbeField::Velocity {
+                        row.extend(u);
+                    } else {
+                        row.push(
+                            u.iter()
+                                .try_fold(0.0, |acc, c| c.map(|c| acc + c * c))
+                                .map(f64::sqrt),
+                        );
+                    }
+                }
+            }
+        }
+        s.times.push(fr.header.time);
+        s.rows.push(row);
+    }
+    if s.times.is_empty() {
+        return Err(content("no /particles frame to probe".into()));
+    }
+    s.truncated_at = reader.truncated_at();
+    Ok(s)
+}
+
+impl ProbeSeries {
+    /// CSV: a `t` column and one per point and component; an empty cell where
+    /// no particle was within the support. Floats in shortest round-trip form.
+    pub fn csv(&self) -> String {
+        let mut out = String::from("t");
+        for c in &self.columns {
+            out.push(',');
+            out.push_str(&c.replace(',', ";"));
+        }
+        out.push('\n');
+        for (t, row) in self.times.iter().zip(&self.rows) {
+            out.push_str(&t.to_string());
+            for v in row {
+                out.push(',');
+                if let Some(v) = v {
+                    out.push_str(&v.to_string());
+                }
+            }
+            out.push('\n');
+        }
+        out
+    }
+
+    /// Cells without a value.
+    pub fn empty_cells(&self) -> usize {
+        self.rows.iter().flatten().filter(|v| v.is_none()).count()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn lattice(dx: f64, n: usize, f: impl Fn(f64, f64) -> f64) -> Vec<ParticleRecord> {
+        let mut v = Vec::new();
+        for i in 0..n {
+            for j in 0..n {
+                // Jittered lattice: the fit must not rely on symmetry.
+                let jit = 0.2 * dx * (((i * 7 + j * 13) % 11) as f64 / 11.0 - 0.5);
+                let (x, y) = ((i as f64 + 0.5) * dx + jit, (j as f64 + 0.5) * dx - jit);
+                v.push(ParticleRecord {
+                    pos: [x, y, 0.0],
+                    pressure: f(x, y),
+                    volume: dx * dx,
+                    ..Default::default()
+                });
+            }
+        }
+        v
+    }
+
+    /// A linear field is reproduced to round-off inside, on the edge (a
+    /// one-sided support, as at a wall) and at the corner; the Shepard average
+    /// alone is off by O(h |∇f|) at the edge, which is why the fit is first
+    /// order.
+    #[test]
+    fn linear_fields_are_exact_in_the_bulk_and_at_the_boundary() {
+        let f = |x: f64, y: f64| 1000.0 - 9810.0 * y + 3.0 * x;
+        let recs = lattice(0.02, 40, f);
+        let k = WendlandC2::new(2, 0.04);
+        for x in [
+            [0.4, 0.4, 0.0],
+            [0.0, 0.3, 0.0],
+            [0.3, 0.0, 0.0],
+            [0.0, 0.0, 0.0],
+        ] {
+            let (v, shep) = interpolate(&recs, 2, &k, x, |r| r.pressure).unwrap();
+            assert!(!shep);
+            let e = (v - f(x[0], x[1])).abs();
+            assert!(e < 1e-8 * 9810.0, "{x:?}: {v} vs {} ({e})", f(x[0], x[1]));
+        }
+        // Shepard at the bottom edge: biased upwards by about h·|∂f/∂y|.
+        let (mut sw, mut swf) = (0.0, 0.0);
+        for r in &recs {
+            let d = (r.pos[0] - 0.3).hypot(r.pos[1]);
+            let w = k.w(d) * r.volume;
+            sw += w;
+            swf += w * r.pressure;
+        }
+        assert!((swf / sw - f(0.3, 0.0)).abs() > 50.0, "Shepard bias");
+    }
+
+    #[test]
+    fn outside_the_support_is_empty_and_a_lone_particle_falls_back() {
+        let recs = lattice(0.02, 10, |_, _| 5.0);
+        let k = WendlandC2::new(2, 0.04);
+        assert!(interpolate(&recs, 2, &k, [3.0, 3.0, 0.0], |r| r.pressure).is_none());
+        let one = &recs[..1];
+        let x = [one[0].pos[0] + 0.01, one[0].pos[1], 0.0];
+        assert_eq!(
+            interpolate(one, 2, &k, x, |r| r.pressure),
+            Some((5.0, true))
+        );
+    }
+
+    #[test]
+    fn points_and_lines_parse_or_say_why() {
+        assert_eq!(parse_point("0.5, 0.25"), Ok([0.5, 0.25, 0.0]));
+        assert_eq!(parse_point("1,2,3"), Ok([1.0, 2.0, 3.0]));
+        assert!(parse_point("1").is_err());
+        assert!(parse_point("1,nan").is_err());
+        assert!(parse_point("a,b").unwrap_err().contains("X,Y"));
+        let l = parse_line("0,0:1,0.5:3").unwrap();
+        assert_eq!(l, vec![[0.0, 0.0, 0.0], [0.5, 0.25, 0.0], [1.0, 0.5, 0.0]]);
+        assert!(parse_line("0,0:1,1").is_err());
+        assert!(parse_line("0,0:1,1:1").is_err());
+    }
+}
