@@ -163,6 +163,7 @@ impl Plan {
                 recorder,
                 recorder_args(
                     &win,
+                    facts,
                     ids,
                     &scene.label,
                     &sp,
@@ -318,6 +319,7 @@ fn seconds(frames: usize, interval: f64) -> f64 {
 
 fn recorder_args(
     win: &FtleWindows,
+    facts: &SceneFacts,
     ids: &RunIds,
     scene_label: &str,
     scene_path: &str,
@@ -344,6 +346,9 @@ fn recorder_args(
         ("run_id", ids.run_id.to_string()),
         ("scene_path", scene_label.to_string()),
         ("scene_end", t_end.to_string()),
+        ("dx", facts.dx.to_string()),
+        ("h_over_dx", facts.h_over_dx.to_string()),
+        ("output_interval", facts.output_interval.to_string()),
         ("ftle", ftle.to_string()),
         ("forward_lag_frames", win.forward_lag.to_string()),
         ("forward_horizon_s", win.forward_horizon().to_string()),
@@ -490,6 +495,10 @@ mod tests {
             meta(&p, "backward_horizon_s").as_deref(),
             Some("solver-ref-pos")
         );
+        // The resolution, so a reader of the file knows Δx and not only h.
+        assert_eq!(meta(&p, "dx").as_deref(), Some("0.02"));
+        assert_eq!(meta(&p, "h_over_dx").as_deref(), Some("2"));
+        assert_eq!(meta(&p, "output_interval").as_deref(), Some("0.05"));
         // --end does not shrink the scene's window.
         let p = plan_for(&["launch", "s.toml", "--end", "0.2"], ALL).unwrap();
         assert_eq!(p.forward_lag, 2);

@@ -116,6 +116,10 @@ pub struct SceneFacts {
     pub periodic: Vec<String>,
     /// Output interval (s).
     pub output_interval: f64,
+    /// Initial particle spacing Δx (m).
+    pub dx: f64,
+    /// h/Δx.
+    pub h_over_dx: f64,
     /// The scene's FTLE⁽⁺⁾ lag in frames ([`sph_scene::Scene::forward_lag_frames`]).
     pub forward_lag: usize,
     /// The scene's sliding FTLE⁽⁻⁾ window in frames, if it names one.
@@ -160,6 +164,8 @@ impl SceneFacts {
             end: s.time.end,
             periodic,
             output_interval: s.time.output_interval,
+            dx: s.resolution.dx,
+            h_over_dx: s.resolution.h_over_dx,
             forward_lag,
             backward_window,
         })
