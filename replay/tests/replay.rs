@@ -26,28 +26,37 @@ fn recording() -> &'static Path {
         let out = dir.join("tg.mcap");
         let scene =
             Path::new(env!("CARGO_MANIFEST_DIR")).join("../scene/scenes/taylor_green_2d.toml");
-        let st = Command::new(pipeline_bins().join("launch"))
-            .arg(&scene)
-            .args([
+        launch(
+            &scene,
+            &[
                 "--end",
                 "0.3",
                 "--forward-lag",
                 "2",
                 "--backward-window",
                 "3",
-                "-o",
-            ])
-            .arg(&out)
-            .stdin(std::process::Stdio::null())
-            .output()
-            .expect("launch runs");
-        assert!(
-            st.status.success(),
-            "launch failed: {}",
-            String::from_utf8_lossy(&st.stderr)
+            ],
+            &out,
         );
         out
     })
+}
+
+/// Run `launch SCENE ARGS -o OUT` to completion; panics with its stderr on failure.
+fn launch(scene: &Path, args: &[&str], out: &Path) {
+    let st = Command::new(pipeline_bins().join("launch"))
+        .arg(scene)
+        .args(args)
+        .arg("-o")
+        .arg(out)
+        .stdin(std::process::Stdio::null())
+        .output()
+        .expect("launch runs");
+    assert!(
+        st.status.success(),
+        "launch failed: {}",
+        String::from_utf8_lossy(&st.stderr)
+    );
 }
 
 type Ftle = BTreeMap<(String, u64), (u64, f64, Vec<FtleRecord>)>;
@@ -548,18 +557,7 @@ fn probe_reads_the_hydrostatic_pressure_in_the_bulk_on_the_wall_and_the_bottom()
     let dir = tmpdir("probe");
     let out = dir.join("hs.mcap");
     let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scene/scenes/hydrostatic_2d.toml");
-    let st = Command::new(pipeline_bins().join("launch"))
-        .arg(&scene)
-        .args(["--no-ftle", "-o"])
-        .arg(&out)
-        .stdin(std::process::Stdio::null())
-        .output()
-        .expect("launch runs");
-    assert!(
-        st.status.success(),
-        "launch: {}",
-        String::from_utf8_lossy(&st.stderr)
-    );
+    launch(&scene, &["--no-ftle"], &out);
     let points = [
         [0.5, 0.0, 0.0],
         [0.0, 0.5, 0.0],
