@@ -23,6 +23,16 @@ pub struct BenchArgs {
     /// (symplectic; skipped with --quick), with its front positions.
     #[arg(long)]
     pub sphinxsys: bool,
+    /// Instead: how cost and memory grow with the particle count (2D dam
+    /// break at ≈20k–1.3M, 3D at ≈30k–1M fluid particles, each case in its
+    /// own process for a clean peak RSS), the log-log slope, and 1 → 2
+    /// threads at 2D ≈320k. With --quick the largest sizes are skipped.
+    #[arg(long)]
+    pub scaling: bool,
+    /// One scaling case (`2d:DX` or `3d:DX`), run by `--scaling` in a child
+    /// process; prints one `scaling-case` line.
+    #[arg(long, hide = true)]
+    pub scaling_case: Option<String>,
 }
 
 const SPHINXSYS: &str = sph_scene::shipped::SPHINXSYS_DAM_BREAK_2D;
@@ -114,11 +124,19 @@ fn sphinxsys(quick: bool) -> anyhow::Result<()> {
     Ok(())
 }
 
-const DAM_2D: &str = sph_scene::shipped::DAM_BREAK_2D;
-const DAM_3D: &str = sph_scene::shipped::DAM_BREAK_3D;
+pub(crate) const DAM_2D: &str = sph_scene::shipped::DAM_BREAK_2D;
+pub(crate) const DAM_3D: &str = sph_scene::shipped::DAM_BREAK_3D;
 
 fn case<V: Vector>(scene: Scene, steps: u64) -> (usize, f64, String) {
+    let (n, rate, top, _) = case_timed::<V>(scene, steps);
+    (n, rate, top)
+}
+
+/// [`case`], also returning the build time (s).
+pub(crate) fn case_timed<V: Vector>(scene: Scene, steps: u64) -> (usize, f64, String, f64) {
+    let t_build = std::time::Instant::now();
     let mut sim = Simulation::<V>::new(scene);
+    let build = t_build.elapsed().as_secs_f64();
     for _ in 0..3 {
         let dt = sim.next_dt();
         if sim.step_by(dt).is_err() {
@@ -127,14 +145,17 @@ fn case<V: Vector>(scene: Scene, steps: u64) -> (usize, f64, String) {
     }
     sim.timers = crate::timers::StageTimers::default();
     let t0 = std::time::Instant::now();
+    let mut done = 0u64;
     for _ in 0..steps {
         let dt = sim.next_dt();
         if let Err(e) = sim.step_by(dt) {
             eprintln!("bench case stopped: {e}");
             break;
         }
+        done += 1;
     }
     let wall = t0.elapsed().as_secs_f64();
+    let steps = done;
     let total = sim.timers.total().max(1e-12);
     let mut shares: Vec<(&str, f64)> = sim.timers.seconds();
     shares.sort_by(|a, b| b.1.total_cmp(&a.1));
@@ -144,13 +165,19 @@ fn case<V: Vector>(scene: Scene, steps: u64) -> (usize, f64, String) {
         .map(|(n, t)| format!("{n} {:.0}%", 100.0 * t / total))
         .collect();
     let n = sim.fields.n_fluid;
-    (n, n as f64 * steps as f64 / wall, top.join(", "))
+    (n, n as f64 * steps as f64 / wall, top.join(", "), build)
 }
 
 /// Run the benchmark table.
 pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
     if args.sphinxsys {
         return sphinxsys(args.quick);
+    }
+    if let Some(spec) = &args.scaling_case {
+        return crate::scaling::run_case(spec, args.steps);
+    }
+    if args.scaling {
+        return crate::scaling::run(args.quick, args.steps);
     }
     let p = Path::new("dam_break_2d.toml");
     let base2 = Scene::parse(DAM_2D, p)?;

@@ -17,6 +17,7 @@ pub mod cli;
 pub mod driver;
 pub mod fields;
 pub mod geometry;
+pub mod scaling;
 pub mod scene;
 pub mod setup;
 pub mod sim;
