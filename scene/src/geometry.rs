@@ -200,6 +200,60 @@ impl<V: Vector> SolidGeom<V> {
 }
 
 impl<V: Vector> SolidGeom<V> {
+    /// The solid placed by the pose `k` about pivot `c` (see
+    /// [`crate::motion`]): a rotated rectangle becomes a polygon (2D only; the
+    /// scene validation refuses rotation in 3D). Containers and planes do not
+    /// move (validation refuses motion on them) and are returned unchanged.
+    pub fn moved(&self, c: [f64; 3], k: &crate::Kinematics) -> SolidGeom<V> {
+        let place = |p: V| -> V {
+            let q = k.place(
+                c,
+                [p.get(0), p.get(1), if V::DIM > 2 { p.get(2) } else { 0.0 }],
+            );
+            v(&q[..V::DIM])
+        };
+        let place2 = |p: (f64, f64)| -> (f64, f64) {
+            let q = k.place(c, [p.0, p.1, 0.0]);
+            (q[0], q[1])
+        };
+        match self {
+            SolidGeom::Container { .. } | SolidGeom::Plane { .. } => self.clone(),
+            SolidGeom::Circle { center, radius } => SolidGeom::Circle {
+                center: place(*center),
+                radius: *radius,
+            },
+            SolidGeom::Rectangle { min, max } if k.angle == 0.0 || V::DIM != 2 => {
+                SolidGeom::Rectangle {
+                    min: place(*min),
+                    max: place(*max),
+                }
+            }
+            SolidGeom::Rectangle { min, max } => {
+                let (x0, y0, x1, y1) = (min.get(0), min.get(1), max.get(0), max.get(1));
+                SolidGeom::Polygon {
+                    vertices: [(x0, y0), (x1, y0), (x1, y1), (x0, y1)]
+                        .into_iter()
+                        .map(place2)
+                        .collect(),
+                }
+            }
+            SolidGeom::Ellipse { center, a, b, rot } => {
+                let (s, cs) = k.angle.sin_cos();
+                SolidGeom::Ellipse {
+                    center: place(*center),
+                    a: *a,
+                    b: *b,
+                    rot: (rot.0 * cs - rot.1 * s, rot.1 * cs + rot.0 * s),
+                }
+            }
+            SolidGeom::Polygon { vertices } => SolidGeom::Polygon {
+                vertices: vertices.iter().map(|p| place2(*p)).collect(),
+            },
+        }
+    }
+}
+
+impl<V: Vector> SolidGeom<V> {
     /// Distance from a point `p` on the fluid side to the solid's surface and
     /// the unit normal pointing from the surface into the fluid; `None` when
     /// `p` is inside the solid or exactly on its surface.

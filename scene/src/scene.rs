@@ -191,6 +191,25 @@ pub struct Solid {
     /// Wall condition for the velocity.
     #[serde(default)]
     pub wall: WallCondition,
+    /// Prescribed rigid motion of a body (`[solid.motion]`); absent: fixed.
+    #[serde(default)]
+    pub motion: Option<crate::motion::Motion>,
+    /// Reference values of the drag and lift coefficients (`[solid.coefficients]`).
+    #[serde(default)]
+    pub coefficients: Option<ForceCoefficients>,
+}
+
+/// Reference values for Cd = F·e / (½ ρ0 U² L^(D−1)) and Cl = F·(ẑ × e) / (…).
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ForceCoefficients {
+    /// Reference speed U (m/s).
+    pub speed: f64,
+    /// Reference length L (m): the diameter or chord (2D); L² is the area in 3D.
+    pub length: f64,
+    /// Direction e of the oncoming flow relative to the body (`dim` entries;
+    /// a body towed along +x sees the flow along −x).
+    pub flow_direction: Vec<f64>,
 }
 
 /// Solid shapes. Containers hold the fluid inside; bodies are closed shapes
@@ -519,6 +538,39 @@ impl Scene {
             let l = v.length?;
             Some(self.reference_velocity() * l / re)
         })
+    }
+}
+
+impl Solid {
+    /// The body's reference point (m, three entries, z = 0 in 2D): the motion's
+    /// pivot where it names one, else the shape's centre (the centroid of a
+    /// polygon's vertices). Poses, velocities and torques refer to it.
+    pub fn reference_point(&self) -> [f64; 3] {
+        let mut c = [0.0; 3];
+        let put = |c: &mut [f64; 3], v: &[f64]| {
+            for (k, x) in v.iter().take(3).enumerate() {
+                c[k] = *x;
+            }
+        };
+        if let Some(p) = self.motion.as_ref().and_then(|m| m.pivot()) {
+            put(&mut c, p);
+            return c;
+        }
+        match &self.shape {
+            Shape::Circle { center, .. } => put(&mut c, center),
+            Shape::Ellipse { center, .. } => put(&mut c, center),
+            Shape::Rectangle { min, max } | Shape::Container { min, max } => {
+                let mid: Vec<f64> = min.iter().zip(max).map(|(a, b)| 0.5 * (a + b)).collect();
+                put(&mut c, &mid);
+            }
+            Shape::Plane { point, .. } => put(&mut c, point),
+            Shape::Polygon { vertices } => {
+                let n = vertices.len().max(1) as f64;
+                c[0] = vertices.iter().map(|p| p[0]).sum::<f64>() / n;
+                c[1] = vertices.iter().map(|p| p[1]).sum::<f64>() / n;
+            }
+        }
+        c
     }
 }
 

@@ -16,6 +16,8 @@ pub const HYDROSTATIC_2D: &str = include_str!("../scenes/hydrostatic_2d.toml");
 pub const POISEUILLE_2D: &str = include_str!("../scenes/poiseuille_2d.toml");
 /// `sphinxsys_dam_break_2d.toml`.
 pub const SPHINXSYS_DAM_BREAK_2D: &str = include_str!("../scenes/sphinxsys_dam_break_2d.toml");
+/// `towed_cylinder_2d.toml` (moving body, Re = 20).
+pub const TOWED_CYLINDER_2D: &str = include_str!("../scenes/towed_cylinder_2d.toml");
 /// `taylor_green_2d.toml`.
 pub const TAYLOR_GREEN_2D: &str = include_str!("../scenes/taylor_green_2d.toml");
 
@@ -29,6 +31,7 @@ pub const ALL: &[(&str, &str)] = &[
     ("poiseuille_2d.toml", POISEUILLE_2D),
     ("sphinxsys_dam_break_2d.toml", SPHINXSYS_DAM_BREAK_2D),
     ("taylor_green_2d.toml", TAYLOR_GREEN_2D),
+    ("towed_cylinder_2d.toml", TOWED_CYLINDER_2D),
 ];
 
 /// The text of a shipped scene by file name, with or without `.toml`

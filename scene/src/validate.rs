@@ -314,8 +314,88 @@ impl Scene {
                     }
                 }
             }
+            if let Some(m) = &s.motion {
+                self.validate_motion(i, s, m)?;
+            }
+            if let Some(c) = &s.coefficients {
+                let k = format!("solid[{i}].coefficients");
+                positive(&format!("{k}.speed"), c.speed, "speed (m/s)")?;
+                positive(&format!("{k}.length"), c.length, "length (m)")?;
+                vec_len(d, &format!("{k}.flow_direction"), &c.flow_direction)?;
+                if c.flow_direction.iter().all(|x| *x == 0.0) {
+                    return err(format!("{k}.flow_direction"), "must not be zero");
+                }
+            }
         }
         Ok(())
+    }
+
+    fn validate_motion(&self, i: usize, s: &crate::Solid, m: &crate::Motion) -> Check {
+        use crate::Motion;
+        let d = self.dim;
+        let k = format!("solid[{i}].motion");
+        if matches!(s.shape, Shape::Container { .. } | Shape::Plane { .. }) {
+            return err(
+                &k,
+                format!(
+                    "a {} cannot move; expected motion only on a body (circle, rectangle, ellipse, polygon)",
+                    s.shape.kind()
+                ),
+            );
+        }
+        if self.kind != SceneKind::Sph {
+            return err(&k, "moving bodies need kind = \"sph\"");
+        }
+        let ramp = |t: f64| -> Check {
+            if t.is_finite() && t >= 0.0 {
+                Ok(())
+            } else {
+                err(
+                    format!("{k}.t_ramp"),
+                    format!("expected a duration ≥ 0 s, found {t}"),
+                )
+            }
+        };
+        match m {
+            Motion::Ramp { velocity, t_ramp } => {
+                vec_len(d, &format!("{k}.velocity"), velocity)?;
+                ramp(*t_ramp)
+            }
+            Motion::Rotation {
+                omega,
+                t_ramp,
+                pivot,
+            } => {
+                if d != 2 {
+                    return err(&k, "rotation is 2D only (about the plane's normal)");
+                }
+                if !omega.is_finite() {
+                    return err(
+                        format!("{k}.omega"),
+                        "expected a finite angular velocity (rad/s)",
+                    );
+                }
+                if let Some(p) = pivot {
+                    vec_len(d, &format!("{k}.pivot"), p)?;
+                }
+                ramp(*t_ramp)
+            }
+            Motion::Harmonic {
+                amplitude,
+                frequency,
+                phase_deg,
+            } => {
+                vec_len(d, &format!("{k}.amplitude"), amplitude)?;
+                positive(&format!("{k}.frequency"), *frequency, "frequency (Hz)")?;
+                if !phase_deg.is_finite() {
+                    return err(
+                        format!("{k}.phase_deg"),
+                        "expected a finite angle (degrees)",
+                    );
+                }
+                Ok(())
+            }
+        }
     }
 
     fn validate_effects(&self) -> Check {

@@ -48,6 +48,10 @@ pub struct RunArgs {
     /// available memory, or its frames exceed 1 TB (see sph-scene's preflight).
     #[arg(long)]
     pub allow_large: bool,
+    /// Write every body's pose, velocity, force and torque at each output to
+    /// this CSV file (refused if it exists: a recording is never overwritten).
+    #[arg(long)]
+    pub bodies_csv: Option<PathBuf>,
 }
 
 /// Subcommands.
@@ -139,10 +143,42 @@ fn run_dim<V: Vector>(scene: Scene, text: &str, args: &RunArgs) -> anyhow::Resul
     if let Some(p) = publisher.as_mut() {
         sinks.push(p);
     }
+    if let Some(path) = &args.bodies_csv {
+        sim.body_sink = Some(bodies_csv_sink(path)?);
+    }
     let mut bar = ProgressLine::new(args.quiet);
     let summary = sim.run(&mut sinks, &mut |p| bar.update(p))?;
     bar.finish();
     Ok(summary)
+}
+
+/// A body sink appending [`sph_wire::BodyState`] rows to a new CSV file.
+fn bodies_csv_sink(path: &Path) -> anyhow::Result<crate::sim::BodySink> {
+    use anyhow::Context;
+    use std::io::Write;
+    let file = std::fs::OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .open(path)
+        .with_context(|| {
+            format!(
+                "{}: cannot create the bodies CSV (it must not exist)",
+                path.display()
+            )
+        })?;
+    let mut w = std::io::BufWriter::new(file);
+    writeln!(w, "{}", sph_wire::BODY_CSV_HEADER)?;
+    let name = path.display().to_string();
+    Ok(Box::new(move |states: &[sph_wire::BodyState]| {
+        let res = states
+            .iter()
+            .try_for_each(|s| writeln!(w, "{}", s.csv_row()))
+            .and_then(|_| w.flush());
+        res.map_err(|e| sph_core::SinkWriteError {
+            sink: name.clone(),
+            message: e.to_string(),
+        })
+    }))
 }
 
 /// The progress bar of a standalone run: the shared [`sph_wire::progress`]

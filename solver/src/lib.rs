@@ -13,6 +13,7 @@
 #![warn(missing_docs)]
 
 pub mod bench;
+pub mod bodies;
 pub mod cli;
 pub mod driver;
 pub mod fields;

@@ -132,6 +132,8 @@ pub struct Simulation<V: Vector> {
     /// Particle data.
     pub fields: Fields<V>,
     solids: Vec<SolidGeom<V>>,
+    /// The prescribed laws of moving solids (`None`: every solid fixed).
+    bodies: Option<std::sync::Arc<stages::BodyTable<V>>>,
     stepper: Box<dyn Stepper<V>>,
     /// Simulation time (s).
     pub time: f64,
@@ -144,7 +146,13 @@ pub struct Simulation<V: Vector> {
     pub reorder_every: u64,
     /// Per-stage wall times.
     pub timers: StageTimers,
+    /// Called with every body's state at each output (t = 0 included) when
+    /// set; scenes without a sink never compute body forces.
+    pub body_sink: Option<BodySink>,
 }
+
+/// Receiver of the body states at each output.
+pub type BodySink = Box<dyn FnMut(&[sph_wire::BodyState]) -> Result<(), SinkWriteError> + Send>;
 
 impl<V: Vector> Simulation<V> {
     /// Build a simulation from a validated scene whose `dim` equals `V::DIM`:
@@ -165,11 +173,16 @@ impl<V: Vector> Simulation<V> {
         let fields = crate::setup::initial_fields(&scene, &ctx, &solids);
         let stepper = stepper::for_scene(&scene, &ctx, !fields.ghosts.is_empty());
         let timers = StageTimers::new(&stepper.timer_names());
+        let bodies = stages::BodyTable::<V>::from_scene(&scene);
+        if let Some(b) = &bodies {
+            b.capture(&fields.ghosts);
+        }
         let mut sim = Simulation {
             scene,
             ctx,
             fields,
             solids,
+            bodies,
             stepper,
             time: 0.0,
             step: 0,
@@ -177,6 +190,7 @@ impl<V: Vector> Simulation<V> {
             frames: 0,
             reorder_every: 25,
             timers,
+            body_sink: None,
         };
         if sim.stepper.reorders() {
             sim.reorder();
@@ -228,6 +242,30 @@ impl<V: Vector> Simulation<V> {
         Ok(())
     }
 
+    /// True when the scene has a body (a solid other than a container or a
+    /// plane): [`Simulation::body_states`] then has something to report.
+    pub fn has_bodies(&self) -> bool {
+        self.scene.solids.iter().any(|s| {
+            !matches!(
+                s.shape,
+                crate::scene::Shape::Container { .. } | crate::scene::Shape::Plane { .. }
+            )
+        })
+    }
+
+    /// The pose, velocity and fluid force of every body at the current time
+    /// (see [`crate::bodies`]). Works on a copy of the store (ghosts placed and
+    /// updated at the current state), so the run itself is not touched.
+    pub fn body_states(&self) -> Vec<sph_wire::BodyState> {
+        crate::bodies::body_states(
+            &self.scene,
+            &self.ctx,
+            &self.fields,
+            self.bodies.as_deref(),
+            self.time,
+        )
+    }
+
     /// A view of the current fluid state (pressure and volume refreshed).
     pub fn frame(&mut self) -> FrameView<'_, V> {
         stages::equation_of_state(&mut self.fields, &self.ctx);
@@ -251,6 +289,12 @@ impl<V: Vector> Simulation<V> {
     }
 
     fn emit(&mut self, sinks: &mut [&mut dyn FrameSink<V>]) -> Result<(), RunError> {
+        if self.body_sink.is_some() {
+            let states = self.body_states();
+            if let Some(sink) = self.body_sink.as_mut() {
+                sink(&states)?;
+            }
+        }
         let frame = self.frame();
         for s in sinks.iter_mut() {
             s.write(&frame)?;

@@ -15,6 +15,7 @@
 //!   frame straight into a loaned shared-memory slice.
 #![warn(missing_docs)]
 
+pub mod bodies;
 pub mod frame;
 pub mod leftovers;
 pub mod messages;
@@ -22,6 +23,7 @@ pub mod progress;
 pub mod records;
 pub mod transport;
 
+pub use bodies::{BodyPose, BodyState, BodyVelocity, BODIES_TOPIC, BODY_CSV_HEADER};
 pub use frame::{particles_from_ftle, Frame, FullFrame};
 pub use records::{
     ftle_flags, kind, FieldType, FrameHeader, FtleRecord, PackedField, ParticleRecord, WireRecord,

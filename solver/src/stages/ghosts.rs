@@ -3,6 +3,7 @@
 use super::{Stage, StepCtx, RENORM_COND_MAX};
 use crate::driver::par_for_each;
 use crate::fields::{Array, Ctx, Fields};
+use crate::geometry::GhostSpec;
 use crate::scene::WallCondition;
 use sph_core::{Matrix, Vector};
 
@@ -42,6 +43,43 @@ impl<V: Vector, const GRAVITY: bool> Stage<V> for Ghosts<GRAVITY> {
 /// with gravity, ρ_g from the equation of state; free-slip reverses the normal
 /// velocity, no-slip the whole velocity.
 pub fn update_ghosts<V: Vector, const GRAVITY: bool>(f: &mut Fields<V>, ctx: &Ctx<V>) {
+    mirror_ghosts::<V, GRAVITY, Fixed>(f, ctx, &Fixed);
+}
+
+/// The motion of the wall a ghost belongs to, as the ghost update needs it.
+/// `MOVING = false` compiles the fixed-wall formulas unchanged.
+pub trait WallMotion<V: Vector>: Sync {
+    /// Whether any wall moves (false: `wall` is never called).
+    const MOVING: bool;
+    /// For ghost `spec`: the body velocity at the ghost and at its mirror
+    /// point, and the body acceleration at the mirror point (zeros for a
+    /// fixed solid).
+    fn wall(&self, spec: &GhostSpec<V>) -> (V, V, V);
+}
+
+/// Every wall at rest.
+#[derive(Clone, Copy, Debug)]
+pub struct Fixed;
+
+impl<V: Vector> WallMotion<V> for Fixed {
+    const MOVING: bool = false;
+    fn wall(&self, _: &GhostSpec<V>) -> (V, V, V) {
+        (V::ZERO, V::ZERO, V::ZERO)
+    }
+}
+
+/// The ghost update of [`update_ghosts`] with walls that may move: with
+/// `W::MOVING` the mirrored velocity is the fluid's velocity relative to the
+/// body at the mirror point, u_rel = u_m − u_b(x_m), reflected (no-slip: all
+/// of it, free-slip: its normal part) and added to the body velocity at the
+/// ghost, u_g = u_b(x_g) − u_rel (no-slip; = 2 u_w − u_m for a translating
+/// wall); the pressure carries the body's acceleration,
+/// p_g = p_m + ρ0 (g − a_b(x_m))·(x_g − x_m).
+pub fn mirror_ghosts<V: Vector, const GRAVITY: bool, W: WallMotion<V>>(
+    f: &mut Fields<V>,
+    ctx: &Ctx<V>,
+    motion: &W,
+) {
     let n = f.n_fluid;
     let ng = f.ghosts.len();
     if ng == 0 {
@@ -85,8 +123,25 @@ pub fn update_ghosts<V: Vector, const GRAVITY: bool>(f: &mut Fields<V>, ctx: &Ct
                 pmax = pmax.max(pressure[j]);
                 umax2 = umax2.max(vel[j].length_squared());
             });
+            let (ub_g, ub_m, ab_m) = if W::MOVING {
+                motion.wall(spec)
+            } else {
+                (V::ZERO, V::ZERO, V::ZERO)
+            };
             let (pg, ug) = if sw <= 0.0 {
-                (0.0, V::ZERO)
+                (0.0, ub_g)
+            } else if W::MOVING {
+                let (pm, um) = mirror_fit(sw, sd, sdd, sp, spd, su, sud, (pmin, pmax, umax2));
+                let g = if GRAVITY { ctx.gravity } else { V::ZERO };
+                let pg = pm + ctx.rho0 * (g - ab_m).dot(spec.pos - m);
+                let rel = um - ub_m;
+                let ug = match spec.wall {
+                    WallCondition::FreeSlip => {
+                        ub_g + rel - spec.normal * (2.0 * rel.dot(spec.normal))
+                    }
+                    WallCondition::NoSlip => ub_g - rel,
+                };
+                (pg, ug)
             } else {
                 let inv = 1.0 / sw;
                 let (xb, pb, ub) = (sd * inv, sp * inv, su * inv);
@@ -124,4 +179,36 @@ pub fn update_ghosts<V: Vector, const GRAVITY: bool>(f: &mut Fields<V>, ctx: &Ct
             *vol_out = ctx.ghost_vol;
         },
     );
+}
+
+/// The limited first-order MLS fit at the mirror point (the same formulas as
+/// the fixed-wall path of [`mirror_ghosts`]).
+#[allow(clippy::too_many_arguments)]
+#[inline]
+fn mirror_fit<V: Vector>(
+    sw: f64,
+    sd: V,
+    sdd: V::Matrix,
+    sp: f64,
+    spd: V,
+    su: V,
+    sud: V::Matrix,
+    (pmin, pmax, umax2): (f64, f64, f64),
+) -> (f64, V) {
+    let inv = 1.0 / sw;
+    let (xb, pb, ub) = (sd * inv, sp * inv, su * inv);
+    let cov = sdd * inv - xb.outer(xb);
+    let (mut pm, mut um) = (pb, ub);
+    if cov.condition_estimate() < RENORM_COND_MAX {
+        let ci = cov.inverse();
+        let gp = ci.mul_vec(spd * inv - xb * pb);
+        let gu = (sud * inv - ub.outer(xb)).mul_mat(&ci);
+        pm = (pb - gp.dot(xb)).clamp(pmin, pmax);
+        um = ub - gu.mul_vec(xb);
+        let ul2 = um.length_squared();
+        if ul2 > umax2 {
+            um = um * (umax2 / ul2).sqrt();
+        }
+    }
+    (pm, um)
 }

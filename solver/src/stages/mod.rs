@@ -17,6 +17,7 @@
 //! Adding an effect: a new file here with a type implementing [`Stage`], its
 //! `mod` line below and one `push` in [`Pipeline::assemble`].
 
+mod bodies;
 mod eos;
 mod free_surface;
 mod ghosts;
@@ -28,9 +29,10 @@ mod shifting;
 mod wall_friction;
 mod wall_guard;
 
+pub use bodies::{BodyTable, MovingGhosts, MovingWallGuard, PlaceBodies};
 pub use eos::{equation_of_state, EquationOfState};
 pub use free_surface::{free_surface, FreeSurfaceDetection};
-pub use ghosts::{update_ghosts, Ghosts};
+pub use ghosts::{mirror_ghosts, update_ghosts, Fixed, Ghosts, WallMotion};
 pub use gravity::{gravity, Gravity};
 pub use interact::{effective_viscosity, interact, Interact, InteractCoeffs};
 pub use neighbours::Neighbours;
@@ -105,7 +107,14 @@ impl<V: Vector> Pipeline<V> {
         });
         let mut eval: Vec<Box<dyn Stage<V>>> =
             vec![Box::new(Neighbours), Box::new(EquationOfState)];
-        if has_ghosts {
+        // Moving bodies (issue 13): ghosts placed at the stage time first.
+        let bodies = BodyTable::<V>::from_scene(scene).filter(|_| has_ghosts);
+        if let Some(b) = &bodies {
+            eval.insert(0, Box::new(PlaceBodies(b.clone(), false)));
+        }
+        if let (true, Some(b)) = (has_ghosts, &bodies) {
+            eval.push(MovingGhosts::boxed(b, e.gravity.is_some()));
+        } else if has_ghosts {
             eval.push(Ghosts::new(e.gravity.is_some()));
         }
         if e.density_diffusion.is_some() || fs.is_some() {
@@ -123,6 +132,9 @@ impl<V: Vector> Pipeline<V> {
             })));
         }
         let mut post: Vec<Box<dyn Stage<V>>> = Vec::new();
+        if let Some(b) = &bodies {
+            post.push(Box::new(PlaceBodies(b.clone(), true)));
+        }
         if let Some(fs) = &fs {
             post.push(Box::new(FreeSurfaceDetection {
                 lambda_surface: fs.lambda_surface,
@@ -136,7 +148,9 @@ impl<V: Vector> Pipeline<V> {
                 fs.is_some(),
             ));
         }
-        if has_ghosts {
+        if let (true, Some(b)) = (has_ghosts, &bodies) {
+            post.push(Box::new(MovingWallGuard(b.clone())));
+        } else if has_ghosts {
             post.push(Box::new(WallGuard));
         }
         Pipeline { eval, post }

@@ -1,0 +1,342 @@
+//! Prescribed rigid motion of a body (`[solid.motion]`): the closed-form pose,
+//! velocity and acceleration at any time, so that a recorded pose can be
+//! compared with its law exactly.
+//!
+//! A pose maps a point `x` of the body at t = 0 to
+//! `c + d(t) + R(θ(t)) (x − c)`, with `c` the body's pivot (its reference point,
+//! [`crate::Solid::reference_point`]), `d` the displacement and `R` the rotation
+//! by θ about the z axis (2D: the plane's normal). Every law starts at the
+//! identity pose (d(0) = 0, θ(0) = 0): the body is at t = 0 where its shape
+//! says.
+
+use serde::Deserialize;
+
+/// A prescribed motion law.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(tag = "type", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum Motion {
+    /// Translation ramping smoothly from rest to the constant velocity U over
+    /// `t_ramp`: u(t) = U (1 − cos(π t/T))/2 for t < T, U afterwards (C¹ in
+    /// velocity: the acceleration U π/(2T) sin(π t/T) is continuous and zero
+    /// at both ends). d(t) = U (t/2 − T/(2π) sin(π t/T)) for t < T, U (t − T/2)
+    /// afterwards. `t_ramp = 0` is an impulsive start.
+    Ramp {
+        /// Final velocity U (m/s), `dim` entries.
+        velocity: Vec<f64>,
+        /// Ramp duration T (s), ≥ 0.
+        t_ramp: f64,
+    },
+    /// Rotation about the z axis through `pivot` at the angular velocity ω
+    /// (rad/s, counter-clockwise), ramped like [`Motion::Ramp`] over `t_ramp`.
+    Rotation {
+        /// Final angular velocity ω (rad/s).
+        omega: f64,
+        /// Ramp duration (s), ≥ 0; default 0 (impulsive start).
+        #[serde(default)]
+        t_ramp: f64,
+        /// Centre of rotation (m), `dim` entries; default the shape's centre.
+        #[serde(default)]
+        pivot: Option<Vec<f64>>,
+    },
+    /// Harmonic translation d(t) = A (sin(2π f t + φ) − sin φ).
+    Harmonic {
+        /// Amplitude vector A (m), `dim` entries.
+        amplitude: Vec<f64>,
+        /// Frequency f (Hz), > 0.
+        frequency: f64,
+        /// Phase φ (degrees); default 0.
+        #[serde(default)]
+        phase_deg: f64,
+    },
+}
+
+/// Pose and its first two time derivatives at one time. Vectors have three
+/// entries (z = 0 in 2D); angles are about the z axis.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Kinematics {
+    /// Displacement d(t) of the pivot from its t = 0 position (m).
+    pub offset: [f64; 3],
+    /// Rotation angle θ(t) (rad, counter-clockwise).
+    pub angle: f64,
+    /// Velocity of the pivot (m/s).
+    pub velocity: [f64; 3],
+    /// Angular velocity ω (rad/s).
+    pub omega: f64,
+    /// Acceleration of the pivot (m/s²).
+    pub acceleration: [f64; 3],
+    /// Angular acceleration α (rad/s²).
+    pub alpha: f64,
+}
+
+/// The smooth ramp's (integral, value, derivative) of the unit velocity
+/// factor at time `t` for ramp duration `tr`.
+pub fn ramp_factor(t: f64, tr: f64) -> (f64, f64, f64) {
+    let t = t.max(0.0);
+    if tr <= 0.0 {
+        return (t, 1.0, 0.0);
+    }
+    if t >= tr {
+        return (t - 0.5 * tr, 1.0, 0.0);
+    }
+    let w = std::f64::consts::PI / tr;
+    let (s, c) = (w * t).sin_cos();
+    (0.5 * (t - s / w), 0.5 * (1.0 - c), 0.5 * w * s)
+}
+
+fn vec3(v: &[f64]) -> [f64; 3] {
+    let mut a = [0.0; 3];
+    for (k, x) in v.iter().take(3).enumerate() {
+        a[k] = *x;
+    }
+    a
+}
+
+impl Motion {
+    /// The law's `type` as written in the scene.
+    pub fn kind(&self) -> &'static str {
+        match self {
+            Motion::Ramp { .. } => "ramp",
+            Motion::Rotation { .. } => "rotation",
+            Motion::Harmonic { .. } => "harmonic",
+        }
+    }
+
+    /// Pose, velocity and acceleration at time `t` (s); the identity at t ≤ 0.
+    pub fn at(&self, t: f64) -> Kinematics {
+        let mut k = Kinematics::default();
+        match self {
+            Motion::Ramp { velocity, t_ramp } => {
+                let (i, f, df) = ramp_factor(t, *t_ramp);
+                let u = vec3(velocity);
+                for a in 0..3 {
+                    k.offset[a] = u[a] * i;
+                    k.velocity[a] = u[a] * f;
+                    k.acceleration[a] = u[a] * df;
+                }
+            }
+            Motion::Rotation { omega, t_ramp, .. } => {
+                let (i, f, df) = ramp_factor(t, *t_ramp);
+                k.angle = omega * i;
+                k.omega = omega * f;
+                k.alpha = omega * df;
+            }
+            Motion::Harmonic {
+                amplitude,
+                frequency,
+                phase_deg,
+            } => {
+                let w = 2.0 * std::f64::consts::PI * frequency;
+                let ph = phase_deg.to_radians();
+                let t = t.max(0.0);
+                let (s, c) = (w * t + ph).sin_cos();
+                let s0 = ph.sin();
+                let amp = vec3(amplitude);
+                for a in 0..3 {
+                    k.offset[a] = amp[a] * (s - s0);
+                    k.velocity[a] = amp[a] * w * c;
+                    k.acceleration[a] = -amp[a] * w * w * s;
+                }
+            }
+        }
+        k
+    }
+
+    /// The pivot the scene names, if any.
+    pub fn pivot(&self) -> Option<&[f64]> {
+        match self {
+            Motion::Rotation { pivot, .. } => pivot.as_deref(),
+            _ => None,
+        }
+    }
+}
+
+impl Kinematics {
+    /// Where the body point that was at `x0` at t = 0 is now, for pivot `c`.
+    pub fn place(&self, c: [f64; 3], x0: [f64; 3]) -> [f64; 3] {
+        let r = self.rotate([x0[0] - c[0], x0[1] - c[1], x0[2] - c[2]]);
+        [
+            c[0] + self.offset[0] + r[0],
+            c[1] + self.offset[1] + r[1],
+            c[2] + self.offset[2] + r[2],
+        ]
+    }
+
+    /// `v` rotated by θ about z.
+    pub fn rotate(&self, v: [f64; 3]) -> [f64; 3] {
+        if self.angle == 0.0 {
+            return v;
+        }
+        let (s, c) = self.angle.sin_cos();
+        [c * v[0] - s * v[1], s * v[0] + c * v[1], v[2]]
+    }
+
+    /// Velocity of the body point now at `x` for pivot `c` (its t = 0
+    /// position): U + ω ẑ × (x − c − d).
+    pub fn velocity_at(&self, c: [f64; 3], x: [f64; 3]) -> [f64; 3] {
+        let r = self.arm(c, x);
+        [
+            self.velocity[0] - self.omega * r[1],
+            self.velocity[1] + self.omega * r[0],
+            self.velocity[2],
+        ]
+    }
+
+    /// Acceleration of the body point now at `x`: a + α ẑ × r − ω² r (r in
+    /// the plane of rotation).
+    pub fn acceleration_at(&self, c: [f64; 3], x: [f64; 3]) -> [f64; 3] {
+        let r = self.arm(c, x);
+        let w2 = self.omega * self.omega;
+        [
+            self.acceleration[0] - self.alpha * r[1] - w2 * r[0],
+            self.acceleration[1] + self.alpha * r[0] - w2 * r[1],
+            self.acceleration[2],
+        ]
+    }
+
+    fn arm(&self, c: [f64; 3], x: [f64; 3]) -> [f64; 3] {
+        [
+            x[0] - c[0] - self.offset[0],
+            x[1] - c[1] - self.offset[1],
+            0.0,
+        ]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The ramp's displacement is the integral of its velocity and the
+    /// velocity the integral of its acceleration: central differences at
+    /// step 1e-5 agree to O(h²) ≈ 1e-10 (relative to U = 1, T = 0.3).
+    #[test]
+    fn ramp_law_is_consistent_and_c1() {
+        let m = Motion::Ramp {
+            velocity: vec![1.0, -0.5],
+            t_ramp: 0.3,
+        };
+        let h = 1e-5;
+        for &t in &[0.01, 0.1, 0.15, 0.29, 0.31, 0.5, 2.0] {
+            let (a, b, k) = (m.at(t - h), m.at(t + h), m.at(t));
+            for ax in 0..2 {
+                let du = (b.offset[ax] - a.offset[ax]) / (2.0 * h);
+                assert!((du - k.velocity[ax]).abs() < 1e-8, "t {t} d/dt offset");
+                let da = (b.velocity[ax] - a.velocity[ax]) / (2.0 * h);
+                assert!((da - k.acceleration[ax]).abs() < 1e-6, "t {t} d/dt vel");
+            }
+        }
+        // Continuous at the ramp's end, constant velocity after it.
+        let end = m.at(0.3);
+        assert_eq!(end.velocity[0], 1.0);
+        assert!((end.offset[0] - 0.15).abs() < 1e-15);
+        assert_eq!(m.at(0.0), Kinematics::default());
+    }
+
+    #[test]
+    fn harmonic_starts_at_rest_pose_and_rotation_places_points() {
+        let m = Motion::Harmonic {
+            amplitude: vec![0.1, 0.0],
+            frequency: 2.0,
+            phase_deg: 30.0,
+        };
+        assert_eq!(m.at(0.0).offset, [0.0; 3]);
+        let k = m.at(0.125); // a quarter period: sin(π/2 + φ) − sin φ
+        let want = 0.1 * ((std::f64::consts::FRAC_PI_2 + 30f64.to_radians()).sin() - 0.5);
+        assert!((k.offset[0] - want).abs() < 1e-15);
+        let r = Motion::Rotation {
+            omega: std::f64::consts::PI,
+            t_ramp: 0.0,
+            pivot: None,
+        };
+        let k = r.at(0.5); // a quarter turn
+        let p = k.place([1.0, 1.0, 0.0], [2.0, 1.0, 0.0]);
+        assert!((p[0] - 1.0).abs() < 1e-15 && (p[1] - 2.0).abs() < 1e-15);
+        let u = k.velocity_at([1.0, 1.0, 0.0], p);
+        assert!((u[0] + std::f64::consts::PI).abs() < 1e-15 && u[1].abs() < 1e-15);
+    }
+}
+
+#[cfg(test)]
+mod scene_tests {
+    use crate::{Motion, Scene, SceneLoadError};
+    use std::path::Path;
+
+    fn with_motion(shape: &str, motion: &str) -> Result<Scene, SceneLoadError> {
+        let text = format!(
+            r#"name = "m"
+dim = 2
+[domain]
+min = [0.0, 0.0]
+max = [2.0, 1.0]
+[resolution]
+dx = 0.05
+[time]
+end = 1.0
+output_interval = 0.1
+[fluid]
+rho0 = 1.0
+reference_velocity = 1.0
+[[fluid-block]]
+min = [0.0, 0.0]
+max = [2.0, 1.0]
+[[solid]]
+shape = {{ type = "container", min = [0.0, 0.0], max = [2.0, 1.0] }}
+[[solid]]
+shape = {shape}
+[solid.motion]
+{motion}
+"#
+        );
+        Scene::parse(&text, Path::new("m.toml"))
+    }
+
+    const CIRCLE: &str = r#"{ type = "circle", center = [1.0, 0.5], radius = 0.1 }"#;
+
+    #[test]
+    fn motion_parses_and_bad_values_name_file_and_key() {
+        let s = with_motion(
+            CIRCLE,
+            "type = \"ramp\"\nvelocity = [1.0, 0.0]\nt_ramp = 0.5",
+        )
+        .expect("valid ramp");
+        assert_eq!(
+            s.solids[1].motion,
+            Some(Motion::Ramp {
+                velocity: vec![1.0, 0.0],
+                t_ramp: 0.5
+            })
+        );
+        let cases = [
+            (
+                "type = \"ramp\"\nvelocity = [1.0]\nt_ramp = 0.5",
+                "solid[1].motion.velocity",
+            ),
+            (
+                "type = \"ramp\"\nvelocity = [1.0, 0.0]\nt_ramp = -1.0",
+                "solid[1].motion.t_ramp",
+            ),
+            (
+                "type = \"harmonic\"\namplitude = [0.1, 0.0]\nfrequency = 0.0",
+                "solid[1].motion.frequency",
+            ),
+            (
+                "type = \"rotation\"\nomega = 1.0\npivot = [1.0]",
+                "solid[1].motion.pivot",
+            ),
+        ];
+        for (m, key) in cases {
+            let e = with_motion(CIRCLE, m).expect_err(m);
+            assert_eq!(e.key(), Some(key), "{e}");
+            assert!(e.to_string().starts_with("m.toml: "), "{e}");
+        }
+        // Unknown keys and types are refused by the parser, naming the key.
+        let e = with_motion(
+            CIRCLE,
+            "type = \"ramp\"\nvelocity = [1.0, 0.0]\nt_ramp = 0.5\nspeed = 2",
+        )
+        .expect_err("unknown key");
+        assert!(e.to_string().contains("speed"), "{e}");
+        let e = with_motion(CIRCLE, "type = \"spiral\"").expect_err("unknown law");
+        assert!(e.to_string().contains("spiral"), "{e}");
+    }
+}

@@ -1,0 +1,253 @@
+//! Moving bodies (issue 13): the prescribed pose at every output equals its
+//! law, the force on a body is minus the force its ghosts exert on the fluid,
+//! and a towed cylinder at Re = 20 feels a drag of the right sign and size.
+
+mod common;
+
+use glam::DVec2;
+use sph_scene::Motion;
+use sph_solver::bodies::{force_state, solid_forces, viscous_coefficient};
+use sph_solver::stages::{interact, BodyTable, InteractCoeffs};
+use sph_solver::{Scene, Simulation};
+use sph_wire::BodyState;
+use std::path::Path;
+use std::sync::{Arc, Mutex};
+
+/// A 3 × 1.5 box with a rotating rectangle (ramped ω) and a harmonically
+/// oscillating circle, viscous fluid at rest.
+const TWO_BODIES: &str = r#"
+name = "two-moving-bodies"
+dim = 2
+[domain]
+min = [0.0, 0.0]
+max = [3.0, 1.5]
+[resolution]
+dx = 0.05
+[time]
+end = 0.3
+output_interval = 0.05
+[fluid]
+rho0 = 1000.0
+reference_velocity = 1.0
+[[fluid-block]]
+min = [0.0, 0.0]
+max = [3.0, 1.5]
+[[solid]]
+shape = { type = "container", min = [0.0, 0.0], max = [3.0, 1.5] }
+[[solid]]
+shape = { type = "rectangle", min = [0.6, 0.55], max = [1.0, 0.95] }
+wall = "no-slip"
+[solid.motion]
+type = "rotation"
+omega = 2.0
+t_ramp = 0.1
+[[solid]]
+shape = { type = "circle", center = [2.0, 0.75], radius = 0.2 }
+wall = "free-slip"
+[solid.motion]
+type = "harmonic"
+amplitude = [0.05, 0.02]
+frequency = 2.0
+phase_deg = 10.0
+[effects.viscosity]
+nu = 0.01
+[effects.density-diffusion]
+"#;
+
+fn scene(text: &str) -> Scene {
+    Scene::parse(text, Path::new("bodies-test.toml")).expect("test scene parses")
+}
+
+fn law(s: &Scene, id: usize) -> &Motion {
+    s.solids[id].motion.as_ref().expect("moving")
+}
+
+/// The recorded pose of every body at every output is its law evaluated at
+/// the output time, bit for bit (the solver places ghosts with the same
+/// closed form), and the ghosts at the end sit where the law puts their t = 0
+/// positions (bitwise: the same function of the same inputs). Before moving
+/// bodies existed the scene could not be parsed and no ghost moved.
+#[test]
+fn prescribed_pose_equals_the_law_at_every_output() {
+    let sc = scene(TWO_BODIES);
+    let rest = Simulation::<DVec2>::new(sc.clone()).fields.ghosts.clone();
+    let log: Arc<Mutex<Vec<BodyState>>> = Arc::default();
+    let mut sim = Simulation::<DVec2>::new(sc.clone());
+    let l2 = log.clone();
+    sim.body_sink = Some(Box::new(move |s: &[BodyState]| {
+        l2.lock().unwrap().extend_from_slice(s);
+        Ok(())
+    }));
+    let mut times = Vec::new();
+    let mut sink = common::FnSink(|f: &sph_core::FrameView<'_, DVec2>| times.push(f.time));
+    let mut sinks: Vec<&mut dyn sph_core::FrameSink<DVec2>> = vec![&mut sink];
+    sim.run(&mut sinks, &mut |_| {}).expect("run finishes");
+    let log = log.lock().unwrap();
+    assert_eq!(log.len(), 2 * times.len(), "two bodies per output");
+    for (k, &t) in times.iter().enumerate() {
+        for s in &log[2 * k..2 * k + 2] {
+            assert_eq!(s.time, t);
+            let id = s.id as usize;
+            let kin = law(&sc, id).at(t);
+            let c = sc.solids[id].reference_point();
+            assert_eq!(s.pose.position, kin.place(c, c), "body {id} at t = {t}");
+            assert_eq!(s.pose.angle, kin.angle, "body {id} at t = {t}");
+            assert_eq!(s.velocity.linear, kin.velocity);
+            assert_eq!(s.velocity.angular, kin.omega);
+            assert!(s.force_pressure.iter().all(|x| x.is_finite()));
+        }
+    }
+    // The rotation ramps: θ(t_end) = ω (t − T/2) = 2 · 0.25 = 0.5 rad.
+    let last = &log[log.len() - 2];
+    assert!((last.pose.angle - 0.5).abs() < 1e-12, "{}", last.pose.angle);
+    let t = sim.time;
+    let mut moved = 0;
+    for (g, (now, then)) in sim.fields.ghosts.iter().zip(&rest).enumerate() {
+        let s = then.solid as usize;
+        let Some(m) = sc.solids[s].motion.as_ref() else {
+            assert_eq!(now.pos, then.pos, "fixed ghost {g} moved");
+            continue;
+        };
+        let (kin, c) = (m.at(t), sc.solids[s].reference_point());
+        let want = kin.place(c, then.pos.extend(0.0).to_array());
+        assert_eq!(now.pos.to_array(), [want[0], want[1]], "ghost {g}");
+        let wm = kin.place(c, then.mirror.extend(0.0).to_array());
+        assert_eq!(now.mirror.to_array(), [wm[0], wm[1]], "mirror of ghost {g}");
+        moved += 1;
+    }
+    assert!(moved > 100, "{moved} moving ghosts");
+    // No fluid particle is inside a body where it is now.
+    let table = BodyTable::<DVec2>::from_scene(&sc).expect("moving bodies");
+    let geoms: Vec<_> = sc
+        .solids
+        .iter()
+        .map(|s| sph_scene::geometry::SolidGeom::<DVec2>::from_shape(&s.shape))
+        .collect();
+    let now = table.solids_at(&geoms, t);
+    for x in &sim.fields.pos[..sim.fields.n_fluid] {
+        assert!(
+            !now[1].contains(*x) && !now[2].contains(*x),
+            "fluid at {x} inside a body"
+        );
+    }
+}
+
+/// Action equals reaction: the force `solid_forces` reports on each body is
+/// minus the force that body's ghosts exert on the fluid in the interaction
+/// pass, found independently as Σ_i m_i (a_i − a_i without the body's ghosts)
+/// (removing a ghost's volume removes its every term). The two sums add the
+/// same pair terms in different orders, so they agree to round-off: 1e-12 of
+/// the sum of the fluid's |m_i a_i| near the body (each term is exact to a few
+/// ulps, and that sum bounds the accumulated error).
+#[test]
+fn action_equals_reaction_on_every_body() {
+    let sc = scene(TWO_BODIES);
+    let mut sim = Simulation::<DVec2>::new(sc.clone());
+    for _ in 0..20 {
+        let dt = sim.next_dt();
+        sim.step_by(dt).expect("step");
+    }
+    let table = BodyTable::<DVec2>::from_scene(&sc).expect("moving");
+    table.capture(&Simulation::<DVec2>::new(sc.clone()).fields.ghosts);
+    let mut f = force_state(&sc, &sim.ctx, &sim.fields, Some(&table), sim.time);
+    f.grid.rebuild(&f.pos);
+    let visc = viscous_coefficient(&sc, &sim.ctx);
+    assert!(visc > 0.0);
+    let centres: Vec<[f64; 3]> = sc
+        .solids
+        .iter()
+        .enumerate()
+        .map(|(s, so)| {
+            let c = so.reference_point();
+            table
+                .kinematics(s, sim.time)
+                .unwrap_or_default()
+                .place(c, c)
+        })
+        .collect();
+    let forces = solid_forces(&f, &sim.ctx, visc, &centres);
+    let n = f.n_fluid;
+    let acc = |f: &mut sph_solver::fields::Fields<DVec2>, visc: f64| -> Vec<DVec2> {
+        let c = InteractCoeffs {
+            delta_h_c0: 0.0,
+            visc,
+        };
+        interact::<DVec2, false, true>(f, &sim.ctx, c);
+        f.deriv[..n].iter().map(|d| d.acc).collect()
+    };
+    for body in [1u32, 2] {
+        for (part, v) in [("pressure", 0.0), ("pressure + viscous", visc)] {
+            let mut g = f.clone();
+            let full = acc(&mut g, v);
+            for (k, spec) in g.ghosts.clone().iter().enumerate() {
+                if spec.solid == body {
+                    g.vol[n + k] = 0.0;
+                }
+            }
+            let without = acc(&mut g, v);
+            let (mut on_fluid, mut scale) = (DVec2::ZERO, 0.0);
+            for i in 0..n {
+                let d = (full[i] - without[i]) * f.mass[i];
+                on_fluid += d;
+                scale += d.length();
+            }
+            let fo = forces[body as usize];
+            let on_body = if v == 0.0 {
+                DVec2::new(fo.pressure[0], fo.pressure[1])
+            } else {
+                let t = fo.total();
+                DVec2::new(t[0], t[1])
+            };
+            let err = (on_body + on_fluid).length();
+            assert!(scale > 0.0, "body {body} touches the fluid");
+            assert!(
+                err <= 1e-12 * scale,
+                "body {body} {part}: on body {on_body}, on fluid {on_fluid}, |sum| {err:e}, scale {scale:e}"
+            );
+        }
+    }
+}
+
+/// The shipped towed cylinder (Re = 20, D/Δx = 10, blockage D/W = 1/8),
+/// run to t = 5 (4 D of steady towing after the 1 s ramp): the drag points
+/// along the flow past the body (+x, the cylinder moves along −x), every
+/// force is finite, the lift is zero to round-off (the set-up is symmetric
+/// about y = 4 and the sums are over mirror-image pairs up to round-off), and
+/// the mean Cd over t ∈ [3, 5] lies in [1.8, 3.2]: the unconfined reference is
+/// 2.05 (validation.md; Dennis & Chang 2.045), the 1/8 blockage raises it by
+/// roughly 10–25 % and the coarse resolution and weakly compressible
+/// acoustics (±15 % oscillation seen) widen the band. Measured 2.4–2.6 here.
+#[test]
+fn towed_cylinder_re20_drag_sign_and_range() {
+    let mut sc = common::load("towed_cylinder_2d.toml");
+    sc.time.end = 5.0;
+    let log: Arc<Mutex<Vec<BodyState>>> = Arc::default();
+    let mut sim = Simulation::<DVec2>::new(sc);
+    let l2 = log.clone();
+    sim.body_sink = Some(Box::new(move |s: &[BodyState]| {
+        l2.lock().unwrap().extend_from_slice(s);
+        Ok(())
+    }));
+    sim.run(&mut [], &mut |_| {}).expect("run finishes");
+    let log = log.lock().unwrap();
+    let late: Vec<&BodyState> = log.iter().filter(|s| s.time >= 3.0).collect();
+    assert!(late.len() >= 8, "{} late outputs", late.len());
+    for s in log.iter() {
+        let all = s
+            .force_pressure
+            .iter()
+            .chain(&s.force_viscous)
+            .chain(&s.torque);
+        assert!(all.clone().all(|x| x.is_finite()), "{s:?}");
+    }
+    for s in &late {
+        assert!(
+            s.force_pressure[0] > 0.0 && s.force_viscous[0] > 0.0,
+            "{s:?}"
+        );
+        assert!(s.cl.unwrap().abs() < 1e-3, "lift {:?} at {}", s.cl, s.time);
+    }
+    let cd = late.iter().map(|s| s.cd.unwrap()).sum::<f64>() / late.len() as f64;
+    eprintln!("towed cylinder Re = 20: mean Cd over t in [3, 5] = {cd:.3}");
+    assert!((1.8..=3.2).contains(&cd), "mean Cd {cd}");
+}
