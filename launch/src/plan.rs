@@ -168,6 +168,7 @@ impl Plan {
                     &output,
                     t_end,
                     daemon.is_some(),
+                    facts.bodies,
                 ),
             )
         };
@@ -203,6 +204,9 @@ impl Plan {
             ids.run_id.to_string(),
             "--quiet".into(),
         ];
+        if facts.bodies {
+            args.extend(["--ipc-body-subscribers".into(), "1".into()]);
+        }
         if let Some(e) = opts.end {
             args.extend(["--end".into(), e.to_string()]);
         }
@@ -256,6 +260,7 @@ fn recorder_args(
     output: &Path,
     t_end: f64,
     ftle: bool,
+    bodies: bool,
 ) -> Vec<String> {
     let mut a: Vec<String> = vec![
         "record".into(),
@@ -269,6 +274,9 @@ fn recorder_args(
     ];
     if ftle {
         a.push("--ftle".into());
+    }
+    if bodies {
+        a.push("--bodies".into());
     }
     for (k, v) in [
         ("launch_command_line", ids.cmdline.clone()),

@@ -114,6 +114,8 @@ pub struct SceneFacts {
     pub end: f64,
     /// `AXIS=LO:HI` per periodic axis (the daemon's `--periodic`).
     pub periodic: Vec<String>,
+    /// The scene has a body (its states are published and recorded).
+    pub bodies: bool,
 }
 
 impl SceneFacts {
@@ -150,6 +152,7 @@ impl SceneFacts {
             stem: s.file_stem(),
             end: s.time.end,
             periodic,
+            bodies: s.has_bodies(),
         })
     }
 

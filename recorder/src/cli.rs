@@ -31,6 +31,9 @@ pub enum Command {
         /// Also record the FTLE⁽⁻⁾ and FTLE⁽⁺⁾ streams.
         #[arg(long)]
         ftle: bool,
+        /// Also record the solver's body states (`/bodies`, `/bodies/poses`).
+        #[arg(long)]
+        bodies: bool,
         /// Scene file to embed.
         #[arg(long)]
         scene: Option<PathBuf>,
@@ -85,6 +88,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             ipc_prefix,
             output,
             ftle,
+            bodies,
             scene,
             meta,
             ready_timeout,
@@ -96,6 +100,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 prefix: ipc_prefix,
                 output,
                 ftle,
+                bodies,
                 scene,
                 metadata: meta.into_iter().collect::<BTreeMap<_, _>>(),
                 ready_timeout: Duration::from_secs_f64(ready_timeout.max(0.0)),
@@ -108,11 +113,12 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             };
             let s = record(&opts)?;
             eprintln!(
-                "recorder: {} particle frames (solver sent {}), {} FTLE- , {} FTLE+ frames, {:.1} MB in {:.2} s -> {} ({:?})",
+                "recorder: {} particle frames (solver sent {}), {} FTLE- , {} FTLE+ frames, {} body outputs, {:.1} MB in {:.2} s -> {} ({:?})",
                 s.frames,
                 s.frames_sent.map(|n| n.to_string()).unwrap_or_else(|| "?".into()),
                 s.ftle_backward,
                 s.ftle_forward,
+                s.body_outputs,
                 s.bytes as f64 / 1e6,
                 s.active_s,
                 s.output.display(),

@@ -364,3 +364,37 @@ mod tests {
         assert!(d.windows(needle.len()).any(|w| w == needle));
     }
 }
+
+/// JSON schema of the `/bodies` messages ([`sph_wire::BodyState`]).
+pub const BODY_STATE_JSON_SCHEMA: &str = r#"{"type":"object","properties":{"id":{"type":"integer"},"time":{"type":"number"},"pose":{"type":"object","properties":{"position":{"type":"array","items":{"type":"number"}},"angle":{"type":"number"}}},"velocity":{"type":"object","properties":{"linear":{"type":"array","items":{"type":"number"}},"angular":{"type":"number"}}},"force_pressure":{"type":"array","items":{"type":"number"}},"force_viscous":{"type":"array","items":{"type":"number"}},"torque":{"type":"array","items":{"type":"number"}},"cd":{"type":["number","null"]},"cl":{"type":["number","null"]}}}"#;
+
+/// JSON schema of `foxglove.PosesInFrame` (Foxglove's published schema,
+/// the fields this recorder writes).
+pub const POSES_IN_FRAME_JSON_SCHEMA: &str = r#"{"title":"foxglove.PosesInFrame","type":"object","properties":{"timestamp":{"type":"object","properties":{"sec":{"type":"integer","minimum":0},"nsec":{"type":"integer","minimum":0,"maximum":999999999}}},"frame_id":{"type":"string"},"poses":{"type":"array","items":{"type":"object","properties":{"position":{"type":"object","properties":{"x":{"type":"number"},"y":{"type":"number"},"z":{"type":"number"}}},"orientation":{"type":"object","properties":{"x":{"type":"number"},"y":{"type":"number"},"z":{"type":"number"},"w":{"type":"number"}}}}}}}}"#;
+
+/// A `foxglove.PosesInFrame` JSON message: one pose per body (its reference
+/// point and its rotation about z as a quaternion), in [`FRAME_ID`].
+pub fn poses_in_frame_json(time: f64, states: &[sph_wire::BodyState]) -> String {
+    let ns = if time.is_finite() && time > 0.0 {
+        (time * 1e9).round() as u64
+    } else {
+        0
+    };
+    let poses: Vec<String> = states
+        .iter()
+        .map(|s| {
+            let p = s.pose.position;
+            let q = s.pose.quaternion();
+            format!(
+                "{{\"position\":{{\"x\":{:e},\"y\":{:e},\"z\":{:e}}},\"orientation\":{{\"x\":{:e},\"y\":{:e},\"z\":{:e},\"w\":{:e}}}}}",
+                p[0], p[1], p[2], q[0], q[1], q[2], q[3]
+            )
+        })
+        .collect();
+    format!(
+        "{{\"timestamp\":{{\"sec\":{},\"nsec\":{}}},\"frame_id\":\"{FRAME_ID}\",\"poses\":[{}]}}",
+        ns / 1_000_000_000,
+        ns % 1_000_000_000,
+        poses.join(",")
+    )
+}

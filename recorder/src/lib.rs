@@ -21,8 +21,8 @@ pub use recover::{
 pub use writer::{header_json, McapSink, WriterOptions};
 
 use sph_wire::{
-    FtleRecord, ParticleRecord, Received, Stream, StreamSubscriber, SubscriberRole, WireError,
-    WireNode, WireRecord,
+    BodyRecord, FrameHeader, FtleRecord, ParticleRecord, Received, Stream, StreamSubscriber,
+    SubscriberRole, WireError, WireNode, WireRecord,
 };
 use std::collections::BTreeMap;
 use std::io::Write;
@@ -106,6 +106,9 @@ pub struct RecordOptions {
     pub output: PathBuf,
     /// Also record both FTLE streams.
     pub ftle: bool,
+    /// Also record the solver's body states ([`sph_wire::BODIES_TOPIC`] and
+    /// [`sph_wire::BODY_POSES_TOPIC`]).
+    pub bodies: bool,
     /// Scene file to embed as an attachment.
     pub scene: Option<PathBuf>,
     /// Extra run metadata (`key=value`, e.g. versions, parameters, command line).
@@ -132,6 +135,8 @@ pub struct RecordSummary {
     pub ftle_backward: u64,
     /// FTLE⁽⁺⁾ frames recorded.
     pub ftle_forward: u64,
+    /// Body-state outputs recorded.
+    pub body_outputs: u64,
     /// Payload bytes written (uncompressed).
     pub bytes: u64,
     /// Wall time from the first to the last message (s).
@@ -140,11 +145,44 @@ pub struct RecordSummary {
     pub end: EndReason,
 }
 
+type WriteFn<R> = fn(&mut McapSink, &'static str, &FrameHeader, &[R]) -> Result<(), RecorderError>;
+
+fn write_cloud_frame<R: WireRecord>(
+    sink: &mut McapSink,
+    topic: &'static str,
+    h: &FrameHeader,
+    records: &[R],
+) -> Result<(), RecorderError> {
+    sink.write_frame::<R>(topic, h, R::as_bytes(records))
+}
+
+fn write_body_states(
+    sink: &mut McapSink,
+    _topic: &'static str,
+    h: &FrameHeader,
+    records: &[BodyRecord],
+) -> Result<(), RecorderError> {
+    sink.write_bodies(h, records)
+}
+
 struct Tracked<R: WireRecord> {
     sub: StreamSubscriber<R>,
     topic: &'static str,
     done: bool,
     count: u64,
+    write: WriteFn<R>,
+}
+
+impl<R: WireRecord> Tracked<R> {
+    fn new(sub: StreamSubscriber<R>, topic: &'static str) -> Self {
+        Self {
+            sub,
+            topic,
+            done: false,
+            count: 0,
+            write: write_cloud_frame::<R>,
+        }
+    }
 }
 
 impl<R: WireRecord> Tracked<R> {
@@ -164,7 +202,7 @@ impl<R: WireRecord> Tracked<R> {
             Received::Frame(sample) => {
                 let h = *sample.user_header();
                 first.get_or_insert_with(Instant::now);
-                sink.write_frame::<R>(self.topic, &h, R::as_bytes(sample.payload()))?;
+                (self.write)(sink, self.topic, &h, sample.payload())?;
                 drop(sample);
                 self.count += 1;
                 if progress {
@@ -206,11 +244,19 @@ impl<R: WireRecord> Tracked<R> {
 /// signal); the file is finished (summary and indexes written) in every case.
 pub fn record(opts: &RecordOptions) -> Result<RecordSummary, RecorderError> {
     let node = WireNode::create(&opts.prefix, "recorder")?;
-    let mut frames = Tracked::<ParticleRecord> {
-        sub: StreamSubscriber::create(&node, Stream::Frames, SubscriberRole::Recorder)?,
-        topic: TOPIC_PARTICLES,
-        done: false,
-        count: 0,
+    let mut frames = Tracked::<ParticleRecord>::new(
+        StreamSubscriber::create(&node, Stream::Frames, SubscriberRole::Recorder)?,
+        TOPIC_PARTICLES,
+    );
+    let mut bodies = match opts.bodies {
+        true => Some(Tracked::<BodyRecord> {
+            write: write_body_states,
+            ..Tracked::new(
+                StreamSubscriber::create(&node, Stream::Bodies, SubscriberRole::Recorder)?,
+                sph_wire::BODIES_TOPIC,
+            )
+        }),
+        false => None,
     };
     let mut ftle: Vec<Tracked<FtleRecord>> = Vec::new();
     if opts.ftle {
@@ -218,12 +264,10 @@ pub fn record(opts: &RecordOptions) -> Result<RecordSummary, RecorderError> {
             (Stream::FtleBackward, TOPIC_FTLE_BACKWARD),
             (Stream::FtleForward, TOPIC_FTLE_FORWARD),
         ] {
-            ftle.push(Tracked {
-                sub: StreamSubscriber::create(&node, stream, SubscriberRole::Recorder)?,
+            ftle.push(Tracked::new(
+                StreamSubscriber::create(&node, stream, SubscriberRole::Recorder)?,
                 topic,
-                done: false,
-                count: 0,
-            });
+            ));
         }
     }
     let mut sink = McapSink::create(&opts.output, &opts.writer)?;
@@ -249,7 +293,14 @@ pub fn record(opts: &RecordOptions) -> Result<RecordSummary, RecorderError> {
         sink.attach(&name, "application/toml", &text)?;
     }
 
-    let result = run_loop(&node, &mut frames, &mut ftle, &mut sink, opts);
+    let result = run_loop(
+        &node,
+        &mut frames,
+        &mut ftle,
+        bodies.as_mut(),
+        &mut sink,
+        opts,
+    );
     let (end, first, frames_sent) = match result {
         Ok(v) => v,
         Err(RecorderError::Wire(WireError::Interrupted)) => (EndReason::Interrupted, None, None),
@@ -270,6 +321,10 @@ pub fn record(opts: &RecordOptions) -> Result<RecordSummary, RecorderError> {
     let ff = ftle.get(1).map(|t| t.count).unwrap_or(0);
     end_meta.insert("ftle_backward".into(), fb.to_string());
     end_meta.insert("ftle_forward".into(), ff.to_string());
+    let body_outputs = bodies.as_ref().map(|t| t.count).unwrap_or(0);
+    if bodies.is_some() {
+        end_meta.insert("body_outputs".into(), body_outputs.to_string());
+    }
     end_meta.insert("end".into(), format!("{end:?}"));
     sink.write_metadata("run_end", end_meta)?;
     let bytes = sink.finish()?;
@@ -279,6 +334,7 @@ pub fn record(opts: &RecordOptions) -> Result<RecordSummary, RecorderError> {
         frames_sent,
         ftle_backward: fb,
         ftle_forward: ff,
+        body_outputs,
         bytes,
         active_s: first.map(|t| t.elapsed().as_secs_f64()).unwrap_or(0.0),
         end,
@@ -291,6 +347,7 @@ fn run_loop(
     node: &WireNode,
     frames: &mut Tracked<ParticleRecord>,
     ftle: &mut [Tracked<FtleRecord>],
+    mut bodies: Option<&mut Tracked<BodyRecord>>,
     sink: &mut McapSink,
     opts: &RecordOptions,
 ) -> Result<LoopEnd, RecorderError> {
@@ -302,7 +359,9 @@ fn run_loop(
         if sph_wire::stop_requested() {
             return Ok((EndReason::Interrupted, first, frames_sent));
         }
-        let ready = frames.sub.is_ready() && ftle.iter().all(|t| t.sub.is_ready());
+        let ready = frames.sub.is_ready()
+            && ftle.iter().all(|t| t.sub.is_ready())
+            && bodies.as_ref().is_none_or(|t| t.sub.is_ready());
         if !ready && start.elapsed() > opts.ready_timeout {
             return Err(WireError::PublisherTimeout(Stream::Frames.service_name()).into());
         }
@@ -322,7 +381,10 @@ fn run_loop(
                 &mut frames_sent,
             )?;
         }
-        if frames.done && ftle.iter().all(|t| t.done) {
+        if let Some(t) = bodies.as_deref_mut() {
+            busy |= t.step(sink, false, &mut first, &mut lost, &mut frames_sent)?;
+        }
+        if frames.done && ftle.iter().all(|t| t.done) && bodies.as_ref().is_none_or(|t| t.done) {
             let end = lost.unwrap_or(EndReason::Complete);
             return Ok((end, first, frames_sent));
         }

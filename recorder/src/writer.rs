@@ -204,6 +204,66 @@ impl McapSink {
         self.write_header(&header_json(topic, h), h)
     }
 
+    fn write_json(&mut self, ch: u16, time: f64, json: &str) -> Result<(), RecorderError> {
+        let t = time_ns(time);
+        let sequence = self.next_seq(ch);
+        let header = MessageHeader {
+            channel_id: ch,
+            sequence,
+            log_time: t,
+            publish_time: t,
+        };
+        self.bytes += json.len() as u64;
+        let r = self.writer.write_to_known_channel(&header, json.as_bytes());
+        r.map_err(|e| self.err(e))
+    }
+
+    /// Write the body states of one output: each body as a JSON
+    /// [`sph_wire::BodyState`] on [`sph_wire::BODIES_TOPIC`] (the time
+    /// series; f64 values round-trip exactly), and all poses as one
+    /// `foxglove.PosesInFrame` (JSON encoding) on
+    /// [`sph_wire::BODY_POSES_TOPIC`] in the particles' frame
+    /// ([`crate::foxglove::FRAME_ID`]). Log time = simulation time.
+    pub fn write_bodies(
+        &mut self,
+        h: &FrameHeader,
+        records: &[sph_wire::BodyRecord],
+    ) -> Result<(), RecorderError> {
+        let mut meta = BTreeMap::new();
+        meta.insert("dim".into(), h.dim.to_string());
+        let ts = self.channel(
+            sph_wire::BODIES_TOPIC,
+            Some((
+                "sph_lcs.BodyState",
+                "jsonschema",
+                crate::foxglove::BODY_STATE_JSON_SCHEMA.as_bytes(),
+            )),
+            "json",
+            meta,
+        )?;
+        let poses = self.channel(
+            sph_wire::BODY_POSES_TOPIC,
+            Some((
+                "foxglove.PosesInFrame",
+                "jsonschema",
+                crate::foxglove::POSES_IN_FRAME_JSON_SCHEMA.as_bytes(),
+            )),
+            "json",
+            BTreeMap::new(),
+        )?;
+        let states: Vec<sph_wire::BodyState> =
+            records.iter().map(sph_wire::BodyState::from).collect();
+        for s in &states {
+            let json = serde_json::to_string(s).map_err(|e| RecorderError::Io {
+                path: self.path.clone(),
+                source: std::io::Error::other(e),
+            })?;
+            self.write_json(ts, s.time, &json)?;
+        }
+        let json = crate::foxglove::poses_in_frame_json(h.time, &states);
+        self.write_json(poses, h.time, &json)
+    }
+
     /// Copy a message read from another file (used by recovery).
     pub fn copy_message(&mut self, m: &mcap::Message<'_>) -> Result<(), RecorderError> {
         let schema = m

@@ -7,7 +7,7 @@ use crate::ReplayError;
 use ftle::KernelConfiguration;
 use std::path::PathBuf;
 
-/// `replay info|ftle|export|png|study-windows|bench FILE …`.
+/// `replay info|ftle|export|png|study-windows|bodies|bench FILE …`.
 #[derive(Debug, clap::Parser)]
 #[command(
     name = "replay",
@@ -117,6 +117,15 @@ pub enum Command {
         #[arg(short, long)]
         output: PathBuf,
     },
+    /// The body states (`/bodies`) as CSV: id, time, pose, velocity,
+    /// pressure and viscous force, torque, Cd, Cl per body and output.
+    Bodies {
+        /// The recording.
+        file: PathBuf,
+        /// Output CSV (refused if it exists; default: stdout).
+        #[arg(short, long)]
+        output: Option<PathBuf>,
+    },
     /// Throughput: read only, read + FTLE bookkeeping, full replay to a file.
     Bench {
         /// The recording.
@@ -193,6 +202,12 @@ pub fn run(cli: Cli) -> Result<(), ReplayError> {
                 s.eval_s
             );
             warn_truncated(&file, s.truncated_at, s.inexact_skipped);
+        }
+        Command::Bodies { file, output } => {
+            let n = crate::export_bodies_csv(&file, output.as_deref())?;
+            if let Some(o) = &output {
+                eprintln!("replay: {n} body states -> {}", o.display());
+            }
         }
         Command::Export { file, vtk } => {
             let s = crate::export_vtk(&file, &vtk)?;

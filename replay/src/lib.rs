@@ -20,6 +20,7 @@
 
 pub mod assemble;
 pub mod bench;
+pub mod bodies;
 pub mod cli;
 pub mod info;
 pub mod read;
@@ -29,6 +30,7 @@ pub mod run_meta;
 pub mod study;
 pub mod vtk;
 
+pub use bodies::{export_bodies_csv, read_bodies};
 pub use info::{info, RecordingInfo};
 pub use read::{Event, Frame, RecordingReadError, RecordingReader};
 pub use render::{render_png, Field, RenderOptions};

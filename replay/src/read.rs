@@ -113,6 +113,8 @@ pub enum Event {
         log_time: u64,
         /// Payload bytes.
         len: usize,
+        /// The payload (e.g. a `/bodies` JSON state).
+        data: Vec<u8>,
     },
 }
 
@@ -426,6 +428,7 @@ impl<R: Read> RecordingReader<R> {
                 topic,
                 log_time: header.log_time,
                 len: data.len(),
+                data,
             });
             return Ok(());
         }

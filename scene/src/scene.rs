@@ -477,6 +477,14 @@ impl SceneLoadError {
 }
 
 impl Scene {
+    /// True when the scene has a body: a solid other than a container or a
+    /// plane (the solids whose state is reported and recorded).
+    pub fn has_bodies(&self) -> bool {
+        self.solids
+            .iter()
+            .any(|s| !matches!(s.shape, Shape::Container { .. } | Shape::Plane { .. }))
+    }
+
     /// Read (with the bounds of [`crate::read_scene_text`]) and validate a
     /// scene file.
     pub fn load(path: &Path) -> Result<Scene, SceneLoadError> {

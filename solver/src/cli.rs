@@ -52,6 +52,11 @@ pub struct RunArgs {
     /// this CSV file (refused if it exists: a recording is never overwritten).
     #[arg(long)]
     pub bodies_csv: Option<PathBuf>,
+    /// With `--ipc-prefix` and a scene with a body: also publish every
+    /// body's state at each output on the bodies service, waiting for this
+    /// many subscribers (launch passes 1, the recorder). 0: not published.
+    #[arg(long, default_value_t = 0)]
+    pub ipc_body_subscribers: usize,
 }
 
 /// Subcommands.
@@ -143,13 +148,49 @@ fn run_dim<V: Vector>(scene: Scene, text: &str, args: &RunArgs) -> anyhow::Resul
     if let Some(p) = publisher.as_mut() {
         sinks.push(p);
     }
-    if let Some(path) = &args.bodies_csv {
-        sim.body_sink = Some(bodies_csv_sink(path)?);
+    let mut csv = match &args.bodies_csv {
+        Some(path) => Some(bodies_csv_sink(path)?),
+        None => None,
+    };
+    let body_pub = match (&args.ipc_prefix, args.ipc_body_subscribers) {
+        (Some(prefix), n) if n > 0 && sim.scene.has_bodies() => Some(std::rc::Rc::new(
+            std::cell::RefCell::new(sph_wire::BodyPublisher::create(
+                prefix,
+                n,
+                args.run_id,
+                scene_hash(text),
+                V::DIM as u32,
+                Duration::from_secs(30),
+            )?),
+        )),
+        _ => None,
+    };
+    if csv.is_some() || body_pub.is_some() {
+        let publ = body_pub.clone();
+        let mut index = 0u64;
+        sim.body_sink = Some(Box::new(move |states: &[sph_wire::BodyState]| {
+            if let Some(c) = csv.as_mut() {
+                c(states)?;
+            }
+            if let Some(p) = &publ {
+                p.borrow_mut()
+                    .publish(index, 0, states)
+                    .map_err(|e| sph_core::SinkWriteError {
+                        sink: "shm bodies".into(),
+                        message: e.to_string(),
+                    })?;
+            }
+            index += 1;
+            Ok(())
+        }));
     }
     let mut bar = ProgressLine::new(args.quiet);
-    let summary = sim.run(&mut sinks, &mut |p| bar.update(p))?;
+    let result = sim.run(&mut sinks, &mut |p| bar.update(p));
     bar.finish();
-    Ok(summary)
+    if let Some(p) = &body_pub {
+        p.borrow_mut().end(result.is_err())?;
+    }
+    Ok(result?)
 }
 
 /// A body sink appending [`sph_wire::BodyState`] rows to a new CSV file.

@@ -152,7 +152,7 @@ pub struct Simulation<V: Vector> {
 }
 
 /// Receiver of the body states at each output.
-pub type BodySink = Box<dyn FnMut(&[sph_wire::BodyState]) -> Result<(), SinkWriteError> + Send>;
+pub type BodySink = Box<dyn FnMut(&[sph_wire::BodyState]) -> Result<(), SinkWriteError>>;
 
 impl<V: Vector> Simulation<V> {
     /// Build a simulation from a validated scene whose `dim` equals `V::DIM`:
@@ -245,12 +245,7 @@ impl<V: Vector> Simulation<V> {
     /// True when the scene has a body (a solid other than a container or a
     /// plane): [`Simulation::body_states`] then has something to report.
     pub fn has_bodies(&self) -> bool {
-        self.scene.solids.iter().any(|s| {
-            !matches!(
-                s.shape,
-                crate::scene::Shape::Container { .. } | crate::scene::Shape::Plane { .. }
-            )
-        })
+        self.scene.has_bodies()
     }
 
     /// The pose, velocity and fluid force of every body at the current time

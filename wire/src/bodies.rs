@@ -3,10 +3,20 @@
 //! when the scene gives a reference speed and length. One definition for the
 //! solver that writes it, the recorder (`/bodies`, JSON) and replay (CSV).
 
+use crate::records::{f, FieldType, PackedField, WireRecord};
+use crate::transport::{Stream, StreamPublisher, WireNode};
+use crate::{kind, FrameHeader, WireError, HEADER_ABORTED};
+use core::mem::{offset_of, size_of};
+use iceoryx2::prelude::ZeroCopySend;
 use serde::{Deserialize, Serialize};
+use std::time::Duration;
 
-/// MCAP topic of the body time series.
+/// MCAP topic of the body time series (one JSON [`BodyState`] per body and output).
 pub const BODIES_TOPIC: &str = "/bodies";
+/// MCAP topic of the body poses as `foxglove.PosesInFrame` (one message per
+/// output, one pose per body, in the particles' frame), so Foxglove draws
+/// each body where it is.
+pub const BODY_POSES_TOPIC: &str = "/bodies/poses";
 
 /// Pose of a body: where its reference point is and its rotation about z.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -73,6 +83,185 @@ impl BodyState {
     }
 }
 
+/// One body at one output as it travels on [`Stream::Bodies`]: the fields of
+/// [`BodyState`], flat, with NaN for an absent coefficient. 168 bytes.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("sph_lcs::BodyRecord/1")]
+#[repr(C)]
+pub struct BodyRecord {
+    /// Simulation time (s).
+    pub time: f64,
+    /// Reference point (m).
+    pub position: [f64; 3],
+    /// Rotation about z (rad).
+    pub angle: f64,
+    /// Linear velocity (m/s).
+    pub linear: [f64; 3],
+    /// Angular velocity about z (rad/s).
+    pub angular: f64,
+    /// Pressure force.
+    pub force_pressure: [f64; 3],
+    /// Viscous force.
+    pub force_viscous: [f64; 3],
+    /// Torque about the reference point.
+    pub torque: [f64; 3],
+    /// Drag coefficient (NaN: none).
+    pub cd: f64,
+    /// Lift coefficient (NaN: none).
+    pub cl: f64,
+    /// Index of the solid in the scene.
+    pub id: u32,
+    /// Padding, always 0.
+    pub reserved: u32,
+}
+
+impl WireRecord for BodyRecord {
+    const STRIDE: usize = size_of::<BodyRecord>();
+    const FIELDS: &'static [PackedField] = &[
+        f("x", offset_of!(BodyRecord, position), FieldType::F64),
+        f("y", offset_of!(BodyRecord, position) + 8, FieldType::F64),
+        f("z", offset_of!(BodyRecord, position) + 16, FieldType::F64),
+        f("angle", offset_of!(BodyRecord, angle), FieldType::F64),
+        f("id", offset_of!(BodyRecord, id), FieldType::U32),
+    ];
+}
+
+fn opt(x: f64) -> Option<f64> {
+    (!x.is_nan()).then_some(x)
+}
+
+impl From<&BodyState> for BodyRecord {
+    fn from(s: &BodyState) -> Self {
+        Self {
+            time: s.time,
+            position: s.pose.position,
+            angle: s.pose.angle,
+            linear: s.velocity.linear,
+            angular: s.velocity.angular,
+            force_pressure: s.force_pressure,
+            force_viscous: s.force_viscous,
+            torque: s.torque,
+            cd: s.cd.unwrap_or(f64::NAN),
+            cl: s.cl.unwrap_or(f64::NAN),
+            id: s.id,
+            reserved: 0,
+        }
+    }
+}
+
+impl From<&BodyRecord> for BodyState {
+    fn from(r: &BodyRecord) -> Self {
+        Self {
+            id: r.id,
+            time: r.time,
+            pose: BodyPose {
+                position: r.position,
+                angle: r.angle,
+            },
+            velocity: BodyVelocity {
+                linear: r.linear,
+                angular: r.angular,
+            },
+            force_pressure: r.force_pressure,
+            force_viscous: r.force_viscous,
+            torque: r.torque,
+            cd: opt(r.cd),
+            cl: opt(r.cl),
+        }
+    }
+}
+
+impl BodyPose {
+    /// The rotation as a unit quaternion `[x, y, z, w]` (about z).
+    pub fn quaternion(&self) -> [f64; 4] {
+        let (s, c) = (0.5 * self.angle).sin_cos();
+        [0.0, 0.0, s, c]
+    }
+}
+
+/// Publishes the body states of each output on [`Stream::Bodies`] (lossless,
+/// with the ready handshake, like the particle frames).
+#[derive(Debug)]
+pub struct BodyPublisher {
+    publisher: StreamPublisher<BodyRecord>,
+    run_id: u64,
+    scene_hash: u64,
+    dim: u32,
+    last: FrameHeader,
+    ended: bool,
+    failed: bool,
+}
+
+impl BodyPublisher {
+    /// Create the publisher on the solver's node name `solver-bodies` and
+    /// block until `expected` subscribers are ready.
+    pub fn create(
+        prefix: &str,
+        expected: usize,
+        run_id: u64,
+        scene_hash: u64,
+        dim: u32,
+        timeout: Duration,
+    ) -> Result<Self, WireError> {
+        let node = WireNode::create(prefix, "solver-bodies")?;
+        let publisher = StreamPublisher::create(&node, Stream::Bodies, expected, 8, timeout)?;
+        Ok(Self {
+            publisher,
+            run_id,
+            scene_hash,
+            dim,
+            last: FrameHeader::default(),
+            ended: false,
+            failed: false,
+        })
+    }
+
+    /// Publish the states of output `index` (step `step`).
+    pub fn publish(
+        &mut self,
+        index: u64,
+        step: u64,
+        states: &[BodyState],
+    ) -> Result<(), WireError> {
+        let header = FrameHeader {
+            run_id: self.run_id,
+            scene_hash: self.scene_hash,
+            index,
+            step,
+            time: states.first().map(|s| s.time).unwrap_or(0.0),
+            dim: self.dim,
+            kind: kind::BODIES,
+            ..FrameHeader::default()
+        };
+        self.last = header;
+        let r = self
+            .publisher
+            .send_with(header, states.len(), |i| BodyRecord::from(&states[i]));
+        self.failed |= r.is_err();
+        r
+    }
+
+    /// Send the end marker (idempotent; [`HEADER_ABORTED`] after a failure or
+    /// when `aborted`).
+    pub fn end(&mut self, aborted: bool) -> Result<(), WireError> {
+        if self.ended {
+            return Ok(());
+        }
+        self.ended = true;
+        let mut h = self.last;
+        if self.failed || aborted {
+            h.flags |= HEADER_ABORTED;
+        }
+        self.publisher.send_end(h)
+    }
+}
+
+impl Drop for BodyPublisher {
+    fn drop(&mut self) {
+        let _ = self.end(true);
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -98,5 +287,8 @@ mod tests {
             "{row}"
         );
         assert!(row.ends_with("2e0,"), "{row}");
+        let r = BodyRecord::from(&s);
+        assert_eq!(size_of::<BodyRecord>(), 168);
+        assert_eq!(BodyState::from(&r), s);
     }
 }

@@ -23,7 +23,10 @@ pub mod progress;
 pub mod records;
 pub mod transport;
 
-pub use bodies::{BodyPose, BodyState, BodyVelocity, BODIES_TOPIC, BODY_CSV_HEADER};
+pub use bodies::{
+    BodyPose, BodyPublisher, BodyRecord, BodyState, BodyVelocity, BODIES_TOPIC, BODY_CSV_HEADER,
+    BODY_POSES_TOPIC,
+};
 pub use frame::{particles_from_ftle, Frame, FullFrame};
 pub use records::{
     ftle_flags, kind, FieldType, FrameHeader, FtleRecord, PackedField, ParticleRecord, WireRecord,

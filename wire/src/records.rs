@@ -24,6 +24,8 @@ pub mod kind {
     pub const FTLE_BACKWARD: u32 = 1;
     /// Forward FTLE⁽⁺⁾ of a frame (partner configuration in the future).
     pub const FTLE_FORWARD: u32 = 2;
+    /// The rigid-body states of an output (one [`crate::BodyRecord`] per body).
+    pub const BODIES: u32 = 3;
 }
 
 /// Per-particle flag bits of an [`FtleRecord`].
@@ -133,7 +135,7 @@ pub struct PackedField {
     pub ty: FieldType,
 }
 
-const fn f(name: &'static str, offset: usize, ty: FieldType) -> PackedField {
+pub(crate) const fn f(name: &'static str, offset: usize, ty: FieldType) -> PackedField {
     PackedField { name, offset, ty }
 }
 

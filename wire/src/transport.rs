@@ -103,6 +103,9 @@ pub enum Stream {
     FtleBackward,
     /// Forward FTLE⁽⁺⁾ from the daemon ([`crate::FtleRecord`]).
     FtleForward,
+    /// Rigid-body states from the solver, one message per output
+    /// ([`crate::BodyRecord`], one record per body).
+    Bodies,
 }
 
 impl Stream {
@@ -112,6 +115,7 @@ impl Stream {
             Stream::Frames => "sph-lcs/frames",
             Stream::FtleBackward => "sph-lcs/ftle-backward",
             Stream::FtleForward => "sph-lcs/ftle-forward",
+            Stream::Bodies => "sph-lcs/bodies",
         }
     }
 

@@ -1,0 +1,63 @@
+//! The body states of a recording (`/bodies`): read them back and export
+//! them as CSV (`replay bodies`).
+
+use crate::read::{Event, RecordingReader};
+use crate::{io_err, ReplayError};
+use sph_wire::{BodyState, BODIES_TOPIC, BODY_CSV_HEADER};
+use std::io::Write;
+use std::path::Path;
+
+/// Every body state recorded on [`BODIES_TOPIC`], in file order (per output,
+/// the bodies in scene order).
+pub fn read_bodies(file: &Path) -> Result<Vec<BodyState>, ReplayError> {
+    let mut reader = RecordingReader::open(file)?;
+    let mut out = Vec::new();
+    while let Some(ev) = reader.next_event()? {
+        if let Event::Other { topic, data, .. } = ev {
+            if topic == BODIES_TOPIC {
+                let s: BodyState =
+                    serde_json::from_slice(&data).map_err(|e| ReplayError::Content {
+                        path: file.to_path_buf(),
+                        what: format!("{BODIES_TOPIC}: not a body state: {e}"),
+                    })?;
+                out.push(s);
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// Write the recording's body states as CSV ([`BODY_CSV_HEADER`] columns)
+/// to `output` (refused if it exists) or stdout; returns the rows written.
+pub fn export_bodies_csv(file: &Path, output: Option<&Path>) -> Result<usize, ReplayError> {
+    let states = read_bodies(file)?;
+    if states.is_empty() {
+        return Err(ReplayError::Content {
+            path: file.to_path_buf(),
+            what: format!("no {BODIES_TOPIC} messages (the scene has no body, or it was recorded without them)"),
+        });
+    }
+    let mut text = String::with_capacity(states.len() * 200);
+    text.push_str(BODY_CSV_HEADER);
+    text.push('\n');
+    for s in &states {
+        text.push_str(&s.csv_row());
+        text.push('\n');
+    }
+    match output {
+        Some(p) => {
+            let mut f = std::fs::OpenOptions::new()
+                .write(true)
+                .create_new(true)
+                .open(p)
+                .map_err(io_err(p))?;
+            f.write_all(text.as_bytes()).map_err(io_err(p))?;
+        }
+        None => {
+            let mut o = std::io::stdout().lock();
+            o.write_all(text.as_bytes())
+                .map_err(io_err(Path::new("<stdout>")))?;
+        }
+    }
+    Ok(states.len())
+}

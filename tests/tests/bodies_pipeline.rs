@@ -1,0 +1,168 @@
+//! Moving bodies through the real pipeline (issue 13): `launch` runs solver
+//! and recorder on a scene with a rotating and an oscillating body; the
+//! recorded `/bodies` time series and `/bodies/poses` (foxglove.PosesInFrame)
+//! hold each body's pose equal to its prescribed law at every frame, and
+//! `replay bodies` exports the same states as CSV, bit for bit.
+
+use sph_lcs_tests::procs::{pipeline_bins, Launched};
+use sph_scene::Scene;
+use sph_wire::{BodyState, BODIES_TOPIC, BODY_CSV_HEADER, BODY_POSES_TOPIC};
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::Duration;
+
+/// A 3 × 1.5 box with a rotating rectangle (ramped ω about its centre) and a
+/// harmonically oscillating circle, viscous fluid at rest.
+const TWO_BODIES: &str = r#"
+name = "two-moving-bodies"
+dim = 2
+[domain]
+min = [0.0, 0.0]
+max = [3.0, 1.5]
+[resolution]
+dx = 0.05
+[time]
+end = 0.3
+output_interval = 0.05
+[fluid]
+rho0 = 1000.0
+reference_velocity = 1.0
+[[fluid-block]]
+min = [0.0, 0.0]
+max = [3.0, 1.5]
+[[solid]]
+shape = { type = "container", min = [0.0, 0.0], max = [3.0, 1.5] }
+[[solid]]
+shape = { type = "rectangle", min = [0.6, 0.55], max = [1.0, 0.95] }
+wall = "no-slip"
+[solid.motion]
+type = "rotation"
+omega = 2.0
+t_ramp = 0.1
+[[solid]]
+shape = { type = "circle", center = [2.0, 0.75], radius = 0.2 }
+wall = "free-slip"
+[solid.motion]
+type = "harmonic"
+amplitude = [0.05, 0.02]
+frequency = 2.0
+phase_deg = 10.0
+[effects.viscosity]
+nu = 0.01
+[effects.density-diffusion]
+"#;
+
+fn tmpdir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("sphlcs-e2e-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).expect("temp dir");
+    d
+}
+
+/// `(log time, JSON payload)` of every message on `topic`, in file order.
+fn messages(path: &Path, topic: &str) -> Vec<(u64, serde_json::Value)> {
+    let buf = std::fs::read(path).expect("recording");
+    mcap::MessageStream::new(&buf)
+        .expect("mcap")
+        .map(|m| m.expect("valid message"))
+        .filter(|m| m.channel.topic == topic)
+        .map(|m| {
+            assert_eq!(m.channel.message_encoding, "json", "{topic}");
+            (m.log_time, serde_json::from_slice(&m.data).expect("JSON"))
+        })
+        .collect()
+}
+
+fn num(v: &serde_json::Value) -> f64 {
+    v.as_f64().expect("number")
+}
+
+/// Every frame: the recorded pose is the law (bitwise: the solver evaluates
+/// the same closed form at the same output time, and JSON and CSV floats are
+/// written in shortest round-trip form), on both topics and in the CSV.
+/// Without the bodies service, stream and recorder channels there is no
+/// `/bodies` topic and no `replay bodies` (the test fails at its first
+/// assertion).
+#[test]
+fn recorded_body_poses_equal_the_law_and_the_csv_round_trips() {
+    let dir = tmpdir("bodies");
+    let scene_path = dir.join("two_bodies.toml");
+    std::fs::write(&scene_path, TWO_BODIES).expect("scene");
+    let scene = Scene::parse(TWO_BODIES, &scene_path).expect("scene parses");
+    let out = dir.join("run.mcap");
+    let mut l = Launched::start(
+        &pipeline_bins().join("launch"),
+        &[
+            scene_path.to_str().unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+            "--no-ftle",
+        ],
+        &dir,
+        &[],
+        false,
+    );
+    let st = l.wait(Duration::from_secs(240));
+    assert!(st.success(), "launch failed: {st:?}\n{}", l.err());
+
+    let states: Vec<(u64, BodyState)> = messages(&out, BODIES_TOPIC)
+        .into_iter()
+        .map(|(t, v)| (t, serde_json::from_value(v).expect("a BodyState")))
+        .collect();
+    let poses = messages(&out, BODY_POSES_TOPIC);
+    let frames = 7; // t = 0, 0.05, …, 0.3
+    assert_eq!(states.len(), 2 * frames, "two bodies per frame");
+    assert_eq!(poses.len(), frames, "one PosesInFrame per frame");
+    for (k, pair) in states.chunks(2).enumerate() {
+        for (log_time, s) in pair {
+            let id = s.id as usize;
+            let law = scene.solids[id].motion.as_ref().expect("moving body");
+            let kin = law.at(s.time);
+            let c = scene.solids[id].reference_point();
+            assert_eq!(s.pose.position, kin.place(c, c), "body {id}, frame {k}");
+            assert_eq!(s.pose.angle, kin.angle, "body {id}, frame {k}");
+            assert_eq!(s.velocity.linear, kin.velocity, "body {id}, frame {k}");
+            assert_eq!(s.velocity.angular, kin.omega, "body {id}, frame {k}");
+            assert_eq!(*log_time, (s.time * 1e9).round() as u64);
+            // Frames are written every output interval (0.05 s), to 1 ns.
+            assert!((s.time - 0.05 * k as f64).abs() < 1e-9, "{}", s.time);
+            let p = &poses[k].1["poses"][pair.iter().position(|x| x.1.id == s.id).unwrap()];
+            let q = s.pose.quaternion();
+            assert_eq!(num(&p["position"]["x"]), s.pose.position[0]);
+            assert_eq!(num(&p["position"]["y"]), s.pose.position[1]);
+            assert_eq!(num(&p["orientation"]["z"]), q[2]);
+            assert_eq!(num(&p["orientation"]["w"]), q[3]);
+        }
+        assert_eq!(poses[k].1["frame_id"], "sim");
+    }
+    // The rotation has turned: θ(0.3) = ω (t − T/2) = 2 · 0.25 = 0.5 rad.
+    let last = &states[states.len() - 2].1;
+    assert!((last.pose.angle - 0.5).abs() < 1e-12, "{}", last.pose.angle);
+
+    let csv = dir.join("bodies.csv");
+    let st = Command::new(pipeline_bins().join("replay"))
+        .args(["bodies", out.to_str().unwrap(), "-o", csv.to_str().unwrap()])
+        .status()
+        .expect("replay runs");
+    assert!(st.success(), "replay bodies failed");
+    let text = std::fs::read_to_string(&csv).expect("csv");
+    let mut lines = text.lines();
+    assert_eq!(lines.next(), Some(BODY_CSV_HEADER));
+    let rows: Vec<&str> = lines.collect();
+    assert_eq!(rows.len(), states.len());
+    for (row, (_, s)) in rows.iter().zip(&states) {
+        let cols: Vec<&str> = row.split(',').collect();
+        let f = |i: usize| cols[i].parse::<f64>().expect("number");
+        assert_eq!(cols[0].parse::<u32>().unwrap(), s.id);
+        assert_eq!(f(1), s.time);
+        assert_eq!([f(2), f(3), f(4)], s.pose.position);
+        assert_eq!(f(5), s.pose.angle);
+        assert_eq!([f(6), f(7), f(8)], s.velocity.linear);
+        assert_eq!(f(9), s.velocity.angular);
+        assert_eq!([f(10), f(11), f(12)], s.force_pressure);
+        assert_eq!([f(13), f(14), f(15)], s.force_viscous);
+        assert_eq!([f(16), f(17), f(18)], s.torque);
+        assert_eq!(row, &s.csv_row());
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
