@@ -34,6 +34,7 @@ struct RenderStats {
 pub struct App {
     store: Arc<Store>,
     bodies: Vec<Body>,
+    scene: Option<String>,
     status_file: Option<PathBuf>,
     url: String,
     renders: Mutex<RenderState>,
@@ -51,6 +52,7 @@ impl App {
         Self {
             store,
             bodies: scene.map(bodies_of_scene).unwrap_or_default(),
+            scene: scene.map(str::to_string),
             status_file,
             url,
             renders: Mutex::new(RenderState::default()),
@@ -97,16 +99,38 @@ impl App {
     /// Draw (or take from the cache) the picture for `query`.
     pub fn picture(&self, q: &FrameQuery) -> Result<Rendered, FrameRenderError> {
         self.store.touch();
-        let snap = Snapshot::of(&self.store.lock());
+        let (snap, body_states) = {
+            let l = self.store.lock();
+            (Snapshot::of(&l), l.bodies.clone())
+        };
         let index = snap.index(q.field);
-        let key = format!("{q:?} {index:?}");
+        let key = format!(
+            "{q:?} {index:?} {:?}",
+            body_states.as_ref().map(|b| b.header.index)
+        );
         // One render at a time: two tabs never double the CPU taken from the run.
         let mut r = self.renders.lock().unwrap_or_else(|e| e.into_inner());
         if let Some((_, hit)) = r.cache.iter().find(|(k, _)| *k == key) {
             return Ok(hit.clone());
         }
         let mut vort = r.vorticity.take();
-        let out = render::render(&snap, q, &self.bodies, &mut vort);
+        // Each body at its newest published pose (the solver sends a
+        // frame's body states just before the frame itself).
+        let posed = match (&self.scene, &body_states) {
+            (Some(text), Some(b)) => Some(sph_scene::bodies_of_scene_at(text, |k| {
+                b.records
+                    .iter()
+                    .find(|r| r.id as usize == k)
+                    .map(|r| (r.position, r.angle))
+            })),
+            _ => None,
+        };
+        let out = render::render(
+            &snap,
+            q,
+            posed.as_deref().unwrap_or(&self.bodies),
+            &mut vort,
+        );
         r.vorticity = vort;
         let out = out?;
         if let Ok(mut s) = self.stats.lock() {

@@ -85,6 +85,9 @@ pub struct Latest {
     pub backward: Option<Arc<Frame<FtleRecord>>>,
     /// Newest FTLE⁽⁺⁾ frame.
     pub forward: Option<Arc<Frame<FtleRecord>>>,
+    /// Newest rigid-body states (one record per body), so pictures draw
+    /// each body where it is.
+    pub bodies: Option<Arc<Frame<sph_wire::BodyRecord>>>,
     /// Free-surface ids of recent particle frames, newest last.
     pub surfaces: VecDeque<Arc<SurfaceInfo>>,
     /// Counters of the particle stream.

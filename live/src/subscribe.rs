@@ -5,8 +5,8 @@ use crate::store::{Store, StreamCounts, SurfaceInfo};
 use crate::LiveError;
 use sph_wire::frame::Frame;
 use sph_wire::{
-    FrameHeader, FtleRecord, ParticleRecord, Received, Stream, StreamSubscriber, SubscriberRole,
-    WireNode, WireRecord,
+    BodyRecord, FrameHeader, FtleRecord, ParticleRecord, Received, Stream, StreamSubscriber,
+    SubscriberRole, WireNode, WireRecord,
 };
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -91,6 +91,7 @@ pub fn run_subscriber(prefix: &str, store: &Store, stop: &AtomicBool) -> Result<
     let mut parts = StreamSubscriber::<ParticleRecord>::create(&node, Stream::Frames, role)?;
     let mut back = StreamSubscriber::<FtleRecord>::create(&node, Stream::FtleBackward, role)?;
     let mut fwd = StreamSubscriber::<FtleRecord>::create(&node, Stream::FtleForward, role)?;
+    let mut bodies = StreamSubscriber::<BodyRecord>::create(&node, Stream::Bodies, role)?;
     loop {
         if stop.load(Ordering::Relaxed) || sph_wire::stop_requested() {
             return Ok(());
@@ -99,6 +100,8 @@ pub fn run_subscriber(prefix: &str, store: &Store, stop: &AtomicBool) -> Result<
         let p = drain(&mut parts, copy)?;
         let b = drain(&mut back, copy)?;
         let f = drain(&mut fwd, copy)?;
+        // A few hundred bytes per output: always copied.
+        let bd = drain(&mut bodies, true)?;
         let surface = match &p.newest {
             Some((h, Some(r))) => Some(SurfaceInfo::of(h.index, r)),
             _ => None,
@@ -120,6 +123,9 @@ pub fn run_subscriber(prefix: &str, store: &Store, stop: &AtomicBool) -> Result<
             }
             if let Some((h, Some(r))) = f.newest {
                 l.forward = Some(Arc::new(frame(h, r)));
+            }
+            if let Some((h, Some(r))) = bd.newest {
+                l.bodies = Some(Arc::new(frame(h, r)));
             }
         }
         if !got {

@@ -27,6 +27,32 @@ pub fn read_bodies(file: &Path) -> Result<Vec<BodyState>, ReplayError> {
     Ok(out)
 }
 
+/// The body states recorded at simulation time `time` (exactly; the solver
+/// writes a frame and its body states at the same time), reading only as far
+/// as the first later state.
+pub fn bodies_at(file: &Path, time: f64) -> Result<Vec<BodyState>, ReplayError> {
+    let mut reader = RecordingReader::open(file)?;
+    let mut out = Vec::new();
+    while let Some(ev) = reader.next_event()? {
+        if let Event::Other { topic, data, .. } = ev {
+            if topic == BODIES_TOPIC {
+                let s: BodyState =
+                    serde_json::from_slice(&data).map_err(|e| ReplayError::Content {
+                        path: file.to_path_buf(),
+                        what: format!("{BODIES_TOPIC}: not a body state: {e}"),
+                    })?;
+                if s.time > time {
+                    break;
+                }
+                if s.time == time {
+                    out.push(s);
+                }
+            }
+        }
+    }
+    Ok(out)
+}
+
 /// Write the recording's body states as CSV ([`BODY_CSV_HEADER`] columns)
 /// to `output` (refused if it exists) or stdout; returns the rows written.
 pub fn export_bodies_csv(file: &Path, output: Option<&Path>) -> Result<usize, ReplayError> {

@@ -30,7 +30,7 @@ pub mod run_meta;
 pub mod study;
 pub mod vtk;
 
-pub use bodies::{export_bodies_csv, read_bodies};
+pub use bodies::{bodies_at, export_bodies_csv, read_bodies};
 pub use info::{info, RecordingInfo};
 pub use read::{Event, Frame, RecordingReadError, RecordingReader};
 pub use render::{render_png, Field, RenderOptions};

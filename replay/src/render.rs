@@ -1,7 +1,6 @@
 //! `replay png`: one frame of a recording drawn with [`sph_render::draw`].
 
 use crate::assemble::Assembler;
-use crate::run_meta::bodies_of_scene;
 use crate::ReplayError;
 pub use sph_render::draw::{draw, values, Field, RenderOptions};
 pub use sph_render::{viridis, Image};
@@ -68,7 +67,15 @@ pub fn render_png(
     let mut o = o.clone();
     if o.bodies.is_empty() {
         if let Some((_, text)) = &a.meta.scene {
-            o.bodies = bodies_of_scene(text);
+            // Each body where the recording says it is at this frame
+            // (`/bodies`); at its scene pose when nothing was recorded.
+            let states = crate::bodies::bodies_at(input, f.particles.header.time)?;
+            o.bodies = sph_scene::bodies_of_scene_at(text, |k| {
+                states
+                    .iter()
+                    .find(|s| s.id as usize == k)
+                    .map(|s| (s.pose.position, s.pose.angle))
+            });
         }
     }
     draw(&f, &vals, &o).write_png(output)?;

@@ -161,6 +161,8 @@ fn evaluate<V: FtleVector>(
             });
         }
     }
+    // The bodies where the recording says they are at the evaluated frame.
+    let body_states = crate::bodies::bodies_at(input, header.time)?;
     let params = FtleParams::new(header.h * o.h_factor).with_periodicity(meta.periodicity());
     let mut ev =
         FtleEvaluator::<V>::new(params).map_err(|e| ReplayError::Argument(e.to_string()))?;
@@ -205,7 +207,12 @@ fn evaluate<V: FtleVector>(
         ro.width = o.width;
         ro.range = Some((0.0, hi.max(1e-12)));
         if let Some((_, text)) = &meta.scene {
-            ro.bodies = crate::run_meta::bodies_of_scene(text);
+            ro.bodies = sph_scene::bodies_of_scene_at(text, |k| {
+                body_states
+                    .iter()
+                    .find(|s| s.id as usize == k)
+                    .map(|s| (s.pose.position, s.pose.angle))
+            });
         }
         ro.title = Some(format!(
             "FTLE- lambda*T  frame {}  t = {:.3} s  T = {:.3} s ({} frames)",

@@ -160,6 +160,96 @@ impl Body {
     }
 }
 
+impl Body {
+    /// The body carried rigidly from its scene pose to a recorded one: every
+    /// point x goes to `position + R(angle) (x − reference)`, with
+    /// `reference` the solid's reference point at t = 0
+    /// ([`Solid::reference_point`]) and `angle` counter-clockwise about z.
+    /// A rotated rectangle becomes the polygon of its corners; containers
+    /// and planes do not move.
+    pub fn moved(&self, reference: [f64; 2], position: [f64; 2], angle: f64) -> Body {
+        let (sn, cs) = angle.sin_cos();
+        let map = |x: [f64; 2]| {
+            let (dx, dy) = (x[0] - reference[0], x[1] - reference[1]);
+            [
+                position[0] + cs * dx - sn * dy,
+                position[1] + sn * dx + cs * dy,
+            ]
+        };
+        match self {
+            Body::Container { .. } | Body::Plane { .. } => self.clone(),
+            Body::Circle { center, radius } => Body::Circle {
+                center: map(*center),
+                radius: *radius,
+            },
+            Body::Rectangle { min, max } if angle == 0.0 => Body::Rectangle {
+                min: map(*min),
+                max: map(*max),
+            },
+            Body::Rectangle { min, max } => Body::Polygon {
+                vertices: vec![
+                    map(*min),
+                    map([max[0], min[1]]),
+                    map(*max),
+                    map([min[0], max[1]]),
+                ],
+            },
+            Body::Ellipse {
+                center,
+                semi_axes,
+                angle_deg,
+            } => Body::Ellipse {
+                center: map(*center),
+                semi_axes: *semi_axes,
+                angle_deg: angle_deg + angle.to_degrees(),
+            },
+            Body::Polygon { vertices } => Body::Polygon {
+                vertices: vertices.iter().map(|v| map(*v)).collect(),
+            },
+        }
+    }
+}
+
+/// The solids of a scene text drawn where they are: solid `k` (its index in
+/// the `[[solid]]` list) moved to `pose(k)` = `(position, angle)` when that
+/// is `Some` (see [`Body::moved`]), else at its scene pose. Solids that do
+/// not read are left out, as in [`bodies_of_scene`].
+pub fn bodies_of_scene_at(
+    text: &str,
+    pose: impl Fn(usize) -> Option<([f64; 3], f64)>,
+) -> Vec<Body> {
+    solids_of_scene(text)
+        .into_iter()
+        .enumerate()
+        .filter_map(|(k, s)| {
+            let b = Body::from_shape(&s.as_ref()?.shape)?;
+            Some(match (pose(k), s) {
+                (Some((p, a)), Some(s)) => {
+                    let r = s.reference_point();
+                    b.moved([r[0], r[1]], [p[0], p[1]], a)
+                }
+                _ => b,
+            })
+        })
+        .collect()
+}
+
+/// Every `[[solid]]` entry of a scene text, `None` where one does not read.
+fn solids_of_scene(text: &str) -> Vec<Option<Solid>> {
+    #[derive(Deserialize)]
+    struct Solids {
+        #[serde(default)]
+        solid: Vec<toml::Value>,
+    }
+    let Ok(s) = toml::from_str::<Solids>(text) else {
+        return Vec::new();
+    };
+    s.solid
+        .into_iter()
+        .map(|v| Solid::deserialize(v).ok())
+        .collect()
+}
+
 /// The solids of a scene text (`[[solid]] shape = { type = … }`), read with
 /// the typed [`Solid`]; a solid that does not read (or the whole text, when it
 /// is not TOML) is left out: a picture is a picture, the solver validates.
@@ -268,6 +358,29 @@ shape = { type = "no-such-shape" }
     #[derive(Deserialize)]
     struct DomainOnlyForTest {
         domain: Domain,
+    }
+
+    #[test]
+    fn bodies_are_drawn_at_their_recorded_pose() {
+        let t = r#"
+[[solid]]
+shape = { type = "container", min = [0.0, 0.0], max = [4.0, 3.0] }
+[[solid]]
+shape = { type = "rectangle", min = [1.0, 1.0], max = [2.0, 1.5] }
+"#;
+        let at_rest = bodies_of_scene_at(t, |_| None);
+        assert_eq!(at_rest, bodies_of_scene(t));
+        // Quarter turn about the centre (1.5, 1.25), then moved by (1, 0).
+        let b = bodies_of_scene_at(t, |k| {
+            (k == 1).then_some(([2.5, 1.25, 0.0], std::f64::consts::FRAC_PI_2))
+        });
+        assert_eq!(b[0], at_rest[0], "the container does not move");
+        assert!(b[1].contains(2.5, 1.7) && !b[1].contains(3.1, 1.25));
+        assert!(!at_rest[1].contains(2.5, 1.7));
+        let (lo, hi) = b[1].bbox().expect("closed");
+        for (got, want) in lo.iter().chain(&hi).zip([2.25, 0.75, 2.75, 1.75]) {
+            assert!((got - want).abs() < 1e-15, "{lo:?} {hi:?}");
+        }
     }
 
     #[test]

@@ -28,7 +28,7 @@ mod scene;
 pub mod shipped;
 pub mod validate;
 
-pub use body::{bodies_of_scene, periodicity_of_scene, Body};
+pub use body::{bodies_of_scene, bodies_of_scene_at, periodicity_of_scene, Body};
 pub use estimate::{BlockSurvey, SizeEstimate};
 pub use motion::{Kinematics, Motion};
 pub use preflight::{MachineMemory, Preflight, SceneWarning};
