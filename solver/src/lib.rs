@@ -17,6 +17,7 @@ pub mod bodies;
 pub mod cli;
 pub mod driver;
 pub mod fields;
+pub mod free;
 pub mod geometry;
 pub mod scene;
 pub mod setup;
