@@ -336,6 +336,10 @@ mod tests {
     }
 
     fn plan_for(args: &[&str], bins: &[&str]) -> Result<Plan, LaunchError> {
+        plan_for_scene(args, bins, sph_scene::shipped::TAYLOR_GREEN_2D)
+    }
+
+    fn plan_for_scene(args: &[&str], bins: &[&str], text: &str) -> Result<Plan, LaunchError> {
         let (_d, b) = fake_bins(bins);
         let opts = LaunchOptions::try_parse_from(args).unwrap();
         let ids = RunIds {
@@ -346,7 +350,7 @@ mod tests {
         let scene = SceneText {
             label: "s.toml".into(),
             file_name: "s.toml".into(),
-            text: sph_scene::shipped::TAYLOR_GREEN_2D.into(),
+            text: text.into(),
         };
         let facts = SceneFacts::read(&scene).unwrap();
         let dir = RunDir::at(_d.0.join("run"));
@@ -381,6 +385,24 @@ mod tests {
         let rec = &p.procs[0];
         assert!(rec.stdout && rec.args.contains(&"--ftle".to_string()));
         assert!(rec.args.contains(&"scene_path=s.toml".to_string()));
+        // No body in the scene: no bodies service, nothing recorded for it.
+        assert!(!rec.args.contains(&"--bodies".to_string()));
+        assert_eq!(at(solver, "--ipc-body-subscribers"), None);
+    }
+
+    #[test]
+    fn a_scene_with_a_body_publishes_and_records_its_states() {
+        let text = sph_scene::shipped::TOWED_CYLINDER_2D;
+        let p = plan_for_scene(&["launch", "s.toml", "--no-ftle"], ALL, text).unwrap();
+        let names: Vec<_> = p.procs.iter().map(|s| s.name).collect();
+        assert_eq!(names, ["recorder", "solver"]);
+        let s = &p.procs[1].args;
+        let i = s
+            .iter()
+            .position(|x| x == "--ipc-body-subscribers")
+            .unwrap();
+        assert_eq!(s[i + 1], "1", "the recorder is the one required subscriber");
+        assert!(p.procs[0].args.contains(&"--bodies".to_string()));
     }
 
     #[test]
