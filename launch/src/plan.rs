@@ -252,6 +252,7 @@ fn push_port(args: &mut Vec<String>, port: LivePort) {
     }
 }
 
+#[allow(clippy::too_many_arguments)] // the recorder's command line, one argument per fact
 fn recorder_args(
     opts: &LaunchOptions,
     ids: &RunIds,

@@ -337,34 +337,6 @@ fn read_varint(b: &[u8]) -> Option<(u64, usize)> {
     None
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use sph_wire::{ParticleRecord, WireRecord};
-
-    #[test]
-    fn point_cloud_round_trips_stride_and_data() {
-        let data = vec![7u8; 3 * ParticleRecord::STRIDE];
-        let mut msg = point_cloud_prefix(
-            1.25,
-            ParticleRecord::STRIDE,
-            ParticleRecord::FIELDS,
-            data.len(),
-        );
-        msg.extend_from_slice(&data);
-        let (stride, back) = parse_point_cloud(&msg).unwrap();
-        assert_eq!(stride as usize, ParticleRecord::STRIDE);
-        assert_eq!(back, &data[..]);
-    }
-
-    #[test]
-    fn descriptor_set_names_point_cloud() {
-        let d = point_cloud_descriptor_set();
-        let needle = b"PointCloud";
-        assert!(d.windows(needle.len()).any(|w| w == needle));
-    }
-}
-
 /// JSON schema of the `/bodies` messages ([`sph_wire::BodyState`]).
 pub const BODY_STATE_JSON_SCHEMA: &str = r#"{"type":"object","properties":{"id":{"type":"integer"},"time":{"type":"number"},"pose":{"type":"object","properties":{"position":{"type":"array","items":{"type":"number"}},"angle":{"type":"number"}}},"velocity":{"type":"object","properties":{"linear":{"type":"array","items":{"type":"number"}},"angular":{"type":"number"}}},"force_pressure":{"type":"array","items":{"type":"number"}},"force_viscous":{"type":"array","items":{"type":"number"}},"torque":{"type":"array","items":{"type":"number"}},"cd":{"type":["number","null"]},"cl":{"type":["number","null"]}}}"#;
 
@@ -397,4 +369,32 @@ pub fn poses_in_frame_json(time: f64, states: &[sph_wire::BodyState]) -> String 
         ns % 1_000_000_000,
         poses.join(",")
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use sph_wire::{ParticleRecord, WireRecord};
+
+    #[test]
+    fn point_cloud_round_trips_stride_and_data() {
+        let data = vec![7u8; 3 * ParticleRecord::STRIDE];
+        let mut msg = point_cloud_prefix(
+            1.25,
+            ParticleRecord::STRIDE,
+            ParticleRecord::FIELDS,
+            data.len(),
+        );
+        msg.extend_from_slice(&data);
+        let (stride, back) = parse_point_cloud(&msg).unwrap();
+        assert_eq!(stride as usize, ParticleRecord::STRIDE);
+        assert_eq!(back, &data[..]);
+    }
+
+    #[test]
+    fn descriptor_set_names_point_cloud() {
+        let d = point_cloud_descriptor_set();
+        let needle = b"PointCloud";
+        assert!(d.windows(needle.len()).any(|w| w == needle));
+    }
 }

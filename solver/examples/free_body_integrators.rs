@@ -24,8 +24,10 @@ fn main() {
     let (a, alpha) = (1.0, 2.0);
     bodies[h].add_force(vector![m * a, 0.0], true);
     bodies[h].add_torque(inertia * alpha, true);
-    let mut params = IntegrationParameters::default();
-    params.dt = dt;
+    let params = IntegrationParameters {
+        dt,
+        ..IntegrationParameters::default()
+    };
     let mut pipeline = PhysicsPipeline::new();
     let mut islands = IslandManager::new();
     let mut broad = DefaultBroadPhase::new();

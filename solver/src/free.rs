@@ -159,9 +159,9 @@ impl FreeBody {
         let a = [force[0] / m + g[0], force[1] / m + g[1]];
         let alpha = torque / self.props.inertia;
         let s = &mut self.state;
-        for k in 0..2 {
-            s.cog[k] += s.vel[k] * dt + 0.5 * a[k] * dt * dt;
-            s.vel[k] += a[k] * dt;
+        for ((x, v), a) in s.cog.iter_mut().zip(s.vel.iter_mut()).zip(a) {
+            *x += *v * dt + 0.5 * a * dt * dt;
+            *v += a * dt;
         }
         s.angle += s.omega * dt + 0.5 * alpha * dt * dt;
         s.omega += alpha * dt;

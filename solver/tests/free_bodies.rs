@@ -68,6 +68,7 @@ fn mass_and_inertia_from_shape_and_cog_offset() {
 /// `examples/free_body_integrators.rs`) misses by O(a t dt) ≈ 1e-4 here
 /// and fails; so does any update that is not exact for constant loads.
 #[test]
+#[allow(clippy::needless_range_loop)] // k indexes four arrays at once
 fn constant_force_and_torque_follow_the_parabola_with_offset_cog() {
     let bx = Shape::Rectangle {
         min: vec![0.0, 7.25],
