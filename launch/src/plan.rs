@@ -170,6 +170,7 @@ impl Plan {
                     &output,
                     t_end,
                     daemon.is_some(),
+                    facts.bodies,
                 ),
             )
         };
@@ -205,6 +206,9 @@ impl Plan {
             ids.run_id.to_string(),
             "--quiet".into(),
         ];
+        if facts.bodies {
+            args.extend(["--ipc-body-subscribers".into(), "1".into()]);
+        }
         if let Some(e) = opts.end {
             args.extend(["--end".into(), e.to_string()]);
         }
@@ -317,6 +321,7 @@ fn seconds(frames: usize, interval: f64) -> f64 {
     (frames as f64 * interval * 1e9).round() / 1e9
 }
 
+#[allow(clippy::too_many_arguments)] // the recorder's command line, one argument per fact
 fn recorder_args(
     win: &FtleWindows,
     facts: &SceneFacts,
@@ -326,6 +331,7 @@ fn recorder_args(
     output: &Path,
     t_end: f64,
     ftle: bool,
+    bodies: bool,
 ) -> Vec<String> {
     let mut a: Vec<String> = vec![
         "record".into(),
@@ -339,6 +345,9 @@ fn recorder_args(
     ];
     if ftle {
         a.push("--ftle".into());
+    }
+    if bodies {
+        a.push("--bodies".into());
     }
     for (k, v) in [
         ("launch_command_line", ids.cmdline.clone()),
@@ -408,6 +417,10 @@ mod tests {
     }
 
     fn plan_for(args: &[&str], bins: &[&str]) -> Result<Plan, LaunchError> {
+        plan_for_scene(args, bins, sph_scene::shipped::TAYLOR_GREEN_2D)
+    }
+
+    fn plan_for_scene(args: &[&str], bins: &[&str], text: &str) -> Result<Plan, LaunchError> {
         let (_d, b) = fake_bins(bins);
         let opts = LaunchOptions::try_parse_from(args).unwrap();
         let ids = RunIds {
@@ -418,7 +431,7 @@ mod tests {
         let scene = SceneText {
             label: "s.toml".into(),
             file_name: "s.toml".into(),
-            text: sph_scene::shipped::TAYLOR_GREEN_2D.into(),
+            text: text.into(),
         };
         let facts = SceneFacts::read(&scene).unwrap();
         let dir = RunDir::at(_d.0.join("run"));
@@ -453,6 +466,24 @@ mod tests {
         let rec = &p.procs[0];
         assert!(rec.stdout && rec.args.contains(&"--ftle".to_string()));
         assert!(rec.args.contains(&"scene_path=s.toml".to_string()));
+        // No body in the scene: no bodies service, nothing recorded for it.
+        assert!(!rec.args.contains(&"--bodies".to_string()));
+        assert_eq!(at(solver, "--ipc-body-subscribers"), None);
+    }
+
+    #[test]
+    fn a_scene_with_a_body_publishes_and_records_its_states() {
+        let text = sph_scene::shipped::TOWED_CYLINDER_2D;
+        let p = plan_for_scene(&["launch", "s.toml", "--no-ftle"], ALL, text).unwrap();
+        let names: Vec<_> = p.procs.iter().map(|s| s.name).collect();
+        assert_eq!(names, ["recorder", "solver"]);
+        let s = &p.procs[1].args;
+        let i = s
+            .iter()
+            .position(|x| x == "--ipc-body-subscribers")
+            .unwrap();
+        assert_eq!(s[i + 1], "1", "the recorder is the one required subscriber");
+        assert!(p.procs[0].args.contains(&"--bodies".to_string()));
     }
 
     #[test]

@@ -124,6 +124,8 @@ pub struct SceneFacts {
     pub forward_lag: usize,
     /// The scene's sliding FTLE⁽⁻⁾ window in frames, if it names one.
     pub backward_window: Option<usize>,
+    /// The scene has a body (its states are published and recorded).
+    pub bodies: bool,
 }
 
 impl SceneFacts {
@@ -168,6 +170,7 @@ impl SceneFacts {
             h_over_dx: s.resolution.h_over_dx,
             forward_lag,
             backward_window,
+            bodies: s.has_bodies(),
         })
     }
 

@@ -22,6 +22,7 @@
 
 pub mod assemble;
 pub mod bench;
+pub mod bodies;
 pub mod cli;
 pub mod info;
 pub mod probe;
@@ -32,6 +33,7 @@ pub mod run_meta;
 pub mod study;
 pub mod vtk;
 
+pub use bodies::{bodies_at, export_bodies_csv, read_bodies};
 pub use info::{info, RecordingInfo};
 pub use probe::{probe, ProbeField, ProbeSeries};
 pub use read::{Event, Frame, RecordingReadError, RecordingReader};

@@ -22,15 +22,17 @@ pub mod edit;
 pub mod estimate;
 pub mod ftle;
 pub mod geometry;
+pub mod motion;
 pub mod preflight;
 pub mod read;
 mod scene;
 pub mod shipped;
 pub mod validate;
 
-pub use body::{bodies_of_scene, periodicity_of_scene, Body};
+pub use body::{bodies_of_scene, bodies_of_scene_at, periodicity_of_scene, Body};
 pub use estimate::{BlockSurvey, SizeEstimate};
 pub use ftle::FtleWindows;
+pub use motion::{Kinematics, Motion};
 pub use preflight::{MachineMemory, Preflight, SceneWarning};
 pub use read::read_scene_text;
 pub use scene::*;

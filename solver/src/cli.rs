@@ -48,6 +48,15 @@ pub struct RunArgs {
     /// available memory, or its frames exceed 1 TB (see sph-scene's preflight).
     #[arg(long)]
     pub allow_large: bool,
+    /// Write every body's pose, velocity, force and torque at each output to
+    /// this CSV file (refused if it exists: a recording is never overwritten).
+    #[arg(long)]
+    pub bodies_csv: Option<PathBuf>,
+    /// With `--ipc-prefix` and a scene with a body: also publish every
+    /// body's state at each output on the bodies service, waiting for this
+    /// many subscribers (launch passes 1, the recorder). 0: not published.
+    #[arg(long, default_value_t = 0)]
+    pub ipc_body_subscribers: usize,
 }
 
 /// Subcommands.
@@ -139,10 +148,78 @@ fn run_dim<V: Vector>(scene: Scene, text: &str, args: &RunArgs) -> anyhow::Resul
     if let Some(p) = publisher.as_mut() {
         sinks.push(p);
     }
+    let mut csv = match &args.bodies_csv {
+        Some(path) => Some(bodies_csv_sink(path)?),
+        None => None,
+    };
+    let body_pub = match (&args.ipc_prefix, args.ipc_body_subscribers) {
+        (Some(prefix), n) if n > 0 && sim.scene.has_bodies() => Some(std::rc::Rc::new(
+            std::cell::RefCell::new(sph_wire::BodyPublisher::create(
+                prefix,
+                n,
+                args.run_id,
+                scene_hash(text),
+                V::DIM as u32,
+                Duration::from_secs(30),
+            )?),
+        )),
+        _ => None,
+    };
+    if csv.is_some() || body_pub.is_some() {
+        let publ = body_pub.clone();
+        let mut index = 0u64;
+        sim.body_sink = Some(Box::new(move |states: &[sph_wire::BodyState]| {
+            if let Some(c) = csv.as_mut() {
+                c(states)?;
+            }
+            if let Some(p) = &publ {
+                p.borrow_mut()
+                    .publish(index, 0, states)
+                    .map_err(|e| sph_core::SinkWriteError {
+                        sink: "shm bodies".into(),
+                        message: e.to_string(),
+                    })?;
+            }
+            index += 1;
+            Ok(())
+        }));
+    }
     let mut bar = ProgressLine::new(args.quiet);
-    let summary = sim.run(&mut sinks, &mut |p| bar.update(p))?;
+    let result = sim.run(&mut sinks, &mut |p| bar.update(p));
     bar.finish();
-    Ok(summary)
+    if let Some(p) = &body_pub {
+        p.borrow_mut().end(result.is_err())?;
+    }
+    Ok(result?)
+}
+
+/// A body sink appending [`sph_wire::BodyState`] rows to a new CSV file.
+fn bodies_csv_sink(path: &Path) -> anyhow::Result<crate::sim::BodySink> {
+    use anyhow::Context;
+    use std::io::Write;
+    let file = std::fs::OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .open(path)
+        .with_context(|| {
+            format!(
+                "{}: cannot create the bodies CSV (it must not exist)",
+                path.display()
+            )
+        })?;
+    let mut w = std::io::BufWriter::new(file);
+    writeln!(w, "{}", sph_wire::BODY_CSV_HEADER)?;
+    let name = path.display().to_string();
+    Ok(Box::new(move |states: &[sph_wire::BodyState]| {
+        let res = states
+            .iter()
+            .try_for_each(|s| writeln!(w, "{}", s.csv_row()))
+            .and_then(|_| w.flush());
+        res.map_err(|e| sph_core::SinkWriteError {
+            sink: name.clone(),
+            message: e.to_string(),
+        })
+    }))
 }
 
 /// The progress bar of a standalone run: the shared [`sph_wire::progress`]

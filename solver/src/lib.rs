@@ -13,9 +13,11 @@
 #![warn(missing_docs)]
 
 pub mod bench;
+pub mod bodies;
 pub mod cli;
 pub mod driver;
 pub mod fields;
+pub mod free;
 pub mod geometry;
 pub mod scaling;
 pub mod scene;
