@@ -56,6 +56,12 @@ pub enum AnalyticFlow {
         /// Coefficient `C` (length/time).
         c: f64,
     },
+    /// A uniform stream `u = value` (length/time), 2D and 3D (the third
+    /// component is ignored in 2D); for channels with inflow and outflow.
+    Uniform {
+        /// The velocity, three components (length/time).
+        value: [f64; 3],
+    },
 }
 
 /// Why an [`AnalyticFlow`] is unusable.
@@ -89,6 +95,7 @@ impl AnalyticFlow {
             AnalyticFlow::DoubleGyre { .. } => "double-gyre",
             AnalyticFlow::Linear { .. } => "linear",
             AnalyticFlow::Abc { .. } => "abc",
+            AnalyticFlow::Uniform { .. } => "uniform",
         }
     }
 
@@ -98,6 +105,7 @@ impl AnalyticFlow {
             AnalyticFlow::DoubleGyre { .. } => Some(2),
             AnalyticFlow::Linear { .. } => None,
             AnalyticFlow::Abc { .. } => Some(3),
+            AnalyticFlow::Uniform { .. } => None,
         }
     }
 
@@ -126,6 +134,11 @@ impl AnalyticFlow {
                 check("a", *a)?;
                 check("b", *b)?;
                 check("c", *c)?;
+            }
+            AnalyticFlow::Uniform { value } => {
+                for v in value {
+                    check("value", *v)?;
+                }
             }
         }
         if let (Some(flow_dim), Some(scene_dim)) = (self.dim(), scene_dim) {
@@ -163,6 +176,7 @@ impl AnalyticFlow {
                 let (sz, cz) = x[2].sin_cos();
                 [a * sz + c * cy, b * sx + a * cz, c * sy + b * cx]
             }
+            AnalyticFlow::Uniform { value } => value,
         }
     }
 

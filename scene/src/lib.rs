@@ -20,6 +20,7 @@
 pub mod body;
 pub mod estimate;
 pub mod geometry;
+pub mod open_boundary;
 pub mod preflight;
 pub mod read;
 mod scene;
@@ -28,6 +29,7 @@ pub mod validate;
 
 pub use body::{bodies_of_scene, periodicity_of_scene, Body};
 pub use estimate::{BlockSurvey, SizeEstimate};
+pub use open_boundary::{InflowProfile, OpenBoundary};
 pub use preflight::{MachineMemory, Preflight, SceneWarning};
 pub use read::read_scene_text;
 pub use scene::*;

@@ -41,6 +41,9 @@ pub struct Scene {
     /// The analytic flow of a kinematic scene.
     #[serde(default)]
     pub flow: Option<AnalyticFlow>,
+    /// Inflow and outflow buffers with particle recycling (eq. 19).
+    #[serde(default, rename = "open-boundary")]
+    pub open_boundary: Option<crate::open_boundary::OpenBoundary>,
 }
 
 /// What the scene simulates.

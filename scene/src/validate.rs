@@ -50,6 +50,16 @@ impl Scene {
         self.validate_blocks()?;
         self.validate_solids()?;
         self.validate_effects()?;
+        if let Some(ob) = &self.open_boundary {
+            let d = &self.domain;
+            let support = 2.0 * self.h();
+            ob.validate(
+                self.dim,
+                (&d.min, &d.max),
+                &d.periodic,
+                (self.resolution.dx, support),
+            )?;
+        }
         self.validate_run_length()
     }
 

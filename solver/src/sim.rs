@@ -256,6 +256,11 @@ impl<V: Vector> Simulation<V> {
             s.write(&frame)?;
         }
         self.frames += 1;
+        if self.scene.open_boundary.is_some() {
+            // A reference reset is flagged in the first frame after it only.
+            let clear = !sph_core::frame::flags::REF_RESET;
+            crate::driver::par_for_each(&mut self.fields.flags[..], |_, b| *b &= clear);
+        }
         Ok(())
     }
 

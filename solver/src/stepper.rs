@@ -29,7 +29,13 @@ pub const INTEGRATION: &str = "integration";
 pub const CHECKS: &str = "non-finite checks";
 
 /// The arrays checked once at the end of every SPH step: what is published.
-const END_OF_STEP: &[Array] = &[Array::Pos, Array::Vel, Array::Rho, Array::Pressure, Array::RefPos];
+const END_OF_STEP: &[Array] = &[
+    Array::Pos,
+    Array::Vel,
+    Array::Rho,
+    Array::Pressure,
+    Array::RefPos,
+];
 
 /// How one step advances the store.
 pub trait Stepper<V: Vector>: Send {
@@ -55,9 +61,12 @@ pub trait Stepper<V: Vector>: Send {
 /// assembled pipeline and integrator.
 pub fn for_scene<V: Vector>(scene: &Scene, ctx: &Ctx<V>, has_ghosts: bool) -> Box<dyn Stepper<V>> {
     if let (crate::scene::SceneKind::Kinematic, Some(flow)) = (scene.kind, scene.flow.clone()) {
+        let mut post = Vec::new();
+        crate::stages::add_open_boundary(scene, ctx, &mut Vec::new(), &mut post);
         return Box::new(KinematicStepper {
             flow,
             dt: scene.time.dt,
+            post,
         });
     }
     Box::new(SphStepper::new(scene, ctx, has_ghosts))
@@ -125,19 +134,25 @@ pub fn run_stages<V: Vector>(
 }
 
 /// Advection of the particles by an analytic flow (RK4 per particle), with the
-/// scene's fixed time step.
-#[derive(Clone, Debug)]
-pub struct KinematicStepper {
+/// scene's fixed time step, then the step-boundary stages the scene names
+/// (open-boundary recycling).
+#[derive(Debug)]
+pub struct KinematicStepper<V: Vector> {
     flow: AnalyticFlow,
     dt: Option<f64>,
+    post: Vec<Box<dyn Stage<V>>>,
 }
 
-impl<V: Vector> Stepper<V> for KinematicStepper {
+impl<V: Vector> Stepper<V> for KinematicStepper<V> {
     fn stage_names(&self) -> Vec<&'static str> {
-        vec!["analytic advection (RK4)"]
+        let mut names = vec!["analytic advection (RK4)"];
+        names.extend(self.post.iter().map(|s| s.name()));
+        names
     }
     fn timer_names(&self) -> Vec<&'static str> {
-        vec![INTEGRATION, "reorder"]
+        let mut names = vec![INTEGRATION, "reorder"];
+        names.extend(self.post.iter().map(|s| s.name()));
+        names
     }
     fn next_dt(&self, f: &Fields<V>, ctx: &Ctx<V>) -> f64 {
         // Validated scenes always give one; the adaptive step is the fallback.
@@ -153,7 +168,9 @@ impl<V: Vector> Stepper<V> for KinematicStepper {
         self.flow
             .advect_all(&mut f.pos[..f.n_fluid], cx.time, cx.dt);
         timers.add(INTEGRATION, t0.elapsed());
-        check_state(f, &cx.at(cx.time + cx.dt), true, timers)
+        let end = cx.at(cx.time + cx.dt);
+        run_stages(&self.post, f, &end, timers, false)?;
+        check_state(f, &end, true, timers)
     }
     fn reorders(&self) -> bool {
         false
@@ -464,8 +481,7 @@ impl<V: Vector> Stepper<V> for SphStepper<V> {
         let end = cx.at(cx.time + cx.dt);
         let bad = ran.is_ok()
             && (!f.non_finite(END_OF_STEP, 1).is_empty()
-                || !crate::driver::first_where(&f.rho[..f.n_fluid], 1, |r| !(*r > 0.0))
-                    .is_empty());
+                || !crate::driver::first_where(&f.rho[..f.n_fluid], 1, |r| !(*r > 0.0)).is_empty());
         timers.add(CHECKS, t0.elapsed());
         if !bad {
             return ran;

@@ -23,6 +23,7 @@ mod ghosts;
 mod gravity;
 mod interact;
 mod neighbours;
+mod open_boundary;
 mod renormalise;
 mod shifting;
 mod wall_friction;
@@ -34,6 +35,7 @@ pub use ghosts::{update_ghosts, Ghosts};
 pub use gravity::{gravity, Gravity};
 pub use interact::{effective_viscosity, interact, Interact, InteractCoeffs};
 pub use neighbours::Neighbours;
+pub use open_boundary::{add_open_boundary, Buffers, HoldBuffers, Recycle};
 pub use renormalise::{
     min_sym_eigenvalue, renormalise, Renormalise, NEAR_SURFACE_LAMBDA, RENORM_COND_MAX,
 };
@@ -139,6 +141,7 @@ impl<V: Vector> Pipeline<V> {
         if has_ghosts {
             post.push(Box::new(WallGuard));
         }
+        add_open_boundary(scene, ctx, &mut eval, &mut post);
         Pipeline { eval, post }
     }
 
