@@ -8,9 +8,12 @@
 //!   arrived; the header's `horizon` says which window was used).
 //! - **FTLE⁽⁺⁾** for frame `k` once frame `k + L` has arrived (`L` = forward lag
 //!   in frames, so `T_f = t_{k+L} − t_k`), matched by id.
-//! - Particles without a partner at the other instant (left, recycled, newly
-//!   created; in ref-pos mode those whose X was reset) are left out of the
-//!   evaluation and published with `ftle = NaN` and [`ftle_flags::UNMATCHED`].
+//! - Particles without a partner at the other instant (left, newly created,
+//!   or whose reference was reset, `flags::REF_RESET`, after the older of the
+//!   two frames up to the newer: recycled through an open boundary, so a new
+//!   material point) are left out of the evaluation and published with
+//!   `ftle = NaN` and [`ftle_flags::UNMATCHED`]. In ref-pos mode a reset X
+//!   (eq. 19) is the particle's reference and is used.
 //!   Other per-particle trouble is [`ftle_flags::DEGENERATE`] with the library's
 //!   `Validity` code in bits 8..16 of `flags`.
 //! - Memory: a ring of `max(L, W) + 1` frames; the peak is reported.
@@ -139,8 +142,13 @@ fn evaluate_direction<V: FtleVector>(
     };
     for i in 0..n {
         let other = match &partner {
-            Partner::RefPos { .. } => (!present.ref_reset(i)).then(|| present.ref_pos[i]),
-            Partner::Frame(f) => f.find(present.id[i]).map(|j| f.pos[j]),
+            // A reset reference (eq. 19) is the particle's reference.
+            Partner::RefPos { .. } => Some(present.ref_pos[i]),
+            // Across a reset the namesake is another material point.
+            Partner::Frame(f) => f
+                .find(present.id[i])
+                .filter(|&j| present.same_material_point(i, f, j))
+                .map(|j| f.pos[j]),
         };
         if let Some(o) = other {
             sel.push(i);
@@ -352,6 +360,8 @@ pub struct FtleBookkeeper<V: FtleVector> {
     out: FtleOutput,
     t0: Option<f64>,
     counts: BookkeepingCounts,
+    /// id → seq of the frame of its latest reference reset.
+    last_reset: std::collections::HashMap<u64, u64>,
 }
 
 impl<V: FtleVector> FtleBookkeeper<V> {
@@ -377,6 +387,7 @@ impl<V: FtleVector> FtleBookkeeper<V> {
             ev_forward,
             out: FtleOutput::default(),
             t0: None,
+            last_reset: std::collections::HashMap::new(),
             counts: BookkeepingCounts {
                 ring_capacity: cap,
                 ..BookkeepingCounts::default()
@@ -397,7 +408,9 @@ impl<V: FtleVector> FtleBookkeeper<V> {
         records: &[ParticleRecord],
         mut emit: impl FnMut(FtleMessage<'_, V>) -> Result<(), E>,
     ) -> Result<(), E> {
-        self.ring.push(StoredFrame::from_records(header, records));
+        let mut frame = StoredFrame::from_records(header, records);
+        frame.note_resets(&mut self.last_reset);
+        self.ring.push(frame);
         self.counts.frames += 1;
         let t0 = *self.t0.get_or_insert(header.time);
         let start = Instant::now();

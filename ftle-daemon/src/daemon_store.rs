@@ -20,6 +20,11 @@ pub struct StoredFrame<V> {
     pub volume: Vec<f64>,
     /// Solver flags.
     pub flags: Vec<u32>,
+    /// Per particle: [`StoredFrame::seq`] of the latest frame up to this one
+    /// in which its reference position was reset (`flags::REF_RESET`), 0 if
+    /// never. Frames from [`StoredFrame::from_records`] know only their own
+    /// flags; [`StoredFrame::note_resets`] carries the history of a stream.
+    pub reset_seq: Vec<u64>,
     /// id → index.
     index: HashMap<u64, u32>,
 }
@@ -35,14 +40,21 @@ impl<V: Vector> StoredFrame<V> {
             ref_pos: Vec::with_capacity(n),
             volume: Vec::with_capacity(n),
             flags: Vec::with_capacity(n),
+            reset_seq: Vec::with_capacity(n),
             index: HashMap::with_capacity(n),
         };
+        let seq = header.index + 1;
         for r in records {
             f.id.push(r.id);
             f.pos.push(V::from_xyz(r.pos));
             f.ref_pos.push(V::from_xyz(r.ref_pos));
             f.volume.push(r.volume);
             f.flags.push(r.flags);
+            f.reset_seq.push(if r.flags & flags::REF_RESET != 0 {
+                seq
+            } else {
+                0
+            });
         }
         f.index =
             f.id.iter()
@@ -72,15 +84,47 @@ impl<V: Vector> StoredFrame<V> {
         self.index.get(&id).map(|&i| i as usize)
     }
 
-    /// True when the solver reset this particle's reference position.
+    /// True when the solver reset this particle's reference position since
+    /// its previous frame.
     pub fn ref_reset(&self, i: usize) -> bool {
         self.flags[i] & flags::REF_RESET != 0
+    }
+
+    /// Sequence number of this frame in its stream: the frame index + 1 (0
+    /// stands for "never" in [`StoredFrame::reset_seq`]).
+    pub fn seq(&self) -> u64 {
+        self.header.index + 1
+    }
+
+    /// Record this frame's resets in `last` (id → seq of its latest reset)
+    /// and take each particle's latest reset from it.
+    pub fn note_resets(&mut self, last: &mut HashMap<u64, u64>) {
+        let seq = self.seq();
+        for i in 0..self.len() {
+            if self.ref_reset(i) {
+                last.insert(self.id[i], seq);
+            }
+            self.reset_seq[i] = last.get(&self.id[i]).copied().unwrap_or(0);
+        }
+    }
+
+    /// True when particle `i` of this frame and its namesake in `other` are
+    /// the same material point: its reference was not reset after the older
+    /// of the two frames, up to the newer (a reset in the older frame itself
+    /// happened before it).
+    pub fn same_material_point(&self, i: usize, other: &StoredFrame<V>, j: usize) -> bool {
+        let (older, newer_reset) = if other.seq() <= self.seq() {
+            (other.seq(), self.reset_seq[i])
+        } else {
+            (self.seq(), other.reset_seq[j])
+        };
+        newer_reset <= older
     }
 
     /// Bytes held by this frame (vectors and the id index).
     pub fn bytes(&self) -> usize {
         let n = self.len();
-        let per = 8 + 2 * std::mem::size_of::<V>() + 8 + 4;
+        let per = 8 + 2 * std::mem::size_of::<V>() + 8 + 4 + 8;
         n * per + self.index.capacity() * 16
     }
 }
