@@ -3,7 +3,7 @@
 //! run by the solver library, its frames fed to the daemon's bookkeeping
 //! (the same code the live daemon and `replay ftle` run).
 
-use ftle::daemon::{BookkeepingOptions, FtleBookkeeper};
+use ftle_daemon::daemon::{BookkeepingOptions, FtleBookkeeper};
 use glam::DVec2;
 use sph_core::frame::flags;
 use sph_core::{FrameSink, FrameView, SinkWriteError};
@@ -81,18 +81,22 @@ fn evaluate(frames: &[(FrameHeader, Vec<ParticleRecord>)]) -> Results {
     let mut book = FtleBookkeeper::<DVec2>::new(&opts, frames[0].0.h).expect("book");
     let (mut back, mut fwd) = (Vec::new(), Vec::new());
     for (h, recs) in frames {
-        book.on_frame(*h, recs, |m| -> Result<(), ftle::daemon::DaemonError> {
-            if m.kind == kind::FTLE_BACKWARD {
-                back.push(m.result.lambda.clone());
-            } else {
-                fwd.push((
-                    m.frame.header.index,
-                    m.result.lambda.clone(),
-                    m.result.flags.clone(),
-                ));
-            }
-            Ok(())
-        })
+        book.on_frame(
+            *h,
+            recs,
+            |m| -> Result<(), ftle_daemon::daemon::DaemonError> {
+                if m.kind == kind::FTLE_BACKWARD {
+                    back.push(m.result.lambda.clone());
+                } else {
+                    fwd.push((
+                        m.frame.header.index,
+                        m.result.lambda.clone(),
+                        m.result.flags.clone(),
+                    ));
+                }
+                Ok(())
+            },
+        )
         .expect("evaluate");
     }
     (back, fwd)
