@@ -12,6 +12,8 @@ pub const DAM_BREAK_3D: &str = include_str!("../scenes/dam_break_3d.toml");
 pub const DOUBLE_GYRE_2D: &str = include_str!("../scenes/double_gyre_2d.toml");
 /// `hydrostatic_2d.toml`.
 pub const HYDROSTATIC_2D: &str = include_str!("../scenes/hydrostatic_2d.toml");
+/// `open_uniform_stream_2d.toml` (inflow/outflow with recycling).
+pub const OPEN_UNIFORM_STREAM_2D: &str = include_str!("../scenes/open_uniform_stream_2d.toml");
 /// `poiseuille_2d.toml`.
 pub const POISEUILLE_2D: &str = include_str!("../scenes/poiseuille_2d.toml");
 /// `sphinxsys_dam_break_2d.toml`.
@@ -26,6 +28,7 @@ pub const ALL: &[(&str, &str)] = &[
     ("dam_break_3d.toml", DAM_BREAK_3D),
     ("double_gyre_2d.toml", DOUBLE_GYRE_2D),
     ("hydrostatic_2d.toml", HYDROSTATIC_2D),
+    ("open_uniform_stream_2d.toml", OPEN_UNIFORM_STREAM_2D),
     ("poiseuille_2d.toml", POISEUILLE_2D),
     ("sphinxsys_dam_break_2d.toml", SPHINXSYS_DAM_BREAK_2D),
     ("taylor_green_2d.toml", TAYLOR_GREEN_2D),
