@@ -50,6 +50,7 @@ impl Scene {
         self.validate_blocks()?;
         self.validate_solids()?;
         self.validate_effects()?;
+        self.validate_ftle()?;
         if let Some(ob) = &self.open_boundary {
             let d = &self.domain;
             let support = 2.0 * self.h();
