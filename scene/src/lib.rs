@@ -27,6 +27,7 @@ pub mod preflight;
 pub mod read;
 mod scene;
 pub mod shipped;
+pub mod splitting;
 pub mod validate;
 
 pub use body::{bodies_of_scene, periodicity_of_scene, Body};
@@ -36,3 +37,4 @@ pub use open_boundary::{InflowProfile, OpenBoundary};
 pub use preflight::{MachineMemory, Preflight, SceneWarning};
 pub use read::read_scene_text;
 pub use scene::*;
+pub use splitting::Splitting;

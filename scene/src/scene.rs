@@ -47,6 +47,9 @@ pub struct Scene {
     /// Inflow and outflow buffers with particle recycling (eq. 19).
     #[serde(default, rename = "open-boundary")]
     pub open_boundary: Option<crate::open_boundary::OpenBoundary>,
+    /// Particle splitting region (paper §IV.C, Fig. 5).
+    #[serde(default)]
+    pub splitting: Option<crate::splitting::Splitting>,
 }
 
 /// What the scene simulates.

@@ -61,6 +61,9 @@ impl Scene {
                 (self.resolution.dx, support),
             )?;
         }
+        if let Some(sp) = &self.splitting {
+            sp.validate(self.dim)?;
+        }
         self.validate_run_length()
     }
 

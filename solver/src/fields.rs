@@ -17,6 +17,9 @@
 use crate::geometry::GhostSpec;
 use sph_core::{Matrix, NeighborGrid, Periodicity, Vector, VerletList, WendlandC2};
 
+/// [`Fields::parent`] of a particle that was not made by splitting.
+pub const NO_PARENT: u64 = u64::MAX;
+
 /// Time derivatives of one fluid particle.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Deriv<V: Vector> {
@@ -128,6 +131,13 @@ macro_rules! particle_store {
                 self.n_fluid += 1;
             }
 
+            /// Overwrite fluid particle `i`'s values in every array with `p`.
+            pub fn set_fluid(&mut self, i: usize, p: Particle<V>) {
+                assert!(i < self.n_fluid, "set {i} of {} fluid", self.n_fluid);
+                $( self.$a[i] = p.$a; )*
+                $( self.$f[i] = p.$f; )*
+            }
+
             /// Append a fluid particle after the last one (before the ghosts).
             pub fn push_fluid(&mut self, p: Particle<V>) {
                 self.insert_fluid(self.n_fluid, p);
@@ -189,6 +199,9 @@ particle_store! {
         mass / Mass: f64 = |x: &f64| x.is_finite(),
         /// Stable fluid ids.
         id / Id: u64 = |_: &u64| true,
+        /// The id of the mother of a particle made by splitting, or
+        /// [`NO_PARENT`] (lineage, paper §IV.C).
+        parent / Parent: u64 = |_: &u64| true,
         /// FTLE reference positions X (fluid).
         ref_pos / RefPos: V = |x: &V| x.is_finite_vec(),
         /// Flag bits (fluid), see `sph_core::frame::flags`.
@@ -252,6 +265,7 @@ impl<V: Vector> Fields<V> {
             vol,
             mass,
             id: (0..n_fluid as u64).collect(),
+            parent: vec![NO_PARENT; n_fluid],
             flags: vec![0; n_fluid],
             ghosts,
             renorm: vec![V::Matrix::IDENTITY; n_fluid],
@@ -311,6 +325,7 @@ mod tests {
             vol: 3.0 + x,
             mass: 4.0 + x,
             id: k as u64,
+            parent: 7 * k as u64,
             ref_pos: DVec2::new(-x, 1.0),
             flags: k as u32,
             deriv: Deriv {
@@ -403,6 +418,7 @@ mod tests {
             vol: _,
             mass: _,
             id: _,
+            parent: _,
             ref_pos: _,
             flags: _,
             deriv: _,
@@ -414,7 +430,7 @@ mod tests {
             grid: _,
             fluid_grid: _,
         } = store(1);
-        assert_eq!(Array::ALL.len(), 14);
+        assert_eq!(Array::ALL.len(), 15);
     }
 
     /// push, insert, remove, swap_remove and permute move every array alike
@@ -438,6 +454,9 @@ mod tests {
         assert_matches(&f, &model);
         f.push_fluid(particle(60));
         model.push(particle(60));
+        f.set_fluid(1, particle(70));
+        model[1] = particle(70);
+        assert_matches(&f, &model);
         let perm: Vec<u32> = vec![3, 0, 2, 1];
         f.permute_fluid(&perm);
         let model: Vec<_> = perm.iter().map(|&o| model[o as usize]).collect();

@@ -26,6 +26,7 @@ mod neighbours;
 mod open_boundary;
 mod renormalise;
 mod shifting;
+mod splitting;
 mod wall_friction;
 mod wall_guard;
 
@@ -40,6 +41,7 @@ pub use renormalise::{
     min_sym_eigenvalue, renormalise, Renormalise, NEAR_SURFACE_LAMBDA, RENORM_COND_MAX,
 };
 pub use shifting::{shift, Shifting};
+pub use splitting::Split;
 pub use wall_friction::{wall_friction, WallFriction, WallLaw};
 pub use wall_guard::{wall_guard, WallGuard};
 
@@ -142,6 +144,9 @@ impl<V: Vector> Pipeline<V> {
             post.push(Box::new(WallGuard));
         }
         add_open_boundary(scene, ctx, &mut eval, &mut post);
+        if let Some(sp) = &scene.splitting {
+            post.push(Box::new(Split::new(sp.clone())));
+        }
         Pipeline { eval, post }
     }
 
