@@ -29,6 +29,7 @@ fn region(min: [f64; 2], max: [f64; 2]) -> Splitting {
 fn split_conserves_mass_and_momentum_exactly_and_keeps_the_store_consistent() {
     let mut sim = Simulation::<DVec2>::new(common::load("hydrostatic_2d.toml"));
     let f = &mut sim.fields;
+    // X = x at the start: a daughter's X must be its own x (to round-off).
     // A non-uniform velocity, so that momentum is a real check.
     for i in 0..f.n_fluid {
         let x = f.pos[i];
@@ -36,8 +37,9 @@ fn split_conserves_mass_and_momentum_exactly_and_keeps_the_store_consistent() {
     }
     let before: HashMap<u64, _> = (0..f.n_fluid).map(|i| (f.id[i], f.particle(i))).collect();
     let n0 = f.n_fluid;
+    f.grid.rebuild(&f.pos);
     let split = Split::new(region([0.3, 0.3], [0.7, 0.7]));
-    let mothers = split.split_all(f);
+    let mothers = split.split_all(f, &sim.ctx);
     assert!(mothers > 100, "{mothers} mothers");
     assert_eq!(f.n_fluid, n0 + 3 * mothers as usize);
     let n_all = f.pos.len();
@@ -73,8 +75,12 @@ fn split_conserves_mass_and_momentum_exactly_and_keeps_the_store_consistent() {
             smu += f.mass[i] * f.vel[i];
             smx += f.mass[i] * f.pos[i];
             assert_eq!(
-                (f.rho[i], f.vel[i], f.pressure[i], f.ref_pos[i]),
-                (m.rho, m.vel, m.pressure, m.ref_pos)
+                (f.rho[i], f.vel[i], f.pressure[i]),
+                (m.rho, m.vel, m.pressure)
+            );
+            assert!(
+                (f.ref_pos[i] - f.pos[i]).length() < 1e-12,
+                "X of a daughter"
             );
         }
         assert_eq!(sm, m.mass, "mass of mother {mid}");
@@ -86,7 +92,38 @@ fn split_conserves_mass_and_momentum_exactly_and_keeps_the_store_consistent() {
         );
     }
     // Daughters are not split again.
-    assert_eq!(split.split_all(f), 0);
+    assert_eq!(split.split_all(f, &sim.ctx), 0);
+}
+
+/// In a linear flow the reference map is linear, X = M x + c; after the split
+/// every daughter's X is M x_d + c to 1e-9 m (the renormalised gradient is
+/// exact for linear fields; the residual is round-off of O(1e-15)), so the
+/// FTLE⁻ of daughters, computed from X, is that of the flow, as for the
+/// particles on both sides of the interface, which keep X = M x + c exactly.
+/// Inheriting the mother's X unchanged (the paper's rule) fails this by
+/// |M (x_d − x_m)| (measured: 1.0e-2 m).
+#[test]
+fn daughters_reference_positions_are_exact_in_a_linear_flow() {
+    let mut sim = Simulation::<DVec2>::new(common::load("hydrostatic_2d.toml"));
+    let f = &mut sim.fields;
+    // M: the inverse flow map of u = (0.5 x + 0.2 y, 0.3 x − 0.5 y) over
+    // some time, any invertible matrix does: a stretching shear.
+    let m = glam::DMat2::from_cols_array(&[1.4, -0.35, 0.6, 0.8]);
+    let c = DVec2::new(0.1, -0.2);
+    for i in 0..f.n_fluid {
+        f.ref_pos[i] = m * f.pos[i] + c;
+    }
+    f.grid.rebuild(&f.pos);
+    // The box reaches the walls and the free surface: mothers with
+    // truncated kernels are exact too.
+    let mothers = Split::new(region([0.0, 0.5], [0.5, 1.0])).split_all(f, &sim.ctx);
+    assert!(mothers > 300);
+    let mut worst = 0.0f64;
+    for i in 0..f.n_fluid {
+        worst = worst.max((f.ref_pos[i] - (m * f.pos[i] + c)).length());
+    }
+    println!("{mothers} mothers: worst |X − (M x + c)| = {worst:.3e} m");
+    assert!(worst < 1e-9, "worst {worst}");
 }
 
 /// Splitting (with the whole SPH step around it) gives bitwise the same

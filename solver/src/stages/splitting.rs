@@ -10,14 +10,24 @@
 //! does not depend on the thread count. Each daughter has mass and volume
 //! m/2^D, ΔV/2^D (exact in binary floating point: the daughters' masses and
 //! momenta sum to the mother's to the last bit), inherits every other array
-//! (ρ, u, p, X, derivatives, normal, L), gets a new id (one past the largest
+//! (ρ, u, p, derivatives, normal, L), gets a new id (one past the largest
 //! id so far), `parent` = the mother's id and `flags::SPLIT`. The
 //! neighbour list rebuilds at its next update (the particle count changed).
+//!
+//! Reference position: the paper's daughters inherit the mother's X. Four
+//! daughters at distinct x with one X make the deformation gradient of
+//! FTLE⁻ degenerate among siblings, so a daughter at x_d gets the
+//! first-order extension X_d = X_m + (∂X/∂x)_m (x_d − x_m) (X_m itself at the
+//! mother's centre), with ∂X/∂x the renormalised SPH gradient over the
+//! mother's fluid neighbours, B A⁻¹ with A = Σ_j (x_j − x_i) ⊗ ∇W_ij ΔV_j and
+//! B = Σ_j (X_j − X_i) ⊗ ∇W_ij ΔV_j: exact when X is linear in x (a linear
+//! flow), so FTLE⁻ of daughters is exact there too. Where A is
+//! ill-conditioned (an isolated particle) X_m is inherited unchanged.
 
-use super::{Stage, StepCtx};
-use crate::fields::{Array, Fields};
+use super::{Stage, StepCtx, RENORM_COND_MAX};
+use crate::fields::{Array, Ctx, Fields};
 use sph_core::frame::flags;
-use sph_core::Vector;
+use sph_core::{Matrix, Vector};
 use sph_scene::Splitting;
 use std::sync::atomic::{AtomicU64, Ordering};
 
@@ -46,9 +56,32 @@ impl Split {
         self.splits.load(Ordering::Relaxed)
     }
 
+    /// ∂X/∂x at fluid particle `i` (see the module docs), from the
+    /// neighbour list `f.grid` (valid for the current positions); zero
+    /// where the gradient is ill-conditioned.
+    fn ref_gradient<V: Vector>(f: &Fields<V>, ctx: &Ctx<V>, i: usize) -> V::Matrix {
+        let (n, kernel) = (f.n_fluid, &ctx.kernel);
+        let (mut a, mut b) = (V::Matrix::ZERO, V::Matrix::ZERO);
+        let xi = f.ref_pos[i];
+        f.grid.for_each_neighbor(&f.pos, i, |j, xij, r2| {
+            if j >= n {
+                return;
+            }
+            let gw = kernel.grad(xij, r2.sqrt()) * f.vol[j];
+            a += (-xij).outer(gw);
+            b += (f.ref_pos[j] - xi).outer(gw);
+        });
+        if a.condition_estimate() < RENORM_COND_MAX {
+            b.mul_mat(&a.inverse())
+        } else {
+            V::Matrix::ZERO
+        }
+    }
+
     /// Split every eligible particle of `f` (see the module docs); returns the
-    /// number of mothers split.
-    pub fn split_all<V: Vector>(&self, f: &mut Fields<V>) -> u64 {
+    /// number of mothers split. The neighbour list `f.grid` must be valid for
+    /// the current positions (it is after a step).
+    pub fn split_all<V: Vector>(&self, f: &mut Fields<V>, ctx: &Ctx<V>) -> u64 {
         let mut next = self.next_id.load(Ordering::Relaxed);
         if next == u64::MAX {
             next = f.id[..f.n_fluid].iter().max().map_or(0, |m| m + 1);
@@ -62,6 +95,7 @@ impl Split {
                 continue;
             }
             let mother = f.particle(i);
+            let grad = Self::ref_gradient(f, ctx, i);
             let spacing = if V::DIM == 2 {
                 mother.vol.sqrt()
             } else {
@@ -75,6 +109,7 @@ impl Split {
                     let s = if (k >> a) & 1 == 0 { -q } else { q };
                     x.set(a, x.get(a) + s);
                 }
+                d.ref_pos = mother.ref_pos + grad.mul_vec(x - mother.pos);
                 d.pos = x;
                 d.mass = mother.mass * frac;
                 d.vol = mother.vol * frac;
@@ -103,7 +138,7 @@ impl<V: Vector> Stage<V> for Split {
     fn writes(&self) -> &'static [Array] {
         Array::ALL
     }
-    fn run(&self, f: &mut Fields<V>, _cx: &StepCtx<'_, V>) {
-        self.split_all(f);
+    fn run(&self, f: &mut Fields<V>, cx: &StepCtx<'_, V>) {
+        self.split_all(f, cx.consts);
     }
 }
