@@ -47,6 +47,49 @@ pub mod flags {
     pub const SPLIT: u32 = 1 << 2;
 }
 
+/// Particle lineage carried in the id itself, so that the wire, the recording
+/// and every reader know a daughter's mother without a new record field: a
+/// daughter made by splitting has id [`lineage::DAUGHTER`] | mother id · 8 + k
+/// (k < 8 its vertex); any other id has the top bit clear. Daughters are never
+/// split again, and mother ids stay below 2^60 (ids are 0.. at the start).
+pub mod lineage {
+    /// Top bit: the id is a daughter's.
+    pub const DAUGHTER: u64 = 1 << 63;
+    /// Largest mother id a daughter id can encode.
+    pub const MAX_MOTHER: u64 = (1 << 60) - 1;
+
+    /// The id of daughter `k` (< 8) of the particle with id `mother`
+    /// (≤ [`MAX_MOTHER`], not itself a daughter); `None` otherwise.
+    pub fn daughter_id(mother: u64, k: u64) -> Option<u64> {
+        (mother <= MAX_MOTHER && k < 8).then(|| DAUGHTER | (mother << 3) | k)
+    }
+
+    /// The mother's id of a daughter id; `None` for any other id.
+    pub fn mother_of(id: u64) -> Option<u64> {
+        (id & DAUGHTER != 0).then(|| (id & !DAUGHTER) >> 3)
+    }
+
+    #[cfg(test)]
+    mod tests {
+        use super::*;
+
+        #[test]
+        fn daughter_ids_round_trip_and_are_distinct() {
+            let mut seen = std::collections::HashSet::new();
+            for m in [0, 1, 7, 12345, MAX_MOTHER] {
+                assert_eq!(mother_of(m), None);
+                for k in 0..8 {
+                    let d = daughter_id(m, k).expect("encodable");
+                    assert_eq!(mother_of(d), Some(m));
+                    assert!(seen.insert(d));
+                }
+            }
+            assert_eq!(daughter_id(MAX_MOTHER + 1, 0), None);
+            assert_eq!(daughter_id(3, 8), None);
+        }
+    }
+}
+
 /// Error from a frame sink; the run stops and reports it.
 #[derive(Debug, thiserror::Error)]
 #[error("{sink}: {message}")]

@@ -4,7 +4,7 @@
 
 mod common;
 use glam::DVec2;
-use sph_core::frame::flags;
+use sph_core::frame::{flags, lineage};
 use sph_scene::Splitting;
 use sph_solver::fields::NO_PARENT;
 use sph_solver::stages::Split;
@@ -59,6 +59,8 @@ fn split_conserves_mass_and_momentum_exactly_and_keeps_the_store_consistent() {
             assert_eq!(f.flags[i] & flags::SPLIT, 0);
         } else {
             assert!(!before.contains_key(&f.id[i]), "daughter reuses an old id");
+            // Lineage is in the id too (what the wire and the recording carry).
+            assert_eq!(lineage::mother_of(f.id[i]), Some(f.parent[i]));
             assert_ne!(f.flags[i] & flags::SPLIT, 0);
             kids.entry(f.parent[i]).or_default().push(i);
         }

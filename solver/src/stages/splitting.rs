@@ -10,8 +10,10 @@
 //! does not depend on the thread count. Each daughter has mass and volume
 //! m/2^D, ΔV/2^D (exact in binary floating point: the daughters' masses and
 //! momenta sum to the mother's to the last bit), inherits every other array
-//! (ρ, u, p, derivatives, normal, L), gets a new id (one past the largest
-//! id so far), `parent` = the mother's id and `flags::SPLIT`. The
+//! (ρ, u, p, derivatives, normal, L), gets a new id that names its mother
+//! ([`sph_core::frame::lineage::daughter_id`]: lineage reaches the wire, the
+//! recording and the FTLE daemon with the id), `parent` = the mother's id
+//! and `flags::SPLIT`. The
 //! neighbour list rebuilds at its next update (the particle count changed).
 //!
 //! Reference position: the paper's daughters inherit the mother's X. Four
@@ -26,7 +28,7 @@
 
 use super::{Stage, StepCtx, RENORM_COND_MAX};
 use crate::fields::{Array, Ctx, Fields};
-use sph_core::frame::flags;
+use sph_core::frame::{flags, lineage};
 use sph_core::{Matrix, Vector};
 use sph_scene::Splitting;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -35,8 +37,6 @@ use std::sync::atomic::{AtomicU64, Ordering};
 #[derive(Debug)]
 pub struct Split {
     region: Splitting,
-    /// The next free id (u64::MAX until the first pass reads the store).
-    next_id: AtomicU64,
     /// Mothers split so far.
     splits: AtomicU64,
 }
@@ -46,7 +46,6 @@ impl Split {
     pub fn new(region: Splitting) -> Self {
         Split {
             region,
-            next_id: AtomicU64::new(u64::MAX),
             splits: AtomicU64::new(0),
         }
     }
@@ -82,16 +81,16 @@ impl Split {
     /// number of mothers split. The neighbour list `f.grid` must be valid for
     /// the current positions (it is after a step).
     pub fn split_all<V: Vector>(&self, f: &mut Fields<V>, ctx: &Ctx<V>) -> u64 {
-        let mut next = self.next_id.load(Ordering::Relaxed);
-        if next == u64::MAX {
-            next = f.id[..f.n_fluid].iter().max().map_or(0, |m| m + 1);
-        }
         let nd = 1usize << V::DIM;
         let frac = 1.0 / nd as f64;
         let n0 = f.n_fluid;
         let mut count = 0;
         for i in 0..n0 {
-            if f.flags[i] & flags::SPLIT != 0 || !self.region.contains(f.pos[i].to_xyz()) {
+            if f.flags[i] & flags::SPLIT != 0
+                || lineage::mother_of(f.id[i]).is_some()
+                || f.id[i] > lineage::MAX_MOTHER
+                || !self.region.contains(f.pos[i].to_xyz())
+            {
                 continue;
             }
             let mother = f.particle(i);
@@ -113,8 +112,8 @@ impl Split {
                 d.pos = x;
                 d.mass = mother.mass * frac;
                 d.vol = mother.vol * frac;
-                d.id = next;
-                next += 1;
+                // k < 2^D ≤ 8 and id ≤ MAX_MOTHER (checked above).
+                d.id = lineage::daughter_id(mother.id, k as u64).unwrap_or(u64::MAX);
                 d.parent = mother.id;
                 d.flags = mother.flags | flags::SPLIT;
                 if k == 0 {
@@ -125,7 +124,6 @@ impl Split {
             }
             count += 1;
         }
-        self.next_id.store(next, Ordering::Relaxed);
         self.splits.fetch_add(count, Ordering::Relaxed);
         count
     }
