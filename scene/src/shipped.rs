@@ -16,6 +16,8 @@ pub const HYDROSTATIC_2D: &str = include_str!("../scenes/hydrostatic_2d.toml");
 pub const OPEN_UNIFORM_STREAM_2D: &str = include_str!("../scenes/open_uniform_stream_2d.toml");
 /// `poiseuille_2d.toml`.
 pub const POISEUILLE_2D: &str = include_str!("../scenes/poiseuille_2d.toml");
+/// `split_tank_2d.toml` (particle splitting).
+pub const SPLIT_TANK_2D: &str = include_str!("../scenes/split_tank_2d.toml");
 /// `sphinxsys_dam_break_2d.toml`.
 pub const SPHINXSYS_DAM_BREAK_2D: &str = include_str!("../scenes/sphinxsys_dam_break_2d.toml");
 /// `taylor_green_2d.toml`.
@@ -30,6 +32,7 @@ pub const ALL: &[(&str, &str)] = &[
     ("hydrostatic_2d.toml", HYDROSTATIC_2D),
     ("open_uniform_stream_2d.toml", OPEN_UNIFORM_STREAM_2D),
     ("poiseuille_2d.toml", POISEUILLE_2D),
+    ("split_tank_2d.toml", SPLIT_TANK_2D),
     ("sphinxsys_dam_break_2d.toml", SPHINXSYS_DAM_BREAK_2D),
     ("taylor_green_2d.toml", TAYLOR_GREEN_2D),
 ];

@@ -162,7 +162,7 @@ fn splitting_is_bitwise_identical_on_1_and_2_threads() {
     assert!(a == b, "1 and 2 threads differ");
 }
 
-/// The hydrostatic tank of `hydrostatic_2d.toml` with a splitting box in its
+/// `split_tank_2d.toml`: the hydrostatic tank with a splitting box in its
 /// interior (x, y in [0.3, 0.7]; every mother there becomes 4 daughters at
 /// the first step boundary) keeps the bounds of the unsplit tank
 /// (tests/hydrostatic.rs): bottom-row pressure within 1% of ρ0 g (H − y) (the
@@ -172,11 +172,10 @@ fn splitting_is_bitwise_identical_on_1_and_2_threads() {
 /// `SPLIT_LONG=1 cargo test --release -p sph-solver --test splitting`.
 #[test]
 fn hydrostatic_tank_with_a_split_region_stays_at_rest() {
-    let mut scene = common::load("hydrostatic_2d.toml");
+    let mut scene = common::load("split_tank_2d.toml");
     if std::env::var_os("SPLIT_LONG").is_none() {
         scene.resolution.dx = 0.04;
     }
-    scene.splitting = Some(region([0.3, 0.3], [0.7, 0.7]));
     let (rho0, g, h_col, dx) = (1000.0, 9.81, 1.0, scene.resolution.dx);
     // The mothers: the initial particles in the box.
     let start = Simulation::<DVec2>::new(scene.clone());
