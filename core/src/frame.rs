@@ -61,12 +61,12 @@ pub mod lineage {
     /// The id of daughter `k` (< 8) of the particle with id `mother`
     /// (≤ [`MAX_MOTHER`], not itself a daughter); `None` otherwise.
     pub fn daughter_id(mother: u64, k: u64) -> Option<u64> {
-        (mother <= MAX_MOTHER && k < 8).then(|| DAUGHTER | (mother << 3) | k)
+        (mother <= MAX_MOTHER && k < 8).then_some(DAUGHTER | (mother << 3) | k)
     }
 
     /// The mother's id of a daughter id; `None` for any other id.
     pub fn mother_of(id: u64) -> Option<u64> {
-        (id & DAUGHTER != 0).then(|| (id & !DAUGHTER) >> 3)
+        (id & DAUGHTER != 0).then_some((id & !DAUGHTER) >> 3)
     }
 
     #[cfg(test)]
