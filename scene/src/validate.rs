@@ -51,6 +51,19 @@ impl Scene {
         self.validate_solids()?;
         self.validate_effects()?;
         self.validate_ftle()?;
+        if let Some(ob) = &self.open_boundary {
+            let d = &self.domain;
+            let support = 2.0 * self.h();
+            ob.validate(
+                self.dim,
+                (&d.min, &d.max),
+                &d.periodic,
+                (self.resolution.dx, support),
+            )?;
+        }
+        if let Some(sp) = &self.splitting {
+            sp.validate(self.dim)?;
+        }
         self.validate_run_length()
     }
 

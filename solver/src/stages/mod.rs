@@ -24,8 +24,10 @@ mod ghosts;
 mod gravity;
 mod interact;
 mod neighbours;
+mod open_boundary;
 mod renormalise;
 mod shifting;
+mod splitting;
 mod wall_friction;
 mod wall_guard;
 
@@ -36,10 +38,12 @@ pub use ghosts::{mirror_ghosts, update_ghosts, Fixed, Ghosts, WallMotion};
 pub use gravity::{gravity, Gravity};
 pub use interact::{effective_viscosity, interact, Interact, InteractCoeffs};
 pub use neighbours::Neighbours;
+pub use open_boundary::{add_open_boundary, Buffers, HoldBuffers, Recycle};
 pub use renormalise::{
     min_sym_eigenvalue, renormalise, Renormalise, NEAR_SURFACE_LAMBDA, RENORM_COND_MAX,
 };
 pub use shifting::{shift, Shifting};
+pub use splitting::Split;
 pub use wall_friction::{wall_friction, WallFriction, WallLaw};
 pub use wall_guard::{wall_guard, WallGuard};
 
@@ -152,6 +156,10 @@ impl<V: Vector> Pipeline<V> {
             post.push(Box::new(MovingWallGuard(b.clone())));
         } else if has_ghosts {
             post.push(Box::new(WallGuard));
+        }
+        add_open_boundary(scene, ctx, &mut eval, &mut post);
+        if let Some(sp) = &scene.splitting {
+            post.push(Box::new(Split::new(sp.clone())));
         }
         Pipeline { eval, post }
     }
