@@ -15,7 +15,9 @@
 
 use crate::read::{Event, RecordingReader};
 use crate::ReplayError;
+use glam::DVec3;
 use sph_core::kernel::WendlandC2;
+use sph_core::{NeighborGrid, Periodicity};
 use sph_wire::ParticleRecord;
 use std::path::Path;
 
@@ -101,10 +103,27 @@ pub fn parse_line(s: &str) -> Result<Vec<[f64; 3]>, String> {
         .collect())
 }
 
+/// A frame's records with a cell grid over their positions (support 2h), so
+/// each probe visits only the particles near it: O(N + P) per frame.
+struct Indexed<'a> {
+    recs: &'a [ParticleRecord],
+    pos: Vec<DVec3>,
+    grid: NeighborGrid<DVec3>,
+}
+
+impl<'a> Indexed<'a> {
+    fn new(recs: &'a [ParticleRecord], support: f64) -> Self {
+        let pos: Vec<DVec3> = recs.iter().map(|r| DVec3::from_array(r.pos)).collect();
+        let mut grid = NeighborGrid::new(support, Periodicity::NONE);
+        grid.rebuild(&pos);
+        Self { recs, pos, grid }
+    }
+}
+
 /// The interpolated value of `f` at `x`: `(value, used_shepard)`, or `None`
 /// with no particle within the support.
 fn interpolate(
-    recs: &[ParticleRecord],
+    frame: &Indexed<'_>,
     dim: usize,
     kernel: &WendlandC2,
     x: [f64; 3],
@@ -117,27 +136,29 @@ fn interpolate(
     let mut m = [[0.0f64; 4]; 4];
     let mut rhs = [0.0f64; 4];
     let (mut sw, mut swf) = (0.0, 0.0);
-    for r in recs {
-        let d = [r.pos[0] - x[0], r.pos[1] - x[1], r.pos[2] - x[2]];
-        let d2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-        if d2 >= s2 {
-            continue;
-        }
-        let w = kernel.w(d2.sqrt()) * r.volume;
-        if !(w > 0.0 && w.is_finite()) {
-            continue;
-        }
-        let fj = f(r);
-        let basis = [1.0, d[0] / h, d[1] / h, d[2] / h];
-        for a in 0..n {
-            for b in 0..n {
-                m[a][b] += w * basis[a] * basis[b];
+    frame
+        .grid
+        .for_each_near(&frame.pos, DVec3::from_array(x), |j, xd, d2| {
+            if d2 >= s2 {
+                return;
             }
-            rhs[a] += w * fj * basis[a];
-        }
-        sw += w;
-        swf += w * fj;
-    }
+            let r = &frame.recs[j];
+            let d = (-xd).to_array(); // x_j − x
+            let w = kernel.w(d2.sqrt()) * r.volume;
+            if !(w > 0.0 && w.is_finite()) {
+                return;
+            }
+            let fj = f(r);
+            let basis = [1.0, d[0] / h, d[1] / h, d[2] / h];
+            for a in 0..n {
+                for b in 0..n {
+                    m[a][b] += w * basis[a] * basis[b];
+                }
+                rhs[a] += w * fj * basis[a];
+            }
+            sw += w;
+            swf += w * fj;
+        });
     if sw <= 0.0 {
         return None;
     }
@@ -235,7 +256,8 @@ pub fn probe(
             }
         }
         let kernel = WendlandC2::new(d, fr.header.h);
-        let recs = &fr.records;
+        let recs = Indexed::new(&fr.records, kernel.support());
+        let recs = &recs;
         let mut row = Vec::with_capacity(s.columns.len());
         for &x in points {
             let mut one = |f: &dyn Fn(&ParticleRecord) -> f64| {
@@ -332,13 +354,14 @@ mod tests {
         let f = |x: f64, y: f64| 1000.0 - 9810.0 * y + 3.0 * x;
         let recs = lattice(0.02, 40, f);
         let k = WendlandC2::new(2, 0.04);
+        let ix = Indexed::new(&recs, k.support());
         for x in [
             [0.4, 0.4, 0.0],
             [0.0, 0.3, 0.0],
             [0.3, 0.0, 0.0],
             [0.0, 0.0, 0.0],
         ] {
-            let (v, shep) = interpolate(&recs, 2, &k, x, |r| r.pressure).unwrap();
+            let (v, shep) = interpolate(&ix, 2, &k, x, |r| r.pressure).unwrap();
             assert!(!shep);
             let e = (v - f(x[0], x[1])).abs();
             assert!(e < 1e-8 * 9810.0, "{x:?}: {v} vs {} ({e})", f(x[0], x[1]));
@@ -358,11 +381,12 @@ mod tests {
     fn outside_the_support_is_empty_and_a_lone_particle_falls_back() {
         let recs = lattice(0.02, 10, |_, _| 5.0);
         let k = WendlandC2::new(2, 0.04);
-        assert!(interpolate(&recs, 2, &k, [3.0, 3.0, 0.0], |r| r.pressure).is_none());
-        let one = &recs[..1];
-        let x = [one[0].pos[0] + 0.01, one[0].pos[1], 0.0];
+        let ix = Indexed::new(&recs, k.support());
+        assert!(interpolate(&ix, 2, &k, [3.0, 3.0, 0.0], |r| r.pressure).is_none());
+        let one = Indexed::new(&recs[..1], k.support());
+        let x = [recs[0].pos[0] + 0.01, recs[0].pos[1], 0.0];
         assert_eq!(
-            interpolate(one, 2, &k, x, |r| r.pressure),
+            interpolate(&one, 2, &k, x, |r| r.pressure),
             Some((5.0, true))
         );
     }

@@ -233,6 +233,9 @@ const TOP_KEYS: &[&str] = &[
     "solid",
     "effects",
     "flow",
+    "ftle",
+    "open-boundary",
+    "splitting",
 ];
 
 /// A rejection must name the file, and a value rejection its key.
