@@ -164,3 +164,94 @@ fn composition_is_exact_for_a_linear_flow() {
     comp.reset(0);
     assert_eq!(comp.lambda_t(0), 0.0);
 }
+
+/// The same linear flow with the particle set changing halfway: the order of
+/// the particles reverses, a block of particles splits into four daughters
+/// each (at ±Δx/4, with no earlier position: `evaluate_partial` fits their
+/// interval gradient by least squares), and a stripe is reset (a new
+/// material point, `None` origin). Daughters continue their mother's product
+/// and stay exact, λ⁻T = T; reset particles count from their reset,
+/// λ⁻T = T − t_reset (the reset frame's own interval is not counted); all others are unaffected by the changes around them.
+/// Without the least-squares slope (identity for daughters) their λT is off
+/// by the last interval's strain, 0.3.
+#[test]
+fn composition_stays_exact_through_reordering_splitting_and_resets() {
+    let dx = 0.02;
+    let mut xi = lattice2(81, 81, dx, DVec2::new(-0.8, -0.8), 0.2, 11);
+    let at = |xi: &[DVec2], t: f64| -> Vec<DVec2> {
+        xi.iter()
+            .map(|p| DVec2::new(p.x * t.exp(), p.y * (-t).exp()))
+            .collect()
+    };
+    let mut ig = IntervalGradients::<DVec2>::new(FtleParams::new(2.0 * dx)).expect("params");
+    let mut comp = ComposedGradients::<DVec2>::new(xi.len());
+    let mut vol = vec![dx * dx; xi.len()];
+    // kind per particle: 0 plain, 1 daughter, 2 reset at k = 5.
+    let mut kind = vec![0u8; xi.len()];
+    let mut d = Vec::new();
+    let dt = 0.3;
+    for k in 1..=10 {
+        let t0 = dt * (k - 1) as f64;
+        let t1 = dt * k as f64;
+        if k == 6 {
+            // Between the frames at t0 and t1 the particle set changes: the
+            // new frame's particle i came from `origin[i]` of the old one.
+            let old_now = at(&xi, t0);
+            let (mut nxi, mut nvol, mut nkind, mut origin, mut earlier) =
+                (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
+            let a1 = |p: DVec2| DVec2::new(p.x * t1.exp(), p.y * (-t1).exp());
+            let inv0 = |p: DVec2| DVec2::new(p.x * (-t0).exp(), p.y * t0.exp());
+            for j in (0..xi.len()).rev() {
+                let p = old_now[j];
+                if p.x.abs() < 0.1 && p.y.abs() < 0.1 {
+                    for s in [(-1.0, -1.0), (1.0, -1.0), (-1.0, 1.0), (1.0, 1.0)] {
+                        let q = p + DVec2::new(s.0, s.1) * (0.25 * dx);
+                        nxi.push(inv0(q));
+                        nvol.push(vol[j] / 4.0);
+                        nkind.push(1);
+                        origin.push(Some(j as u32));
+                        earlier.push(None);
+                    }
+                } else if (p.x - 1.0).abs() < 0.1 {
+                    nxi.push(xi[j]);
+                    nvol.push(vol[j]);
+                    nkind.push(2);
+                    origin.push(None);
+                    earlier.push(Some(p));
+                } else {
+                    nxi.push(xi[j]);
+                    nvol.push(vol[j]);
+                    nkind.push(kind[j]);
+                    origin.push(Some(j as u32));
+                    earlier.push(Some(p));
+                }
+            }
+            let now: Vec<DVec2> = nxi.iter().map(|&p| a1(p)).collect();
+            ig.evaluate_partial(&nvol, &earlier, &now, &mut d)
+                .expect("interval");
+            comp = comp.advance(&origin, &d);
+            (xi, vol, kind) = (nxi, nvol, nkind);
+        } else {
+            let (a, b) = (at(&xi, t0), at(&xi, t1));
+            ig.evaluate(&vol, &a, &b, &mut d).expect("interval");
+            comp.push(&d);
+        }
+    }
+    let mut worst = [0.0f64; 3];
+    let mut count = [0usize; 3];
+    for i in 0..xi.len() {
+        if comp.degraded(i) > 0 {
+            continue;
+        }
+        // A reset at the frame t = 1.8 counts the four intervals after it.
+        let want = if kind[i] == 2 { 3.0 - 1.8 } else { 3.0 };
+        let k = kind[i] as usize;
+        worst[k] = worst[k].max((comp.lambda_t(i) - want).abs());
+        count[k] += 1;
+    }
+    println!("valid: {count:?}, worst |λT − exact|: {worst:?}");
+    assert!(count[1] >= 16 && count[2] >= 40, "{count:?}");
+    for (k, w) in worst.iter().enumerate() {
+        assert!(*w < 1e-9, "kind {k}: λT off by {w}");
+    }
+}
