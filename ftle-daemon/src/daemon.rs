@@ -21,12 +21,14 @@
 //! The per-frame bookkeeping is [`FtleBookkeeper`], which `replay ftle` drives
 //! with frames read from an MCAP file instead of iceoryx2.
 
+use crate::composed::{BackwardMethod, Composer};
 use crate::daemon_store::{FrameRing, StoredFrame};
 use ftle::{
     Configuration, FtleEvaluator, FtleInput, FtleOutput, FtleParams, FtleVector,
     KernelConfiguration, Validity,
 };
 use glam::{DVec2, DVec3};
+use sph_core::frame::lineage;
 use sph_wire::{
     ftle_flags, kind, FrameHeader, FtleRecord, ParticleRecord, Received, Stream, StreamPublisher,
     StreamSubscriber, SubscriberRole, WireError, WireNode,
@@ -78,6 +80,8 @@ pub struct DaemonOptions {
     pub threads: usize,
     /// Periodic axes of the scene's domain (offsets use the minimum image).
     pub periodicity: sph_core::Periodicity,
+    /// FTLE⁽⁻⁾ by the direct evaluation or by composition.
+    pub backward_method: BackwardMethod,
 }
 
 /// How the daemon's input ended.
@@ -136,6 +140,7 @@ fn evaluate_direction<V: FtleVector>(
     let mut x = Vec::with_capacity(n);
     let mut p = Vec::with_capacity(n);
     let mut vol = Vec::with_capacity(n);
+    let per = &ev.params().periodicity;
     let partner_time = match &partner {
         Partner::RefPos { t0 } => *t0,
         Partner::Frame(f) => f.time(),
@@ -148,7 +153,12 @@ fn evaluate_direction<V: FtleVector>(
             Partner::Frame(f) => f
                 .find(present.id[i])
                 .filter(|&j| present.same_material_point(i, f, j))
-                .map(|j| f.pos[j]),
+                .map(|j| f.pos[j])
+                .or_else(|| {
+                    (!backward)
+                        .then(|| daughters_centre(present, i, f, per))
+                        .flatten()
+                }),
         };
         if let Some(o) = other {
             sel.push(i);
@@ -195,6 +205,38 @@ fn evaluate_direction<V: FtleVector>(
         };
     }
     Ok(res)
+}
+
+/// The later position of particle `i` of `present` that split before the
+/// `later` frame: the mass-weighted centre of its 2^D daughters there. The
+/// daughters carry exactly 1/2^D of the mother's mass each (and SPH particles
+/// keep their mass), so it is their mean, taken as offsets from the first
+/// daughter (the minimum image on periodic axes). In a linear flow it is
+/// exactly where the mother would be: the daughters sit on a square (cube)
+/// centred on her. `None` unless every daughter is there and none was reset
+/// after `present`.
+fn daughters_centre<V: FtleVector>(
+    present: &StoredFrame<V>,
+    i: usize,
+    later: &StoredFrame<V>,
+    per: &sph_core::Periodicity,
+) -> Option<V> {
+    let n = 1u64 << present.header.dim.clamp(2, 3);
+    let mut first: Option<V> = None;
+    let mut sum = V::ZERO;
+    for k in 0..n {
+        let j = later.find(lineage::daughter_id(present.id[i], k)?)?;
+        if later.reset_seq[j] > present.seq() {
+            return None;
+        }
+        let a = *first.get_or_insert(later.pos[j]);
+        sum += if per.is_none() {
+            later.pos[j] - a
+        } else {
+            per.diff(later.pos[j], a)
+        };
+    }
+    Some(first? + sum * (1.0 / n as f64))
 }
 
 /// FTLE⁽⁻⁾ of `present` with the solver's reference positions at time `t0`.
@@ -254,6 +296,10 @@ pub struct BookkeepingOptions {
     /// Smoothing length of the operator as a multiple of the frames' `h`
     /// (1 live; the kernel support is 2·h_factor·h).
     pub h_factor: f64,
+    /// FTLE⁽⁻⁾ by the direct evaluation or by composition
+    /// ([`crate::composed`]); composition always places the kernel at the
+    /// present frame, so `kernel` applies to the direct evaluation only.
+    pub backward_method: BackwardMethod,
 }
 
 impl BookkeepingOptions {
@@ -266,6 +312,7 @@ impl BookkeepingOptions {
             periodicity: sph_core::Periodicity::NONE,
             kernel: KernelConfiguration::Present,
             h_factor: 1.0,
+            backward_method: BackwardMethod::Direct,
         }
     }
 
@@ -362,6 +409,9 @@ pub struct FtleBookkeeper<V: FtleVector> {
     counts: BookkeepingCounts,
     /// id → seq of the frame of its latest reference reset.
     last_reset: std::collections::HashMap<u64, u64>,
+    /// The products of frame-to-frame gradients, with
+    /// [`BackwardMethod::Composed`].
+    composer: Option<Composer<V>>,
 }
 
 impl<V: FtleVector> FtleBookkeeper<V> {
@@ -380,7 +430,12 @@ impl<V: FtleVector> FtleBookkeeper<V> {
             KernelConfiguration::Present => None,
             _ => Some(make(params)?),
         };
+        let composer = match opts.backward_method {
+            BackwardMethod::Direct => None,
+            BackwardMethod::Composed => Some(Composer::new(params, opts.backward_window)?),
+        };
         Ok(Self {
+            composer,
             opts: *opts,
             ring: FrameRing::new(cap),
             ev,
@@ -417,17 +472,23 @@ impl<V: FtleVector> FtleBookkeeper<V> {
         let Some(present) = self.ring.back(0) else {
             return Ok(());
         };
-        let partner = match self.opts.backward_window {
-            None => Partner::RefPos { t0 },
-            Some(w) => {
-                let back = w.min(self.ring.len() - 1);
-                match self.ring.back(back) {
-                    Some(f) => Partner::Frame(f),
-                    None => Partner::RefPos { t0 },
-                }
-            }
+        let back = self
+            .opts
+            .backward_window
+            .map(|w| w.min(self.ring.len() - 1));
+        let b = if let Some(c) = self.composer.as_mut() {
+            c.on_frame(self.ring.back(1), present)?;
+            let partner_time = back
+                .and_then(|k| self.ring.back(k))
+                .map_or(t0, StoredFrame::time);
+            c.backward(present.len(), present.time() - partner_time, back)
+        } else {
+            let partner = match back.and_then(|k| self.ring.back(k)) {
+                Some(f) => Partner::Frame(f),
+                None => Partner::RefPos { t0 },
+            };
+            evaluate_direction(&mut self.ev, &mut self.out, present, partner, true)?
         };
-        let b = evaluate_direction(&mut self.ev, &mut self.out, present, partner, true)?;
         emit(FtleMessage {
             frame: present,
             result: &b,
@@ -462,6 +523,7 @@ impl<V: FtleVector> State<V> {
         let book = BookkeepingOptions {
             backward_window: opts.backward_window,
             periodicity: opts.periodicity,
+            backward_method: opts.backward_method,
             ..BookkeepingOptions::new(opts.forward_lag)
         };
         Ok(Self {
@@ -620,6 +682,10 @@ pub struct Cli {
     /// A periodic axis of the domain, `AXIS=LO:HI` with AXIS x, y or z (repeatable).
     #[arg(long = "periodic", value_parser = parse_periodic)]
     pub periodic: Vec<(usize, f64, f64)>,
+    /// FTLE⁽⁻⁾ method: `direct` (the paper's eqs. 16–18) or `composed` (the
+    /// product of frame-to-frame gradients: no saturation at long windows).
+    #[arg(long, default_value = "direct")]
+    pub backward_method: BackwardMethod,
 }
 
 fn parse_periodic(s: &str) -> Result<(usize, f64, f64), String> {
@@ -654,6 +720,7 @@ pub fn run_cli(cli: Cli) -> Result<u8, DaemonError> {
         forward_lag: cli.forward_lag.max(1),
         ready_timeout: Duration::from_secs_f64(cli.ready_timeout.max(0.0)),
         threads: cli.threads,
+        backward_method: cli.backward_method,
         periodicity: {
             let mut p = sph_core::Periodicity::NONE;
             for (k, lo, hi) in cli.periodic {

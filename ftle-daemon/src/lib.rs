@@ -7,5 +7,6 @@
 //! recomputes FTLE offline with the same code.
 #![warn(missing_docs)]
 
+pub mod composed;
 pub mod daemon;
 pub mod daemon_store;

@@ -67,28 +67,73 @@ impl<V: FtleVector> IntervalGradients<V> {
         out: &mut Vec<IntervalGradient<V::Matrix>>,
     ) -> Result<(), FtleEvaluateError> {
         self.check(volume, earlier.len(), now)?;
-        self.run(volume, &|j| Some(earlier[j]), now, out);
+        self.run(volume, earlier, now, out);
         Ok(())
     }
 
-    /// As [`IntervalGradients::evaluate`], for a frame in which some
-    /// particles have no earlier position (`None`: a split daughter, whose
-    /// mother's product it continues). A neighbour without an earlier
-    /// position is left out of the sums, which keeps the renormalised
-    /// estimate exact for a linear map. A particle without one gets the
-    /// kernel-weighted least-squares slope of `x_earlier` over `x_now` among
-    /// its neighbours that have one, `D = C S⁻¹` with
-    /// `C = Σ w (x'_j − x̄')⊗(x_j − x̄)`, `S = Σ w (x_j − x̄)⊗(x_j − x̄)`
-    /// (weighted means x̄, x̄'): also exact for a linear map.
-    pub fn evaluate_partial(
+    /// As [`IntervalGradients::evaluate`], for a frame whose particle set
+    /// differs from the earlier one's: `origins[i]` says where particle `i`
+    /// of `now` came from. A split daughter has no earlier position of its
+    /// own, and a whole region may split within one interval, so that its
+    /// daughters have no other neighbours: each mother's daughters stand in
+    /// the estimate as one particle at their centre (their total volume, the
+    /// mother's earlier position), which is where the mother is in a linear
+    /// flow, and each daughter takes that particle's gradient; exact for a
+    /// linear map, as for any particle. A [`Origin::New`] particle (created,
+    /// or its reference reset) takes no part and gets the identity.
+    pub fn evaluate_origins(
         &mut self,
         volume: &[f64],
-        earlier: &[Option<V>],
         now: &[V],
+        origins: &[Origin<V>],
         out: &mut Vec<IntervalGradient<V::Matrix>>,
     ) -> Result<(), FtleEvaluateError> {
-        self.check(volume, earlier.len(), now)?;
-        self.run(volume, &|j| earlier[j], now, out);
+        self.check(volume, origins.len(), now)?;
+        let per = self.params.periodicity;
+        let n = now.len();
+        let (mut x, mut e, mut v) = (
+            Vec::with_capacity(n),
+            Vec::with_capacity(n),
+            Vec::with_capacity(n),
+        );
+        // Per mother: her slot in the set, and the sum of her daughters'
+        // offsets from the first of them (the minimum image on periodic axes).
+        let mut groups: std::collections::HashMap<u32, (usize, V, f64)> =
+            std::collections::HashMap::new();
+        let mut slot: Vec<Option<usize>> = Vec::with_capacity(n);
+        for i in 0..n {
+            match origins[i] {
+                Origin::Same { earlier, .. } => {
+                    slot.push(Some(x.len()));
+                    x.push(now[i]);
+                    e.push(earlier);
+                    v.push(volume[i]);
+                }
+                Origin::Daughter { mother, earlier } => {
+                    let g = groups.entry(mother).or_insert_with(|| {
+                        x.push(now[i]);
+                        e.push(earlier);
+                        v.push(0.0);
+                        (x.len() - 1, V::ZERO, 0.0)
+                    });
+                    g.1 += diff(&per, now[i], x[g.0]);
+                    g.2 += 1.0;
+                    v[g.0] += volume[i];
+                    slot.push(Some(g.0));
+                }
+                Origin::New => slot.push(None),
+            }
+        }
+        for &(k, sum, count) in groups.values() {
+            x[k] += sum * (1.0 / count);
+        }
+        let mut tmp = Vec::new();
+        self.run(&v, &e, &x, &mut tmp);
+        out.clear();
+        out.extend(slot.iter().map(|s| match s {
+            Some(k) => tmp[*k],
+            None => none(Validity::Valid, V::Matrix::IDENTITY),
+        }));
         Ok(())
     }
 
@@ -115,10 +160,10 @@ impl<V: FtleVector> IntervalGradients<V> {
         Ok(())
     }
 
-    fn run<E: Fn(usize) -> Option<V> + Sync>(
+    fn run(
         &mut self,
         volume: &[f64],
-        earlier: &E,
+        earlier: &[V],
         now: &[V],
         out: &mut Vec<IntervalGradient<V::Matrix>>,
     ) {
@@ -130,12 +175,43 @@ impl<V: FtleVector> IntervalGradients<V> {
             max_cond: self.params.max_condition,
             vol: volume,
             now,
+            earlier,
         };
         out.clear();
-        out.par_extend((0..volume.len()).into_par_iter().map(|i| match earlier(i) {
-            Some(ei) => gradient(&ctx, earlier, ei, i),
-            None => slope(&ctx, earlier, i),
-        }));
+        out.par_extend((0..volume.len()).into_par_iter().map(|i| gradient(&ctx, i)));
+    }
+}
+
+/// Where a particle of a new frame came from in the frame before
+/// ([`IntervalGradients::evaluate_origins`], [`ComposedGradients::advance`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Origin<V> {
+    /// The same material point: index `index` there, at `earlier`.
+    Same {
+        /// Index in the frame before.
+        index: u32,
+        /// Position in the frame before.
+        earlier: V,
+    },
+    /// A daughter of the particle at index `mother` there, which was at `earlier`.
+    Daughter {
+        /// The mother's index in the frame before.
+        mother: u32,
+        /// The mother's position in the frame before.
+        earlier: V,
+    },
+    /// A new material point (created, or its reference reset by eq. 19).
+    New,
+}
+
+impl<V> Origin<V> {
+    /// The index of the product this particle continues.
+    pub fn index(&self) -> Option<u32> {
+        match self {
+            Origin::Same { index, .. } => Some(*index),
+            Origin::Daughter { mother, .. } => Some(*mother),
+            Origin::New => None,
+        }
     }
 }
 
@@ -146,6 +222,7 @@ struct Ctx<'a, V: FtleVector> {
     max_cond: f64,
     vol: &'a [f64],
     now: &'a [V],
+    earlier: &'a [V],
 }
 
 #[inline]
@@ -164,22 +241,15 @@ fn none<M: Copy>(validity: Validity, identity: M) -> IntervalGradient<M> {
     }
 }
 
-fn gradient<V: FtleVector, E: Fn(usize) -> Option<V>>(
-    c: &Ctx<'_, V>,
-    earlier: &E,
-    ei: V,
-    i: usize,
-) -> IntervalGradient<V::Matrix> {
+fn gradient<V: FtleVector>(c: &Ctx<'_, V>, i: usize) -> IntervalGradient<V::Matrix> {
     let id = V::Matrix::IDENTITY;
+    let ei = c.earlier[i];
     if !(c.now[i].is_finite_vec() && ei.is_finite_vec()) {
         return none(Validity::NonFinite, id);
     }
     let (mut m, mut b) = (V::Matrix::ZERO, V::Matrix::ZERO);
     let (mut n_nb, mut n_coinc) = (0u32, 0u32);
     c.grid.for_each_neighbor(c.now, i, |j, xij, r2| {
-        let Some(ej) = earlier(j) else {
-            return;
-        };
         n_nb += 1;
         if r2 == 0.0 {
             n_coinc += 1;
@@ -187,7 +257,7 @@ fn gradient<V: FtleVector, E: Fn(usize) -> Option<V>>(
         }
         let g = xij * (c.kernel.dw_over_r(r2.sqrt()) * c.vol[j]);
         m += (-xij).outer(g);
-        b += diff(&c.per, ej, ei).outer(g);
+        b += diff(&c.per, c.earlier[j], ei).outer(g);
     });
     if n_nb == 0 {
         return none(Validity::Isolated, id);
@@ -217,71 +287,6 @@ fn gradient<V: FtleVector, E: Fn(usize) -> Option<V>>(
     }
 }
 
-/// The least-squares slope for a particle without an earlier position (see
-/// [`IntervalGradients::evaluate_partial`]). Offsets are taken from the
-/// particle (present) and from the first neighbour's earlier position
-/// (earlier), so that periodic axes use the minimum image.
-fn slope<V: FtleVector, E: Fn(usize) -> Option<V>>(
-    c: &Ctx<'_, V>,
-    earlier: &E,
-    i: usize,
-) -> IntervalGradient<V::Matrix> {
-    let id = V::Matrix::IDENTITY;
-    if !c.now[i].is_finite_vec() {
-        return none(Validity::NonFinite, id);
-    }
-    // First pass: weights and weighted means of the offsets.
-    let (mut sw, mut mx, mut mp) = (0.0, V::ZERO, V::ZERO);
-    let mut anchor: Option<V> = None;
-    let mut n_nb = 0u32;
-    let mut finite = true;
-    c.grid.for_each_neighbor(c.now, i, |j, xij, r2| {
-        let Some(ej) = earlier(j) else {
-            return;
-        };
-        finite &= ej.is_finite_vec();
-        let a = *anchor.get_or_insert(ej);
-        let w = c.kernel.w(r2.sqrt()) * c.vol[j];
-        n_nb += 1;
-        sw += w;
-        mx += (-xij) * w;
-        mp += diff(&c.per, ej, a) * w;
-    });
-    if n_nb == 0 {
-        return none(Validity::Isolated, id);
-    }
-    let (Some(a), true) = (anchor, finite && sw > 0.0) else {
-        return none(Validity::NonFinite, id);
-    };
-    let (mx, mp) = (mx * (1.0 / sw), mp * (1.0 / sw));
-    let (mut cm, mut sm) = (V::Matrix::ZERO, V::Matrix::ZERO);
-    c.grid.for_each_neighbor(c.now, i, |j, xij, r2| {
-        let Some(ej) = earlier(j) else {
-            return;
-        };
-        let w = c.kernel.w(r2.sqrt()) * c.vol[j];
-        let dx = -xij - mx;
-        cm += (diff(&c.per, ej, a) - mp).outer(dx * w);
-        sm += dx.outer(dx * w);
-    });
-    if !(cm.is_finite_mat() && sm.is_finite_mat()) {
-        return none(Validity::NonFinite, id);
-    }
-    if V::max_abs(&sm) == 0.0 {
-        return none(Validity::NoPartner, id);
-    }
-    if condition_frobenius::<V>(&sm) <= c.max_cond {
-        let d = cm.mul_mat(&sm.inverse());
-        if d.is_finite_mat() {
-            return IntervalGradient {
-                d,
-                validity: Validity::Valid,
-            };
-        }
-    }
-    none(Validity::IllConditioned, id)
-}
-
 /// One particle's composed gradient `G = ∂X/∂x`, stored as `(G / s, ln s)`
 /// with `s` the largest absolute entry of `G`, so that `e^{λT}` never
 /// overflows; with the count of factors that were not `Valid`.
@@ -290,12 +295,19 @@ pub struct Product<M> {
     g: M,
     ln_scale: f64,
     degraded: u32,
+    worst: Validity,
 }
 
 impl<M: Copy> Product<M> {
     /// Intervals since the start of this product whose gradient was not `Valid`.
     pub fn degraded(&self) -> u32 {
         self.degraded
+    }
+
+    /// The worst validity among its factors (`Valid` when none was degraded;
+    /// `NonFinite` when a product itself broke down).
+    pub fn worst(&self) -> Validity {
+        self.worst
     }
 }
 
@@ -311,6 +323,7 @@ pub fn identity<V: FtleVector>() -> Product<V::Matrix> {
         g: V::Matrix::IDENTITY,
         ln_scale: 0.0,
         degraded: 0,
+        worst: Validity::Valid,
     }
 }
 
@@ -321,6 +334,11 @@ pub fn times<V: FtleVector>(
     d: &IntervalGradient<V::Matrix>,
 ) -> Product<V::Matrix> {
     let degraded = p.degraded + u32::from(d.validity != Validity::Valid);
+    let worst = if d.validity.code() > p.worst.code() {
+        d.validity
+    } else {
+        p.worst
+    };
     let q = p.g.mul_mat(&d.d);
     let s = V::max_abs(&q);
     if s.is_finite() && s > 0.0 {
@@ -328,10 +346,12 @@ pub fn times<V: FtleVector>(
             g: q * (1.0 / s),
             ln_scale: p.ln_scale + s.ln(),
             degraded,
+            worst,
         }
     } else {
         Product {
             degraded: degraded + 1,
+            worst: Validity::NonFinite,
             ..identity::<V>()
         }
     }
@@ -375,20 +395,22 @@ impl<V: FtleVector> ComposedGradients<V> {
             .for_each(|(p, d)| *p = times::<V>(p, d));
     }
 
-    /// The products of the next frame, whose particle order may differ:
-    /// particle `i` of that frame continues product `origin[i]` of this one
-    /// (itself, or for a split daughter its mother) times `d[i]`, or starts
-    /// at `G = I` with `None` (a new material point: created, or its
-    /// reference reset by eq. 19).
-    pub fn advance(&self, origin: &[Option<u32>], d: &[IntervalGradient<V::Matrix>]) -> Self {
+    /// The products of the next frame, whose particle set may differ:
+    /// particle `i` of that frame continues the product of
+    /// `origin[i].index()` of this one (itself, or for a split daughter its
+    /// mother) times `d[i]`, or starts at `G = I` ([`Origin::New`]: created,
+    /// or its reference reset by eq. 19).
+    pub fn advance(&self, origin: &[Origin<V>], d: &[IntervalGradient<V::Matrix>]) -> Self {
         assert_eq!(d.len(), origin.len(), "one interval gradient per particle");
         let p = origin
             .par_iter()
             .zip(d.par_iter())
-            .map(|(o, d)| match o.and_then(|j| self.p.get(j as usize)) {
-                Some(p) => times::<V>(p, d),
-                None => identity::<V>(),
-            })
+            .map(
+                |(o, d)| match o.index().and_then(|j| self.p.get(j as usize)) {
+                    Some(p) => times::<V>(p, d),
+                    None => identity::<V>(),
+                },
+            )
             .collect();
         Self { p }
     }

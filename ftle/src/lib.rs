@@ -44,7 +44,7 @@ mod evaluator;
 pub mod linalg;
 mod params;
 
-pub use compose::{ComposedGradients, IntervalGradient, IntervalGradients, Product};
+pub use compose::{ComposedGradients, IntervalGradient, IntervalGradients, Origin, Product};
 pub use evaluator::FtleEvaluator;
 pub use linalg::{sym_eigenvalues_2x2, sym_eigenvalues_3x3, FtleVector};
 pub use params::{

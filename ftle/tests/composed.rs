@@ -18,7 +18,7 @@
 mod common;
 
 use common::*;
-use ftle::{ComposedGradients, FtleParams, IntervalGradients};
+use ftle::{ComposedGradients, FtleParams, IntervalGradients, Origin};
 use glam::{DMat2, DVec2};
 use sph_core::flows::AnalyticFlow;
 
@@ -166,14 +166,15 @@ fn composition_is_exact_for_a_linear_flow() {
 }
 
 /// The same linear flow with the particle set changing halfway: the order of
-/// the particles reverses, a block of particles splits into four daughters
-/// each (at ±Δx/4, with no earlier position: `evaluate_partial` fits their
-/// interval gradient by least squares), and a stripe is reset (a new
-/// material point, `None` origin). Daughters continue their mother's product
+/// the particles reverses, a block of particles (wider than the kernel
+/// support, so inner daughters have only daughters around them) splits into
+/// four daughters each (at ±Δx/4, with no earlier position of their own:
+/// `evaluate_origins` lets each family stand as one particle at its centre),
+/// and a stripe is reset (a new material point). Daughters continue their mother's product
 /// and stay exact, λ⁻T = T; reset particles count from their reset,
 /// λ⁻T = T − t_reset (the reset frame's own interval is not counted); all others are unaffected by the changes around them.
-/// Without the least-squares slope (identity for daughters) their λT is off
-/// by the last interval's strain, 0.3.
+/// Without the family stand-in (identity for daughters) their λT is off by
+/// the split interval's strain, 0.3.
 #[test]
 fn composition_stays_exact_through_reordering_splitting_and_resets() {
     let dx = 0.02;
@@ -197,8 +198,8 @@ fn composition_stays_exact_through_reordering_splitting_and_resets() {
             // Between the frames at t0 and t1 the particle set changes: the
             // new frame's particle i came from `origin[i]` of the old one.
             let old_now = at(&xi, t0);
-            let (mut nxi, mut nvol, mut nkind, mut origin, mut earlier) =
-                (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
+            let (mut nxi, mut nvol, mut nkind, mut origin) =
+                (Vec::new(), Vec::new(), Vec::new(), Vec::new());
             let a1 = |p: DVec2| DVec2::new(p.x * t1.exp(), p.y * (-t1).exp());
             let inv0 = |p: DVec2| DVec2::new(p.x * (-t0).exp(), p.y * t0.exp());
             for j in (0..xi.len()).rev() {
@@ -209,25 +210,28 @@ fn composition_stays_exact_through_reordering_splitting_and_resets() {
                         nxi.push(inv0(q));
                         nvol.push(vol[j] / 4.0);
                         nkind.push(1);
-                        origin.push(Some(j as u32));
-                        earlier.push(None);
+                        origin.push(Origin::Daughter {
+                            mother: j as u32,
+                            earlier: p,
+                        });
                     }
                 } else if (p.x - 1.0).abs() < 0.1 {
                     nxi.push(xi[j]);
                     nvol.push(vol[j]);
                     nkind.push(2);
-                    origin.push(None);
-                    earlier.push(Some(p));
+                    origin.push(Origin::New);
                 } else {
                     nxi.push(xi[j]);
                     nvol.push(vol[j]);
                     nkind.push(kind[j]);
-                    origin.push(Some(j as u32));
-                    earlier.push(Some(p));
+                    origin.push(Origin::Same {
+                        index: j as u32,
+                        earlier: p,
+                    });
                 }
             }
             let now: Vec<DVec2> = nxi.iter().map(|&p| a1(p)).collect();
-            ig.evaluate_partial(&nvol, &earlier, &now, &mut d)
+            ig.evaluate_origins(&nvol, &now, &origin, &mut d)
                 .expect("interval");
             comp = comp.advance(&origin, &d);
             (xi, vol, kind) = (nxi, nvol, nkind);

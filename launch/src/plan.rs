@@ -188,6 +188,7 @@ impl Plan {
             if let Some(w) = win.backward_window {
                 args.extend(["--backward-window".into(), w.to_string()]);
             }
+            args.extend(["--backward-method".into(), win.method.name().into()]);
             for p in &facts.periodic {
                 args.extend(["--periodic".into(), p.clone()]);
             }
@@ -264,6 +265,8 @@ pub struct FtleWindows {
     pub backward_window: Option<usize>,
     /// The scene's output interval (s): T = frames × interval.
     pub output_interval: f64,
+    /// FTLE⁽⁻⁾ method: `--ftle-method`, else the scene's.
+    pub method: sph_scene::ftle::FtleMethod,
 }
 
 impl FtleWindows {
@@ -300,6 +303,7 @@ impl FtleWindows {
             forward_lag,
             backward_window,
             output_interval: iv,
+            method: opts.ftle_method.unwrap_or(facts.ftle_method),
         })
     }
 
@@ -367,6 +371,7 @@ fn recorder_args(
                 .map(|w| w.to_string())
                 .unwrap_or_else(|| "solver-ref-pos".into()),
         ),
+        ("ftle_backward_method", win.method.name().to_string()),
         (
             "backward_horizon_s",
             win.backward_horizon()
@@ -561,6 +566,21 @@ mod tests {
                 .starts_with("--forward-horizon: 0.12 s is 2.4000 output intervals"),
             "{e}"
         );
+        // The FTLE⁻ method: direct unless asked, passed on and recorded.
+        assert_eq!(
+            at(&p.procs[1].args, "--backward-method").as_deref(),
+            Some("direct")
+        );
+        let p = plan_for(&["launch", "s.toml", "--ftle-method", "composed"], ALL).unwrap();
+        assert_eq!(
+            at(&p.procs[1].args, "--backward-method").as_deref(),
+            Some("composed")
+        );
+        assert_eq!(
+            meta(&p, "ftle_backward_method").as_deref(),
+            Some("composed")
+        );
+        assert!(LaunchOptions::try_parse_from(["launch", "--ftle-method", "grid"]).is_err());
         let e = plan_for(&["launch", "s.toml", "--forward-lag", "0"], ALL).unwrap_err();
         assert!(e.to_string().contains("--forward-lag"), "{e}");
         assert!(LaunchOptions::try_parse_from([

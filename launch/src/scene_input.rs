@@ -124,6 +124,8 @@ pub struct SceneFacts {
     pub forward_lag: usize,
     /// The scene's sliding FTLE⁽⁻⁾ window in frames, if it names one.
     pub backward_window: Option<usize>,
+    /// The scene's FTLE⁽⁻⁾ method (`ftle.method`).
+    pub ftle_method: sph_scene::ftle::FtleMethod,
     /// The scene has a body (its states are published and recorded).
     pub bodies: bool,
 }
@@ -170,6 +172,7 @@ impl SceneFacts {
             h_over_dx: s.resolution.h_over_dx,
             forward_lag,
             backward_window,
+            ftle_method: s.ftle.method.unwrap_or_default(),
             bodies: s.has_bodies(),
         })
     }

@@ -63,6 +63,11 @@ pub enum Command {
         /// Operator smoothing length as a multiple of the recorded h.
         #[arg(long, default_value_t = 1.0)]
         h_factor: f64,
+        /// FTLE⁽⁻⁾ method: `direct` (eqs. 16–18) or `composed` (product of
+        /// frame-to-frame gradients, no long-window saturation); default: the
+        /// live run's.
+        #[arg(long)]
+        method: Option<ftle_daemon::composed::BackwardMethod>,
         /// Write only the FTLE channels (no copy of /particles).
         #[arg(long)]
         ftle_only: bool,
@@ -117,6 +122,10 @@ pub enum Command {
         /// Operator smoothing length as a multiple of the recorded h.
         #[arg(long, default_value_t = 1.0)]
         h_factor: f64,
+        /// FTLE⁽⁻⁾ method: `direct` (eqs. 16–18) or `composed` (product of
+        /// frame-to-frame gradients, no long-window saturation).
+        #[arg(long, default_value = "direct")]
+        method: ftle_daemon::composed::BackwardMethod,
         /// Output directory.
         #[arg(short, long)]
         output: PathBuf,
@@ -181,6 +190,7 @@ pub fn run(cli: Cli) -> Result<(), ReplayError> {
             forward_horizon,
             kernel,
             h_factor,
+            method,
             ftle_only,
             threads,
         } => {
@@ -201,16 +211,18 @@ pub fn run(cli: Cli) -> Result<(), ReplayError> {
                     Kernel::Reference => KernelConfiguration::Reference,
                 },
                 h_factor,
+                method,
                 copy_particles: !ftle_only,
                 threads,
                 ..ReplayOptions::default()
             };
             let s = crate::replay_ftle(&file, &output, &opts)?;
             eprintln!(
-                "replay: {} frames ({} particles) -> {} FTLE- and {} FTLE+ frames in {}, window {}, lag {}, {:?} kernel, h x{}; ring peak {:.1} MB, peak RSS {:.1} MB, {:.2} s ({:.2} s evaluating)",
+                "replay: {} frames ({} particles) -> {} FTLE- ({}) and {} FTLE+ frames in {}, window {}, lag {}, {:?} kernel, h x{}; ring peak {:.1} MB, peak RSS {:.1} MB, {:.2} s ({:.2} s evaluating)",
                 s.frames,
                 s.particles,
                 s.backward,
+                s.params.backward_method.name(),
                 s.forward,
                 output.display(),
                 s.params
@@ -266,6 +278,7 @@ pub fn run(cli: Cli) -> Result<(), ReplayError> {
             frame,
             threshold,
             h_factor,
+            method,
             output,
         } => {
             let o = StudyOptions {
@@ -273,6 +286,7 @@ pub fn run(cli: Cli) -> Result<(), ReplayError> {
                 frame,
                 threshold,
                 h_factor,
+                method,
                 width: 900,
             };
             let (rows, md) = crate::study_windows(&file, &output, &o)?;

@@ -4,6 +4,7 @@ use crate::read::{Event, RecordingReader};
 use crate::run_meta::RunMeta;
 use crate::ReplayError;
 use ftle::{FtleVector, KernelConfiguration};
+use ftle_daemon::composed::BackwardMethod;
 use ftle_daemon::daemon::{BookkeepingOptions, DaemonError, FtleBookkeeper, FtleMessage};
 use glam::{DVec2, DVec3};
 use recorder::{McapSink, WriterOptions, TOPIC_FTLE_BACKWARD, TOPIC_FTLE_FORWARD, TOPIC_PARTICLES};
@@ -53,6 +54,8 @@ pub struct ReplayOptions {
     pub kernel: KernelConfiguration,
     /// Operator smoothing length as a multiple of the recorded h.
     pub h_factor: f64,
+    /// FTLE⁽⁻⁾ by the direct evaluation or by composition; `None` = the live run's.
+    pub method: Option<BackwardMethod>,
     /// Periodic axes; `None` = from the attached scene.
     pub periodicity: Option<sph_core::Periodicity>,
     /// Copy `/particles` (and their headers) into the output, so it is a
@@ -72,6 +75,7 @@ impl Default for ReplayOptions {
             forward_horizon: None,
             kernel: KernelConfiguration::Present,
             h_factor: 1.0,
+            method: None,
             periodicity: None,
             copy_particles: true,
             threads: 0,
@@ -203,6 +207,7 @@ pub fn resolve_params(
         periodicity: opts.periodicity.unwrap_or_else(|| meta.periodicity()),
         kernel: opts.kernel,
         h_factor: opts.h_factor,
+        backward_method: opts.method.unwrap_or_else(|| meta.backward_method()),
     })
 }
 
@@ -251,6 +256,10 @@ pub fn replay_ftle(
             .unwrap_or_else(|| "solver-ref-pos".into()),
     );
     rmeta.insert("kernel".into(), format!("{:?}", params.kernel));
+    rmeta.insert(
+        "ftle_backward_method".into(),
+        params.backward_method.name().into(),
+    );
     rmeta.insert("h_factor".into(), params.h_factor.to_string());
     rmeta.insert(
         "particles".into(),
@@ -265,7 +274,11 @@ pub fn replay_ftle(
         let mut m = m.clone();
         if name == "run" {
             // The output describes the replayed FTLE.
-            for k in ["forward_lag_frames", "backward_window_frames"] {
+            for k in [
+                "forward_lag_frames",
+                "backward_window_frames",
+                "ftle_backward_method",
+            ] {
                 if let Some(v) = rmeta.get(k) {
                     m.insert(k.into(), v.clone());
                 }

@@ -36,6 +36,14 @@ impl RunMeta {
             .and_then(|v| v.parse().ok())
     }
 
+    /// The live FTLE⁽⁻⁾ method (`ftle_backward_method`; direct if absent, as
+    /// in recordings made before composition existed).
+    pub fn backward_method(&self) -> ftle_daemon::composed::BackwardMethod {
+        self.run("ftle_backward_method")
+            .and_then(ftle_daemon::composed::BackwardMethod::from_name)
+            .unwrap_or_default()
+    }
+
     /// A key of metadata `run`.
     pub fn run(&self, key: &str) -> Option<&str> {
         self.metadata.get("run")?.get(key).map(String::as_str)

@@ -12,7 +12,8 @@ use crate::render::{draw, Field, RenderOptions};
 use crate::run_meta::RunMeta;
 use crate::{io_err, ReplayError};
 use ftle::{FtleEvaluator, FtleParams, FtleVector};
-use ftle_daemon::daemon::{against_frame, DirectionResult};
+use ftle_daemon::composed::{BackwardMethod, Composer};
+use ftle_daemon::daemon::{against_frame, DaemonError, DirectionResult};
 use ftle_daemon::daemon_store::{FrameRing, StoredFrame};
 use glam::{DVec2, DVec3};
 use sph_wire::{FrameHeader, ParticleRecord};
@@ -32,6 +33,9 @@ pub struct StudyOptions {
     pub h_factor: f64,
     /// Image width.
     pub width: u32,
+    /// FTLE⁽⁻⁾ by the direct evaluation or by composition (every recorded
+    /// frame between the window's ends is then used).
+    pub method: BackwardMethod,
 }
 
 /// One row of the table.
@@ -76,6 +80,41 @@ fn stats(r: &DirectionResult, threshold: f64) -> (f64, f64, f64, f64, usize) {
 struct Study<V: FtleVector> {
     ring: FrameRing<V>,
     last: Option<(FrameHeader, Vec<ParticleRecord>)>,
+    /// With [`BackwardMethod::Composed`]: the frame-to-frame products.
+    composer: Option<Composer<V>>,
+}
+
+impl<V: FtleVector> Study<V> {
+    fn new(cap: usize) -> Self {
+        Self {
+            ring: FrameRing::new(cap),
+            last: None,
+            composer: None,
+        }
+    }
+
+    fn push(
+        &mut self,
+        header: FrameHeader,
+        records: Vec<ParticleRecord>,
+        o: &StudyOptions,
+        meta: &RunMeta,
+    ) -> Result<(), DaemonError> {
+        self.ring.push(StoredFrame::from_records(header, &records));
+        if o.method == BackwardMethod::Composed {
+            if self.composer.is_none() {
+                let params =
+                    FtleParams::new(header.h * o.h_factor).with_periodicity(meta.periodicity());
+                let keep = o.windows.iter().copied().max().unwrap_or(1);
+                self.composer = Some(Composer::new(params, Some(keep))?);
+            }
+            if let (Some(c), Some(present)) = (self.composer.as_mut(), self.ring.back(0)) {
+                c.on_frame(self.ring.back(1), present)?;
+            }
+        }
+        self.last = Some((header, records));
+        Ok(())
+    }
 }
 
 /// Run the study on `input`, writing `DIR/window_W.png` and `DIR/windows.md`.
@@ -93,14 +132,8 @@ pub fn study_windows(
     let mut reader = RecordingReader::open(input)?;
     let mut meta = RunMeta::default();
     let cap = o.windows.iter().copied().max().unwrap_or(1) + 1;
-    let mut s2 = Study::<DVec2> {
-        ring: FrameRing::new(cap),
-        last: None,
-    };
-    let mut s3 = Study::<DVec3> {
-        ring: FrameRing::new(cap),
-        last: None,
-    };
+    let mut s2 = Study::<DVec2>::new(cap);
+    let mut s3 = Study::<DVec3>::new(cap);
     let mut dim = 0;
     while let Some(ev) = reader.next_event()? {
         match ev {
@@ -108,16 +141,8 @@ pub fn study_windows(
                 dim = f.header.dim;
                 let stop = o.frame == Some(f.header.index);
                 match dim {
-                    3 => {
-                        s3.ring
-                            .push(StoredFrame::from_records(f.header, &f.records));
-                        s3.last = Some((f.header, f.records));
-                    }
-                    _ => {
-                        s2.ring
-                            .push(StoredFrame::from_records(f.header, &f.records));
-                        s2.last = Some((f.header, f.records));
-                    }
+                    3 => s3.push(f.header, f.records, o, &meta)?,
+                    _ => s2.push(f.header, f.records, o, &meta)?,
                 }
                 if stop {
                     break;
@@ -180,7 +205,10 @@ fn evaluate<V: FtleVector>(
                 ),
             });
         };
-        let r = against_frame(&mut ev, present, partner)?;
+        let r = match &s.composer {
+            Some(c) => c.backward(present.len(), present.time() - partner.time(), Some(w)),
+            None => against_frame(&mut ev, present, partner)?,
+        };
         results.push((w, r));
     }
     // One colour range for all windows, so the pictures compare.
@@ -215,8 +243,12 @@ fn evaluate<V: FtleVector>(
             });
         }
         ro.title = Some(format!(
-            "FTLE- lambda*T  frame {}  t = {:.3} s  T = {:.3} s ({} frames)",
-            header.index, header.time, r.window, w
+            "FTLE- lambda*T ({})  frame {}  t = {:.3} s  T = {:.3} s ({} frames)",
+            o.method.name(),
+            header.index,
+            header.time,
+            r.window,
+            w
         ));
         let png = dir.join(format!("window_{w}.png"));
         draw(&full, &vals, &ro).write_png(&png)?;
@@ -239,12 +271,13 @@ pub fn table(rows: &[WindowRow], o: &StudyOptions, input: &Path) -> String {
     let mut s = String::new();
     let _ = writeln!(
         s,
-        "FTLE⁻ window study of `{}` ({}), λT over matched particles:\n",
+        "FTLE⁻ window study of `{}` ({}, {} evaluation), λT over matched particles:\n",
         input.display(),
         match o.frame {
             Some(k) => format!("frame {k}"),
             None => "last frame".into(),
-        }
+        },
+        o.method.name()
     );
     let _ = writeln!(
         s,

@@ -297,6 +297,7 @@ fn png_and_the_window_study_write_pictures_and_a_table() {
         threshold: 2.0,
         h_factor: 1.0,
         width: 600,
+        method: ftle_daemon::composed::BackwardMethod::Direct,
     };
     let (rows, md) = sph_replay::study_windows(recording(), &dir, &o).expect("study");
     assert_eq!(rows.len(), 4);
@@ -308,6 +309,42 @@ fn png_and_the_window_study_write_pictures_and_a_table() {
     }
     let t = std::fs::read_to_string(md).expect("table");
     assert!(t.matches("| ").count() > 20, "{t}");
+    // The composed evaluation: over one interval it is the direct one (the
+    // same renormalised estimate with the kernel at the present frame, eq.
+    // 18), to round-off; over 2–4 intervals of this smooth flow, where
+    // neighbours stay within the support, the two agree to discretisation
+    // error (measured: see the print).
+    let cdir = dir.join("composed");
+    let oc = sph_replay::StudyOptions {
+        method: ftle_daemon::composed::BackwardMethod::Composed,
+        ..o.clone()
+    };
+    let (crows, _) = sph_replay::study_windows(recording(), &cdir, &oc).expect("composed study");
+    for (d, c) in rows.iter().zip(&crows) {
+        println!(
+            "W = {}: direct mean {:.6} max {:.6}, composed mean {:.6} max {:.6}",
+            d.frames, d.mean, d.max, c.mean, c.max
+        );
+        assert_eq!(d.matched, c.matched);
+        // Measured: mean λT within 0.5% for W = 2–4 (max within 4%, where
+        // the estimates differ most); 2% leaves room for platform round-off
+        // in the recording, and a wrong product (a factor lost or doubled)
+        // is off by 25% or more at W = 4.
+        assert!(
+            (c.mean - d.mean).abs() <= 0.02 * d.mean,
+            "W = {}: {} vs {}",
+            d.frames,
+            c.mean,
+            d.mean
+        );
+    }
+    assert!(
+        (crows[0].mean - rows[0].mean).abs() <= 1e-9 * rows[0].mean.max(1e-12)
+            && (crows[0].max - rows[0].max).abs() <= 1e-9 * rows[0].max.max(1e-12),
+        "one interval: {:?} vs {:?}",
+        crows[0],
+        rows[0]
+    );
 }
 
 /// Every prefix of a real file reads without panicking: each is either the

@@ -11,6 +11,7 @@
 //! [ftle]
 //! forward_horizon = 0.1   # FTLE⁺ of frame t uses frame t + 0.1 s
 //! backward_horizon = 0.5  # FTLE⁻ over [t − 0.5 s, t]; absent: from t0
+//! method = "composed"     # FTLE⁻ as a product of frame-to-frame gradients
 //! ```
 
 use crate::Scene;
@@ -30,6 +31,44 @@ pub struct FtleWindows {
     /// the paper's choice.
     #[serde(default)]
     pub backward_horizon: Option<f64>,
+    /// How FTLE⁽⁻⁾ is evaluated. Absent: [`FtleMethod::Direct`].
+    #[serde(default)]
+    pub method: Option<FtleMethod>,
+}
+
+/// How FTLE⁽⁻⁾ is evaluated (the daemon's `--backward-method`).
+#[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+pub enum FtleMethod {
+    /// The paper's direct evaluation (eqs. 16–18) against the reference.
+    #[default]
+    Direct,
+    /// The product of frame-to-frame gradients: no saturation once
+    /// neighbours have drifted beyond the kernel support (long windows).
+    Composed,
+}
+
+impl std::str::FromStr for FtleMethod {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "direct" => Ok(FtleMethod::Direct),
+            "composed" => Ok(FtleMethod::Composed),
+            _ => Err(format!(
+                "`{s}` is not an FTLE method: use direct or composed"
+            )),
+        }
+    }
+}
+
+impl FtleMethod {
+    /// The name the daemon and the run metadata use.
+    pub fn name(self) -> &'static str {
+        match self {
+            FtleMethod::Direct => "direct",
+            FtleMethod::Composed => "composed",
+        }
+    }
 }
 
 /// Without `ftle.forward_horizon`, FTLE⁽⁺⁾ looks this fraction of the run
@@ -173,6 +212,19 @@ mod tests {
         let s = scene("[ftle]\nforward_horizon = 2.5", 15.0, 0.5).unwrap();
         assert_eq!(s.forward_lag_frames(), 5);
         assert_eq!(s.backward_window_frames(), None);
+    }
+
+    #[test]
+    fn the_method_is_direct_unless_the_scene_names_composed() {
+        assert_eq!(scene("", 1.0, 0.02).unwrap().ftle.method, None);
+        let s = scene("[ftle]\nmethod = \"composed\"", 1.0, 0.02).unwrap();
+        assert_eq!(s.ftle.method, Some(FtleMethod::Composed));
+        let e = scene("[ftle]\nmethod = \"grid\"", 1.0, 0.02)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("method") && e.contains("composed"), "{e}");
+        assert_eq!("composed".parse(), Ok(FtleMethod::Composed));
+        assert!("Composed".parse::<FtleMethod>().is_err());
     }
 
     #[test]
