@@ -8,6 +8,13 @@
 //! on the recorder's topics, with log time = simulation time. So a layout
 //! made for a recording opens the live run too.
 //!
+//! Body states (a scene with bodies) go out as the recorder writes them too:
+//! each body's [`sph_wire::BodyState`] as JSON on `/bodies` (the time series
+//! for Foxglove's Plot panel, e.g. `/bodies{id==1}.cd`) and all poses as one
+//! `foxglove.PosesInFrame` on `/bodies/poses` (the 3D panel draws them where
+//! the bodies are). Every body message that arrives is forwarded: they are a
+//! few hundred bytes per output, and a plot needs them all.
+//!
 //! Memory: the WebSocket server queues up to `--backlog` messages per client
 //! (the `foxglove` crate's default of 1024 would be gigabytes at our frame
 //! sizes: a 300k-particle frame is 33 MB) and drops the oldest beyond that;
@@ -18,8 +25,8 @@ use foxglove::{Context, PartialMetadata, RawChannel, Schema};
 use recorder::foxglove::{point_cloud_descriptor_set, point_cloud_prefix, POINT_CLOUD_SCHEMA};
 use recorder::{TOPIC_FTLE_BACKWARD, TOPIC_FTLE_FORWARD, TOPIC_PARTICLES};
 use sph_wire::{
-    FtleRecord, ParticleRecord, Received, Stream, StreamSubscriber, SubscriberRole, WireNode,
-    WireRecord,
+    BodyRecord, BodyState, FtleRecord, ParticleRecord, Received, Stream, StreamSubscriber,
+    SubscriberRole, WireNode, WireRecord,
 };
 use std::net::IpAddr;
 use std::sync::Arc;
@@ -73,6 +80,84 @@ fn channel(context: &Arc<Context>, topic: &str) -> Result<Arc<RawChannel>, Bridg
         ))
         .build_raw()
         .map_err(|e| BridgeError::Foxglove(e.to_string()))
+}
+
+fn json_channel(
+    context: &Arc<Context>,
+    topic: &str,
+    schema_name: &str,
+    schema: &str,
+) -> Result<Arc<RawChannel>, BridgeError> {
+    context
+        .channel_builder(topic)
+        .message_encoding("json")
+        .schema(Schema::new(
+            schema_name,
+            "jsonschema",
+            schema.as_bytes().to_vec(),
+        ))
+        .build_raw()
+        .map_err(|e| BridgeError::Foxglove(e.to_string()))
+}
+
+/// The body stream: `/bodies` (one JSON state per body) and `/bodies/poses`.
+struct BodiesTopic {
+    sub: StreamSubscriber<BodyRecord>,
+    states: Arc<RawChannel>,
+    poses: Arc<RawChannel>,
+    sent: u64,
+}
+
+impl BodiesTopic {
+    fn new(node: &WireNode, context: &Arc<Context>) -> Result<Self, BridgeError> {
+        Ok(Self {
+            sub: StreamSubscriber::create(node, Stream::Bodies, SubscriberRole::LiveView(2))?,
+            states: json_channel(
+                context,
+                sph_wire::BODIES_TOPIC,
+                "sph_lcs.BodyState",
+                recorder::foxglove::BODY_STATE_JSON_SCHEMA,
+            )?,
+            poses: json_channel(
+                context,
+                sph_wire::BODY_POSES_TOPIC,
+                "foxglove.PosesInFrame",
+                recorder::foxglove::POSES_IN_FRAME_JSON_SCHEMA,
+            )?,
+            sent: 0,
+        })
+    }
+
+    /// Forward every output that arrived. Returns true when something did.
+    fn pump(&mut self) -> Result<bool, BridgeError> {
+        let mut got = false;
+        loop {
+            match self.sub.poll()? {
+                Received::Frame(s) => {
+                    got = true;
+                    let h = *s.user_header();
+                    let states: Vec<BodyState> = s.payload().iter().map(BodyState::from).collect();
+                    let t = (h.time.max(0.0) * 1e9).round() as u64;
+                    let meta = PartialMetadata { log_time: Some(t) };
+                    if self.states.has_sinks() {
+                        for st in &states {
+                            if let Ok(json) = serde_json::to_string(st) {
+                                self.states.log_with_meta(json.as_bytes(), meta);
+                            }
+                        }
+                    }
+                    if self.poses.has_sinks() {
+                        let json = recorder::foxglove::poses_in_frame_json(h.time, &states);
+                        self.poses.log_with_meta(json.as_bytes(), meta);
+                    }
+                    self.sent += 1;
+                }
+                Received::End { .. } => got = true,
+                Received::Idle | Received::PublisherLost => break,
+            }
+        }
+        Ok(got)
+    }
 }
 
 /// One stream: subscriber, channel, message buffer.
@@ -155,6 +240,7 @@ pub fn run(opts: &BridgeOptions) -> Result<(), BridgeError> {
         Topic::<FtleRecord>::new(&node, &context, Stream::FtleBackward, TOPIC_FTLE_BACKWARD)?;
     let mut fwd =
         Topic::<FtleRecord>::new(&node, &context, Stream::FtleForward, TOPIC_FTLE_FORWARD)?;
+    let mut bodies = BodiesTopic::new(&node, &context)?;
     let server = context
         .websocket_server()
         .name("sph-lcs")
@@ -167,13 +253,14 @@ pub fn run(opts: &BridgeOptions) -> Result<(), BridgeError> {
         let a = parts.pump()?;
         let b = back.pump()?;
         let c = fwd.pump()?;
-        if !(a || b || c) {
+        let d = bodies.pump()?;
+        if !(a || b || c || d) {
             node.wait_for_data(Duration::from_millis(50));
         }
     }
     eprintln!(
-        "foxglove-bridge: sent {} particle, {} FTLE-, {} FTLE+ frames",
-        parts.sent, back.sent, fwd.sent
+        "foxglove-bridge: sent {} particle, {} FTLE-, {} FTLE+ frames, {} body outputs",
+        parts.sent, back.sent, fwd.sent, bodies.sent
     );
     server.stop().wait_blocking();
     Ok(())

@@ -58,6 +58,106 @@ fn records(k: u64) -> Vec<ParticleRecord> {
         .collect()
 }
 
+/// Start the bridge on `prefix`, connect a client and subscribe (id 7) to
+/// `topic`; returns the bridge, the advertised channel and the first message
+/// `(log time, payload)`.
+fn bridge_and_first_message(
+    prefix: &str,
+    topic: &str,
+) -> (KillOnDrop, serde_json::Value, u64, Vec<u8>) {
+    let mut bridge = KillOnDrop(
+        Command::new(env!("CARGO_BIN_EXE_foxglove-bridge"))
+            .args(["--ipc-prefix", prefix, "--port", "0", "--backlog", "4"])
+            .stdin(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("bridge starts"),
+    );
+    let mut err = BufReader::new(bridge.0.stderr.take().unwrap());
+    let mut line = String::new();
+    let url = loop {
+        line.clear();
+        assert!(err.read_line(&mut line).unwrap() > 0, "bridge ended early");
+        if let Some(u) = line.split_whitespace().find(|w| w.starts_with("ws://")) {
+            break u.to_string();
+        }
+    };
+    std::thread::spawn(move || {
+        for l in err.lines().map_while(Result::ok) {
+            eprintln!("bridge: {l}");
+        }
+    });
+    let host = url.trim_start_matches("ws://");
+    assert!(host.starts_with("127.0.0.1:"), "{host}");
+    let mut s = TcpStream::connect(host).expect("connect");
+    // Frames go out every 50 ms: 20 s without one is a failure, not a slow machine.
+    s.set_read_timeout(Some(Duration::from_secs(20))).unwrap();
+    write!(
+        s,
+        "GET / HTTP/1.1\r\nHost: {host}\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n\
+         Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n\
+         Sec-WebSocket-Protocol: foxglove.sdk.v1\r\n\r\n"
+    )
+    .unwrap();
+    let mut head = Vec::new();
+    while !head.ends_with(b"\r\n\r\n") {
+        let mut b = [0u8; 1];
+        s.read_exact(&mut b).unwrap();
+        head.push(b[0]);
+    }
+    let head = String::from_utf8_lossy(&head);
+    assert!(head.starts_with("HTTP/1.1 101"), "{head}");
+    // Wait for the advertisement of the topic.
+    let channel = loop {
+        let (op, p) = read_frame(&mut s);
+        if op != 1 {
+            continue;
+        }
+        let v: serde_json::Value = serde_json::from_slice(&p).unwrap();
+        if v["op"] == "advertise" {
+            let ch = v["channels"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .find(|c| c["topic"] == topic)
+                .cloned();
+            if let Some(c) = ch {
+                break c;
+            }
+        }
+    };
+    let id = channel["id"].as_u64().unwrap();
+    send_text(
+        &mut s,
+        &format!(r#"{{"op":"subscribe","subscriptions":[{{"id":7,"channelId":{id}}}]}}"#),
+    );
+    // The first message for subscription 7. A `status` message the server
+    // sends instead (e.g. "Unknown channel ID" when the subscription was
+    // refused) fails the test at once with its text.
+    let (log_time, msg) = loop {
+        let (op, p) = read_frame(&mut s);
+        if op == 1 {
+            let v: serde_json::Value = serde_json::from_slice(&p).unwrap();
+            assert_ne!(v["op"], "status", "server status after subscribe: {v}");
+        }
+        if op == 2 && p.first() == Some(&1) {
+            let sub = u32::from_le_bytes(p[1..5].try_into().unwrap());
+            assert_eq!(sub, 7);
+            let t = u64::from_le_bytes(p[5..13].try_into().unwrap());
+            break (t, p[13..].to_vec());
+        }
+    };
+    (bridge, channel, log_time, msg)
+}
+
+/// Stop the bridge with SIGTERM; it must exit cleanly.
+fn stop_bridge(mut bridge: KillOnDrop) {
+    // SAFETY: signalling our own child.
+    unsafe { libc::kill(bridge.0.id() as i32, libc::SIGTERM) };
+    let st = bridge.0.wait().unwrap();
+    assert!(st.success(), "bridge exit {st:?}");
+}
+
 /// Kills the bridge if the test fails before stopping it.
 struct KillOnDrop(std::process::Child);
 
@@ -105,89 +205,9 @@ fn a_subscribed_client_gets_the_recorders_point_cloud_of_a_live_frame() {
         }
         pb.send_end(FrameHeader::default()).unwrap();
     });
-    let mut bridge = KillOnDrop(
-        Command::new(env!("CARGO_BIN_EXE_foxglove-bridge"))
-            .args(["--ipc-prefix", &prefix, "--port", "0", "--backlog", "4"])
-            .stdin(Stdio::null())
-            .stderr(Stdio::piped())
-            .spawn()
-            .expect("bridge starts"),
-    );
-    let mut err = BufReader::new(bridge.0.stderr.take().unwrap());
-    let mut line = String::new();
-    let url = loop {
-        line.clear();
-        assert!(err.read_line(&mut line).unwrap() > 0, "bridge ended early");
-        if let Some(u) = line.split_whitespace().find(|w| w.starts_with("ws://")) {
-            break u.to_string();
-        }
-    };
-    std::thread::spawn(move || {
-        for l in err.lines().map_while(Result::ok) {
-            eprintln!("bridge: {l}");
-        }
-    });
-    let host = url.trim_start_matches("ws://");
-    assert!(host.starts_with("127.0.0.1:"), "{host}");
-    let mut s = TcpStream::connect(host).expect("connect");
-    // Frames go out every 50 ms: 20 s without one is a failure, not a slow machine.
-    s.set_read_timeout(Some(Duration::from_secs(20))).unwrap();
-    write!(
-        s,
-        "GET / HTTP/1.1\r\nHost: {host}\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n\
-         Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n\
-         Sec-WebSocket-Protocol: foxglove.sdk.v1\r\n\r\n"
-    )
-    .unwrap();
-    let mut head = Vec::new();
-    while !head.ends_with(b"\r\n\r\n") {
-        let mut b = [0u8; 1];
-        s.read_exact(&mut b).unwrap();
-        head.push(b[0]);
-    }
-    let head = String::from_utf8_lossy(&head);
-    assert!(head.starts_with("HTTP/1.1 101"), "{head}");
-    // Wait for the advertisement of /particles.
-    let channel = loop {
-        let (op, p) = read_frame(&mut s);
-        if op != 1 {
-            continue;
-        }
-        let v: serde_json::Value = serde_json::from_slice(&p).unwrap();
-        if v["op"] == "advertise" {
-            let ch = v["channels"]
-                .as_array()
-                .unwrap()
-                .iter()
-                .find(|c| c["topic"] == "/particles")
-                .cloned();
-            if let Some(c) = ch {
-                assert_eq!(c["schemaName"], "foxglove.PointCloud");
-                assert_eq!(c["encoding"], "protobuf");
-                break c["id"].as_u64().unwrap();
-            }
-        }
-    };
-    send_text(
-        &mut s,
-        &format!(r#"{{"op":"subscribe","subscriptions":[{{"id":7,"channelId":{channel}}}]}}"#),
-    );
-    // The first message for subscription 7. A `status` message the server
-    // sends instead (e.g. "Unknown channel ID" when the subscription was
-    // refused) fails the test at once with its text.
-    let (log_time, msg) = loop {
-        let (op, p) = read_frame(&mut s);
-        if op == 1 {
-            let v: serde_json::Value = serde_json::from_slice(&p).unwrap();
-            assert_ne!(v["op"], "status", "server status after subscribe: {v}");
-        }
-        if op == 2 && p.first() == Some(&1) {
-            let sub = u32::from_le_bytes(p[1..5].try_into().unwrap());
-            assert_eq!(sub, 7);
-            let t = u64::from_le_bytes(p[5..13].try_into().unwrap());
-            break (t, p[13..].to_vec());
-        }
-    };
+    let (bridge, channel, log_time, msg) = bridge_and_first_message(&prefix, "/particles");
+    assert_eq!(channel["schemaName"], "foxglove.PointCloud");
+    assert_eq!(channel["encoding"], "protobuf");
     stop.store(true, Ordering::SeqCst);
     let (stride, data) = parse_point_cloud(&msg).expect("a PointCloud");
     assert_eq!(stride as usize, ParticleRecord::STRIDE);
@@ -200,8 +220,63 @@ fn a_subscribed_client_gets_the_recorders_point_cloud_of_a_live_frame() {
         "log time = sim time"
     );
     publisher.join().unwrap();
-    // SAFETY: signalling our own child.
-    unsafe { libc::kill(bridge.0.id() as i32, libc::SIGTERM) };
-    let st = bridge.0.wait().unwrap();
-    assert!(st.success(), "bridge exit {st:?}");
+    stop_bridge(bridge);
+}
+
+/// A scene with bodies: the client subscribed to `/bodies/poses` gets the
+/// recorder's `foxglove.PosesInFrame` for a live output, with the pose the
+/// solver published (a body moving along x at 1 m/s, turned by t rad), and
+/// `/bodies` carries the JSON state of the time series.
+#[test]
+fn a_subscribed_client_gets_the_body_poses_of_a_live_output() {
+    let prefix = format!("fgbodies_{}_", std::process::id());
+    let stop = Arc::new(AtomicBool::new(false));
+    let (p, st) = (prefix.clone(), stop.clone());
+    let publisher = std::thread::spawn(move || {
+        let mut pb =
+            sph_wire::BodyPublisher::create(&p, 0, 1, 2, 2, Duration::from_secs(5)).unwrap();
+        let t = Instant::now();
+        let mut k = 0u64;
+        while !st.load(Ordering::SeqCst) && t.elapsed() < Duration::from_secs(60) {
+            let time = k as f64 * 0.25;
+            let s = sph_wire::BodyState {
+                id: 1,
+                time,
+                pose: sph_wire::BodyPose {
+                    position: [time, 0.5, 0.0],
+                    angle: time,
+                },
+                cd: Some(2.0),
+                ..Default::default()
+            };
+            pb.publish(k, 10 * k, &[s]).unwrap();
+            k += 1;
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        pb.end(false).unwrap();
+    });
+    let (bridge, channel, log_time, msg) = bridge_and_first_message(&prefix, "/bodies/poses");
+    stop.store(true, Ordering::SeqCst);
+    assert_eq!(channel["schemaName"], "foxglove.PosesInFrame");
+    assert_eq!(channel["encoding"], "json");
+    let v: serde_json::Value = serde_json::from_slice(&msg).expect("JSON");
+    let t = log_time as f64 * 1e-9;
+    let pose = &v["poses"][0];
+    assert_eq!(v["frame_id"], recorder::foxglove::FRAME_ID);
+    assert!(
+        (pose["position"]["x"].as_f64().unwrap() - t).abs() < 1e-9,
+        "{v}"
+    );
+    assert_eq!(pose["position"]["y"].as_f64(), Some(0.5));
+    // Rotation by t about z: q = (0, 0, sin t/2, cos t/2).
+    assert!(
+        (pose["orientation"]["z"].as_f64().unwrap() - (t / 2.0).sin()).abs() < 1e-9,
+        "{v}"
+    );
+    assert!(
+        (pose["orientation"]["w"].as_f64().unwrap() - (t / 2.0).cos()).abs() < 1e-9,
+        "{v}"
+    );
+    publisher.join().unwrap();
+    stop_bridge(bridge);
 }
