@@ -43,6 +43,7 @@ pub mod compose;
 mod evaluator;
 pub mod linalg;
 mod params;
+pub mod ridges;
 
 pub use compose::{ComposedGradients, IntervalGradient, IntervalGradients, Origin, Product};
 pub use evaluator::FtleEvaluator;
