@@ -1,6 +1,10 @@
 //! LCS ridges as curves (2D): the height ridges of an FTLE field given on
 //! particles, linked into polylines.
 //!
+//! 0. **Smoothing.** `smoothing` passes of the Shepard kernel average over
+//!    2h (default one): particle FTLE is noisy at the particle scale and the
+//!    Hessian would amplify that by 1/Δx². The threshold is taken on the
+//!    values as given; the ridge test on the smoothed field.
 //! 1. **Derivatives on the particles.** The gradient `g_i` and the Hessian
 //!    `H_i` of the field σ come from the renormalised kernel derivative
 //!    (the operator's own estimate): `g_i = Σ (σ_j − σ_i) ∇W_ij ΔV_j · L_i`,
@@ -38,6 +42,10 @@ pub struct RidgeParams {
     pub quantile: f64,
     /// Polylines with fewer points are dropped.
     pub min_points: usize,
+    /// Passes of kernel (Shepard) smoothing of the field before it is
+    /// differentiated: particle FTLE is noisy at the particle scale, and the
+    /// Hessian amplifies that noise by 1/Δx².
+    pub smoothing: usize,
 }
 
 impl RidgeParams {
@@ -47,6 +55,7 @@ impl RidgeParams {
             h,
             quantile: 0.9,
             min_points: 5,
+            smoothing: 1,
         }
     }
 }
@@ -130,6 +139,27 @@ pub fn extract(
     let mut grid = NeighborGrid::<DVec2>::new(2.0 * params.h, Periodicity::NONE);
     grid.rebuild(pos);
     let ok = |j: usize| value[j].is_finite() && pos[j].is_finite_vec() && volume[j] > 0.0;
+    let mut smooth = value.to_vec();
+    for _ in 0..params.smoothing {
+        let prev = smooth.clone();
+        for i in (0..n).filter(|&i| ok(i)) {
+            let (mut sw, mut sv) = (
+                kernel.w(0.0) * volume[i],
+                kernel.w(0.0) * volume[i] * prev[i],
+            );
+            grid.for_each_neighbor(pos, i, |j, _, r2| {
+                if r2 == 0.0 || !ok(j) {
+                    return;
+                }
+                let w = kernel.w(r2.sqrt()) * volume[j];
+                sw += w;
+                sv += w * prev[j];
+            });
+            smooth[i] = sv / sw;
+        }
+    }
+    let raw = value;
+    let value = &smooth[..];
     // Renormalisation matrices and gradients.
     let mut l = vec![None::<DMat2>; n];
     let mut g = vec![DVec2::NAN; n];
@@ -153,7 +183,7 @@ pub fn extract(
     let mut points = Vec::new();
     for i in 0..n {
         let Some(li) = l[i] else { continue };
-        if value[i] < threshold || !g[i].is_finite() {
+        if raw[i] < threshold || !g[i].is_finite() {
             continue;
         }
         let mut b = DMat2::ZERO;
@@ -206,7 +236,7 @@ pub fn extract(
             points.push(RidgePoint {
                 p: pos[i] + nv * s,
                 t: DVec2::new(-nv.y, nv.x),
-                value: value[i],
+                value: raw[i],
             });
         }
     }

@@ -69,6 +69,8 @@ pub struct RenderOptions {
     /// Solids to draw (from the attached scene): bodies filled grey, walls
     /// as dark lines.
     pub bodies: Vec<Body>,
+    /// Polylines drawn over the particles in red (LCS ridges, 2D: x, y).
+    pub ridges: Vec<Vec<[f64; 2]>>,
 }
 
 impl RenderOptions {
@@ -82,6 +84,7 @@ impl RenderOptions {
             range: None,
             title: None,
             bodies: Vec::new(),
+            ridges: Vec::new(),
         }
     }
 }
@@ -320,6 +323,13 @@ pub fn draw(f: &FullFrame, vals: &[f64], o: &RenderOptions) -> Image {
         if p[i].flags & FREE_SURFACE != 0 {
             let (cx, cy) = to_px(p[i].pos);
             img.disc(cx, cy, (r * 0.45).max(0.8), [20, 20, 20]);
+        }
+    }
+    for line in &o.ridges {
+        for w in line.windows(2) {
+            let a = to_px([w[0][0], w[0][1], 0.0]);
+            let b = to_px([w[1][0], w[1][1], 0.0]);
+            img.line(a, b, 2.0, [220, 20, 20]);
         }
     }
     let bx = (margin + plot_w + 30) as i64;

@@ -105,6 +105,38 @@ pub enum Command {
         /// Image width (px).
         #[arg(long, default_value_t = 1000)]
         width: u32,
+        /// 2D FTLE: draw the LCS ridges over the particles (`replay ridges`).
+        #[arg(long)]
+        ridges: bool,
+    },
+    /// LCS ridges of one frame's FTLE as curves (2D): VTK polylines, CSV, PNG.
+    Ridges {
+        /// The recording.
+        file: PathBuf,
+        /// Frame index (default: the last frame that has the field).
+        #[arg(long)]
+        frame: Option<u64>,
+        /// ftle-backward (attracting LCS) or ftle-forward (repelling).
+        #[arg(long, default_value = "ftle-backward")]
+        field: Field,
+        /// Only values at or above this quantile can be ridges.
+        #[arg(long, default_value_t = 0.9)]
+        quantile: f64,
+        /// Drop ridges with fewer points.
+        #[arg(long, default_value_t = 5)]
+        min_points: usize,
+        /// VTK PolyData output (.vtp, ParaView).
+        #[arg(long)]
+        vtk: Option<PathBuf>,
+        /// CSV output (line,k,x,y,value).
+        #[arg(long)]
+        csv: Option<PathBuf>,
+        /// PNG of the frame with the ridges over it.
+        #[arg(long)]
+        png: Option<PathBuf>,
+        /// Image width (px).
+        #[arg(long, default_value_t = 1000)]
+        width: u32,
     },
     /// FTLE⁽⁻⁾ for several windows from one recording (Fig. 9), PNGs and a table.
     StudyWindows {
@@ -264,13 +296,65 @@ pub fn run(cli: Cli) -> Result<(), ReplayError> {
             threshold,
             slice_z,
             width,
+            ridges,
         } => {
             let mut o = RenderOptions::new(field);
             o.threshold = threshold;
             o.slice_z = slice_z;
             o.width = width.clamp(200, 8000);
-            let k = crate::render_png(&file, frame, &output, &o)?;
+            let k = if ridges {
+                let ro = crate::RidgeOptions {
+                    frame,
+                    field,
+                    quantile: 0.9,
+                    min_points: 5,
+                    vtk: None,
+                    csv: None,
+                    png: Some(output.clone()),
+                    width: o.width,
+                };
+                crate::export_ridges(&file, &ro)?.0
+            } else {
+                crate::render_png(&file, frame, &output, &o)?
+            };
             eprintln!("replay: frame {k} -> {}", output.display());
+        }
+        Command::Ridges {
+            file,
+            frame,
+            field,
+            quantile,
+            min_points,
+            vtk,
+            csv,
+            png,
+            width,
+        } => {
+            let o = crate::RidgeOptions {
+                frame,
+                field,
+                quantile,
+                min_points,
+                vtk: vtk.clone(),
+                csv: csv.clone(),
+                png: png.clone(),
+                width: width.clamp(200, 8000),
+            };
+            let (k, lines) = crate::export_ridges(&file, &o)?;
+            let points: usize = lines.iter().map(|l| l.points.len()).sum();
+            let mut to: Vec<String> = Vec::new();
+            for p in [&vtk, &csv, &png].into_iter().flatten() {
+                to.push(p.display().to_string());
+            }
+            eprintln!(
+                "replay: frame {k}: {} ridges, {points} points{}",
+                lines.len(),
+                if to.is_empty() {
+                    String::new()
+                } else {
+                    format!(" -> {}", to.join(", "))
+                }
+            );
         }
         Command::StudyWindows {
             file,

@@ -29,6 +29,7 @@ pub mod probe;
 pub mod read;
 pub mod render;
 pub mod replay;
+pub mod ridges;
 pub mod run_meta;
 pub mod study;
 pub mod vtk;
@@ -39,6 +40,7 @@ pub use probe::{probe, ProbeField, ProbeSeries};
 pub use read::{Event, Frame, RecordingReadError, RecordingReader};
 pub use render::{render_png, Field, RenderOptions};
 pub use replay::{replay_ftle, ReplayOptions, ReplaySummary, WindowSpec};
+pub use ridges::{export_ridges, RidgeOptions};
 pub use study::{study_windows, StudyOptions, WindowRow};
 pub use vtk::{export_vtk, ExportSummary};
 

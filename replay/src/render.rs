@@ -1,6 +1,6 @@
 //! `replay png`: one frame of a recording drawn with [`sph_render::draw`].
 
-use crate::assemble::Assembler;
+use crate::assemble::{Assembler, FullFrame};
 use crate::ReplayError;
 pub use sph_render::draw::{draw, values, Field, RenderOptions};
 pub use sph_render::{viridis, Image};
@@ -24,15 +24,13 @@ fn missing(field: Field, k: Option<u64>) -> String {
     }
 }
 
-/// Render frame index `frame` of `input` to `output`; `None` = the last frame
-/// that has values of the requested field (FTLE⁽⁺⁾ of the last L frames is
-/// never computed). Returns the frame index drawn.
-pub fn render_png(
+/// Frame index `frame` of `input` with its values of `field` (`None` = the
+/// last frame that has them), and the recording's scene text.
+pub fn find_frame(
     input: &Path,
     frame: Option<u64>,
-    output: &Path,
-    o: &RenderOptions,
-) -> Result<u64, ReplayError> {
+    field: Field,
+) -> Result<(FullFrame, Vec<f64>, Option<String>), ReplayError> {
     let mut a = Assembler::open(input)?;
     let content = |what: String| ReplayError::Content {
         path: input.to_path_buf(),
@@ -45,13 +43,13 @@ pub fn render_png(
         any = true;
         match frame {
             Some(k) if f.index() == k => {
-                let vals = values(&f, o.field).ok_or_else(|| content(missing(o.field, Some(k))))?;
+                let vals = values(&f, field).ok_or_else(|| content(missing(field, Some(k))))?;
                 found = Some((f, vals));
                 break;
             }
             Some(_) => {}
             None => {
-                if let Some(vals) = values(&f, o.field) {
+                if let Some(vals) = values(&f, field) {
                     found = Some((f, vals));
                 }
             }
@@ -61,14 +59,40 @@ pub fn render_png(
         return Err(content(match frame {
             Some(k) => format!("no particle frame with index {k}"),
             None if !any => "no particle frame".into(),
-            None => missing(o.field, None),
+            None => missing(field, None),
         }));
     };
+    let scene = a.meta.scene.as_ref().map(|(_, t)| t.clone());
+    Ok((f, vals, scene))
+}
+
+/// Render frame index `frame` of `input` to `output`; `None` = the last frame
+/// that has values of the requested field (FTLE⁽⁺⁾ of the last L frames is
+/// never computed). Returns the frame index drawn.
+pub fn render_png(
+    input: &Path,
+    frame: Option<u64>,
+    output: &Path,
+    o: &RenderOptions,
+) -> Result<u64, ReplayError> {
+    let (f, vals, scene) = find_frame(input, frame, o.field)?;
+    draw_frame(input, &f, &vals, scene.as_deref(), o, output)?;
+    Ok(f.index())
+}
+
+/// Draw `f` to `output`, with the bodies where the recording says they are
+/// at this frame (`/bodies`; at their scene pose when nothing was recorded).
+pub fn draw_frame(
+    input: &Path,
+    f: &FullFrame,
+    vals: &[f64],
+    scene: Option<&str>,
+    o: &RenderOptions,
+    output: &Path,
+) -> Result<(), ReplayError> {
     let mut o = o.clone();
     if o.bodies.is_empty() {
-        if let Some((_, text)) = &a.meta.scene {
-            // Each body where the recording says it is at this frame
-            // (`/bodies`); at its scene pose when nothing was recorded.
+        if let Some(text) = scene {
             let states = crate::bodies::bodies_at(input, f.particles.header.time)?;
             o.bodies = sph_scene::bodies_of_scene_at(text, |k| {
                 states
@@ -78,6 +102,6 @@ pub fn render_png(
             });
         }
     }
-    draw(&f, &vals, &o).write_png(output)?;
-    Ok(f.index())
+    draw(f, vals, &o).write_png(output)?;
+    Ok(())
 }

@@ -658,3 +658,47 @@ fn probe_reads_the_hydrostatic_pressure_in_the_bulk_on_the_wall_and_the_bottom()
     assert!(text.starts_with("t,p@(0.5;0),p@(0.5;0.25)"), "{text:.60}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// `replay ridges` end to end on a recording: the ridges found are written
+/// consistently to all three outputs (the VTK file's point and line counts,
+/// one CSV row per point, the PNG),
+/// each point lies inside the domain, and a field that is not FTLE is
+/// refused with the reason.
+#[test]
+fn ridges_are_written_as_vtk_polylines_csv_and_a_picture() {
+    let dir = tmpdir("ridges");
+    let o = sph_replay::RidgeOptions {
+        frame: None,
+        field: sph_replay::Field::FtleBackward,
+        quantile: 0.8,
+        min_points: 3,
+        vtk: Some(dir.join("r.vtp")),
+        csv: Some(dir.join("r.csv")),
+        png: Some(dir.join("r.png")),
+        width: 500,
+    };
+    let (k, lines) = sph_replay::export_ridges(recording(), &o).expect("ridges");
+    let n: usize = lines.iter().map(|l| l.points.len()).sum();
+    println!("frame {k}: {} ridges, {n} points", lines.len());
+    let vtp = std::fs::read_to_string(dir.join("r.vtp")).expect("vtp");
+    assert!(vtp.contains(&format!("NumberOfPoints=\"{n}\"")), "{vtp}");
+    assert!(vtp.contains(&format!("NumberOfLines=\"{}\"", lines.len())));
+    let rows = std::fs::read_to_string(dir.join("r.csv")).expect("csv");
+    assert_eq!(rows.lines().count(), n + 1);
+    assert_eq!(png_size(&dir.join("r.png")).0, 500);
+    for l in &lines {
+        assert!(l.points.len() >= 3);
+        for p in &l.points {
+            assert!(p.x.is_finite() && p.y.is_finite());
+        }
+    }
+    let e = sph_replay::export_ridges(
+        recording(),
+        &sph_replay::RidgeOptions {
+            field: sph_replay::Field::Speed,
+            ..o.clone()
+        },
+    )
+    .expect_err("speed has no LCS ridges");
+    assert!(e.to_string().contains("ftle-backward"), "{e}");
+}

@@ -1,0 +1,129 @@
+//! `replay ridges`: the LCS ridges of one frame's FTLE field as curves
+//! ([`ftle::ridges`], 2D): a VTK polyline file for ParaView, a CSV, and the
+//! frame's picture with the ridges drawn over it.
+
+use crate::render::{draw_frame, find_frame, Field, RenderOptions};
+use crate::{io_err, ReplayError};
+use ftle::ridges::{extract, Polyline, RidgeParams};
+use glam::DVec2;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+/// What to extract and where to write it.
+#[derive(Debug, Clone)]
+pub struct RidgeOptions {
+    /// Frame index (`None`: the last frame with the field).
+    pub frame: Option<u64>,
+    /// `FtleBackward` (attracting LCS) or `FtleForward` (repelling).
+    pub field: Field,
+    /// Only values at or above this quantile can be ridges.
+    pub quantile: f64,
+    /// Polylines with fewer points are dropped.
+    pub min_points: usize,
+    /// VTK PolyData (`.vtp`) output.
+    pub vtk: Option<PathBuf>,
+    /// CSV output: `line,k,x,y,value`.
+    pub csv: Option<PathBuf>,
+    /// PNG of the frame with the ridges over it.
+    pub png: Option<PathBuf>,
+    /// PNG width.
+    pub width: u32,
+}
+
+/// The frame's ridges, after writing the requested files; and its index.
+pub fn export_ridges(input: &Path, o: &RidgeOptions) -> Result<(u64, Vec<Polyline>), ReplayError> {
+    if !matches!(o.field, Field::FtleBackward | Field::FtleForward) {
+        return Err(ReplayError::Argument(
+            "--field: ridges are of ftle-backward (attracting) or ftle-forward (repelling)".into(),
+        ));
+    }
+    let (f, vals, scene) = find_frame(input, o.frame, o.field)?;
+    let h = &f.particles.header;
+    if h.dim != 2 {
+        return Err(ReplayError::Content {
+            path: input.to_path_buf(),
+            what: format!(
+                "frame {} is {}D: ridges as curves are 2D (in 3D they are surfaces)",
+                h.index, h.dim
+            ),
+        });
+    }
+    let recs = &f.particles.records;
+    let pos: Vec<DVec2> = recs
+        .iter()
+        .map(|r| DVec2::new(r.pos[0], r.pos[1]))
+        .collect();
+    let vol: Vec<f64> = recs.iter().map(|r| r.volume).collect();
+    let params = RidgeParams {
+        quantile: o.quantile,
+        min_points: o.min_points,
+        ..RidgeParams::new(h.h)
+    };
+    let lines =
+        extract(&pos, &vals, &vol, &params).map_err(|e| ReplayError::Argument(e.to_string()))?;
+    if let Some(p) = &o.vtk {
+        std::fs::write(p, vtp(&lines)).map_err(io_err(p))?;
+    }
+    if let Some(p) = &o.csv {
+        std::fs::write(p, csv(&lines)).map_err(io_err(p))?;
+    }
+    if let Some(p) = &o.png {
+        let mut ro = RenderOptions::new(o.field);
+        ro.width = o.width;
+        ro.ridges = lines
+            .iter()
+            .map(|l| l.points.iter().map(|q| [q.x, q.y]).collect())
+            .collect();
+        draw_frame(input, &f, &vals, scene.as_deref(), &ro, p)?;
+    }
+    Ok((h.index, lines))
+}
+
+/// VTK XML PolyData with one line cell per ridge and its values (ASCII).
+pub fn vtp(lines: &[Polyline]) -> String {
+    let n: usize = lines.iter().map(|l| l.points.len()).sum();
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "<?xml version=\"1.0\"?>\n<VTKFile type=\"PolyData\" version=\"1.0\" byte_order=\"LittleEndian\">\n  <PolyData>\n    <Piece NumberOfPoints=\"{n}\" NumberOfVerts=\"0\" NumberOfLines=\"{}\" NumberOfStrips=\"0\" NumberOfPolys=\"0\">",
+        lines.len()
+    );
+    s.push_str("      <PointData Scalars=\"ftle\">\n        <DataArray type=\"Float64\" Name=\"ftle\" format=\"ascii\">\n");
+    for l in lines {
+        for v in &l.values {
+            let _ = writeln!(s, "          {v:e}");
+        }
+    }
+    s.push_str("        </DataArray>\n      </PointData>\n      <Points>\n        <DataArray type=\"Float64\" NumberOfComponents=\"3\" format=\"ascii\">\n");
+    for l in lines {
+        for p in &l.points {
+            let _ = writeln!(s, "          {:e} {:e} 0", p.x, p.y);
+        }
+    }
+    s.push_str("        </DataArray>\n      </Points>\n      <Lines>\n        <DataArray type=\"Int64\" Name=\"connectivity\" format=\"ascii\">\n");
+    let mut k = 0usize;
+    let mut offsets = Vec::with_capacity(lines.len());
+    for l in lines {
+        let ids: Vec<String> = (k..k + l.points.len()).map(|i| i.to_string()).collect();
+        let _ = writeln!(s, "          {}", ids.join(" "));
+        k += l.points.len();
+        offsets.push(k.to_string());
+    }
+    let _ = writeln!(
+        s,
+        "        </DataArray>\n        <DataArray type=\"Int64\" Name=\"offsets\" format=\"ascii\">\n          {}\n        </DataArray>\n      </Lines>\n    </Piece>\n  </PolyData>\n</VTKFile>",
+        offsets.join(" ")
+    );
+    s
+}
+
+/// `line,k,x,y,value`, one row per point.
+pub fn csv(lines: &[Polyline]) -> String {
+    let mut s = String::from("line,k,x,y,value\n");
+    for (i, l) in lines.iter().enumerate() {
+        for (k, (p, v)) in l.points.iter().zip(&l.values).enumerate() {
+            let _ = writeln!(s, "{i},{k},{:e},{:e},{v:e}", p.x, p.y);
+        }
+    }
+    s
+}
