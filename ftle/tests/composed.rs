@@ -117,6 +117,17 @@ fn composed_gradients_remove_the_long_window_saturation_on_the_double_gyre() {
         // interior top 1% comes out 11–19% high), not in the 698 particles
         // (3.4%, 655 of them starting on or next to a wall) whose intervals
         // used the fallback.
+        // Away from the walls (more than 0.05 from one at t = 0) the ridge
+        // locations meet the 0.85: measured 0.944 at T = 10 and
+        // 0.898 at T = 15 (heights 1.060 and 1.187 of the exact: the product
+        // overshoots where the tracers are drawn into filaments).
+        let inner: Vec<usize> = (0..n)
+            .filter(|&i| x0[i].x > 0.05 && x0[i].x < 1.95 && x0[i].y > 0.05 && x0[i].y < 0.95)
+            .collect();
+        let sel = |v: &[f64]| inner.iter().map(|&i| v[i]).collect::<Vec<f64>>();
+        let (ri, oi) = ridge_metrics(&sel(&composed), &sel(&exact));
+        println!("T = {t_check}, interior: composed ratio {ri:.3} overlap {oi:.3}");
+        assert!(oi >= 0.85, "interior overlap at T = {t_check}: {oi}");
         let overlap_min = if t_check > 12.0 { 0.80 } else { 0.85 };
         assert!(
             rc >= 0.95 && oc >= overlap_min,
