@@ -48,6 +48,31 @@ pub enum Motion {
         #[serde(default)]
         phase_deg: f64,
     },
+    /// A free rigid body (2D, 3 degrees of freedom), two-way coupled with the
+    /// fluid: no law, the solver integrates its motion under the fluid's
+    /// force and torque and gravity. Its mass is ρ_b × area (per unit depth),
+    /// ρ_b from `density` or `density_ratio` × ρ0 (exactly one of them). Its
+    /// pivot (reference point) is its centre of gravity: the area centroid
+    /// plus `cog_offset`. [`Motion::at`] of a free body is the identity pose.
+    Free {
+        /// Body density ρ_b (kg/m³).
+        #[serde(default)]
+        density: Option<f64>,
+        /// Body density as a ratio of the fluid's ρ0.
+        #[serde(default)]
+        density_ratio: Option<f64>,
+        /// Offset of the centre of gravity from the area centroid (m), `dim`
+        /// entries; default none.
+        #[serde(default)]
+        cog_offset: Option<Vec<f64>>,
+        /// Initial velocity of the centre of gravity (m/s), `dim` entries;
+        /// default at rest.
+        #[serde(default)]
+        velocity: Option<Vec<f64>>,
+        /// Initial angular velocity (rad/s, counter-clockwise); default 0.
+        #[serde(default)]
+        omega: f64,
+    },
 }
 
 /// Pose and its first two time derivatives at one time. Vectors have three
@@ -98,13 +123,16 @@ impl Motion {
             Motion::Ramp { .. } => "ramp",
             Motion::Rotation { .. } => "rotation",
             Motion::Harmonic { .. } => "harmonic",
+            Motion::Free { .. } => "free",
         }
     }
 
-    /// Pose, velocity and acceleration at time `t` (s); the identity at t ≤ 0.
+    /// Pose, velocity and acceleration at time `t` (s); the identity at t ≤ 0
+    /// (and at every t for a free body, which has no law).
     pub fn at(&self, t: f64) -> Kinematics {
         let mut k = Kinematics::default();
         match self {
+            Motion::Free { .. } => {}
             Motion::Ramp { velocity, t_ramp } => {
                 let (i, f, df) = ramp_factor(t, *t_ramp);
                 let u = vec3(velocity);
@@ -146,6 +174,34 @@ impl Motion {
         match self {
             Motion::Rotation { pivot, .. } => pivot.as_deref(),
             _ => None,
+        }
+    }
+
+    /// True for a free (two-way coupled) body.
+    pub fn is_free(&self) -> bool {
+        matches!(self, Motion::Free { .. })
+    }
+
+    /// The body density ρ_b (kg/m³) of a free body for fluid density `rho0`.
+    pub fn free_density(&self, rho0: f64) -> Option<f64> {
+        match self {
+            Motion::Free {
+                density,
+                density_ratio,
+                ..
+            } => density.or(density_ratio.map(|r| r * rho0)),
+            _ => None,
+        }
+    }
+
+    /// The centre-of-gravity offset of a free body (m, three entries).
+    pub fn cog_offset(&self) -> [f64; 3] {
+        match self {
+            Motion::Free {
+                cog_offset: Some(o),
+                ..
+            } => vec3(o),
+            _ => [0.0; 3],
         }
     }
 }
@@ -328,6 +384,45 @@ shape = {shape}
             let e = with_motion(CIRCLE, m).expect_err(m);
             assert_eq!(e.key(), Some(key), "{e}");
             assert!(e.to_string().starts_with("m.toml: "), "{e}");
+        }
+        // Free bodies: exactly one density, offsets inside the body.
+        let s = with_motion(
+            CIRCLE,
+            "type = \"free\"\ndensity_ratio = 2.0\ncog_offset = [0.05, 0.0]\nvelocity = [0.0, -1.0]",
+        )
+        .expect("valid free body");
+        let m = s.solids[1].motion.as_ref().expect("free");
+        assert!(m.is_free());
+        assert_eq!(m.free_density(1.0), Some(2.0));
+        assert_eq!(s.solids[1].reference_point(), [1.05, 0.5, 0.0]);
+        assert_eq!(m.at(3.0), crate::Kinematics::default());
+        let free = [
+            ("type = \"free\"", "solid[1].motion"),
+            (
+                "type = \"free\"\ndensity = 1.0\ndensity_ratio = 1.0",
+                "solid[1].motion",
+            ),
+            ("type = \"free\"\ndensity = -1.0", "solid[1].motion.density"),
+            (
+                "type = \"free\"\ndensity_ratio = 0.0",
+                "solid[1].motion.density_ratio",
+            ),
+            (
+                "type = \"free\"\ndensity = 1.0\ncog_offset = [1.0]",
+                "solid[1].motion.cog_offset",
+            ),
+            (
+                "type = \"free\"\ndensity = 1.0\ncog_offset = [0.5, 0.0]",
+                "solid[1].motion.cog_offset",
+            ),
+            (
+                "type = \"free\"\ndensity = 1.0\nvelocity = [1.0]",
+                "solid[1].motion.velocity",
+            ),
+        ];
+        for (m, key) in free {
+            let e = with_motion(CIRCLE, m).expect_err(m);
+            assert_eq!(e.key(), Some(key), "{e}");
         }
         // Unknown keys and types are refused by the parser, naming the key.
         let e = with_motion(

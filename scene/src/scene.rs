@@ -560,7 +560,8 @@ impl Scene {
 
 impl Solid {
     /// The body's reference point (m, three entries, z = 0 in 2D): the motion's
-    /// pivot where it names one, else the shape's centre (the centroid of a
+    /// pivot where it names one, a free body's centre of gravity (area
+    /// centroid plus `cog_offset`), else the shape's centre (the centroid of a
     /// polygon's vertices). Poses, velocities and torques refer to it.
     pub fn reference_point(&self) -> [f64; 3] {
         let mut c = [0.0; 3];
@@ -572,6 +573,10 @@ impl Solid {
         if let Some(p) = self.motion.as_ref().and_then(|m| m.pivot()) {
             put(&mut c, p);
             return c;
+        }
+        if let Some(m) = self.motion.as_ref().filter(|m| m.is_free()) {
+            let (g, o) = (self.shape.centroid(), m.cog_offset());
+            return [g[0] + o[0], g[1] + o[1], g[2] + o[2]];
         }
         match &self.shape {
             Shape::Circle { center, .. } => put(&mut c, center),
@@ -592,6 +597,49 @@ impl Solid {
 }
 
 impl Shape {
+    /// The area (volume) centroid of a closed body (m, three entries; the
+    /// polygon's by the shoelace formula, the others their centre).
+    pub fn centroid(&self) -> [f64; 3] {
+        let mut c = [0.0; 3];
+        match self {
+            Shape::Polygon { vertices } => {
+                let n = vertices.len();
+                let (mut a, mut cx, mut cy) = (0.0, 0.0, 0.0);
+                for i in 0..n {
+                    let (p, q) = (vertices[i], vertices[(i + 1) % n]);
+                    let cr = p[0] * q[1] - q[0] * p[1];
+                    a += cr;
+                    cx += (p[0] + q[0]) * cr;
+                    cy += (p[1] + q[1]) * cr;
+                }
+                if a != 0.0 {
+                    c[0] = cx / (3.0 * a);
+                    c[1] = cy / (3.0 * a);
+                }
+            }
+            Shape::Circle { center, .. } => {
+                for (k, x) in center.iter().take(3).enumerate() {
+                    c[k] = *x;
+                }
+            }
+            Shape::Ellipse { center, .. } => {
+                c[0] = center[0];
+                c[1] = center[1];
+            }
+            Shape::Rectangle { min, max } | Shape::Container { min, max } => {
+                for (k, (a, b)) in min.iter().zip(max).take(3).enumerate() {
+                    c[k] = 0.5 * (a + b);
+                }
+            }
+            Shape::Plane { point, .. } => {
+                for (k, x) in point.iter().take(3).enumerate() {
+                    c[k] = *x;
+                }
+            }
+        }
+        c
+    }
+
     /// The shape's `type` as written in the scene (`"container"`, `"circle"` …).
     pub fn kind(&self) -> &'static str {
         match self {

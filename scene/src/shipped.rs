@@ -18,6 +18,8 @@ pub const OPEN_UNIFORM_STREAM_2D: &str = include_str!("../scenes/open_uniform_st
 pub const POISEUILLE_2D: &str = include_str!("../scenes/poiseuille_2d.toml");
 /// `split_tank_2d.toml` (particle splitting).
 pub const SPLIT_TANK_2D: &str = include_str!("../scenes/split_tank_2d.toml");
+/// `sinking_box_2d.toml` (free body, the paper's §V.B).
+pub const SINKING_BOX_2D: &str = include_str!("../scenes/sinking_box_2d.toml");
 /// `sphinxsys_dam_break_2d.toml`.
 pub const SPHINXSYS_DAM_BREAK_2D: &str = include_str!("../scenes/sphinxsys_dam_break_2d.toml");
 /// `towed_cylinder_2d.toml` (moving body, Re = 20).
@@ -35,6 +37,7 @@ pub const ALL: &[(&str, &str)] = &[
     ("open_uniform_stream_2d.toml", OPEN_UNIFORM_STREAM_2D),
     ("poiseuille_2d.toml", POISEUILLE_2D),
     ("split_tank_2d.toml", SPLIT_TANK_2D),
+    ("sinking_box_2d.toml", SINKING_BOX_2D),
     ("sphinxsys_dam_break_2d.toml", SPHINXSYS_DAM_BREAK_2D),
     ("taylor_green_2d.toml", TAYLOR_GREEN_2D),
     ("towed_cylinder_2d.toml", TOWED_CYLINDER_2D),

@@ -394,6 +394,67 @@ impl Scene {
                 }
                 ramp(*t_ramp)
             }
+            Motion::Free {
+                density,
+                density_ratio,
+                cog_offset,
+                velocity,
+                omega,
+            } => {
+                if d != 2 {
+                    return err(&k, "free bodies are 2D only (3 degrees of freedom)");
+                }
+                match (density, density_ratio) {
+                    (Some(r), None) => positive(&format!("{k}.density"), *r, "density (kg/m³)")?,
+                    (None, Some(r)) => {
+                        positive(&format!("{k}.density_ratio"), *r, "density ratio to rho0")?
+                    }
+                    _ => return err(
+                        &k,
+                        "expected exactly one of `density` (kg/m³) and `density_ratio` (× rho0)",
+                    ),
+                }
+                if let Shape::Polygon { vertices } = &s.shape {
+                    let n = vertices.len();
+                    let twice_area: f64 = (0..n)
+                        .map(|i| {
+                            let (p, q) = (vertices[i], vertices[(i + 1) % n]);
+                            p[0] * q[1] - q[0] * p[1]
+                        })
+                        .sum();
+                    if !(twice_area.abs() > 0.0) {
+                        return err(
+                            format!("solid[{i}].shape.vertices"),
+                            "a free body needs a polygon with an area (its vertices are collinear)",
+                        );
+                    }
+                }
+                if let Some(v) = velocity {
+                    vec_len(d, &format!("{k}.velocity"), v)?;
+                }
+                if !omega.is_finite() {
+                    return err(
+                        format!("{k}.omega"),
+                        "expected a finite angular velocity (rad/s)",
+                    );
+                }
+                if let Some(o) = cog_offset {
+                    vec_len(d, &format!("{k}.cog_offset"), o)?;
+                    let g = s.reference_point();
+                    let inside =
+                        crate::Body::from_shape(&s.shape).is_some_and(|b| b.contains(g[0], g[1]));
+                    if !inside {
+                        return err(
+                            format!("{k}.cog_offset"),
+                            format!(
+                                "the centre of gravity ({}, {}) is outside the body; expected an offset from the centroid that stays inside it",
+                                g[0], g[1]
+                            ),
+                        );
+                    }
+                }
+                Ok(())
+            }
             Motion::Harmonic {
                 amplitude,
                 frequency,

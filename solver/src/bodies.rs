@@ -54,6 +54,19 @@ pub fn solid_forces<V: Vector>(
     visc: f64,
     centres: &[[f64; 3]],
 ) -> Vec<SolidForce> {
+    solid_forces_among(f, ctx, visc, centres, None)
+}
+
+/// [`solid_forces`] over the ghosts `only` (indices into `f.ghosts`; `None`:
+/// every ghost): the forces on the solids those ghosts belong to, the others
+/// zero. The free bodies' force stage sums only their own ghosts.
+pub fn solid_forces_among<V: Vector>(
+    f: &Fields<V>,
+    ctx: &Ctx<V>,
+    visc: f64,
+    centres: &[[f64; 3]],
+    only: Option<&[u32]>,
+) -> Vec<SolidForce> {
     let n = f.n_fluid;
     let mut out = vec![SolidForce::default(); centres.len()];
     if f.ghosts.is_empty() {
@@ -62,7 +75,14 @@ pub fn solid_forces<V: Vector>(
     let kernel = &ctx.kernel;
     let r2max = kernel.support2();
     let mut grid = NeighborGrid::<V>::new(kernel.support(), ctx.periodic);
-    let ghost_pos = &f.pos[n..];
+    let subset: Vec<V>;
+    let ghost_pos = match only {
+        None => &f.pos[n..],
+        Some(ids) => {
+            subset = ids.iter().map(|&g| f.pos[n + g as usize]).collect();
+            &subset[..]
+        }
+    };
     grid.rebuild(ghost_pos);
     for i in 0..n {
         let (xi, ui, rhoi, pi, mi) = (f.pos[i], f.vel[i], f.rho[i], f.pressure[i], f.mass[i]);
@@ -71,6 +91,7 @@ pub fn solid_forces<V: Vector>(
             if r2 >= r2max {
                 return;
             }
+            let g = only.map_or(g, |ids| ids[g] as usize);
             let j = n + g;
             let spec = &f.ghosts[g];
             let Some(o) = out.get_mut(spec.solid as usize) else {

@@ -55,27 +55,58 @@ pub enum MassPropsError {
     Density(f64),
 }
 
-/// The shape's area centroid and, for `density`, mass and inertia about the
-/// centroid (parry's mass properties; an ellipse in closed form, parry has
-/// none: m = ρπab, I = m(a² + b²)/4).
-fn shape_props(shape: &Shape, density: f64) -> Result<(f64, f64, [f64; 2]), MassPropsError> {
+/// The shape as parry sees it, with the scene position of its local origin:
+/// a ball, a cuboid, the convex hull of a polygon (scene coordinates, origin
+/// at 0), an ellipse as the convex polygon of 64 points on it (contact only;
+/// its mass properties are closed-form). `None` for walls and degenerate
+/// shapes.
+pub fn parry_shape(shape: &Shape) -> Option<(SharedShape, [f64; 2])> {
     let xy = |v: &[f64]| {
         [
             v.first().copied().unwrap_or(0.0),
             v.get(1).copied().unwrap_or(0.0),
         ]
     };
-    let (s, offset) = match shape {
-        Shape::Container { .. } => return Err(MassPropsError::NotABody("container")),
-        Shape::Plane { .. } => return Err(MassPropsError::NotABody("plane")),
-        Shape::Circle { center, radius } => (SharedShape::ball(*radius), xy(center)),
+    match shape {
+        Shape::Container { .. } | Shape::Plane { .. } => None,
+        Shape::Circle { center, radius } => Some((SharedShape::ball(*radius), xy(center))),
         Shape::Rectangle { min, max } => {
             let (lo, hi) = (xy(min), xy(max));
-            (
+            Some((
                 SharedShape::cuboid(0.5 * (hi[0] - lo[0]), 0.5 * (hi[1] - lo[1])),
                 [0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1])],
-            )
+            ))
         }
+        Shape::Ellipse {
+            center,
+            semi_axes,
+            angle_deg,
+        } => {
+            let (s, c) = angle_deg.to_radians().sin_cos();
+            let [a, b] = *semi_axes;
+            let pts: Vec<Point<f64>> = (0..64)
+                .map(|k| {
+                    let t = 2.0 * std::f64::consts::PI * k as f64 / 64.0;
+                    let (u, v) = (a * t.cos(), b * t.sin());
+                    Point::new(c * u - s * v, s * u + c * v)
+                })
+                .collect();
+            Some((SharedShape::convex_polyline(pts)?, *center))
+        }
+        Shape::Polygon { vertices } => {
+            let pts: Vec<Point<f64>> = vertices.iter().map(|v| Point::new(v[0], v[1])).collect();
+            Some((SharedShape::convex_hull(&pts)?, [0.0, 0.0]))
+        }
+    }
+}
+
+/// The shape's area centroid and, for `density`, mass and inertia about the
+/// centroid (parry's mass properties; an ellipse in closed form, parry has
+/// none: m = ρπab, I = m(a² + b²)/4). A polygon's are its convex hull's.
+fn shape_props(shape: &Shape, density: f64) -> Result<(f64, f64, [f64; 2]), MassPropsError> {
+    match shape {
+        Shape::Container { .. } => return Err(MassPropsError::NotABody("container")),
+        Shape::Plane { .. } => return Err(MassPropsError::NotABody("plane")),
         Shape::Ellipse {
             center, semi_axes, ..
         } => {
@@ -83,14 +114,9 @@ fn shape_props(shape: &Shape, density: f64) -> Result<(f64, f64, [f64; 2]), Mass
             let m = density * std::f64::consts::PI * a * b;
             return Ok((m, 0.25 * m * (a * a + b * b), *center));
         }
-        Shape::Polygon { vertices } => {
-            let pts: Vec<Point<f64>> = vertices.iter().map(|v| Point::new(v[0], v[1])).collect();
-            (
-                SharedShape::convex_hull(&pts).ok_or(MassPropsError::Degenerate)?,
-                [0.0, 0.0],
-            )
-        }
-    };
+        _ => {}
+    }
+    let (s, offset) = parry_shape(shape).ok_or(MassPropsError::Degenerate)?;
     let mp = s.mass_properties(density);
     let c = [offset[0] + mp.local_com.x, offset[1] + mp.local_com.y];
     Ok((mp.mass(), mp.principal_inertia(), c))

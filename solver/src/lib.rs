@@ -15,6 +15,7 @@
 pub mod bench;
 pub mod bodies;
 pub mod cli;
+pub mod coupled;
 pub mod driver;
 pub mod fields;
 pub mod free;

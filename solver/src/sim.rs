@@ -173,7 +173,11 @@ impl<V: Vector> Simulation<V> {
         let fields = crate::setup::initial_fields(&scene, &ctx, &solids);
         let stepper = stepper::for_scene(&scene, &ctx, !fields.ghosts.is_empty());
         let timers = StageTimers::new(&stepper.timer_names());
-        let bodies = stages::BodyTable::<V>::from_scene(&scene);
+        // One table for the stages and the body states: free bodies' states
+        // live in it.
+        let bodies = stepper
+            .bodies()
+            .or_else(|| stages::BodyTable::<V>::from_scene(&scene));
         if let Some(b) = &bodies {
             b.capture(&fields.ghosts);
         }
@@ -240,6 +244,11 @@ impl<V: Vector> Simulation<V> {
             self.reorder();
         }
         Ok(())
+    }
+
+    /// The moving and free bodies of the run (`None`: every solid fixed).
+    pub fn bodies(&self) -> Option<&std::sync::Arc<stages::BodyTable<V>>> {
+        self.bodies.as_ref()
     }
 
     /// True when the scene has a body (a solid other than a container or a

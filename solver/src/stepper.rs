@@ -17,10 +17,11 @@ use crate::driver::{par_for_each, par_max2};
 use crate::fields::{Array, Ctx, Fields};
 use crate::scene::{Integrator, Scene};
 use crate::sim::RunError;
-use crate::stages::{effective_viscosity, Pipeline, Stage, StepCtx};
+use crate::stages::{effective_viscosity, BodyTable, Pipeline, Stage, StepCtx};
 use crate::timers::StageTimers;
 use sph_core::flows::AnalyticFlow;
 use sph_core::Vector;
+use std::sync::Arc;
 use std::time::Instant;
 
 /// Timer name of the integration updates.
@@ -55,6 +56,10 @@ pub trait Stepper<V: Vector>: Send {
     ) -> Result<(), RunError>;
     /// Whether the simulation should reorder particles for locality.
     fn reorders(&self) -> bool;
+    /// The moving and free bodies its stages share, if any.
+    fn bodies(&self) -> Option<Arc<BodyTable<V>>> {
+        None
+    }
 }
 
 /// The stepper for a scene: kinematic scenes get their flow, SPH scenes their
@@ -233,14 +238,19 @@ pub struct SphStepper<V: Vector> {
     /// Whether every stage's output and every state update is checked (only
     /// while a failed step is replayed).
     checked: bool,
+    /// The free bodies, integrated with the fluid (`None`: none is free).
+    free: Option<Arc<BodyTable<V>>>,
 }
 
 impl<V: Vector> SphStepper<V> {
     /// The stepper of an SPH scene.
     pub fn new(scene: &Scene, ctx: &Ctx<V>, has_ghosts: bool) -> Self {
         let integrator = scene.time.integrator;
+        let pipeline = Pipeline::assemble(scene, ctx, has_ghosts);
+        let free = pipeline.bodies.clone().filter(|b| b.has_free());
         SphStepper {
-            pipeline: Pipeline::assemble(scene, ctx, has_ghosts),
+            pipeline,
+            free,
             integrator,
             cfl: scene.time.cfl.unwrap_or(match integrator {
                 Integrator::Rk4 => 1.0,
@@ -264,6 +274,9 @@ impl<V: Vector> SphStepper<V> {
         copy_into(&mut s.vol, &f.vol);
         copy_into(&mut s.ref_pos, &f.ref_pos);
         copy_into(&mut s.flags, &f.flags);
+        if let Some(b) = &self.free {
+            b.with_free(|c| c.snapshot());
+        }
     }
 
     /// Put back the state kept by [`Self::take_snapshot`].
@@ -276,6 +289,9 @@ impl<V: Vector> SphStepper<V> {
         f.vol.copy_from_slice(&s.vol);
         f.ref_pos.copy_from_slice(&s.ref_pos);
         f.flags.copy_from_slice(&s.flags);
+        if let Some(b) = &self.free {
+            b.with_free(|c| c.restore());
+        }
     }
 
     /// One step: integration, then the stages after it.
@@ -345,6 +361,9 @@ impl<V: Vector> SphStepper<V> {
         }
         self.ksum.2.clear();
         self.ksum.2.resize(n, 0.0);
+        if let Some(b) = &self.free {
+            b.with_free(|c| c.begin_step());
+        }
         timers.add(INTEGRATION, t0.elapsed());
         const C: [f64; 4] = [0.5, 0.5, 1.0, 0.0];
         const T: [f64; 4] = [0.0, 0.5, 0.5, 1.0];
@@ -389,6 +408,9 @@ impl<V: Vector> SphStepper<V> {
                     par_for_each(&mut f.pos[..n], |_, x| *x = per.wrap(*x));
                 }
             }
+            if let Some(b) = &self.free {
+                b.with_free(|fb| fb.rk4_stage(w, c, last, d6));
+            }
             timers.add(INTEGRATION, t0.elapsed());
             if !last {
                 self.check_state_replaying(f, &cx.at(cx.time + c), false, timers)?;
@@ -418,6 +440,9 @@ impl<V: Vector> SphStepper<V> {
         let t0 = Instant::now();
         let half = 0.5 * dt;
         self.save_state(f);
+        if let Some(b) = &self.free {
+            b.with_free(|c| c.half_step(half));
+        }
         {
             let deriv = &f.deriv;
             let lanes = (&mut f.pos[..n], &mut f.vel[..n], &mut f.rho[..n]);
@@ -448,6 +473,9 @@ impl<V: Vector> SphStepper<V> {
                 let eps = -dt * d.drho / *r;
                 *r = r0[i] * (2.0 - eps) / (2.0 + eps);
             });
+        }
+        if let Some(b) = &self.free {
+            b.with_free(|c| c.finish_symplectic(dt));
         }
         f.wrap_fluid(&cx.consts.periodic);
         timers.add(INTEGRATION, t0.elapsed());
@@ -505,6 +533,9 @@ impl<V: Vector> Stepper<V> for SphStepper<V> {
     }
     fn reorders(&self) -> bool {
         true
+    }
+    fn bodies(&self) -> Option<Arc<BodyTable<V>>> {
+        self.pipeline.bodies.clone()
     }
 }
 

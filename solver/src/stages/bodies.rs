@@ -13,12 +13,13 @@
 
 use super::ghosts::{mirror_ghosts, WallMotion};
 use super::{Stage, StepCtx};
+use crate::coupled::Coupled;
 use crate::driver::par_for_each;
 use crate::fields::{Array, Fields};
 use crate::geometry::{GhostSpec, SolidGeom};
 use crate::scene::{Kinematics, Motion, Scene};
 use sph_core::Vector;
-use std::sync::{Arc, OnceLock};
+use std::sync::{Arc, Mutex, OnceLock};
 
 /// The body-frame (t = 0) ghost geometry of the moving solids.
 #[derive(Clone, Debug)]
@@ -34,9 +35,12 @@ struct Rest<V: Vector> {
 pub struct BodyTable<V: Vector> {
     /// Per solid: its law, if it moves.
     pub laws: Vec<Option<Motion>>,
-    /// Per solid: its reference point (pivot) at t = 0.
+    /// Per solid: its reference point (pivot) at t = 0 (a free body's centre
+    /// of gravity).
     pub pivots: Vec<[f64; 3]>,
     rest: OnceLock<Rest<V>>,
+    /// The free bodies' states (`None`: no free body; see [`crate::coupled`]).
+    free: Option<Mutex<Coupled>>,
 }
 
 impl<V: Vector> BodyTable<V> {
@@ -50,12 +54,29 @@ impl<V: Vector> BodyTable<V> {
             laws,
             pivots: scene.solids.iter().map(|s| s.reference_point()).collect(),
             rest: OnceLock::new(),
+            free: Coupled::from_scene(scene).map(Mutex::new),
         }))
     }
 
-    /// Pose and derivatives of solid `s` at time `t` (`None`: fixed).
+    /// True when a solid is a free body.
+    pub fn has_free(&self) -> bool {
+        self.free.is_some()
+    }
+
+    /// Run `op` on the free bodies' states (`None`: no free body).
+    pub fn with_free<R>(&self, op: impl FnOnce(&mut Coupled) -> R) -> Option<R> {
+        let m = self.free.as_ref()?;
+        let mut g = m.lock().unwrap_or_else(|e| e.into_inner());
+        Some(op(&mut g))
+    }
+
+    /// Pose and derivatives of solid `s` at time `t` (`None`: fixed); a free
+    /// body's at the current stage whatever `t`.
     pub fn kinematics(&self, s: usize, t: f64) -> Option<Kinematics> {
-        self.laws.get(s)?.as_ref().map(|m| m.at(t))
+        match self.laws.get(s)?.as_ref()? {
+            m if m.is_free() => self.with_free(|c| c.kinematics(s)).flatten(),
+            m => Some(m.at(t)),
+        }
     }
 
     /// The solids placed at time `t` (fixed ones as they are).

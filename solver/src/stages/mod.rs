@@ -19,6 +19,7 @@
 
 mod bodies;
 mod eos;
+mod free_bodies;
 mod free_surface;
 mod ghosts;
 mod gravity;
@@ -33,6 +34,7 @@ mod wall_guard;
 
 pub use bodies::{BodyTable, MovingGhosts, MovingWallGuard, PlaceBodies};
 pub use eos::{equation_of_state, EquationOfState};
+pub use free_bodies::{BodyContact, FreeBodyForces};
 pub use free_surface::{free_surface, FreeSurfaceDetection};
 pub use ghosts::{mirror_ghosts, update_ghosts, Fixed, Ghosts, WallMotion};
 pub use gravity::{gravity, Gravity};
@@ -95,6 +97,9 @@ pub struct Pipeline<V: Vector> {
     pub eval: Vec<Box<dyn Stage<V>>>,
     /// Corrections after each step, in order.
     pub post: Vec<Box<dyn Stage<V>>>,
+    /// The moving and free bodies its stages share (`None`: every solid
+    /// fixed, or no ghosts).
+    pub bodies: Option<std::sync::Arc<BodyTable<V>>>,
 }
 
 impl<V: Vector> Pipeline<V> {
@@ -135,7 +140,16 @@ impl<V: Vector> Pipeline<V> {
                 b: w.b,
             })));
         }
+        // Free bodies (issue 13): their load after the last force term.
+        let free = bodies.as_ref().filter(|b| b.has_free());
+        if let Some(b) = free {
+            let visc = crate::bodies::viscous_coefficient(scene, ctx);
+            eval.push(Box::new(FreeBodyForces::new(b.clone(), visc)));
+        }
         let mut post: Vec<Box<dyn Stage<V>>> = Vec::new();
+        if let Some(b) = free {
+            post.push(Box::new(BodyContact(b.clone())));
+        }
         if let Some(b) = &bodies {
             post.push(Box::new(PlaceBodies(b.clone(), true)));
         }
@@ -161,7 +175,7 @@ impl<V: Vector> Pipeline<V> {
         if let Some(sp) = &scene.splitting {
             post.push(Box::new(Split::new(sp.clone())));
         }
-        Pipeline { eval, post }
+        Pipeline { eval, post, bodies }
     }
 
     /// Names of the evaluation stages, then of the corrections.

@@ -1,0 +1,453 @@
+//! Free rigid bodies two-way coupled with the fluid (issue 13; 2D, 3 degrees
+//! of freedom per body).
+//!
+//! ## One step
+//! The body state (x_G, θ, v_G, ω) is integrated by the fluid's own scheme,
+//! as extra unknowns of the same ODE, so every derivative evaluation sees
+//! fluid and bodies at the same stage time:
+//! 1. the body's ghosts are placed at the stage pose and mirrored with the
+//!    stage velocity ([`crate::stages::PlaceBodies`], the moving-ghost update);
+//! 2. after the interaction pass the fluid's force and torque on each free
+//!    body (minus what its ghosts exert on the fluid, [`crate::bodies`]) plus
+//!    its weight give its derivative (v, F/m + g, ω, τ_G/I_G)
+//!    ([`crate::stages::FreeBodyForces`]);
+//! 3. RK4 combines the four stage derivatives of the body with the weights of
+//!    the fluid's (1, 2, 2, 1)/6 and places each stage at y0 + c k; the
+//!    symplectic scheme does its half step and its corrector on the body as
+//!    on the fluid ([`Coupled::rk4_stage`], [`Coupled::half_step`],
+//!    [`Coupled::finish_symplectic`]).
+//!
+//! The one lag: the body acceleration in the ghost pressure
+//! p_g = p_m + ρ0 (g − a_b)·(x_g − x_m) is the one from the previous
+//! evaluation (the current one needs the force this evaluation is computing).
+//! A body's derivative at a stage is otherwise its stage state's.
+//!
+//! ## Contact: rapier, on the step's displacement
+//! Body–wall and body–body contact is rapier's (rapier2d-f64, its narrow
+//! phase and velocity solver; no contact law is written here). After each
+//! step every free body is put in a rapier world at its pose at the start of
+//! the step with the constant velocity that carries it to its new pose in
+//! Δt, (x1 − x0)/Δt and (θ1 − θ0)/Δt, and rapier takes one step of Δt without
+//! gravity or forces. Without contact rapier's step reproduces the new pose,
+//! and it is not used (the coupled update stays exact). Where rapier applied
+//! a contact impulse, its pose replaces the new one and the velocity change
+//! it made (impulse / mass, at the contact point, so spin too) is added to
+//! the body's end-of-step velocity. Walls are the container (four slabs
+//! outside it), planes (half-spaces) and fixed bodies; bodies with a
+//! prescribed law are not colliders (a free body can pass through one).
+//! Why this and not rapier's own integration: rapier's semi-implicit Euler
+//! is first order under a constant load (see [`crate::free`]) where the
+//! coupled update is the fluid's scheme.
+
+use crate::free::{parry_shape, FreeBody, FreeState, MassProps};
+use crate::scene::{Kinematics, Scene, Shape};
+use rapier2d_f64::prelude::*;
+
+/// One free body of a coupled run.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Slot {
+    /// Index of its solid in the scene.
+    pub solid: usize,
+    /// Mass properties and the state at the current stage.
+    pub body: FreeBody,
+    /// State at the start of the step.
+    y0: FreeState,
+    /// RK4 weighted sums of (v, a, ω, α).
+    ksum: [f64; 6],
+    /// Acceleration of G and angular acceleration from the latest evaluation.
+    pub acc: [f64; 2],
+    /// Angular acceleration from the latest evaluation (rad/s²).
+    pub alpha: f64,
+    /// The fluid's force on the body from the latest evaluation (N per unit depth).
+    pub force: [f64; 2],
+    /// The fluid's torque about G from the latest evaluation (N m per unit depth).
+    pub torque: f64,
+}
+
+impl Slot {
+    fn deriv(&self) -> [f64; 6] {
+        let s = &self.body.state;
+        [
+            s.vel[0],
+            s.vel[1],
+            s.omega,
+            self.acc[0],
+            self.acc[1],
+            self.alpha,
+        ]
+    }
+    fn set(&mut self, y: [f64; 6]) {
+        let s = &mut self.body.state;
+        s.cog = [y[0], y[1]];
+        s.angle = y[2];
+        s.vel = [y[3], y[4]];
+        s.omega = y[5];
+    }
+}
+
+fn flat(s: &FreeState) -> [f64; 6] {
+    [s.cog[0], s.cog[1], s.angle, s.vel[0], s.vel[1], s.omega]
+}
+
+/// The free bodies of a run: states, the integrator's bookkeeping, contact.
+#[derive(Debug)]
+pub struct Coupled {
+    /// One per free body, in solid order.
+    pub slots: Vec<Slot>,
+    /// Per solid: its slot, if free.
+    slot_of: Vec<Option<usize>>,
+    gravity: [f64; 2],
+    saved: Vec<Slot>,
+    contact: Contact,
+}
+
+impl Coupled {
+    /// The free bodies of a validated 2D scene (`None`: none is free). Mass
+    /// properties come from the shape and density ([`MassProps::of`]); the
+    /// centre of gravity is the scene's reference point of the solid.
+    pub fn from_scene(scene: &Scene) -> Option<Self> {
+        let rho0 = scene.fluid.as_ref().map(|f| f.rho0).unwrap_or(1.0);
+        let mut slots = Vec::new();
+        let mut slot_of = vec![None; scene.solids.len()];
+        for (i, s) in scene.solids.iter().enumerate() {
+            let Some(m) = s.motion.as_ref().filter(|m| m.is_free()) else {
+                continue;
+            };
+            let density = m.free_density(rho0).unwrap_or(rho0);
+            let o = m.cog_offset();
+            // sph-scene validates free bodies (2D, positive density, a shape
+            // with area), so the mass properties exist.
+            let mut props = MassProps::of(&s.shape, density, [o[0], o[1]])
+                .expect("a validated free body has mass properties");
+            let g = s.reference_point();
+            props.cog = [g[0], g[1]];
+            let mut body = FreeBody::at_rest(props);
+            if let crate::scene::Motion::Free {
+                velocity, omega, ..
+            } = m
+            {
+                if let Some(v) = velocity {
+                    body.state.vel = [v[0], v[1]];
+                }
+                body.state.omega = *omega;
+            }
+            slot_of[i] = Some(slots.len());
+            slots.push(Slot {
+                solid: i,
+                body,
+                y0: body.state,
+                ksum: [0.0; 6],
+                acc: [0.0; 2],
+                alpha: 0.0,
+                force: [0.0; 2],
+                torque: 0.0,
+            });
+        }
+        if slots.is_empty() {
+            return None;
+        }
+        let gravity = scene
+            .effects
+            .gravity
+            .as_ref()
+            .map(|g| [g.g[0], g.g[1]])
+            .unwrap_or([0.0; 2]);
+        let contact = Contact::new(scene, &slots);
+        Some(Coupled {
+            slots,
+            slot_of,
+            gravity,
+            saved: Vec::new(),
+            contact,
+        })
+    }
+
+    /// The slot of solid `s`, if it is free.
+    pub fn slot(&self, s: usize) -> Option<&Slot> {
+        self.slots.get(self.slot_of.get(s).copied().flatten()?)
+    }
+
+    /// Pose and rates of free solid `s` at the current stage, as a
+    /// [`Kinematics`] about its t = 0 centre of gravity (the acceleration is
+    /// the latest evaluation's).
+    pub fn kinematics(&self, s: usize) -> Option<Kinematics> {
+        let sl = self.slot(s)?;
+        let (st, g0) = (&sl.body.state, sl.body.props.cog);
+        Some(Kinematics {
+            offset: [st.cog[0] - g0[0], st.cog[1] - g0[1], 0.0],
+            angle: st.angle,
+            velocity: [st.vel[0], st.vel[1], 0.0],
+            omega: st.omega,
+            acceleration: [sl.acc[0], sl.acc[1], 0.0],
+            alpha: sl.alpha,
+        })
+    }
+
+    /// Set the fluid's force and torque about G on free solid `s`: its
+    /// derivative becomes a = F/m + g, α = τ/I.
+    pub fn set_load(&mut self, s: usize, force: [f64; 2], torque: f64) {
+        let g = self.gravity;
+        let Some(k) = self.slot_of.get(s).copied().flatten() else {
+            return;
+        };
+        let sl = &mut self.slots[k];
+        let (m, inertia) = (sl.body.props.mass, sl.body.props.inertia);
+        sl.force = force;
+        sl.torque = torque;
+        sl.acc = [force[0] / m + g[0], force[1] / m + g[1]];
+        sl.alpha = torque / inertia;
+    }
+
+    /// Start a step: keep the state as y0.
+    pub fn begin_step(&mut self) {
+        for sl in &mut self.slots {
+            sl.y0 = sl.body.state;
+            sl.ksum = [0.0; 6];
+        }
+    }
+
+    /// After RK4 evaluation with weight `w`: accumulate the stage derivative;
+    /// place the next stage at y0 + `c` k, or with `last` the step's end at
+    /// y0 + `d6` Σ w k (d6 = Δt/6).
+    pub fn rk4_stage(&mut self, w: f64, c: f64, last: bool, d6: f64) {
+        for sl in &mut self.slots {
+            let (d, y0) = (sl.deriv(), flat(&sl.y0));
+            let mut y = [0.0; 6];
+            for k in 0..6 {
+                sl.ksum[k] += d[k] * w;
+                y[k] = if last {
+                    y0[k] + sl.ksum[k] * d6
+                } else {
+                    y0[k] + d[k] * c
+                };
+            }
+            sl.set(y);
+        }
+    }
+
+    /// The symplectic scheme's predictor: keep y0, then move by `half` with
+    /// the derivative of the evaluation at the step's start.
+    pub fn half_step(&mut self, half: f64) {
+        self.begin_step();
+        for sl in &mut self.slots {
+            let (d, y0) = (sl.deriv(), flat(&sl.y0));
+            let mut y = [0.0; 6];
+            for k in 0..6 {
+                y[k] = y0[k] + d[k] * half;
+            }
+            sl.set(y);
+        }
+    }
+
+    /// The symplectic corrector: v1 = v0 + Δt a_½, x1 = x0 + Δt/2 (v0 + v1).
+    pub fn finish_symplectic(&mut self, dt: f64) {
+        for sl in &mut self.slots {
+            let y0 = sl.y0;
+            let s = &mut sl.body.state;
+            for k in 0..2 {
+                s.vel[k] = y0.vel[k] + dt * sl.acc[k];
+                s.cog[k] = y0.cog[k] + 0.5 * dt * (y0.vel[k] + s.vel[k]);
+            }
+            s.omega = y0.omega + dt * sl.alpha;
+            s.angle = y0.angle + 0.5 * dt * (y0.omega + s.omega);
+        }
+    }
+
+    /// Keep the whole state (a failed step is replayed from it).
+    pub fn snapshot(&mut self) {
+        self.saved.clone_from(&self.slots);
+    }
+
+    /// Put back the state of [`Self::snapshot`].
+    pub fn restore(&mut self) {
+        if self.saved.len() == self.slots.len() {
+            self.slots.clone_from(&self.saved);
+        }
+    }
+
+    /// Contact over the step just taken (length `dt`): see the module notes.
+    /// Returns how many bodies rapier moved.
+    pub fn resolve_contacts(&mut self, dt: f64) -> usize {
+        self.contact.resolve(&mut self.slots, dt)
+    }
+}
+
+/// The rapier world of the contact pass.
+struct Contact {
+    pipeline: PhysicsPipeline,
+    params: IntegrationParameters,
+    islands: IslandManager,
+    broad: DefaultBroadPhase,
+    narrow: NarrowPhase,
+    bodies: RigidBodySet,
+    colliders: ColliderSet,
+    ij: ImpulseJointSet,
+    mj: MultibodyJointSet,
+    ccd: CCDSolver,
+    /// Per slot: its rigid body and collider.
+    handles: Vec<(RigidBodyHandle, ColliderHandle)>,
+}
+
+impl std::fmt::Debug for Contact {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Contact")
+            .field("bodies", &self.handles.len())
+            .field("colliders", &self.colliders.len())
+            .finish()
+    }
+}
+
+fn material(b: ColliderBuilder) -> ColliderBuilder {
+    // No bounce (a body settling on the bottom of a tank); friction 0.5, a
+    // wet-contact value: contact here only keeps bodies apart.
+    b.restitution(0.0).friction(0.5).density(0.0)
+}
+
+impl Contact {
+    fn new(scene: &Scene, slots: &[Slot]) -> Self {
+        let mut bodies = RigidBodySet::new();
+        let mut colliders = ColliderSet::new();
+        let span = scene
+            .domain
+            .min
+            .iter()
+            .zip(&scene.domain.max)
+            .map(|(a, b)| b - a)
+            .fold(0.0f64, f64::max)
+            .max(1e-9);
+        let mut fixed = |c: ColliderBuilder| {
+            colliders.insert(material(c).build());
+        };
+        for s in &scene.solids {
+            if s.motion.is_some() {
+                continue;
+            }
+            match &s.shape {
+                Shape::Container { min, max } => {
+                    let (lo, hi) = ([min[0], min[1]], [max[0], max[1]]);
+                    let (mx, my) = (0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1]));
+                    let (hx, hy) = (0.5 * (hi[0] - lo[0]) + span, 0.5 * (hi[1] - lo[1]) + span);
+                    let t = 0.5 * span;
+                    for (c, h) in [
+                        ([lo[0] - t, my], [t, hy]),
+                        ([hi[0] + t, my], [t, hy]),
+                        ([mx, lo[1] - t], [hx, t]),
+                        ([mx, hi[1] + t], [hx, t]),
+                    ] {
+                        fixed(ColliderBuilder::cuboid(h[0], h[1]).translation(vector![c[0], c[1]]));
+                    }
+                }
+                Shape::Plane { point, normal } => {
+                    let n = Vector::new(normal[0], normal[1]);
+                    fixed(
+                        ColliderBuilder::halfspace(UnitVector::new_normalize(-n))
+                            .translation(vector![point[0], point[1]]),
+                    );
+                }
+                other => {
+                    if let Some((sh, c)) = parry_shape(other) {
+                        fixed(ColliderBuilder::new(sh).translation(vector![c[0], c[1]]));
+                    }
+                }
+            }
+        }
+        let mut handles = Vec::new();
+        let mut size = 0.0f64;
+        for sl in slots {
+            let p = sl.body.props;
+            let shape = &scene.solids[sl.solid].shape;
+            let (sh, c) = parry_shape(shape).expect("a validated free body has a parry shape");
+            let aabb = sh.compute_local_aabb();
+            size = size.max((aabb.maxs - aabb.mins).norm());
+            let rb = RigidBodyBuilder::dynamic()
+                .translation(vector![p.cog[0], p.cog[1]])
+                .can_sleep(false)
+                .additional_mass_properties(MassProperties::new(
+                    point![0.0, 0.0],
+                    p.mass,
+                    p.inertia,
+                ))
+                .build();
+            let h = bodies.insert(rb);
+            let col = material(ColliderBuilder::new(sh))
+                .translation(vector![c[0] - p.cog[0], c[1] - p.cog[1]])
+                .build();
+            let ch = colliders.insert_with_parent(col, h, &mut bodies);
+            handles.push((h, ch));
+        }
+        let params = IntegrationParameters {
+            // rapier's tolerances (allowed penetration 1e-3, prediction 2e-3)
+            // scale with this length: the free bodies' size.
+            length_unit: size.max(1e-9),
+            ..IntegrationParameters::default()
+        };
+        Contact {
+            pipeline: PhysicsPipeline::new(),
+            params,
+            islands: IslandManager::new(),
+            broad: DefaultBroadPhase::new(),
+            narrow: NarrowPhase::new(),
+            bodies,
+            colliders,
+            ij: ImpulseJointSet::new(),
+            mj: MultibodyJointSet::new(),
+            ccd: CCDSolver::new(),
+            handles,
+        }
+    }
+
+    fn resolve(&mut self, slots: &mut [Slot], dt: f64) -> usize {
+        if !(dt > 0.0) {
+            return 0;
+        }
+        let mut mean = Vec::with_capacity(slots.len());
+        for (sl, &(h, _)) in slots.iter().zip(&self.handles) {
+            let (y0, y1) = (sl.y0, sl.body.state);
+            let v = [(y1.cog[0] - y0.cog[0]) / dt, (y1.cog[1] - y0.cog[1]) / dt];
+            let w = (y1.angle - y0.angle) / dt;
+            let rb = &mut self.bodies[h];
+            rb.set_position(Isometry::new(vector![y0.cog[0], y0.cog[1]], y0.angle), true);
+            rb.set_linvel(vector![v[0], v[1]], true);
+            rb.set_angvel(w, true);
+            mean.push((v, w));
+        }
+        self.params.dt = dt;
+        self.pipeline.step(
+            &vector![0.0, 0.0],
+            &self.params,
+            &mut self.islands,
+            &mut self.broad,
+            &mut self.narrow,
+            &mut self.bodies,
+            &mut self.colliders,
+            &mut self.ij,
+            &mut self.mj,
+            &mut self.ccd,
+            None,
+            &(),
+            &(),
+        );
+        let mut moved = 0;
+        for ((sl, &(h, ch)), (v, w)) in slots.iter_mut().zip(&self.handles).zip(mean) {
+            let touched = self
+                .narrow
+                .contact_pairs_with(ch)
+                .any(|p| p.total_impulse_magnitude() > 0.0);
+            if !touched {
+                continue;
+            }
+            moved += 1;
+            let rb = &self.bodies[h];
+            let y0 = sl.y0;
+            let t = rb.translation();
+            let turn = (rb.rotation() * Rotation::new(-y0.angle)).angle();
+            let (lv, av) = (*rb.linvel(), rb.angvel());
+            let s = &mut sl.body.state;
+            s.cog = [t.x, t.y];
+            s.angle = y0.angle + turn;
+            s.vel = [s.vel[0] + lv.x - v[0], s.vel[1] + lv.y - v[1]];
+            s.omega += av - w;
+        }
+        moved
+    }
+}
