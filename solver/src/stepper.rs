@@ -264,6 +264,30 @@ impl<V: Vector> SphStepper<V> {
         }
     }
 
+    /// A report for the first free body whose state is not finite after
+    /// the step (the fluid's own check found nothing).
+    fn free_body_error(&self, end: &StepCtx<'_, V>) -> Option<RunError> {
+        let b = self.free.as_ref()?;
+        b.with_free(|c| {
+            let sl = c.slots.iter().find(|sl| {
+                let s = &sl.body.state;
+                ![s.cog[0], s.cog[1], s.angle, s.vel[0], s.vel[1], s.omega]
+                    .iter()
+                    .all(|x| x.is_finite())
+            })?;
+            Some(RunError::NonFinite {
+                step: end.step,
+                time: end.time,
+                stage: "free bodies",
+                particles: format!(
+                    "(free body: solid {}, state {:?}, last fluid force {:?}, torque {:e})",
+                    sl.solid, sl.body.state, sl.force, sl.torque
+                ),
+            })
+        })
+        .flatten()
+    }
+
     /// Keep what a step reads before it writes it, for a replay of the step.
     fn take_snapshot(&mut self, f: &Fields<V>) {
         let s = &mut self.snapshot;
@@ -512,6 +536,11 @@ impl<V: Vector> Stepper<V> for SphStepper<V> {
                 || !crate::driver::first_where(&f.rho[..f.n_fluid], 1, |r| !(*r > 0.0)).is_empty());
         timers.add(CHECKS, t0.elapsed());
         if !bad {
+            if ran.is_ok() {
+                if let Some(e) = self.free_body_error(&end) {
+                    return Err(e);
+                }
+            }
             return ran;
         }
         // Replay the step with every stage checked, to name the stage that

@@ -8,6 +8,7 @@ mod common;
 
 use glam::DVec2;
 use sph_solver::bodies::{force_state, viscous_coefficient};
+use sph_solver::scene::Integrator;
 use sph_solver::stages::{interact, InteractCoeffs};
 use sph_solver::{Scene, Simulation};
 use sph_wire::BodyState;
@@ -187,8 +188,9 @@ nu = 1.0e-2
 /// is ρ0 (1 + g d/c0²) = 1007.36 kg/m³, and a body of exactly ρ0 is 0.74 %
 /// light: it rises (measured 0.42 Δx in 2 s, so the "density ρ0"
 /// body fails the bound in the model, as it would in a real, compressible
-/// liquid). The test gives the body the local density. Measured: 0.009 Δx
-/// in 2 s.
+/// liquid). The test gives the body the local density. Run with both
+/// integrators (the body is integrated by the fluid's scheme). Measured:
+/// 0.0088 Δx in 2 s with either.
 #[test]
 fn neutrally_buoyant_box_stays_put() {
     let (dx, end, bound) = if long() {
@@ -198,15 +200,22 @@ fn neutrally_buoyant_box_stays_put() {
     };
     let c0: f64 = 20.0;
     let rho_local = 1000.0 * (1.0 + 9.81 * 0.3 / (c0 * c0));
-    let (_sim, log) = run_logged(submerged_box(dx, end, rho_local));
-    let mut drift = 0.0f64;
-    for s in &log {
-        let d = (s.pose.position[0] - 0.5).hypot(s.pose.position[1] - 0.3) / dx;
-        drift = drift.max(d);
-        assert!(s.pose.position.iter().all(|x| x.is_finite()));
+    for integrator in [Integrator::Rk4, Integrator::Symplectic] {
+        let mut sc = submerged_box(dx, end, rho_local);
+        sc.time.integrator = integrator;
+        let (_sim, log) = run_logged(sc);
+        let mut drift = 0.0f64;
+        for s in &log {
+            let d = (s.pose.position[0] - 0.5).hypot(s.pose.position[1] - 0.3) / dx;
+            drift = drift.max(d);
+            assert!(s.pose.position.iter().all(|x| x.is_finite()));
+        }
+        eprintln!("neutral box ({integrator:?}): max drift {drift:.6} Δx over {end} s");
+        assert!(
+            drift < bound,
+            "{integrator:?}: drift {drift} Δx over {end} s"
+        );
     }
-    eprintln!("neutral box: max drift {drift:.4} Δx over {end} s");
-    assert!(drift < bound, "drift {drift} Δx over {end} s");
 }
 
 /// Action equals reaction for a free body, at every output of a run: the
