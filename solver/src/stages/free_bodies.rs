@@ -61,9 +61,9 @@ impl<V: Vector> Stage<V> for FreeBodyForces<V> {
             .collect();
         let forces = solid_forces_among(f, cx.consts, self.visc, &centres, Some(ids));
         t.with_free(|c| {
-            for s in 0..forces.len() {
-                let fo = forces[s].total();
-                c.set_load(s, [fo[0], fo[1]], forces[s].torque[2]);
+            for (s, fs) in forces.iter().enumerate() {
+                let fo = fs.total();
+                c.set_load(s, [fo[0], fo[1]], fs.torque[2]);
             }
         });
     }
