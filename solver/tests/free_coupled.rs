@@ -97,7 +97,9 @@ fn level(volume: f64, bottom: f64) -> f64 {
 /// equilibrium does not depend on it). Measured (2-core machine, Δx = 0.02,
 /// 5 s): |draught/H − 0.5| ≤ 0.0103 over t ∈ [4, 5], |v| ≤ 0.0073 m/s (bound
 /// 0.014). Without the coupling the box stays at 0.6 H and the test fails.
-/// `BODIES_LONG=1`: Δx = 0.01 to t = 8 s.
+/// `BODIES_LONG=1`: Δx = 0.01 to t = 8 s, measured ±0.40 % H and
+/// |v| ≤ 0.0018 m/s over t ∈ [7, 8] (329 s on the 2-core machine): the
+/// draught error halves with Δx.
 #[test]
 fn archimedes_box_of_half_density_floats_at_half_draught() {
     let (dx, end) = if long() { (0.01, 8.0) } else { (0.02, 5.0) };
@@ -190,7 +192,8 @@ nu = 1.0e-2
 /// body fails the bound in the model, as it would in a real, compressible
 /// liquid). The test gives the body the local density. Run with both
 /// integrators (the body is integrated by the fluid's scheme). Measured:
-/// 0.0088 Δx in 2 s with either.
+/// 0.0088 Δx in 2 s with either; `BODIES_LONG=1`, 10 s: 0.0094 Δx (RK4 and
+/// symplectic, 105 s on the 2-core machine).
 #[test]
 fn neutrally_buoyant_box_stays_put() {
     let (dx, end, bound) = if long() {
