@@ -17,10 +17,11 @@ use crate::driver::{par_for_each, par_max2};
 use crate::fields::{Array, Ctx, Fields};
 use crate::scene::{Integrator, Scene};
 use crate::sim::RunError;
-use crate::stages::{effective_viscosity, Pipeline, Stage, StepCtx};
+use crate::stages::{effective_viscosity, BodyTable, Pipeline, Stage, StepCtx};
 use crate::timers::StageTimers;
 use sph_core::flows::AnalyticFlow;
 use sph_core::Vector;
+use std::sync::Arc;
 use std::time::Instant;
 
 /// Timer name of the integration updates.
@@ -55,6 +56,10 @@ pub trait Stepper<V: Vector>: Send {
     ) -> Result<(), RunError>;
     /// Whether the simulation should reorder particles for locality.
     fn reorders(&self) -> bool;
+    /// The moving and free bodies its stages share, if any.
+    fn bodies(&self) -> Option<Arc<BodyTable<V>>> {
+        None
+    }
 }
 
 /// The stepper for a scene: kinematic scenes get their flow, SPH scenes their
@@ -233,14 +238,19 @@ pub struct SphStepper<V: Vector> {
     /// Whether every stage's output and every state update is checked (only
     /// while a failed step is replayed).
     checked: bool,
+    /// The free bodies, integrated with the fluid (`None`: none is free).
+    free: Option<Arc<BodyTable<V>>>,
 }
 
 impl<V: Vector> SphStepper<V> {
     /// The stepper of an SPH scene.
     pub fn new(scene: &Scene, ctx: &Ctx<V>, has_ghosts: bool) -> Self {
         let integrator = scene.time.integrator;
+        let pipeline = Pipeline::assemble(scene, ctx, has_ghosts);
+        let free = pipeline.bodies.clone().filter(|b| b.has_free());
         SphStepper {
-            pipeline: Pipeline::assemble(scene, ctx, has_ghosts),
+            pipeline,
+            free,
             integrator,
             cfl: scene.time.cfl.unwrap_or(match integrator {
                 Integrator::Rk4 => 1.0,
@@ -254,6 +264,30 @@ impl<V: Vector> SphStepper<V> {
         }
     }
 
+    /// A report for the first free body whose state is not finite after
+    /// the step (the fluid's own check found nothing).
+    fn free_body_error(&self, end: &StepCtx<'_, V>) -> Option<RunError> {
+        let b = self.free.as_ref()?;
+        b.with_free(|c| {
+            let sl = c.slots.iter().find(|sl| {
+                let s = &sl.body.state;
+                ![s.cog[0], s.cog[1], s.angle, s.vel[0], s.vel[1], s.omega]
+                    .iter()
+                    .all(|x| x.is_finite())
+            })?;
+            Some(RunError::NonFinite {
+                step: end.step,
+                time: end.time,
+                stage: "free bodies",
+                particles: format!(
+                    "(free body: solid {}, state {:?}, last fluid force {:?}, torque {:e})",
+                    sl.solid, sl.body.state, sl.force, sl.torque
+                ),
+            })
+        })
+        .flatten()
+    }
+
     /// Keep what a step reads before it writes it, for a replay of the step.
     fn take_snapshot(&mut self, f: &Fields<V>) {
         let s = &mut self.snapshot;
@@ -264,6 +298,9 @@ impl<V: Vector> SphStepper<V> {
         copy_into(&mut s.vol, &f.vol);
         copy_into(&mut s.ref_pos, &f.ref_pos);
         copy_into(&mut s.flags, &f.flags);
+        if let Some(b) = &self.free {
+            b.with_free(|c| c.snapshot());
+        }
     }
 
     /// Put back the state kept by [`Self::take_snapshot`].
@@ -276,6 +313,9 @@ impl<V: Vector> SphStepper<V> {
         f.vol.copy_from_slice(&s.vol);
         f.ref_pos.copy_from_slice(&s.ref_pos);
         f.flags.copy_from_slice(&s.flags);
+        if let Some(b) = &self.free {
+            b.with_free(|c| c.restore());
+        }
     }
 
     /// One step: integration, then the stages after it.
@@ -345,6 +385,9 @@ impl<V: Vector> SphStepper<V> {
         }
         self.ksum.2.clear();
         self.ksum.2.resize(n, 0.0);
+        if let Some(b) = &self.free {
+            b.with_free(|c| c.begin_step());
+        }
         timers.add(INTEGRATION, t0.elapsed());
         const C: [f64; 4] = [0.5, 0.5, 1.0, 0.0];
         const T: [f64; 4] = [0.0, 0.5, 0.5, 1.0];
@@ -389,6 +432,9 @@ impl<V: Vector> SphStepper<V> {
                     par_for_each(&mut f.pos[..n], |_, x| *x = per.wrap(*x));
                 }
             }
+            if let Some(b) = &self.free {
+                b.with_free(|fb| fb.rk4_stage(w, c, last, d6));
+            }
             timers.add(INTEGRATION, t0.elapsed());
             if !last {
                 self.check_state_replaying(f, &cx.at(cx.time + c), false, timers)?;
@@ -418,6 +464,9 @@ impl<V: Vector> SphStepper<V> {
         let t0 = Instant::now();
         let half = 0.5 * dt;
         self.save_state(f);
+        if let Some(b) = &self.free {
+            b.with_free(|c| c.half_step(half));
+        }
         {
             let deriv = &f.deriv;
             let lanes = (&mut f.pos[..n], &mut f.vel[..n], &mut f.rho[..n]);
@@ -448,6 +497,9 @@ impl<V: Vector> SphStepper<V> {
                 let eps = -dt * d.drho / *r;
                 *r = r0[i] * (2.0 - eps) / (2.0 + eps);
             });
+        }
+        if let Some(b) = &self.free {
+            b.with_free(|c| c.finish_symplectic(dt));
         }
         f.wrap_fluid(&cx.consts.periodic);
         timers.add(INTEGRATION, t0.elapsed());
@@ -484,6 +536,11 @@ impl<V: Vector> Stepper<V> for SphStepper<V> {
                 || !crate::driver::first_where(&f.rho[..f.n_fluid], 1, |r| !(*r > 0.0)).is_empty());
         timers.add(CHECKS, t0.elapsed());
         if !bad {
+            if ran.is_ok() {
+                if let Some(e) = self.free_body_error(&end) {
+                    return Err(e);
+                }
+            }
             return ran;
         }
         // Replay the step with every stage checked, to name the stage that
@@ -505,6 +562,9 @@ impl<V: Vector> Stepper<V> for SphStepper<V> {
     }
     fn reorders(&self) -> bool {
         true
+    }
+    fn bodies(&self) -> Option<Arc<BodyTable<V>>> {
+        self.pipeline.bodies.clone()
     }
 }
 
