@@ -7,10 +7,12 @@
 //! (thickness in kernel radii, the Wendland C2 support 2h; at least 1, so that
 //! no free fluid particle sees a truncated kernel). Particles in either buffer
 //! are held at the prescribed state: velocity U(t, x) along `axis`, density
-//! ρ0 (plus the hydrostatic part of gravity off the axis). A particle that has
-//! crossed `outflow.position` is moved by −(outflow.position − inflow.position)
-//! along the axis, into the inflow buffer, and its reference position is reset
-//! by eq. (19), X = x − ∫₀ᵗ U dt.
+//! ρ0 (plus the hydrostatic part of gravity off the axis). The inflow buffer
+//! is an emitter: each lane of its lattice moves rigidly with the prescribed
+//! stream, and whenever a lane has moved by one Δx a new particle enters at
+//! the buffer's upstream end, its reference position set by eq. (19),
+//! X = x − ∫₀ᵗ U dt. A particle that has crossed `outflow.position` is
+//! deleted.
 //!
 //! Velocity U(t, x) = f(x) · r(t) · `speed`: f = 1 (`uniform`) or the
 //! parabola 4 s (1 − s) with s = (x_across − lo)/(hi − lo) (`parabolic`);
@@ -96,6 +98,14 @@ pub struct OpenBoundary {
     /// Start-up ramp time T (s): r(t) = ½ (1 − cos(π t/T)) for t < T.
     #[serde(default)]
     pub ramp: Option<f64>,
+    /// Background pressure p_b (Pa, ≥ 0; default 0): the buffers are held at
+    /// ρ0 + p_b/c0² (plus the hydrostatic part) and the initial fluid starts
+    /// at p + p_b, so the pressure level inside stays near p_b. Without it
+    /// p ≈ 0 in the channel, the symmetric pressure force has nothing to
+    /// keep the particles ordered, and shear disorders them (the outflow
+    /// "suction" users of open boundaries report).
+    #[serde(default)]
+    pub background_pressure: f64,
 }
 
 fn default_profile() -> InflowProfile {
@@ -163,8 +173,7 @@ impl OpenBoundary {
         (p - self.outflow.thickness * support, p)
     }
 
-    /// Length between the inflow and the outflow positions (m): the shift of a
-    /// recycled particle.
+    /// Length between the inflow and the outflow positions (m).
     pub fn length(&self) -> f64 {
         self.outflow.position - self.inflow.position
     }
@@ -177,7 +186,7 @@ impl OpenBoundary {
         dim: usize,
         (min, max): (&[f64], &[f64]),
         periodic: &[bool],
-        (dx, support): (f64, f64),
+        (_dx, support): (f64, f64),
     ) -> Result<(), (String, String)> {
         let e = |k: &str, m: String| Err((format!("open-boundary.{k}"), m));
         let a = self.axis.index();
@@ -218,19 +227,19 @@ impl OpenBoundary {
                 format!("the buffers overlap: the inflow buffer ends at {in_hi}, the outflow buffer starts at {out_lo}"),
             );
         }
-        let cells = self.length() / dx;
-        if (cells - cells.round()).abs() > 1e-6 {
-            return e(
-                "outflow.position",
-                format!(
-                    "outflow.position − inflow.position must be a whole number of dx (a recycled particle re-enters one lattice period behind the last), found {cells} dx"
-                ),
-            );
-        }
         if !(self.speed.is_finite() && self.speed > 0.0) {
             return e(
                 "speed",
                 format!("expected a positive speed, found {}", self.speed),
+            );
+        }
+        if !(self.background_pressure.is_finite() && self.background_pressure >= 0.0) {
+            return e(
+                "background_pressure",
+                format!(
+                    "expected a pressure ≥ 0 (Pa), found {}",
+                    self.background_pressure
+                ),
             );
         }
         if let Some(t) = self.ramp {
@@ -272,6 +281,7 @@ mod tests {
             speed: 1.5,
             profile: InflowProfile::Uniform,
             ramp,
+            background_pressure: 0.0,
         }
     }
 

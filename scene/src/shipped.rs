@@ -12,8 +12,10 @@ pub const DAM_BREAK_3D: &str = include_str!("../scenes/dam_break_3d.toml");
 pub const DOUBLE_GYRE_2D: &str = include_str!("../scenes/double_gyre_2d.toml");
 /// `hydrostatic_2d.toml`.
 pub const HYDROSTATIC_2D: &str = include_str!("../scenes/hydrostatic_2d.toml");
-/// `open_uniform_stream_2d.toml` (inflow/outflow with recycling).
+/// `open_uniform_stream_2d.toml` (inflow/outflow buffers).
 pub const OPEN_UNIFORM_STREAM_2D: &str = include_str!("../scenes/open_uniform_stream_2d.toml");
+/// `open_poiseuille_2d.toml` (Poiseuille flow through inflow/outflow buffers).
+pub const OPEN_POISEUILLE_2D: &str = include_str!("../scenes/open_poiseuille_2d.toml");
 /// `poiseuille_2d.toml`.
 pub const POISEUILLE_2D: &str = include_str!("../scenes/poiseuille_2d.toml");
 /// `split_tank_2d.toml` (particle splitting).
@@ -32,6 +34,7 @@ pub const ALL: &[(&str, &str)] = &[
     ("dam_break_3d.toml", DAM_BREAK_3D),
     ("double_gyre_2d.toml", DOUBLE_GYRE_2D),
     ("hydrostatic_2d.toml", HYDROSTATIC_2D),
+    ("open_poiseuille_2d.toml", OPEN_POISEUILLE_2D),
     ("open_uniform_stream_2d.toml", OPEN_UNIFORM_STREAM_2D),
     ("poiseuille_2d.toml", POISEUILLE_2D),
     ("split_tank_2d.toml", SPLIT_TANK_2D),

@@ -160,6 +160,29 @@ macro_rules! particle_store {
                 Particle { $( $a: self.$a.remove(last), )* $( $f: self.$f.swap_remove(i), )* }
             }
 
+            /// Keep fluid particle `i` where `keep[i]` (`keep.len()` =
+            /// `n_fluid`), removing the others in one pass and keeping the
+            /// order of those kept; ghosts move down. Returns how many were
+            /// removed. The neighbour list rebuilds at its next update.
+            pub fn retain_fluid(&mut self, keep: &[bool]) -> usize {
+                assert_eq!(keep.len(), self.n_fluid, "keep mask of {} for {} fluid", keep.len(), self.n_fluid);
+                fn compact<T: Copy>(v: &mut Vec<T>, keep: &[bool]) {
+                    let mut w = 0;
+                    for r in 0..v.len() {
+                        if keep.get(r).copied().unwrap_or(true) {
+                            v[w] = v[r];
+                            w += 1;
+                        }
+                    }
+                    v.truncate(w);
+                }
+                $( compact(&mut self.$a, keep); )*
+                $( compact(&mut self.$f, keep); )*
+                let removed = keep.iter().filter(|k| !**k).count();
+                self.n_fluid -= removed;
+                removed
+            }
+
             /// The first index (up to `limit` of them) at which one of `arrays`
             /// holds a non-finite value, in index order; empty when all are
             /// finite.
@@ -433,7 +456,7 @@ mod tests {
         assert_eq!(Array::ALL.len(), 15);
     }
 
-    /// push, insert, remove, swap_remove and permute move every array alike
+    /// push, insert, remove, swap_remove, permute and retain move every array alike
     /// and leave the ghosts in place.
     #[test]
     fn insert_remove_and_permute_keep_every_array_consistent() {
@@ -459,7 +482,11 @@ mod tests {
         assert_matches(&f, &model);
         let perm: Vec<u32> = vec![3, 0, 2, 1];
         f.permute_fluid(&perm);
-        let model: Vec<_> = perm.iter().map(|&o| model[o as usize]).collect();
+        let mut model: Vec<_> = perm.iter().map(|&o| model[o as usize]).collect();
+        assert_matches(&f, &model);
+        assert_eq!(f.retain_fluid(&[false, true, false, true]), 2);
+        model.remove(2);
+        model.remove(0);
         assert_matches(&f, &model);
     }
 

@@ -82,6 +82,11 @@ pub fn initial_fluid<V: Vector>(
 ) -> (Vec<V>, Vec<V>, Vec<f64>) {
     let (mut pos, mut vel, mut rho) = (Vec::new(), Vec::new(), Vec::new());
     let (c0, rho0, gravity) = (ctx.c0, ctx.rho0, ctx.gravity);
+    // An open channel's background pressure (0 for every other scene).
+    let p_b = scene
+        .open_boundary
+        .as_ref()
+        .map_or(0.0, |o| o.background_pressure);
     for b in &scene.fluid_blocks {
         let (lo, hi) = (vec_of::<V>(&b.min), vec_of::<V>(&b.max));
         // Free-surface reference point for hydrostatic pressure: the corner
@@ -101,7 +106,7 @@ pub fn initial_fluid<V: Vector>(
             if solids.iter().any(|s| s.contains(x)) {
                 continue;
             }
-            let p = initial_pressure(b, x, top, ctx);
+            let p = initial_pressure(b, x, top, ctx) + p_b;
             pos.push(x);
             vel.push(initial_velocity(b, x));
             rho.push(rho0 + if c0 > 0.0 { p / (c0 * c0) } else { 0.0 });

@@ -112,6 +112,10 @@ pub struct RunSummary {
     pub fluid_particles: usize,
     /// Ghost particles.
     pub ghost_particles: usize,
+    /// Fluid particles at the start.
+    pub fluid_particles_start: usize,
+    /// Particles split, injected and deleted during the run.
+    pub counts: stages::ParticleCounts,
     /// Per-stage wall times.
     pub timers: StageTimers,
 }
@@ -149,6 +153,8 @@ pub struct Simulation<V: Vector> {
     /// Called with every body's state at each output (t = 0 included) when
     /// set; scenes without a sink never compute body forces.
     pub body_sink: Option<BodySink>,
+    /// Fluid particles at the start.
+    pub fluid_start: usize,
 }
 
 /// Receiver of the body states at each output.
@@ -191,11 +197,19 @@ impl<V: Vector> Simulation<V> {
             reorder_every: 25,
             timers,
             body_sink: None,
+            fluid_start: 0,
         };
+        sim.fluid_start = sim.fields.n_fluid;
         if sim.stepper.reorders() {
             sim.reorder();
         }
         sim
+    }
+
+    /// The particles split, injected and deleted so far: the fluid count is
+    /// `counts.expected_fluid(fluid_start, D)`.
+    pub fn particle_counts(&self) -> stages::ParticleCounts {
+        self.stepper.particle_counts()
     }
 
     /// Names of the stages in the pipeline, in order (for tests and the run
@@ -359,6 +373,8 @@ impl<V: Vector> Simulation<V> {
             wall: start.elapsed().as_secs_f64(),
             fluid_particles: self.fields.n_fluid,
             ghost_particles: self.fields.ghosts.len(),
+            fluid_particles_start: self.fluid_start,
+            counts: self.particle_counts(),
             timers: self.timers.clone(),
         })
     }

@@ -55,6 +55,8 @@ pub trait Stepper<V: Vector>: Send {
     ) -> Result<(), RunError>;
     /// Whether the simulation should reorder particles for locality.
     fn reorders(&self) -> bool;
+    /// The particles its stages made and removed so far.
+    fn particle_counts(&self) -> crate::stages::ParticleCounts;
 }
 
 /// The stepper for a scene: kinematic scenes get their flow, SPH scenes their
@@ -144,6 +146,9 @@ pub struct KinematicStepper<V: Vector> {
 }
 
 impl<V: Vector> Stepper<V> for KinematicStepper<V> {
+    fn particle_counts(&self) -> crate::stages::ParticleCounts {
+        crate::stages::ParticleCounts::of(&self.post)
+    }
     fn stage_names(&self) -> Vec<&'static str> {
         let mut names = vec!["analytic advection (RK4)"];
         names.extend(self.post.iter().map(|s| s.name()));
@@ -456,6 +461,9 @@ impl<V: Vector> SphStepper<V> {
 }
 
 impl<V: Vector> Stepper<V> for SphStepper<V> {
+    fn particle_counts(&self) -> crate::stages::ParticleCounts {
+        self.pipeline.counts()
+    }
     fn stage_names(&self) -> Vec<&'static str> {
         self.pipeline.names()
     }

@@ -70,14 +70,15 @@ fn simpson_ramp(t: f64, ramp: Option<f64>) -> f64 {
 /// Eq. (19) for every recycled particle, at the step it was recycled:
 /// X = x − U ∫₀ᵗ r dt, for a steady and a ramped inflow, to round-off
 /// (1e-12 m on coordinates of order 1 m: the closed form and the oracle
-/// differ by ~1e-15 s, times U = 1 m/s). The particle also re-enters inside
-/// the inflow buffer and keeps its id and mass.
+/// differ by ~1e-15 s, times U = 1 m/s). A new particle enters inside the
+/// inflow buffer with the lattice mass, and the fluid count is always
+/// start + injected − deleted.
 #[test]
 fn recycled_reference_satisfies_eq_19_for_steady_and_ramped_inflow() {
     for ramp in [None, Some(0.05)] {
         let mut sim = Simulation::<DVec2>::new(stream(0.05, 1.0, ramp, 1.0));
         let n0 = sim.fields.n_fluid;
-        let mass0: f64 = sim.fields.mass.iter().sum();
+        let m0 = sim.fields.mass[0];
         let support = sim.ctx.kernel.support();
         let mut seen = HashSet::new();
         let mut checked = 0;
@@ -97,14 +98,16 @@ fn recycled_reference_satisfies_eq_19_for_steady_and_ramped_inflow() {
                     f.id[i],
                     sim.time
                 );
-                assert!(x.x >= 0.0 && x.x <= support, "re-entered at {x:?}");
+                assert!(x.x >= 0.0 && x.x <= support, "entered at {x:?}");
+                assert_eq!(f.mass[i], m0, "lattice mass");
                 checked += 1;
             }
+            let c = sim.particle_counts();
+            assert_eq!(c.expected_fluid(n0, 2), f.n_fluid as u64, "{c:?}");
         }
-        assert!(checked >= 6, "ramp {ramp:?}: only {checked} recycled");
-        assert_eq!(sim.fields.n_fluid, n0);
-        let mass: f64 = sim.fields.mass.iter().sum();
-        assert_eq!(mass, mass0, "recycling moves particles, never mass");
+        assert!(checked >= 6, "ramp {ramp:?}: only {checked} injected");
+        let c = sim.particle_counts();
+        assert!(c.injected >= 6 && c.deleted >= 6, "{c:?}");
     }
 }
 

@@ -10,9 +10,10 @@ use glam::DVec2;
 /// The uniform stream stays uniform: at every frame the largest deviation of
 /// any particle at least 0.5 m (≈ 4 kernel radii) away from both buffers from
 /// U = (1, 0) m/s is below 1% of U; the fluid particle count and the total
-/// mass never change (recycling moves particles, it neither adds nor removes
-/// any: equality, stricter than the 0.5%). Shipped run: 2
-/// flow-through times; `OPEN_LONG=1`: 10.
+/// mass stay within 0.5% of their start (the bounds: particles are
+/// injected at the inflow and deleted at the outflow, one lane of 20 at a
+/// time, and a frame every 0.5 s = 10 Δx/U sees the lattice in the same
+/// phase). Shipped run: 2 flow-through times; `OPEN_LONG=1`: 10.
 #[test]
 fn open_uniform_stream_stays_uniform_with_constant_count_and_mass() {
     let mut scene = common::load("open_uniform_stream_2d.toml");
@@ -27,10 +28,13 @@ fn open_uniform_stream_stays_uniform_with_constant_count_and_mass() {
         let n = f.id.len();
         let mass: f64 = (0..n).map(|i| f.rho[i] * f.volume[i]).sum();
         let (n0, m0) = (*n0.get_or_insert(n), *m0.get_or_insert(mass));
-        assert_eq!(n, n0, "t = {}: particle count", f.time);
-        // Mass from ρ·ΔV = m exactly up to the division's round-off.
         assert!(
-            ((mass - m0) / m0).abs() < 1e-12,
+            (n as f64 - n0 as f64).abs() < 0.005 * n0 as f64,
+            "t = {}: particle count {n} vs {n0}",
+            f.time
+        );
+        assert!(
+            ((mass - m0) / m0).abs() < 0.005,
             "t = {}: mass {mass} vs {m0}",
             f.time
         );
@@ -41,7 +45,12 @@ fn open_uniform_stream_stays_uniform_with_constant_count_and_mass() {
                 w = w.max((f.vel[i] - DVec2::X).length());
             }
         }
-        println!("t = {:5.2}: max |u − U|/U = {:.3}%", f.time, 100.0 * w);
+        println!(
+            "t = {:5.2}: max |u − U|/U = {:.3}%, N = {n}, mass/mass0 − 1 = {:.2e}",
+            f.time,
+            100.0 * w,
+            mass / m0 - 1.0
+        );
         worst = worst.max(w);
         frames += 1;
     });
@@ -49,4 +58,70 @@ fn open_uniform_stream_stays_uniform_with_constant_count_and_mass() {
     let ids: std::collections::HashSet<u64> = sim.fields.id.iter().copied().collect();
     assert_eq!(ids.len(), sim.fields.n_fluid, "ids stay unique");
     assert!(worst < 0.01, "worst velocity error {worst}");
+}
+
+/// Mean u_x − u_exact (in units of u_max) of each particle layer of width Δx
+/// over `x_lo ≤ x ≤ x_hi`, at the layer's mean y.
+fn layer_errors(f: &sph_core::FrameView<'_, DVec2>, dx: f64, (x_lo, x_hi): (f64, f64)) -> Vec<f64> {
+    let (g, nu, d) = (0.8, 0.1, 1.0);
+    let umax = g * d * d / (8.0 * nu);
+    let nb = (d / dx).round() as usize;
+    let mut bins = vec![(0.0, 0.0, 0usize); nb];
+    for i in 0..f.pos.len() {
+        let p = f.pos[i];
+        if p.x < x_lo || p.x > x_hi {
+            continue;
+        }
+        let b = ((p.y / dx) as usize).min(nb - 1);
+        bins[b].0 += f.vel[i].x;
+        bins[b].1 += p.y;
+        bins[b].2 += 1;
+    }
+    bins.iter()
+        .filter(|b| b.2 > 0)
+        .map(|&(su, sy, n)| {
+            let y = sy / n as f64;
+            (su / n as f64 - g / (2.0 * nu) * y * (d - y)) / umax
+        })
+        .collect()
+}
+
+/// Open Poiseuille (`open_poiseuille_2d.toml`): once developed (t ≥ 6 s =
+/// 0.6 d²/ν, the slowest transient mode down to e^(−0.6π²) ≈ 0.3%), at every
+/// frame the mean u_x of each particle layer of width Δx in the middle of the
+/// channel (1 ≤ x ≤ 2 m, 4 kernel radii from either buffer) is within 1% of
+/// u_max of the analytic u(y) at the layer's mean y: the bound. The
+/// periodic channel at the same d/20 is off by up to 0.82% (a resolution
+/// error of the wall layer, poiseuille_2d.toml at dx 0.05), so the bound
+/// leaves 0.18% for the open boundaries. Inflow with recycling at the
+/// particle's own height gave 2.3%, the emitter without a background
+/// pressure 3.1% (checked). CI: d/20 to 8 s; `OPEN_LONG=1`: d/40.
+#[test]
+fn open_poiseuille_developed_profile_within_one_percent() {
+    let mut scene = common::load("open_poiseuille_2d.toml");
+    if std::env::var_os("OPEN_LONG").is_some() {
+        scene.resolution.dx = 0.025;
+    }
+    let dx = scene.resolution.dx;
+    let mut worst = 0.0f64;
+    let mut frames = 0;
+    let sim = common::run_with::<DVec2, _>(scene, |f| {
+        if f.time < 6.0 - 1e-9 {
+            return;
+        }
+        let e = layer_errors(f, dx, (1.0, 2.0));
+        assert_eq!(e.len(), (1.0 / dx).round() as usize, "every layer occupied");
+        let w = e.iter().fold(0.0f64, |a, b| a.max(b.abs()));
+        println!(
+            "t = {:4.1}: worst layer |u − u_exact|/u_max = {:.3}%",
+            f.time,
+            100.0 * w
+        );
+        worst = worst.max(w);
+        frames += 1;
+    });
+    assert_eq!(frames, 5);
+    let ids: std::collections::HashSet<u64> = sim.fields.id.iter().copied().collect();
+    assert_eq!(ids.len(), sim.fields.n_fluid, "ids stay unique");
+    assert!(worst < 0.01, "worst layer deviation {worst}");
 }

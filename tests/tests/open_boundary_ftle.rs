@@ -35,8 +35,9 @@ impl FrameSink<DVec2> for Collect {
 }
 
 /// [0, 2] × [0, 0.5] with tracers on a Δx = 0.05 lattice streaming at 1 m/s
-/// for 3 s (1.5 flow-through times: every particle is recycled at least
-/// once), inflow buffer at x = 0, outflow end at x = 2, frames every 0.1 s.
+/// for 3 s (1.5 flow-through times: every particle of the start has left
+/// through the outflow), inflow buffer at x = 0, outflow end at x = 2,
+/// frames every 0.1 s.
 fn frames() -> Vec<(FrameHeader, Vec<ParticleRecord>)> {
     let text = r#"name = "open-kinematic"
 kind = "kinematic"
@@ -105,15 +106,17 @@ fn evaluate(frames: &[(FrameHeader, Vec<ParticleRecord>)]) -> Results {
 /// In a uniform stream the flow map is a translation: FTLE⁻ is zero (1e-9 1/s:
 /// positions carry round-off of ~1e-14 m over 300 steps, differences over
 /// h = 0.1 m give relative errors ~1e-13, over T ≥ 0.1 s) for every particle
-/// in every frame, recycled ones included, with their X reset by eq. (19).
+/// in every frame, injected ones included, with their X set by eq. (19).
 /// FTLE⁺ is zero for every particle matched across the lag and unmatched
-/// (NaN, flagged) exactly for those recycled within it: no wrong number.
-/// Without the reset (each particle keeps its first X) FTLE⁻ is of order one.
+/// (NaN, flagged) exactly for those deleted within it: no wrong number.
+/// Without eq. (19) (an injected particle's X is where it entered) FTLE⁻ is
+/// of order one.
 #[test]
-fn uniform_stream_ftle_is_zero_for_recycled_particles_too() {
+fn uniform_stream_ftle_is_zero_for_injected_particles_too() {
     let frames = frames();
     assert_eq!(frames.len(), 31);
-    let recycled: HashSet<u64> = frames
+    let start: HashSet<u64> = frames[0].1.iter().map(|p| p.id).collect();
+    let injected: HashSet<u64> = frames
         .iter()
         .flat_map(|(_, r)| {
             r.iter()
@@ -121,11 +124,11 @@ fn uniform_stream_ftle_is_zero_for_recycled_particles_too() {
                 .map(|p| p.id)
         })
         .collect();
-    let n = frames[0].1.len();
-    assert_eq!(
-        recycled.len(),
-        n,
-        "every particle is recycled at least once"
+    assert!(injected.is_disjoint(&start), "injected ids are new");
+    let last: HashSet<u64> = frames[30].1.iter().map(|p| p.id).collect();
+    assert!(
+        last.is_subset(&injected),
+        "after 1.5 flow-through times every particle was injected"
     );
 
     let (back, fwd) = evaluate(&frames);
@@ -138,17 +141,10 @@ fn uniform_stream_ftle_is_zero_for_recycled_particles_too() {
     let mut unmatched = 0;
     for (idx, l, fl) in &fwd {
         let k = *idx as usize;
-        // Ids reset in frames k+1 ..= k+5 have no partner.
-        let reset: HashSet<u64> = frames[k + 1..=k + 5]
-            .iter()
-            .flat_map(|(_, r)| {
-                r.iter()
-                    .filter(|p| p.flags & flags::REF_RESET != 0)
-                    .map(|p| p.id)
-            })
-            .collect();
+        // Ids deleted by frame k+5 have no partner.
+        let later: HashSet<u64> = frames[k + 5].1.iter().map(|p| p.id).collect();
         for (i, p) in frames[k].1.iter().enumerate() {
-            if reset.contains(&p.id) {
+            if !later.contains(&p.id) {
                 assert!(
                     l[i].is_nan() && fl[i] & ftle_flags::UNMATCHED != 0,
                     "frame {k} id {}",
@@ -168,7 +164,8 @@ fn uniform_stream_ftle_is_zero_for_recycled_particles_too() {
     }
     assert!(unmatched > 0);
 
-    // The same stream without the reset: every particle keeps its first X.
+    // The same stream without eq. (19): an injected particle's X is its
+    // position in the first frame it appears in.
     let mut first: HashMap<u64, [f64; 3]> = HashMap::new();
     let plain: Vec<_> = frames
         .iter()
@@ -176,7 +173,11 @@ fn uniform_stream_ftle_is_zero_for_recycled_particles_too() {
             let r: Vec<ParticleRecord> = r
                 .iter()
                 .map(|p| {
-                    let x0 = *first.entry(p.id).or_insert(p.ref_pos);
+                    let x0 = *first.entry(p.id).or_insert(if start.contains(&p.id) {
+                        p.ref_pos
+                    } else {
+                        p.pos
+                    });
                     ParticleRecord {
                         ref_pos: x0,
                         flags: p.flags & !flags::REF_RESET,
@@ -193,5 +194,5 @@ fn uniform_stream_ftle_is_zero_for_recycled_particles_too() {
         .flatten()
         .filter(|v| v.is_finite())
         .fold(0.0f64, |a, v| a.max(v.abs()));
-    assert!(worst > 0.5, "without the reset FTLE- stays small: {worst}");
+    assert!(worst > 0.5, "without eq. (19) FTLE- stays small: {worst}");
 }

@@ -38,7 +38,7 @@ pub use ghosts::{mirror_ghosts, update_ghosts, Fixed, Ghosts, WallMotion};
 pub use gravity::{gravity, Gravity};
 pub use interact::{effective_viscosity, interact, Interact, InteractCoeffs};
 pub use neighbours::Neighbours;
-pub use open_boundary::{add_open_boundary, Buffers, HoldBuffers, Recycle};
+pub use open_boundary::{add_open_boundary, Buffers, HoldBuffers, InjectDelete};
 pub use renormalise::{
     min_sym_eigenvalue, renormalise, Renormalise, NEAR_SURFACE_LAMBDA, RENORM_COND_MAX,
 };
@@ -84,6 +84,38 @@ pub trait Stage<V: Vector>: Send + Sync + std::fmt::Debug {
     fn writes(&self) -> &'static [Array];
     /// Run the stage on the whole store.
     fn run(&self, f: &mut Fields<V>, cx: &StepCtx<'_, V>);
+    /// Add the particles it made or removed so far to `c` (stages that
+    /// change the particle count; the others add nothing).
+    fn add_counts(&self, _c: &mut ParticleCounts) {}
+}
+
+/// Particles made and removed during a run by the stages that change the
+/// particle count: the fluid count is always
+/// start + splits · (2^D − 1) + injected − deleted.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct ParticleCounts {
+    /// Mothers split (each became 2^D daughters).
+    pub splits: u64,
+    /// Particles injected at an inflow.
+    pub injected: u64,
+    /// Particles deleted at an outflow.
+    pub deleted: u64,
+}
+
+impl ParticleCounts {
+    /// The fluid count these changes make of `start` particles in `dim` D.
+    pub fn expected_fluid(&self, start: usize, dim: usize) -> u64 {
+        start as u64 + self.splits * ((1u64 << dim) - 1) + self.injected - self.deleted
+    }
+
+    /// The counts of every stage in `stages`.
+    pub fn of<V: Vector>(stages: &[Box<dyn Stage<V>>]) -> Self {
+        let mut c = ParticleCounts::default();
+        for s in stages {
+            s.add_counts(&mut c);
+        }
+        c
+    }
 }
 
 /// The stages a scene names, assembled once: those of one derivative
@@ -157,11 +189,18 @@ impl<V: Vector> Pipeline<V> {
         } else if has_ghosts {
             post.push(Box::new(WallGuard));
         }
-        add_open_boundary(scene, ctx, &mut eval, &mut post);
+        // Splitting first: it reads the neighbour list of the step's end
+        // positions, which deleting particles would invalidate.
         if let Some(sp) = &scene.splitting {
             post.push(Box::new(Split::new(sp.clone())));
         }
+        add_open_boundary(scene, ctx, &mut eval, &mut post);
         Pipeline { eval, post }
+    }
+
+    /// The particles made and removed so far.
+    pub fn counts(&self) -> ParticleCounts {
+        ParticleCounts::of(&self.post)
     }
 
     /// Names of the evaluation stages, then of the corrections.

@@ -1,32 +1,69 @@
-//! Inflow and outflow buffers with particle recycling (paper §IV.B, Fig. 4,
-//! eq. 19), from the scene's `[open-boundary]` table.
+//! Inflow and outflow buffers with particle injection and deletion (paper
+//! §IV.B, Fig. 4, eq. 19), from the scene's `[open-boundary]` table.
 //!
 //! Two stages, assembled only for a scene that names the table:
 //! - [`HoldBuffers`] (last in each derivative evaluation): a particle in
 //!   either buffer moves with the prescribed velocity U(t, x) along the axis,
 //!   its acceleration is dU/dt and its density rate zero, so the integrator
 //!   carries it with the prescribed stream whatever the SPH forces on it are.
-//! - [`Recycle`] (last correction after each step, at the step boundary):
-//!   first, one serial pass in index order moves every particle that crossed
-//!   the outflow end back by the channel length into the inflow buffer and
-//!   resets its reference position by eq. (19), X = x − ∫₀ᵗ U dt (closed form,
-//!   [`sph_scene::OpenBoundary::displacement`]), setting `flags::REF_RESET`
-//!   (cleared by the simulation after the next published frame); then every
-//!   buffer particle gets the prescribed velocity and density.
+//!   Its lateral velocity is zero, so it keeps its lane.
+//! - [`InjectDelete`] (last correction after each step, at the step
+//!   boundary), one serial pass in index order:
+//!   1. every particle that has crossed the outflow end (or left upstream of
+//!      the inflow) is deleted, the others keeping their order;
+//!   2. the inflow buffer is an emitter (as SPHinXsys' `EmitterInflowInjection`
+//!      and DualSPHysics' inlets): its lanes (the distinct lateral positions
+//!      of the buffer's particles at the end of the first step) each continue
+//!      the lattice upstream. Lane j's k-th new particle is at
+//!      x_k(t) = x_j − k Δx + ∫ U_j dt (from the first step's end), and it is
+//!      created, at the end of the list, at the first step boundary where
+//!      x_k ≥ the buffer's upstream end, with the prescribed velocity and
+//!      density, the lane's mass, a new id, and its reference position by
+//!      eq. (19), X = x − ∫₀ᵗ U dt (closed form,
+//!      [`sph_scene::OpenBoundary::displacement`]), flagged
+//!      `flags::REF_RESET` (cleared by the simulation after the next published
+//!      frame);
+//!   3. every buffer particle gets the prescribed velocity and density.
 //!
-//! The particle count never changes (a recycled particle keeps its id, mass
-//! and slot), so there is no insertion or deletion at all, and the serial
-//! recycling pass makes the result independent of the thread count.
+//! Each lane's inflow is then exactly U_j/Δx particles per second, however
+//! particles drift across lanes downstream. (The earlier design moved a
+//! particle leaving the outflow back by the channel length at its own height:
+//! lanes over- and under-filled as particles drifted across them in shear,
+//! 2 to 7 particles in a 4-particle lane of the open Poiseuille channel, and
+//! its profile drifted 1–2% off.) The passes are serial and in a fixed order,
+//! so the result does not depend on the thread count.
 
 use super::{Stage, StepCtx};
 use crate::driver::par_for_each;
-use crate::fields::{Array, Ctx, Fields};
+use crate::fields::{Array, Ctx, Deriv, Fields, Particle, NO_PARENT};
 use crate::scene::Scene;
-use sph_core::frame::flags;
-use sph_core::Vector;
+use sph_core::frame::{flags, lineage};
+use sph_core::{Matrix, Vector};
 use sph_scene::OpenBoundary;
+use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
+
+/// One lane of the inflow emitter.
+#[derive(Clone, Copy, Debug)]
+struct Lane<V: Vector> {
+    /// The particle that founded the lane (its mass and lateral position).
+    template: Particle<V>,
+    /// Its axial position at `t_anchor`.
+    anchor: f64,
+    /// ∫₀^t_anchor U dt of the lane (m).
+    d_anchor: f64,
+    /// Particles emitted into the lane so far.
+    emitted: u64,
+}
+
+/// The emitter's state, set at the end of the first step.
+#[derive(Debug)]
+struct Emitter<V: Vector> {
+    lanes: Vec<Lane<V>>,
+    /// The next new id.
+    next_id: u64,
+}
 
 /// The geometry and prescribed state of the two buffers.
 #[derive(Debug)]
@@ -35,14 +72,21 @@ pub struct Buffers<V: Vector> {
     axis: usize,
     inflow: (f64, f64),
     outflow: (f64, f64),
-    /// Density of a buffer particle at `x`: ρ0 (1 + g⊥·(x − top)/c0²).
+    /// Lattice spacing Δx (m).
+    dx: f64,
+    /// Density of a buffer particle at `x`: ρ0 (1 + g⊥·(x − top)/c0²) + p_b/c0².
     rho0: f64,
+    /// p_b/c0² (the background pressure's density).
+    rho_b: f64,
     /// Gravity off the flow axis over c0² (zero without gravity).
     g_perp_c2: V,
     /// Hydrostatic reference point (the fluid's top against gravity).
     top: V,
-    /// Particles recycled so far.
-    recycled: AtomicU64,
+    emitter: Mutex<Option<Emitter<V>>>,
+    /// Particles injected at the inflow so far.
+    injected: AtomicU64,
+    /// Particles deleted at the outflow so far.
+    deleted: AtomicU64,
 }
 
 impl<V: Vector> Buffers<V> {
@@ -71,15 +115,24 @@ impl<V: Vector> Buffers<V> {
             };
             top.set(k, if v.is_finite() { v } else { 0.0 });
         }
+        let rho_b = if c2 > 0.0 {
+            ob.background_pressure / c2
+        } else {
+            0.0
+        };
         Some(Arc::new(Buffers {
             inflow: ob.inflow_span(support),
             outflow: ob.outflow_span(support),
             axis,
             ob,
+            dx: ctx.dx,
             rho0: ctx.rho0,
+            rho_b,
             g_perp_c2,
             top,
-            recycled: AtomicU64::new(0),
+            emitter: Mutex::new(None),
+            injected: AtomicU64::new(0),
+            deleted: AtomicU64::new(0),
         }))
     }
 
@@ -101,10 +154,10 @@ impl<V: Vector> Buffers<V> {
     /// The prescribed density at `x`.
     #[inline]
     pub fn density(&self, x: V) -> f64 {
-        self.rho0 * (1.0 + self.g_perp_c2.dot(x - self.top))
+        self.rho0 * (1.0 + self.g_perp_c2.dot(x - self.top)) + self.rho_b
     }
 
-    /// Eq. (19): the reference position of a particle (re)entering at `x` at
+    /// Eq. (19): the reference position of a particle entering at `x` at
     /// time `t`, X = x − ∫₀ᵗ U dt.
     #[inline]
     pub fn reference(&self, x: V, t: f64) -> V {
@@ -116,37 +169,120 @@ impl<V: Vector> Buffers<V> {
         r
     }
 
-    /// Particles recycled so far.
-    pub fn recycled(&self) -> u64 {
-        self.recycled.load(Ordering::Relaxed)
+    /// Particles injected at the inflow so far.
+    pub fn injected(&self) -> u64 {
+        self.injected.load(Ordering::Relaxed)
     }
 
-    /// The step-boundary pass: recycle (serially, in index order) every
-    /// particle past the outflow end, then hold every buffer particle at the
-    /// prescribed velocity and density at time `t`.
-    pub fn recycle_and_hold(&self, f: &mut Fields<V>, t: f64) {
-        let n = f.n_fluid;
-        let (a, end, length) = (self.axis, self.outflow.1, self.ob.length());
-        let mut count = 0;
+    /// Particles deleted at the outflow so far.
+    pub fn deleted(&self) -> u64 {
+        self.deleted.load(Ordering::Relaxed)
+    }
+
+    /// The emitter's lanes from the particles in the inflow buffer now, and
+    /// the first free id.
+    fn found_emitter(&self, f: &Fields<V>, t: f64) -> Emitter<V> {
+        let (a, n) = (self.axis, f.n_fluid);
+        let mut lanes: BTreeMap<[u64; 3], Lane<V>> = BTreeMap::new();
         for i in 0..n {
             let s = f.pos[i].get(a);
-            if s < end {
+            if s < self.inflow.0 || s > self.inflow.1 {
                 continue;
             }
-            // It has left the outflow buffer entirely; it re-enters one
-            // channel length upstream, i.e. behind the last inflow particle of
-            // its lane (the buffers move rigidly with the same stream).
-            let mut x = f.pos[i];
-            x.set(a, s - length);
-            f.pos[i] = x;
-            f.ref_pos[i] = self.reference(x, t);
-            f.flags[i] |= flags::REF_RESET;
-            f.deriv[i] = Default::default();
-            count += 1;
+            let mut key = f.pos[i].to_xyz();
+            key[a] = 0.0;
+            let key = key.map(f64::to_bits);
+            let p = f.particle(i);
+            let lane = Lane {
+                template: p,
+                anchor: s,
+                d_anchor: self.ob.displacement(p.pos.to_xyz(), t),
+                emitted: 0,
+            };
+            lanes
+                .entry(key)
+                .and_modify(|l| {
+                    if s < l.anchor {
+                        *l = lane;
+                    }
+                })
+                .or_insert(lane);
         }
-        if count > 0 {
-            self.recycled.fetch_add(count, Ordering::Relaxed);
+        let next_id = f.id[..n]
+            .iter()
+            .filter(|&&id| lineage::mother_of(id).is_none())
+            .max()
+            .map_or(0, |m| m + 1);
+        Emitter {
+            lanes: lanes.into_values().collect(),
+            next_id,
         }
+    }
+
+    /// Delete (keeping the order of the others) every particle past the
+    /// outflow end or upstream of the inflow; returns how many.
+    fn delete_leaving(&self, f: &mut Fields<V>) -> u64 {
+        let (a, n) = (self.axis, f.n_fluid);
+        let (lo, end) = (self.inflow.0, self.outflow.1);
+        let gone = |x: &V| {
+            let s = x.get(a);
+            s >= end || s < lo
+        };
+        if !f.pos[..n].iter().any(gone) {
+            return 0;
+        }
+        let keep: Vec<bool> = f.pos[..n].iter().map(|x| !gone(x)).collect();
+        f.retain_fluid(&keep) as u64
+    }
+
+    /// Emit the new particles of every lane at time `t`; returns how many.
+    fn emit(&self, em: &mut Emitter<V>, f: &mut Fields<V>, t: f64) -> u64 {
+        let a = self.axis;
+        let mut count = 0;
+        for lane in em.lanes.iter_mut() {
+            let lateral = lane.template.pos.to_xyz();
+            let moved = self.ob.displacement(lateral, t) - lane.d_anchor;
+            loop {
+                let s = lane.anchor - (lane.emitted + 1) as f64 * self.dx + moved;
+                if s < self.inflow.0 {
+                    break;
+                }
+                let mut p = lane.template;
+                p.pos.set(a, s);
+                p.vel = self.velocity(p.pos, t);
+                p.rho = self.density(p.pos);
+                p.vol = p.mass / p.rho;
+                p.ref_pos = self.reference(p.pos, t);
+                p.id = em.next_id;
+                p.parent = NO_PARENT;
+                p.flags = flags::REF_RESET;
+                p.deriv = Deriv::default();
+                p.normal = V::ZERO;
+                p.lambda = 1.0;
+                p.renorm = V::Matrix::IDENTITY;
+                p.grad_rho = V::ZERO;
+                f.push_fluid(p);
+                em.next_id += 1;
+                lane.emitted += 1;
+                count += 1;
+            }
+        }
+        count
+    }
+
+    /// The step-boundary pass at time `t` (see the module docs): delete the
+    /// particles that left, emit the new inflow particles, hold every buffer
+    /// particle at the prescribed velocity and density.
+    pub fn inject_delete_hold(&self, f: &mut Fields<V>, t: f64) {
+        let deleted = self.delete_leaving(f);
+        let injected = {
+            let mut guard = self.emitter.lock().unwrap_or_else(|e| e.into_inner());
+            let em = guard.get_or_insert_with(|| self.found_emitter(f, t));
+            self.emit(em, f, t)
+        };
+        self.deleted.fetch_add(deleted, Ordering::Relaxed);
+        self.injected.fetch_add(injected, Ordering::Relaxed);
+        let n = f.n_fluid;
         let lanes = (&mut f.pos[..n], &mut f.vel[..n], &mut f.rho[..n]);
         par_for_each(lanes, |_, (x, u, r)| {
             if self.in_buffer(*x) {
@@ -189,26 +325,24 @@ impl<V: Vector> Stage<V> for HoldBuffers<V> {
     }
 }
 
-/// Recycle particles leaving through the outflow and hold the buffers at the
-/// end of each step.
+/// Delete the particles leaving through the outflow, emit new ones at the
+/// inflow and hold the buffers at the end of each step.
 #[derive(Debug)]
-pub struct Recycle<V: Vector>(pub Arc<Buffers<V>>);
+pub struct InjectDelete<V: Vector>(pub Arc<Buffers<V>>);
 
-impl<V: Vector> Stage<V> for Recycle<V> {
+impl<V: Vector> Stage<V> for InjectDelete<V> {
     fn name(&self) -> &'static str {
-        "open boundary (recycling)"
+        "open boundary (inject/delete)"
     }
     fn writes(&self) -> &'static [Array] {
-        &[
-            Array::Pos,
-            Array::Vel,
-            Array::Rho,
-            Array::RefPos,
-            Array::Flags,
-        ]
+        Array::ALL
     }
     fn run(&self, f: &mut Fields<V>, cx: &StepCtx<'_, V>) {
-        self.0.recycle_and_hold(f, cx.time);
+        self.0.inject_delete_hold(f, cx.time);
+    }
+    fn add_counts(&self, c: &mut super::ParticleCounts) {
+        c.injected += self.0.injected();
+        c.deleted += self.0.deleted();
     }
 }
 
@@ -222,6 +356,6 @@ pub fn add_open_boundary<V: Vector>(
 ) {
     if let Some(b) = Buffers::from_scene(scene, ctx) {
         eval.push(Box::new(HoldBuffers(b.clone())));
-        post.push(Box::new(Recycle(b)));
+        post.push(Box::new(InjectDelete(b)));
     }
 }

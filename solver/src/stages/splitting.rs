@@ -139,4 +139,7 @@ impl<V: Vector> Stage<V> for Split {
     fn run(&self, f: &mut Fields<V>, cx: &StepCtx<'_, V>) {
         self.split_all(f, cx.consts);
     }
+    fn add_counts(&self, c: &mut super::ParticleCounts) {
+        c.splits += self.splits();
+    }
 }
