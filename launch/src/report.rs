@@ -152,6 +152,7 @@ pub fn report(sup: &mut Supervisor<'_>, output: &Path, wall: f64) -> LaunchSumma
     // The closing lines, as the processes wrote them (human text).
     for (name, needle) in [
         ("solver", "particle-steps/s"),
+        ("solver", "fluid particles:"),
         ("ftle-daemon", "peak"),
         ("recorder", "particle frames"),
     ] {

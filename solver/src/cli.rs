@@ -110,7 +110,14 @@ pub fn main_with(cli: Cli) -> anyhow::Result<()> {
         frames: summary.frames,
         wall_s: summary.wall,
         particle_steps_per_s: summary.particle_steps_per_second(),
+        fluid_particles_start: summary.fluid_particles_start as u64,
+        splits: summary.counts.splits,
+        injected: summary.counts.injected,
+        deleted: summary.counts.deleted,
     });
+    if let Some(line) = summary.count_line() {
+        eprintln!("{line}");
+    }
     eprintln!("{}", done.line());
     eprint!("{}", summary.timers.table());
     Ok(())

@@ -114,6 +114,8 @@ pub struct RunSummary {
     pub ghost_particles: usize,
     /// Fluid particles at the start.
     pub fluid_particles_start: usize,
+    /// Dimension (2 or 3): a split makes 2^dim daughters.
+    pub dim: usize,
     /// Particles split, injected and deleted during the run.
     pub counts: stages::ParticleCounts,
     /// Per-stage wall times.
@@ -121,6 +123,26 @@ pub struct RunSummary {
 }
 
 impl RunSummary {
+    /// The line that accounts for the fluid count of a run whose count
+    /// changed (splitting, inflow/outflow), `None` otherwise, e.g.
+    /// `fluid particles: 1200 at start + 3 × 10 splits + 512 injected − 508
+    /// deleted = 1234 at end`.
+    pub fn count_line(&self) -> Option<String> {
+        let c = &self.counts;
+        if *c == stages::ParticleCounts::default() {
+            return None;
+        }
+        Some(format!(
+            "fluid particles: {} at start + {} × {} splits + {} injected − {} deleted = {} at end",
+            self.fluid_particles_start,
+            (1u64 << self.dim) - 1,
+            c.splits,
+            c.injected,
+            c.deleted,
+            self.fluid_particles
+        ))
+    }
+
     /// Fluid particle-steps per second.
     pub fn particle_steps_per_second(&self) -> f64 {
         self.fluid_particles as f64 * self.steps as f64 / self.wall.max(1e-12)
@@ -374,6 +396,7 @@ impl<V: Vector> Simulation<V> {
             fluid_particles: self.fields.n_fluid,
             ghost_particles: self.fields.ghosts.len(),
             fluid_particles_start: self.fluid_start,
+            dim: V::DIM,
             counts: self.particle_counts(),
             timers: self.timers.clone(),
         })

@@ -62,18 +62,23 @@ fn open_uniform_stream_stays_uniform_with_constant_count_and_mass() {
 
 /// Mean u_x − u_exact (in units of u_max) of each particle layer of width Δx
 /// over `x_lo ≤ x ≤ x_hi`, at the layer's mean y.
-fn layer_errors(f: &sph_core::FrameView<'_, DVec2>, dx: f64, (x_lo, x_hi): (f64, f64)) -> Vec<f64> {
+fn layer_errors(f: &sph_core::FrameView<'_, DVec2>, dx: f64, span: (f64, f64)) -> Vec<f64> {
+    layer_errors_of(f.pos, f.vel, dx, span)
+}
+
+/// [`layer_errors`] of the particles at `pos` with velocities `vel`.
+fn layer_errors_of(pos: &[DVec2], vel: &[DVec2], dx: f64, (x_lo, x_hi): (f64, f64)) -> Vec<f64> {
     let (g, nu, d) = (0.8, 0.1, 1.0);
     let umax = g * d * d / (8.0 * nu);
     let nb = (d / dx).round() as usize;
     let mut bins = vec![(0.0, 0.0, 0usize); nb];
-    for i in 0..f.pos.len() {
-        let p = f.pos[i];
+    for i in 0..pos.len() {
+        let p = pos[i];
         if p.x < x_lo || p.x > x_hi {
             continue;
         }
         let b = ((p.y / dx) as usize).min(nb - 1);
-        bins[b].0 += f.vel[i].x;
+        bins[b].0 += vel[i].x;
         bins[b].1 += p.y;
         bins[b].2 += 1;
     }
@@ -124,4 +129,120 @@ fn open_poiseuille_developed_profile_within_one_percent() {
     let ids: std::collections::HashSet<u64> = sim.fields.id.iter().copied().collect();
     assert_eq!(ids.len(), sim.fields.n_fluid, "ids stay unique");
     assert!(worst < 0.01, "worst layer deviation {worst}");
+}
+
+/// Open Poiseuille with a split band across the channel from x = 1.25 m to
+/// the outflow (as the paper's Fig. 10 splits where x/c > −1.5): every
+/// particle entering it becomes 4 daughters of ¼ the mass on the
+/// half-spacing lattice, which flow on to the outflow and are deleted there.
+/// - At every step the fluid count is start + 3 · splits + injected −
+///   deleted (exact: each stage reports what it made and removed), and the
+///   run's summary says the same.
+/// - Once developed (t ≥ 6 s, as the unsplit test) the layer profile is within
+///   1% of u_max of the analytic one upstream of the band (mothers,
+///   0.5 ≤ x ≤ 1.2) and in it (daughters only, 1.5 ≤ x ≤ 1.95, 0.1 m before
+///   the outflow buffer):
+///   the bound for a channel with a split band. The band is crossed
+///   by ≈ 60 lanes' worth of mothers per second, so splits, injections and
+///   deletions all happen (asserted).
+#[test]
+fn open_poiseuille_with_a_split_band_keeps_its_profile_and_counts() {
+    let mut scene = common::load("open_poiseuille_2d.toml");
+    scene.splitting = Some(sph_scene::Splitting {
+        min: vec![1.25, -1.0],
+        max: vec![4.0, 2.0],
+    });
+    // A shorter channel (outflow at 2.25 m): daughters cost 16 times a
+    // mother's area (4 × the particles, 4 × the neighbours each).
+    scene.domain.max[0] = 2.25;
+    scene.fluid_blocks[0].max[0] = 2.25;
+    if let Some(ob) = scene.open_boundary.as_mut() {
+        ob.outflow.position = 2.25;
+    }
+    let dx = scene.resolution.dx;
+    let end = scene.time.end;
+    let mut sim = sph_solver::Simulation::<DVec2>::new(scene);
+    let n0 = sim.fields.n_fluid;
+    let (mut worst_m, mut worst_d, mut checks) = (0.0f64, 0.0f64, 0);
+    let mut next = 6.0;
+    while sim.time < end - 1e-9 {
+        let dt = sim.next_dt().min(next - sim.time);
+        sim.step_by(dt).expect("step");
+        let c = sim.particle_counts();
+        assert_eq!(
+            c.expected_fluid(n0, 2),
+            sim.fields.n_fluid as u64,
+            "t = {}: {c:?}",
+            sim.time
+        );
+        if sim.time >= next - 1e-9 {
+            let f = &sim.fields;
+            let n = f.n_fluid;
+            let (pos, vel) = (&f.pos[..n], &f.vel[..n]);
+            let down = (1.5, 1.95);
+            assert!(
+                (0..n).all(|i| !(down.0..=down.1).contains(&pos[i].x)
+                    || f.flags[i] & sph_core::frame::flags::SPLIT != 0),
+                "only daughters downstream of the band"
+            );
+            let w = |e: Vec<f64>| {
+                assert_eq!(e.len(), (1.0 / dx).round() as usize);
+                e.iter().fold(0.0f64, |a, b| a.max(b.abs()))
+            };
+            let (m, d) = (
+                w(layer_errors_of(pos, vel, dx, (0.5, 1.2))),
+                w(layer_errors_of(pos, vel, dx, down)),
+            );
+            println!(
+                "t = {:4.1}: N = {n}, worst layer error mothers {:.3}%, daughters {:.3}%",
+                sim.time,
+                100.0 * m,
+                100.0 * d
+            );
+            worst_m = worst_m.max(m);
+            worst_d = worst_d.max(d);
+            checks += 1;
+            next += 0.5;
+        }
+    }
+    assert_eq!(checks, 5);
+    let c = sim.particle_counts();
+    assert!(c.splits > 0 && c.injected > 0 && c.deleted > 0, "{c:?}");
+    assert!(worst_m < 0.01, "mothers: worst layer deviation {worst_m}");
+    assert!(worst_d < 0.01, "daughters: worst layer deviation {worst_d}");
+}
+
+/// The run summary accounts for the count: the solver's closing line states
+/// start, splits, injections and deletions, and they add up to the count at
+/// the end (a short run of the open Poiseuille channel with a split band).
+#[test]
+fn the_run_summary_accounts_for_the_particle_count() {
+    let mut scene = common::load("open_poiseuille_2d.toml");
+    scene.splitting = Some(sph_scene::Splitting {
+        min: vec![1.25, -1.0],
+        max: vec![1.75, 2.0],
+    });
+    scene.time.end = 0.5;
+    let mut sim = sph_solver::Simulation::<DVec2>::new(scene);
+    let s = sim.run(&mut [], &mut |_| {}).expect("run");
+    let c = s.counts;
+    assert!(c.splits > 0 && c.injected > 0 && c.deleted > 0, "{c:?}");
+    assert_eq!(
+        s.fluid_particles_start as u64 + 3 * c.splits + c.injected - c.deleted,
+        s.fluid_particles as u64
+    );
+    assert_eq!(
+        s.count_line().expect("a count line"),
+        format!(
+            "fluid particles: {} at start + 3 × {} splits + {} injected − {} deleted = {} at end",
+            s.fluid_particles_start, c.splits, c.injected, c.deleted, s.fluid_particles
+        )
+    );
+    // A scene with neither effect has no count line.
+    let mut still = common::load("hydrostatic_2d.toml");
+    still.time.end = 0.01;
+    let s = sph_solver::Simulation::<DVec2>::new(still)
+        .run(&mut [], &mut |_| {})
+        .expect("run");
+    assert_eq!(s.count_line(), None);
 }

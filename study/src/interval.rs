@@ -311,6 +311,10 @@ mod tests {
             frames: 11,
             wall_s: 4.52,
             particle_steps_per_s: 5.7e5,
+            fluid_particles_start: 3200,
+            splits: 0,
+            injected: 0,
+            deleted: 0,
         })
         .line();
         let human = "3200 fluid + 1480 ghost particles, 812 steps, 11 frames in 4.52 s";

@@ -89,6 +89,18 @@ pub struct SolverDone {
     pub wall_s: f64,
     /// Fluid particles × steps / wall time.
     pub particle_steps_per_s: f64,
+    /// Fluid particles at the start (0 from a solver that did not say).
+    #[serde(default)]
+    pub fluid_particles_start: u64,
+    /// Mothers split during the run (each became 2^D daughters).
+    #[serde(default)]
+    pub splits: u64,
+    /// Particles injected at an inflow.
+    #[serde(default)]
+    pub injected: u64,
+    /// Particles deleted at an outflow.
+    #[serde(default)]
+    pub deleted: u64,
 }
 
 /// The recorder's closing summary.
