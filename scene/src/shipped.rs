@@ -10,10 +10,14 @@ pub const DAM_BREAK_2D: &str = include_str!("../scenes/dam_break_2d.toml");
 pub const DAM_BREAK_3D: &str = include_str!("../scenes/dam_break_3d.toml");
 /// `double_gyre_2d.toml` (kinematic).
 pub const DOUBLE_GYRE_2D: &str = include_str!("../scenes/double_gyre_2d.toml");
+/// `ellipse_free_surface_2d.toml` (paper §V.C, Fig. 10: inflow/outflow, splitting).
+pub const ELLIPSE_FREE_SURFACE_2D: &str = include_str!("../scenes/ellipse_free_surface_2d.toml");
 /// `hydrostatic_2d.toml`.
 pub const HYDROSTATIC_2D: &str = include_str!("../scenes/hydrostatic_2d.toml");
 /// `open_uniform_stream_2d.toml` (inflow/outflow buffers).
 pub const OPEN_UNIFORM_STREAM_2D: &str = include_str!("../scenes/open_uniform_stream_2d.toml");
+/// `open_cylinder_2d.toml` (paper Fig. 1: cylinder at Re = 100 with inflow/outflow).
+pub const OPEN_CYLINDER_2D: &str = include_str!("../scenes/open_cylinder_2d.toml");
 /// `open_poiseuille_2d.toml` (Poiseuille flow through inflow/outflow buffers).
 pub const OPEN_POISEUILLE_2D: &str = include_str!("../scenes/open_poiseuille_2d.toml");
 /// `poiseuille_2d.toml`.
@@ -33,7 +37,9 @@ pub const ALL: &[(&str, &str)] = &[
     ("dam_break_2d.toml", DAM_BREAK_2D),
     ("dam_break_3d.toml", DAM_BREAK_3D),
     ("double_gyre_2d.toml", DOUBLE_GYRE_2D),
+    ("ellipse_free_surface_2d.toml", ELLIPSE_FREE_SURFACE_2D),
     ("hydrostatic_2d.toml", HYDROSTATIC_2D),
+    ("open_cylinder_2d.toml", OPEN_CYLINDER_2D),
     ("open_poiseuille_2d.toml", OPEN_POISEUILLE_2D),
     ("open_uniform_stream_2d.toml", OPEN_UNIFORM_STREAM_2D),
     ("poiseuille_2d.toml", POISEUILLE_2D),
