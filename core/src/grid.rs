@@ -380,6 +380,14 @@ impl<V: Vector> VerletList<V> {
         stale
     }
 
+    /// Forget the positions the list was built for, so that the next
+    /// [`VerletList::update`] rebuilds it: for a caller that re-indexed the
+    /// particles (removed some, inserted others) even where their number did
+    /// not change.
+    pub fn invalidate(&mut self) {
+        self.built.clear();
+    }
+
     /// Rebuild unconditionally.
     pub fn rebuild(&mut self, pos: &[V]) {
         self.grid.rebuild(pos);

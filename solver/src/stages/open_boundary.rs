@@ -280,6 +280,11 @@ impl<V: Vector> Buffers<V> {
             let em = guard.get_or_insert_with(|| self.found_emitter(f, t));
             self.emit(em, f, t)
         };
+        if deleted + injected > 0 {
+            // Indices moved: the neighbour list must rebuild even when the
+            // count came out the same.
+            f.grid.invalidate();
+        }
         self.deleted.fetch_add(deleted, Ordering::Relaxed);
         self.injected.fetch_add(injected, Ordering::Relaxed);
         let n = f.n_fluid;
