@@ -23,7 +23,15 @@
 //!      [`sph_scene::OpenBoundary::displacement`]), flagged
 //!      `flags::REF_RESET` (cleared by the simulation after the next published
 //!      frame);
-//!   3. every buffer particle gets the prescribed velocity and density.
+//!   3. every buffer particle gets the prescribed velocity; the outflow
+//!      buffer the prescribed density (it holds the pressure level), the
+//!      inflow buffer the prescribed density plus the mean offset of the
+//!      fluid within one kernel radius downstream of it (a zero-gradient
+//!      pressure inlet: a velocity inlet that also held the pressure would
+//!      over-constrain the channel, and a start-up ramp or a body's drag
+//!      then compresses and stretches the fluid against both ends; the
+//!      open cylinder channel without a cylinder blew up at the inflow's
+//!      wall corners at t = 4.05 s that way, and runs past 6 s with it).
 //!
 //! Each lane's inflow is then exactly U_j/Δx particles per second, however
 //! particles drift across lanes downstream. (The earlier design moved a
@@ -74,7 +82,7 @@ pub struct Buffers<V: Vector> {
     outflow: (f64, f64),
     /// Lattice spacing Δx (m).
     dx: f64,
-    /// Density of a buffer particle at `x`: ρ0 (1 + g⊥·(x − top)/c0²) + p_b/c0².
+    /// Prescribed density at `x`: ρ0 (1 + g⊥·(x − top)/c0²) + p_b/c0².
     rho0: f64,
     /// p_b/c0² (the background pressure's density).
     rho_b: f64,
@@ -236,7 +244,31 @@ impl<V: Vector> Buffers<V> {
     }
 
     /// Emit the new particles of every lane at time `t`; returns how many.
-    fn emit(&self, em: &mut Emitter<V>, f: &mut Fields<V>, t: f64) -> u64 {
+    /// The inflow's density offset: the mean of ρ − ρ_prescribed over the
+    /// fluid particles within one kernel radius downstream of the inflow
+    /// buffer (one serial sum in index order), 0 when there are none. The
+    /// inflow buffer takes the prescribed density plus this offset, i.e. the
+    /// pressure of the fluid it feeds (a zero-gradient pressure inlet);
+    /// only the outflow holds the pressure level.
+    fn inflow_offset(&self, f: &Fields<V>) -> f64 {
+        let (a, n) = (self.axis, f.n_fluid);
+        let (lo, hi) = (self.inflow.1, 2.0 * self.inflow.1 - self.inflow.0);
+        let (mut sum, mut count) = (0.0, 0usize);
+        for i in 0..n {
+            let s = f.pos[i].get(a);
+            if s > lo && s <= hi {
+                sum += f.rho[i] - self.density(f.pos[i]);
+                count += 1;
+            }
+        }
+        if count > 0 {
+            sum / count as f64
+        } else {
+            0.0
+        }
+    }
+
+    fn emit(&self, em: &mut Emitter<V>, f: &mut Fields<V>, t: f64, off: f64) -> u64 {
         let a = self.axis;
         let mut count = 0;
         for lane in em.lanes.iter_mut() {
@@ -250,7 +282,7 @@ impl<V: Vector> Buffers<V> {
                 let mut p = lane.template;
                 p.pos.set(a, s);
                 p.vel = self.velocity(p.pos, t);
-                p.rho = self.density(p.pos);
+                p.rho = self.density(p.pos) + off;
                 p.vol = p.mass / p.rho;
                 p.ref_pos = self.reference(p.pos, t);
                 p.id = em.next_id;
@@ -275,10 +307,11 @@ impl<V: Vector> Buffers<V> {
     /// particle at the prescribed velocity and density.
     pub fn inject_delete_hold(&self, f: &mut Fields<V>, t: f64) {
         let deleted = self.delete_leaving(f);
+        let off = self.inflow_offset(f);
         let injected = {
             let mut guard = self.emitter.lock().unwrap_or_else(|e| e.into_inner());
             let em = guard.get_or_insert_with(|| self.found_emitter(f, t));
-            self.emit(em, f, t)
+            self.emit(em, f, t, off)
         };
         if deleted + injected > 0 {
             // Indices moved: the neighbour list must rebuild even when the
@@ -289,10 +322,13 @@ impl<V: Vector> Buffers<V> {
         self.injected.fetch_add(injected, Ordering::Relaxed);
         let n = f.n_fluid;
         let lanes = (&mut f.pos[..n], &mut f.vel[..n], &mut f.rho[..n]);
+        let (a, inflow) = (self.axis, self.inflow);
         par_for_each(lanes, |_, (x, u, r)| {
             if self.in_buffer(*x) {
                 *u = self.velocity(*x, t);
-                *r = self.density(*x);
+                let s = x.get(a);
+                let inlet = s >= inflow.0 && s <= inflow.1;
+                *r = self.density(*x) + if inlet { off } else { 0.0 };
             }
         });
     }
