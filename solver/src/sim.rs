@@ -112,11 +112,37 @@ pub struct RunSummary {
     pub fluid_particles: usize,
     /// Ghost particles.
     pub ghost_particles: usize,
+    /// Fluid particles at the start.
+    pub fluid_particles_start: usize,
+    /// Dimension (2 or 3): a split makes 2^dim daughters.
+    pub dim: usize,
+    /// Particles split, injected and deleted during the run.
+    pub counts: stages::ParticleCounts,
     /// Per-stage wall times.
     pub timers: StageTimers,
 }
 
 impl RunSummary {
+    /// The line that accounts for the fluid count of a run whose count
+    /// changed (splitting, inflow/outflow), `None` otherwise, e.g.
+    /// `fluid particles: 1200 at start + 3 × 10 splits + 512 injected − 508
+    /// deleted = 1234 at end`.
+    pub fn count_line(&self) -> Option<String> {
+        let c = &self.counts;
+        if *c == stages::ParticleCounts::default() {
+            return None;
+        }
+        Some(format!(
+            "fluid particles: {} at start + {} × {} splits + {} injected − {} deleted = {} at end",
+            self.fluid_particles_start,
+            (1u64 << self.dim) - 1,
+            c.splits,
+            c.injected,
+            c.deleted,
+            self.fluid_particles
+        ))
+    }
+
     /// Fluid particle-steps per second.
     pub fn particle_steps_per_second(&self) -> f64 {
         self.fluid_particles as f64 * self.steps as f64 / self.wall.max(1e-12)
@@ -149,6 +175,8 @@ pub struct Simulation<V: Vector> {
     /// Called with every body's state at each output (t = 0 included) when
     /// set; scenes without a sink never compute body forces.
     pub body_sink: Option<BodySink>,
+    /// Fluid particles at the start.
+    pub fluid_start: usize,
 }
 
 /// Receiver of the body states at each output.
@@ -195,11 +223,19 @@ impl<V: Vector> Simulation<V> {
             reorder_every: 25,
             timers,
             body_sink: None,
+            fluid_start: 0,
         };
+        sim.fluid_start = sim.fields.n_fluid;
         if sim.stepper.reorders() {
             sim.reorder();
         }
         sim
+    }
+
+    /// The particles split, injected and deleted so far: the fluid count is
+    /// `counts.expected_fluid(fluid_start, D)`.
+    pub fn particle_counts(&self) -> stages::ParticleCounts {
+        self.stepper.particle_counts()
     }
 
     /// Names of the stages in the pipeline, in order (for tests and the run
@@ -368,6 +404,9 @@ impl<V: Vector> Simulation<V> {
             wall: start.elapsed().as_secs_f64(),
             fluid_particles: self.fields.n_fluid,
             ghost_particles: self.fields.ghosts.len(),
+            fluid_particles_start: self.fluid_start,
+            dim: V::DIM,
+            counts: self.particle_counts(),
             timers: self.timers.clone(),
         })
     }

@@ -60,6 +60,8 @@ pub trait Stepper<V: Vector>: Send {
     fn bodies(&self) -> Option<Arc<BodyTable<V>>> {
         None
     }
+    /// The particles its stages made and removed so far.
+    fn particle_counts(&self) -> crate::stages::ParticleCounts;
 }
 
 /// The stepper for a scene: kinematic scenes get their flow, SPH scenes their
@@ -149,6 +151,9 @@ pub struct KinematicStepper<V: Vector> {
 }
 
 impl<V: Vector> Stepper<V> for KinematicStepper<V> {
+    fn particle_counts(&self) -> crate::stages::ParticleCounts {
+        crate::stages::ParticleCounts::of(&self.post)
+    }
     fn stage_names(&self) -> Vec<&'static str> {
         let mut names = vec!["analytic advection (RK4)"];
         names.extend(self.post.iter().map(|s| s.name()));
@@ -508,6 +513,9 @@ impl<V: Vector> SphStepper<V> {
 }
 
 impl<V: Vector> Stepper<V> for SphStepper<V> {
+    fn particle_counts(&self) -> crate::stages::ParticleCounts {
+        self.pipeline.counts()
+    }
     fn stage_names(&self) -> Vec<&'static str> {
         self.pipeline.names()
     }
