@@ -158,6 +158,9 @@ pub enum Command {
         /// frame-to-frame gradients, no long-window saturation).
         #[arg(long, default_value = "direct")]
         method: ftle_daemon::composed::BackwardMethod,
+        /// Image width (px).
+        #[arg(long, default_value_t = 900)]
+        width: u32,
         /// Output directory.
         #[arg(short, long)]
         output: PathBuf,
@@ -363,6 +366,7 @@ pub fn run(cli: Cli) -> Result<(), ReplayError> {
             threshold,
             h_factor,
             method,
+            width,
             output,
         } => {
             let o = StudyOptions {
@@ -371,7 +375,7 @@ pub fn run(cli: Cli) -> Result<(), ReplayError> {
                 threshold,
                 h_factor,
                 method,
-                width: 900,
+                width: width.clamp(200, 8000),
             };
             let (rows, md) = crate::study_windows(&file, &output, &o)?;
             out(&crate::study::table(&rows, &o, &file));
