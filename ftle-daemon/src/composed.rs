@@ -157,12 +157,14 @@ impl<V: FtleVector> Composer<V> {
                 Step { d, origin }
             }
         };
-        self.cumulative = if prev.is_none() {
-            ComposedGradients::new(n)
+        // The cumulative product is kept only without a sliding window.
+        if self.keep == 0 {
+            self.cumulative = if prev.is_none() {
+                ComposedGradients::new(n)
+            } else {
+                self.cumulative.advance(&step.origin, &step.d)
+            };
         } else {
-            self.cumulative.advance(&step.origin, &step.d)
-        };
-        if self.keep > 0 {
             if self.steps.len() == self.keep {
                 self.steps.pop_front();
             }
@@ -177,7 +179,10 @@ impl<V: FtleVector> Composer<V> {
     /// before the newest, as the direct evaluation does).
     pub fn backward(&self, n: usize, window: f64, back: Option<usize>) -> DirectionResult {
         let products: Vec<Option<Product<V::Matrix>>> = match back {
-            None => (0..n).map(|i| Some(*self.cumulative.product(i))).collect(),
+            // (Empty when the composer keeps a sliding window instead.)
+            None => (0..n)
+                .map(|i| (i < self.cumulative.len()).then(|| *self.cumulative.product(i)))
+                .collect(),
             Some(w) => {
                 let w = w.min(self.steps.len());
                 (0..n).into_par_iter().map(|i| self.chain(i, w)).collect()
