@@ -167,14 +167,7 @@ fn open_poiseuille_with_a_split_band_keeps_its_profile_and_counts() {
     let mut next = 6.0;
     while sim.time < end - 1e-9 {
         let dt = sim.next_dt().min(next - sim.time);
-        sim.step_by(dt).expect("step");
-        let c = sim.particle_counts();
-        assert_eq!(
-            c.expected_fluid(n0, 2),
-            sim.fields.n_fluid as u64,
-            "t = {}: {c:?}",
-            sim.time
-        );
+        common::step_counted(&mut sim, dt, n0);
         if sim.time >= next - 1e-9 {
             let f = &sim.fields;
             let n = f.n_fluid;

@@ -16,15 +16,7 @@ fn run_counting(scene: Scene) -> Simulation<DVec2> {
     let n0 = sim.fields.n_fluid;
     while sim.time < end - 1e-12 {
         let dt = sim.next_dt().min(end - sim.time);
-        // A non-finite state is an error naming the stage (the run's own check).
-        sim.step_by(dt).expect("the run stays finite");
-        let c = sim.particle_counts();
-        assert_eq!(
-            c.expected_fluid(n0, 2),
-            sim.fields.n_fluid as u64,
-            "t = {}: {c:?}",
-            sim.time
-        );
+        common::step_counted(&mut sim, dt, n0);
     }
     let f = &sim.fields;
     let n = f.n_fluid;

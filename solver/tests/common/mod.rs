@@ -35,3 +35,17 @@ pub fn run_with<V: Vector, F: FnMut(&FrameView<'_, V>)>(scene: Scene, f: F) -> S
     sim.run(&mut sinks, &mut |_| {}).expect("run finishes");
     sim
 }
+
+/// Step `sim` by `dt` (a non-finite state is the run's own error, naming the
+/// stage), then check that the fluid count is the start count `n0` plus
+/// (2^D − 1) per split, plus injected, minus deleted.
+pub fn step_counted<V: Vector>(sim: &mut Simulation<V>, dt: f64, n0: usize) {
+    sim.step_by(dt).expect("the run stays finite");
+    let c = sim.particle_counts();
+    assert_eq!(
+        c.expected_fluid(n0, V::DIM),
+        sim.fields.n_fluid as u64,
+        "t = {}: {c:?}",
+        sim.time
+    );
+}
