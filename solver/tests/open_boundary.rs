@@ -144,11 +144,7 @@ fn ref_reset_flag_lasts_until_the_next_frame() {
 #[test]
 fn open_boundary_is_bitwise_identical_on_1_and_2_threads() {
     let run = |threads: usize| {
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .expect("pool");
-        pool.install(|| {
+        common::on_threads(threads, || {
             let mut sim = Simulation::<DVec2>::new(stream(0.01, 1.0, Some(0.02), 1.0));
             assert!(sim.fields.n_fluid > 2048);
             for _ in 0..25 {

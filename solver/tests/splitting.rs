@@ -134,11 +134,7 @@ fn daughters_reference_positions_are_exact_in_a_linear_flow() {
 #[test]
 fn splitting_is_bitwise_identical_on_1_and_2_threads() {
     let run = |threads: usize| {
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .expect("pool");
-        pool.install(|| {
+        common::on_threads(threads, || {
             let mut scene = common::load("hydrostatic_2d.toml");
             scene.splitting = Some(region([0.3, 0.3], [0.7, 0.7]));
             let mut sim = Simulation::<DVec2>::new(scene);

@@ -7,11 +7,7 @@ use glam::{DVec2, DVec3};
 #[test]
 fn one_and_two_threads_give_bitwise_identical_states() {
     let run = |threads: usize| {
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .expect("pool");
-        pool.install(|| {
+        common::on_threads(threads, || {
             let mut scene = common::load("dam_break_2d.toml");
             scene.resolution.dx = 0.05;
             scene.time.end = 0.1;

@@ -49,3 +49,12 @@ pub fn step_counted<V: Vector>(sim: &mut Simulation<V>, dt: f64, n0: usize) {
         sim.time
     );
 }
+
+/// `f` run on a rayon pool of `threads` threads (the 1-vs-2-thread parity tests).
+pub fn on_threads<T: Send>(threads: usize, f: impl FnOnce() -> T + Send) -> T {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .expect("pool")
+        .install(f)
+}
