@@ -3,6 +3,8 @@
 //! - [`math`]: dimension-generic vector/matrix traits over glam (`DVec2`/`DVec3`).
 //! - [`kernel`]: the Wendland C2 kernel (support `2h`).
 //! - [`grid`]: the O(N) cell-linked neighbour search, with periodic axes.
+//! - [`interp`]: kernel interpolation at points (probes): first-order MLS with
+//!   a Shepard fallback.
 //! - [`frame`]: the output hook ([`frame::FrameView`], [`frame::FrameSink`]).
 //! - [`flows`]: analytic velocity fields for kinematic scenes and FTLE oracles.
 #![warn(missing_docs)]
@@ -10,6 +12,7 @@
 pub mod flows;
 pub mod frame;
 pub mod grid;
+pub mod interp;
 pub mod kernel;
 pub mod math;
 

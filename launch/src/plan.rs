@@ -210,6 +210,9 @@ impl Plan {
         if facts.bodies {
             args.extend(["--ipc-body-subscribers".into(), "1".into()]);
         }
+        if facts.probes {
+            args.extend(["--ipc-probe-subscribers".into(), "1".into()]);
+        }
         if let Some(e) = opts.end {
             args.extend(["--end".into(), e.to_string()]);
         }
@@ -352,6 +355,9 @@ fn recorder_args(
     }
     if bodies {
         a.push("--bodies".into());
+    }
+    if facts.probes {
+        a.push("--probes".into());
     }
     for (k, v) in [
         ("launch_command_line", ids.cmdline.clone()),

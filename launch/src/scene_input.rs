@@ -128,6 +128,8 @@ pub struct SceneFacts {
     pub ftle_method: sph_scene::ftle::FtleMethod,
     /// The scene has a body (its states are published and recorded).
     pub bodies: bool,
+    /// The scene has probes (their samples are published and recorded).
+    pub probes: bool,
 }
 
 impl SceneFacts {
@@ -174,6 +176,7 @@ impl SceneFacts {
             backward_window,
             ftle_method: s.ftle.method.unwrap_or_default(),
             bodies: s.has_bodies(),
+            probes: !s.probes.is_empty(),
         })
     }
 

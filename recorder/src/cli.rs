@@ -34,6 +34,10 @@ pub enum Command {
         /// Also record the solver's body states (`/bodies`, `/bodies/poses`).
         #[arg(long)]
         bodies: bool,
+        /// Also record the solver's probe samples (`/probes/<name>`); needs
+        /// `--scene`, whose `[[probe]]` list names the values.
+        #[arg(long, requires = "scene")]
+        probes: bool,
         /// Scene file to embed.
         #[arg(long)]
         scene: Option<PathBuf>,
@@ -89,6 +93,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             output,
             ftle,
             bodies,
+            probes,
             scene,
             meta,
             ready_timeout,
@@ -96,7 +101,12 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             zstd_level,
             zstd_threads,
         } => {
+            let probes = match (probes, &scene) {
+                (true, Some(path)) => Some(sph_scene::Scene::load(path)?.probe_layouts()),
+                _ => None,
+            };
             let opts = RecordOptions {
+                probes,
                 prefix: ipc_prefix,
                 output,
                 ftle,

@@ -398,3 +398,27 @@ mod tests {
         assert!(d.windows(needle.len()).any(|w| w == needle));
     }
 }
+
+/// The JSON schema of probe `name`'s messages (one number, or an array for a
+/// line probe, per column; null where there is no value), so Foxglove's Plot
+/// panel offers `/probes/<name>.<column>`.
+pub fn probe_json_schema(name: &str, columns: &[(String, usize)]) -> String {
+    let value = r#"{"type":["number","null"]}"#;
+    let mut props = vec![
+        r#""time":{"type":"number","description":"simulation time (s)"}"#.to_string(),
+        r#""step":{"type":"integer","description":"solver step"}"#.to_string(),
+    ];
+    for (c, len) in columns {
+        if *len == 1 {
+            props.push(format!("\"{c}\":{value}"));
+        } else {
+            props.push(format!(
+                "\"{c}\":{{\"type\":\"array\",\"items\":{value},\"minItems\":{len},\"maxItems\":{len}}}"
+            ));
+        }
+    }
+    format!(
+        "{{\"title\":\"sph_lcs.Probe.{name}\",\"type\":\"object\",\"properties\":{{{}}}}}",
+        props.join(",")
+    )
+}

@@ -21,8 +21,8 @@ pub use recover::{
 pub use writer::{header_json, McapSink, WriterOptions};
 
 use sph_wire::{
-    BodyRecord, FrameHeader, FtleRecord, ParticleRecord, Received, Stream, StreamSubscriber,
-    SubscriberRole, WireError, WireNode, WireRecord,
+    BodyRecord, FrameHeader, FtleRecord, ParticleRecord, ProbeRecord, Received, Stream,
+    StreamSubscriber, SubscriberRole, WireError, WireNode, WireRecord,
 };
 use std::collections::BTreeMap;
 use std::io::Write;
@@ -109,6 +109,10 @@ pub struct RecordOptions {
     /// Also record the solver's body states ([`sph_wire::BODIES_TOPIC`] and
     /// [`sph_wire::BODY_POSES_TOPIC`]).
     pub bodies: bool,
+    /// Also record the solver's probe samples on `/probes/<name>`, named by
+    /// these layouts (`sph_scene::Scene::probe_layouts` of the scene that
+    /// runs; `None`: not recorded).
+    pub probes: Option<Vec<writer::ProbeLayout>>,
     /// Scene file to embed as an attachment.
     pub scene: Option<PathBuf>,
     /// Extra run metadata (`key=value`, e.g. versions, parameters, command line).
@@ -137,6 +141,8 @@ pub struct RecordSummary {
     pub ftle_forward: u64,
     /// Body-state outputs recorded.
     pub body_outputs: u64,
+    /// Probe instants recorded (messages of the probes stream).
+    pub probe_samples: u64,
     /// Payload bytes written (uncompressed).
     pub bytes: u64,
     /// Wall time from the first to the last message (s).
@@ -154,6 +160,15 @@ fn write_cloud_frame<R: WireRecord>(
     records: &[R],
 ) -> Result<(), RecorderError> {
     sink.write_frame::<R>(topic, h, R::as_bytes(records))
+}
+
+fn write_probe_samples(
+    sink: &mut McapSink,
+    _topic: &'static str,
+    h: &FrameHeader,
+    records: &[ProbeRecord],
+) -> Result<(), RecorderError> {
+    sink.write_probes(h, records)
 }
 
 fn write_body_states(
@@ -258,6 +273,16 @@ pub fn record(opts: &RecordOptions) -> Result<RecordSummary, RecorderError> {
         }),
         false => None,
     };
+    let mut probes = match &opts.probes {
+        Some(_) => Some(Tracked::<ProbeRecord> {
+            write: write_probe_samples,
+            ..Tracked::new(
+                StreamSubscriber::create(&node, Stream::Probes, SubscriberRole::Recorder)?,
+                "/probes",
+            )
+        }),
+        None => None,
+    };
     let mut ftle: Vec<Tracked<FtleRecord>> = Vec::new();
     if opts.ftle {
         for (stream, topic) in [
@@ -271,6 +296,9 @@ pub fn record(opts: &RecordOptions) -> Result<RecordSummary, RecorderError> {
         }
     }
     let mut sink = McapSink::create(&opts.output, &opts.writer)?;
+    if let Some(l) = &opts.probes {
+        sink.set_probe_layouts(l.clone());
+    }
     let mut meta = opts.metadata.clone();
     meta.insert("prefix".into(), opts.prefix.clone());
     meta.insert("recorder_version".into(), env!("CARGO_PKG_VERSION").into());
@@ -297,7 +325,10 @@ pub fn record(opts: &RecordOptions) -> Result<RecordSummary, RecorderError> {
         &node,
         &mut frames,
         &mut ftle,
-        bodies.as_mut(),
+        [
+            bodies.as_mut().map(Series::Bodies),
+            probes.as_mut().map(Series::Probes),
+        ],
         &mut sink,
         opts,
     );
@@ -325,6 +356,10 @@ pub fn record(opts: &RecordOptions) -> Result<RecordSummary, RecorderError> {
     if bodies.is_some() {
         end_meta.insert("body_outputs".into(), body_outputs.to_string());
     }
+    let probe_samples = probes.as_ref().map(|t| t.count).unwrap_or(0);
+    if probes.is_some() {
+        end_meta.insert("probe_samples".into(), probe_samples.to_string());
+    }
     end_meta.insert("end".into(), format!("{end:?}"));
     sink.write_metadata("run_end", end_meta)?;
     let bytes = sink.finish()?;
@@ -335,6 +370,7 @@ pub fn record(opts: &RecordOptions) -> Result<RecordSummary, RecorderError> {
         ftle_backward: fb,
         ftle_forward: ff,
         body_outputs,
+        probe_samples,
         bytes,
         active_s: first.map(|t| t.elapsed().as_secs_f64()).unwrap_or(0.0),
         end,
@@ -343,11 +379,44 @@ pub fn record(opts: &RecordOptions) -> Result<RecordSummary, RecorderError> {
 
 type LoopEnd = (EndReason, Option<Instant>, Option<u64>);
 
+/// A small time-series stream the loop records beside the frames.
+enum Series<'a> {
+    Bodies(&'a mut Tracked<BodyRecord>),
+    Probes(&'a mut Tracked<ProbeRecord>),
+}
+
+impl Series<'_> {
+    fn ready(&self) -> bool {
+        match self {
+            Series::Bodies(t) => t.sub.is_ready(),
+            Series::Probes(t) => t.sub.is_ready(),
+        }
+    }
+    fn done(&self) -> bool {
+        match self {
+            Series::Bodies(t) => t.done,
+            Series::Probes(t) => t.done,
+        }
+    }
+    fn step(
+        &mut self,
+        sink: &mut McapSink,
+        first: &mut Option<Instant>,
+        lost: &mut Option<EndReason>,
+        frames_sent: &mut Option<u64>,
+    ) -> Result<bool, RecorderError> {
+        match self {
+            Series::Bodies(t) => t.step(sink, false, first, lost, frames_sent),
+            Series::Probes(t) => t.step(sink, false, first, lost, frames_sent),
+        }
+    }
+}
+
 fn run_loop(
     node: &WireNode,
     frames: &mut Tracked<ParticleRecord>,
     ftle: &mut [Tracked<FtleRecord>],
-    mut bodies: Option<&mut Tracked<BodyRecord>>,
+    mut series: [Option<Series<'_>>; 2],
     sink: &mut McapSink,
     opts: &RecordOptions,
 ) -> Result<LoopEnd, RecorderError> {
@@ -361,7 +430,7 @@ fn run_loop(
         }
         let ready = frames.sub.is_ready()
             && ftle.iter().all(|t| t.sub.is_ready())
-            && bodies.as_ref().is_none_or(|t| t.sub.is_ready());
+            && series.iter().flatten().all(|t| t.ready());
         if !ready && start.elapsed() > opts.ready_timeout {
             return Err(WireError::PublisherTimeout(Stream::Frames.service_name()).into());
         }
@@ -381,10 +450,10 @@ fn run_loop(
                 &mut frames_sent,
             )?;
         }
-        if let Some(t) = bodies.as_deref_mut() {
-            busy |= t.step(sink, false, &mut first, &mut lost, &mut frames_sent)?;
+        for t in series.iter_mut().flatten() {
+            busy |= t.step(sink, &mut first, &mut lost, &mut frames_sent)?;
         }
-        if frames.done && ftle.iter().all(|t| t.done) && bodies.as_ref().is_none_or(|t| t.done) {
+        if frames.done && ftle.iter().all(|t| t.done) && series.iter().flatten().all(|t| t.done()) {
             let end = lost.unwrap_or(EndReason::Complete);
             return Ok((end, first, frames_sent));
         }

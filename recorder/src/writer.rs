@@ -41,7 +41,12 @@ pub struct McapSink {
     seq: HashMap<u16, u32>,
     buf: Vec<u8>,
     bytes: u64,
+    probe_layouts: Vec<ProbeLayout>,
 }
+
+/// A probe's name and layout (column name, length), as
+/// `sph_scene::Scene::probe_layouts` gives them.
+pub type ProbeLayout = (String, Vec<(String, usize)>);
 
 impl std::fmt::Debug for McapSink {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -83,6 +88,7 @@ impl McapSink {
             seq: HashMap::new(),
             buf: Vec::new(),
             bytes: 0,
+            probe_layouts: Vec::new(),
         })
     }
 
@@ -262,6 +268,70 @@ impl McapSink {
         }
         let json = crate::foxglove::poses_in_frame_json(h.time, &states);
         self.write_json(poses, h.time, &json)
+    }
+
+    /// The layouts [`McapSink::write_probes`] names the probe values with.
+    pub fn set_probe_layouts(&mut self, layouts: Vec<ProbeLayout>) {
+        self.probe_layouts = layouts;
+    }
+
+    /// Write one instant's probe samples: each probe due as one JSON message
+    /// ([`sph_wire::probes::sample_json`]) on `/probes/<name>`, whose channel
+    /// metadata holds the layout ([`sph_wire::probes::COLUMNS_KEY`]), the
+    /// dimension and h. Log time = simulation time. A record naming a probe
+    /// or slot outside the layouts is refused (the scene and the run differ).
+    pub fn write_probes(
+        &mut self,
+        h: &FrameHeader,
+        records: &[sph_wire::ProbeRecord],
+    ) -> Result<(), RecorderError> {
+        let mut rows: Vec<Option<Vec<f64>>> = vec![None; self.probe_layouts.len()];
+        for r in records {
+            let k = r.probe as usize;
+            let bad = || {
+                RecorderError::Io {
+                path: self.path.clone(),
+                source: std::io::Error::other(format!(
+                    "probe record (probe {}, slot {}) outside the scene's {} probe layouts: is --scene the scene that runs?",
+                    r.probe,
+                    r.slot,
+                    self.probe_layouts.len()
+                )),
+            }
+            };
+            let width: usize = match self.probe_layouts.get(k) {
+                Some((_, cols)) => cols.iter().map(|(_, l)| l).sum(),
+                None => return Err(bad()),
+            };
+            let row = rows[k].get_or_insert_with(|| vec![f64::NAN; width]);
+            match row.get_mut(r.slot as usize) {
+                Some(v) => *v = r.value,
+                None => return Err(bad()),
+            }
+        }
+        for (k, row) in rows.into_iter().enumerate() {
+            let Some(row) = row else { continue };
+            let (name, cols) = self.probe_layouts[k].clone();
+            let topic = format!("{}{name}", sph_wire::PROBES_TOPIC_PREFIX);
+            let mut meta = BTreeMap::new();
+            meta.insert(
+                sph_wire::probes::COLUMNS_KEY.into(),
+                sph_wire::probes::columns_text(&cols),
+            );
+            meta.insert("dim".into(), h.dim.to_string());
+            meta.insert("h".into(), format!("{:e}", h.h));
+            let schema = crate::foxglove::probe_json_schema(&name, &cols);
+            let schema_name = format!("sph_lcs.Probe.{name}");
+            let ch = self.channel(
+                &topic,
+                Some((&schema_name, "jsonschema", schema.as_bytes())),
+                "json",
+                meta,
+            )?;
+            let json = sph_wire::probes::sample_json(h.time, h.step, &cols, &row);
+            self.write_json(ch, h.time, &json)?;
+        }
+        Ok(())
     }
 
     /// Copy a message read from another file (used by recovery).

@@ -1,6 +1,7 @@
-//! A small log–log scatter/line plotter: [`Panel`]s of [`Series`] with an
-//! optional Pareto front and knee, drawn in a grid and written as one PNG
-//! (the accuracy study's `study.png`).
+//! A small scatter/line plotter: [`Panel`]s of [`Series`] on log–log axes
+//! with an optional Pareto front and knee (the accuracy study's
+//! `study.png`), or on linear axes (time series: `replay probes --png`),
+//! drawn in a grid and written as one PNG.
 
 use crate::image::{Image, PngWriteError};
 use std::path::Path;
@@ -12,6 +13,18 @@ pub enum Marker {
     Disc,
     /// Filled square.
     Square,
+    /// No marker: the line alone (dense time series).
+    None,
+}
+
+/// Axis scaling of a panel.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Scale {
+    /// Both axes logarithmic, ticks at decades; non-positive points skipped.
+    #[default]
+    LogLog,
+    /// Both axes linear, ticks at round numbers; non-finite points skipped.
+    Linear,
 }
 
 /// One curve: points joined in the given order, with markers.
@@ -23,7 +36,8 @@ pub struct Series {
     pub color: [u8; 3],
     /// Marker shape.
     pub marker: Marker,
-    /// (x, y) points; non-positive or non-finite ones are skipped.
+    /// (x, y) points; non-finite ones (and non-positive ones on log axes)
+    /// are skipped.
     pub points: Vec<(f64, f64)>,
 }
 
@@ -42,6 +56,8 @@ pub struct Panel {
     pub front: Vec<(f64, f64)>,
     /// The recommended setting, drawn as a black diamond.
     pub knee: Option<(f64, f64)>,
+    /// Axis scaling.
+    pub scale: Scale,
 }
 
 /// A palette of distinguishable colours.
@@ -61,6 +77,47 @@ const PH: u32 = 520;
 
 fn ok(p: &(f64, f64)) -> bool {
     p.0.is_finite() && p.1.is_finite() && p.0 > 0.0 && p.1 > 0.0
+}
+
+fn finite(p: &(f64, f64)) -> bool {
+    p.0.is_finite() && p.1.is_finite()
+}
+
+/// A linear axis over `vals`: (lo, hi, tick step) with round ticks.
+fn linear_range(vals: impl Iterator<Item = f64>) -> (f64, f64, f64) {
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for v in vals {
+        lo = lo.min(v);
+        hi = hi.max(v);
+    }
+    if !lo.is_finite() {
+        return (0.0, 1.0, 0.2);
+    }
+    if hi - lo <= 1e-12 * lo.abs().max(hi.abs()).max(1e-300) {
+        let d = if lo == 0.0 { 1.0 } else { 0.1 * lo.abs() };
+        lo -= d;
+        hi += d;
+    }
+    let raw = (hi - lo) / 5.0;
+    let mag = 10f64.powf(raw.log10().floor());
+    let step = [1.0, 2.0, 2.5, 5.0, 10.0]
+        .iter()
+        .map(|m| m * mag)
+        .find(|s| *s >= raw)
+        .unwrap_or(10.0 * mag);
+    ((lo / step).floor() * step, (hi / step).ceil() * step, step)
+}
+
+fn tick_label(v: f64, step: f64) -> String {
+    if v == 0.0 {
+        return "0".into();
+    }
+    let a = v.abs();
+    if !(1e-3..1e5).contains(&a) {
+        return format!("{v:.2e}");
+    }
+    let decimals = (-step.log10().floor()).max(0.0) as usize;
+    format!("{v:.decimals$}")
 }
 
 /// Draw panels in a grid of `cols` columns and write the PNG.
@@ -89,6 +146,9 @@ fn decade_range(vals: impl Iterator<Item = f64>) -> (f64, f64) {
 }
 
 fn draw_panel(img: &mut Image, p: &Panel, ox: i64, oy: i64) {
+    if p.scale == Scale::Linear {
+        return draw_linear_panel(img, p, ox, oy);
+    }
     let black = [0, 0, 0];
     let grey = [215, 215, 215];
     let (l, r, t, b) = (ox + 90, ox + PW as i64 - 20, oy + 40, oy + PH as i64 - 60);
@@ -163,6 +223,7 @@ fn draw_panel(img: &mut Image, p: &Panel, ox: i64, oy: i64) {
             match s.marker {
                 Marker::Disc => img.disc(x, y, 4.5, s.color),
                 Marker::Square => img.square(x, y, 4.0, s.color),
+                Marker::None => {}
             }
         }
     }
@@ -195,6 +256,7 @@ fn draw_panel(img: &mut Image, p: &Panel, ox: i64, oy: i64) {
         match s.marker {
             Marker::Disc => img.disc(lx as f64 + 8.0, y as f64, 3.5, s.color),
             Marker::Square => img.square(lx as f64 + 8.0, y as f64, 3.0, s.color),
+            Marker::None => {}
         }
         img.text(lx + 22, y - 4, 1, &s.label, black);
     }
@@ -207,5 +269,125 @@ fn draw_panel(img: &mut Image, p: &Panel, ox: i64, oy: i64) {
     if extra[1] {
         img.diamond(lx as f64 + 8.0, y as f64, 5.0, black);
         img.text(lx + 22, y - 4, 1, "knee (above it)", black);
+    }
+}
+
+/// Frame, title, axis labels and a legend of `series` in the panel's box.
+fn frame_and_legend(
+    img: &mut Image,
+    p: &Panel,
+    (l, r, t, b): (i64, i64, i64, i64),
+    oy: i64,
+    ox: i64,
+) {
+    let black = [0, 0, 0];
+    img.rect(l, t, r + 1, t + 1, black);
+    img.rect(l, b, r + 1, b + 1, black);
+    img.rect(l, t, l + 1, b + 1, black);
+    img.rect(r, t, r + 1, b + 1, black);
+    img.text(l, oy + 12, 2, &p.title, black);
+    let xl = &p.xlabel;
+    img.text(
+        (l + r) / 2 - 4 * xl.chars().count() as i64,
+        b + 28,
+        1,
+        xl,
+        black,
+    );
+    let yl = &p.ylabel;
+    img.text_up(
+        ox + 12,
+        (t + b) / 2 + 4 * yl.chars().count() as i64,
+        1,
+        yl,
+        black,
+    );
+    let n = p.series.len() as i64;
+    let wmax = p
+        .series
+        .iter()
+        .map(|s| s.label.chars().count())
+        .max()
+        .unwrap_or(0) as i64;
+    let (lx, ly) = (r - 30 - 8 * wmax, t + 8);
+    img.rect(lx - 6, ly - 4, r - 4, ly + 14 * n + 2, [250, 250, 250]);
+    for (k, s) in p.series.iter().enumerate() {
+        let y = ly + 14 * k as i64 + 4;
+        img.line(
+            (lx as f64, y as f64),
+            (lx as f64 + 16.0, y as f64),
+            2.0,
+            s.color,
+        );
+        img.text(lx + 22, y - 4, 1, &s.label, black);
+    }
+}
+
+fn draw_linear_panel(img: &mut Image, p: &Panel, ox: i64, oy: i64) {
+    let black = [0, 0, 0];
+    let grey = [215, 215, 215];
+    let (l, r, t, b) = (ox + 100, ox + PW as i64 - 20, oy + 40, oy + PH as i64 - 60);
+    let pts = || {
+        p.series
+            .iter()
+            .flat_map(|s| s.points.iter())
+            .filter(|q| finite(q))
+    };
+    let (x0, x1, xs) = linear_range(pts().map(|q| q.0));
+    let (y0, y1, ys) = linear_range(pts().map(|q| q.1));
+    let sx = |x: f64| l as f64 + (x - x0) / (x1 - x0) * (r - l) as f64;
+    let sy = |y: f64| b as f64 - (y - y0) / (y1 - y0) * (b - t) as f64;
+    let ticks = |lo: f64, hi: f64, st: f64| {
+        let n = ((hi - lo) / st).round() as i64;
+        (0..=n).map(move |i| lo + i as f64 * st)
+    };
+    for v in ticks(x0, x1, xs) {
+        let x = sx(v);
+        img.line((x, t as f64), (x, b as f64), 1.0, grey);
+        let s = tick_label(v, xs);
+        img.text(x as i64 - 4 * s.len() as i64, b + 8, 1, &s, black);
+    }
+    for v in ticks(y0, y1, ys) {
+        let y = sy(v);
+        img.line((l as f64, y), (r as f64, y), 1.0, grey);
+        let s = tick_label(v, ys);
+        img.text(l - 8 - 8 * s.len() as i64, y as i64 - 4, 1, &s, black);
+    }
+    for s in &p.series {
+        // A gap (non-finite value) breaks the line.
+        let mut last: Option<(f64, f64)> = None;
+        for q in &s.points {
+            if !finite(q) {
+                last = None;
+                continue;
+            }
+            let c = (sx(q.0), sy(q.1));
+            if let Some(a) = last {
+                img.line(a, c, 1.5, s.color);
+            }
+            match s.marker {
+                Marker::Disc => img.disc(c.0, c.1, 3.5, s.color),
+                Marker::Square => img.square(c.0, c.1, 3.0, s.color),
+                Marker::None => {}
+            }
+            last = Some(c);
+        }
+    }
+    frame_and_legend(img, p, (l, r, t, b), oy, ox);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn linear_ticks_are_round_and_cover_the_data() {
+        let (lo, hi, st) = linear_range([0.13, 9.7].into_iter());
+        assert_eq!(st, 2.0);
+        assert!(lo <= 0.13 && hi >= 9.7 && lo == 0.0 && hi == 10.0);
+        let (lo, hi, st) = linear_range([5.0, 5.0].into_iter());
+        assert!(lo < 5.0 && hi > 5.0 && st > 0.0);
+        assert_eq!(tick_label(2.5, 0.5), "2.5");
+        assert_eq!(tick_label(0.0, 0.5), "0");
     }
 }

@@ -183,6 +183,18 @@ pub enum Command {
         #[arg(long, value_name = "FILE")]
         csv: Option<PathBuf>,
     },
+    /// The probe series the run recorded (`/probes/<name>`, the scene's
+    /// `[[probe]]` list) as one CSV per probe and/or a PNG plot.
+    Probes {
+        /// The recording.
+        file: PathBuf,
+        /// Write `DIR/<name>.csv` per probe (existing files are refused).
+        #[arg(long, value_name = "DIR")]
+        csv: Option<PathBuf>,
+        /// Plot every probe against time into this PNG.
+        #[arg(long, value_name = "FILE")]
+        png: Option<PathBuf>,
+    },
     /// The body states (`/bodies`) as CSV: id, time, pose, velocity,
     /// pressure and viscous force, torque, Cd, Cl per body and output.
     Bodies {
@@ -273,6 +285,22 @@ pub fn run(cli: Cli) -> Result<(), ReplayError> {
                 s.eval_s
             );
             warn_truncated(&file, s.truncated_at, s.inexact_skipped);
+        }
+        Command::Probes { file, csv, png } => {
+            if csv.is_none() && png.is_none() {
+                return Err(ReplayError::Argument(
+                    "replay probes: give --csv DIR and/or --png FILE".into(),
+                ));
+            }
+            if let Some(dir) = &csv {
+                for (path, rows) in crate::probes::export_probes_csv(&file, dir)? {
+                    eprintln!("replay: {rows} samples -> {}", path.display());
+                }
+            }
+            if let Some(p) = &png {
+                let n = crate::probes::plot_probes(&file, p)?;
+                eprintln!("replay: {n} probe panels -> {}", p.display());
+            }
         }
         Command::Bodies { file, output } => {
             let n = crate::export_bodies_csv(&file, output.as_deref())?;

@@ -26,6 +26,7 @@ pub mod bodies;
 pub mod cli;
 pub mod info;
 pub mod probe;
+pub mod probes;
 pub mod read;
 pub mod render;
 pub mod replay;

@@ -1,21 +1,20 @@
 //! `replay probe`: a field's time series at fixed points, interpolated from
 //! the recorded particle frames after the fact.
 //!
-//! At a probe point x the value is the first-order (linear) moving-least-
-//! squares fit over the fluid particles within the kernel support 2h:
-//! minimise Σ_j W(|x_j − x|) ΔV_j (f_j − a − g·(x_j − x))² and report a. It
-//! reproduces a linear field exactly, also on a wall or the bottom where the
-//! support holds particles on one side only (the recording has no ghost
-//! particles, so a wall probe is a one-sided linear extrapolation). Where the
-//! fit is ill-conditioned (fewer than D + 1 particles spread over the support,
-//! e.g. a lone droplet) it falls back to the Shepard average
-//! Σ W ΔV f / Σ W ΔV; with no particle in the support the cell is empty.
+//! At a probe point x the value is [`sph_core::interp`]'s estimate, the one
+//! the solver's probes use: the first-order (linear) moving-least-squares
+//! fit over the fluid particles within the kernel support 2h, exact for a
+//! linear field, with a Shepard fallback where the fit is ill-conditioned;
+//! with no particle in the support the cell is empty. The recording has no
+//! ghost particles, so a wall probe here is a one-sided linear extrapolation
+//! (the solver's own probes include the ghosts).
 //!
 //! The kernel is the solver's Wendland C2 with the frame's recorded h.
 
 use crate::read::{Event, RecordingReader};
 use crate::ReplayError;
 use glam::DVec3;
+use sph_core::interp::{Fit, Interpolator};
 use sph_core::kernel::WendlandC2;
 use sph_core::{NeighborGrid, Periodicity};
 use sph_wire::ParticleRecord;
@@ -108,20 +107,38 @@ pub fn parse_line(s: &str) -> Result<Vec<[f64; 3]>, String> {
 struct Indexed<'a> {
     recs: &'a [ParticleRecord],
     pos: Vec<DVec3>,
+    vol: Vec<f64>,
     grid: NeighborGrid<DVec3>,
 }
 
 impl<'a> Indexed<'a> {
     fn new(recs: &'a [ParticleRecord], support: f64) -> Self {
         let pos: Vec<DVec3> = recs.iter().map(|r| DVec3::from_array(r.pos)).collect();
+        let vol = recs.iter().map(|r| r.volume).collect();
         let mut grid = NeighborGrid::new(support, Periodicity::NONE);
         grid.rebuild(&pos);
-        Self { recs, pos, grid }
+        Self {
+            recs,
+            pos,
+            vol,
+            grid,
+        }
+    }
+
+    fn interpolator(&self, dim: usize, kernel: WendlandC2) -> Interpolator<'_, DVec3> {
+        Interpolator {
+            pos: &self.pos,
+            vol: &self.vol,
+            grid: &self.grid,
+            kernel,
+            dim,
+        }
     }
 }
 
-/// The interpolated value of `f` at `x`: `(value, used_shepard)`, or `None`
-/// with no particle within the support.
+/// The interpolated value of `f` at `x` ([`sph_core::interp`], the solver's
+/// probes' definition): `(value, used_shepard)`, or `None` with no particle
+/// within the support.
 fn interpolate(
     frame: &Indexed<'_>,
     dim: usize,
@@ -129,78 +146,10 @@ fn interpolate(
     x: [f64; 3],
     f: impl Fn(&ParticleRecord) -> f64,
 ) -> Option<(f64, bool)> {
-    let (s2, h) = (kernel.support2(), 0.5 * kernel.support());
-    let n = dim + 1;
-    // Normal equations of the weighted linear fit, offsets scaled by 1/h so
-    // the matrix entries are O(1).
-    let mut m = [[0.0f64; 4]; 4];
-    let mut rhs = [0.0f64; 4];
-    let (mut sw, mut swf) = (0.0, 0.0);
     frame
-        .grid
-        .for_each_near(&frame.pos, DVec3::from_array(x), |j, xd, d2| {
-            if d2 >= s2 {
-                return;
-            }
-            let r = &frame.recs[j];
-            let d = (-xd).to_array(); // x_j − x
-            let w = kernel.w(d2.sqrt()) * r.volume;
-            if !(w > 0.0 && w.is_finite()) {
-                return;
-            }
-            let fj = f(r);
-            let basis = [1.0, d[0] / h, d[1] / h, d[2] / h];
-            for a in 0..n {
-                for b in 0..n {
-                    m[a][b] += w * basis[a] * basis[b];
-                }
-                rhs[a] += w * fj * basis[a];
-            }
-            sw += w;
-            swf += w * fj;
-        });
-    if sw <= 0.0 {
-        return None;
-    }
-    match solve_first(&mut m, &mut rhs, n) {
-        Some(a) if a.is_finite() => Some((a, false)),
-        _ => Some((swf / sw, true)),
-    }
-}
-
-/// Pivot below this fraction of the largest diagonal entry: the fit is
-/// ill-conditioned (the particles do not span the D + 1 basis functions).
-const PIVOT_MIN: f64 = 1e-6;
-
-/// The first unknown of the n × n system `m c = rhs` by Gaussian elimination
-/// with partial pivoting; `None` when a pivot is below [`PIVOT_MIN`] of the
-/// scale.
-fn solve_first(m: &mut [[f64; 4]; 4], rhs: &mut [f64; 4], n: usize) -> Option<f64> {
-    let scale = (0..n).map(|i| m[i][i].abs()).fold(0.0, f64::max);
-    if !(scale > 0.0) {
-        return None;
-    }
-    for c in 0..n {
-        let p = (c..n).max_by(|&a, &b| m[a][c].abs().total_cmp(&m[b][c].abs()))?;
-        if m[p][c].abs() < PIVOT_MIN * scale {
-            return None;
-        }
-        m.swap(c, p);
-        rhs.swap(c, p);
-        for r in c + 1..n {
-            let k = m[r][c] / m[c][c];
-            for j in c..n {
-                m[r][j] -= k * m[c][j];
-            }
-            rhs[r] -= k * rhs[c];
-        }
-    }
-    let mut x = [0.0f64; 4];
-    for r in (0..n).rev() {
-        let s: f64 = (r + 1..n).map(|j| m[r][j] * x[j]).sum();
-        x[r] = (rhs[r] - s) / m[r][r];
-    }
-    Some(x[0])
+        .interpolator(dim, *kernel)
+        .value(DVec3::from_array(x), |j| f(&frame.recs[j]))
+        .map(|(v, fit)| (v, fit == Fit::Shepard))
 }
 
 /// Interpolate `field` at `points` on every particle frame of `file`.

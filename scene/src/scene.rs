@@ -50,6 +50,9 @@ pub struct Scene {
     /// Particle splitting region (paper §IV.C, Fig. 5).
     #[serde(default)]
     pub splitting: Option<crate::splitting::Splitting>,
+    /// Probes: time series sampled during the run ([`crate::probes`]).
+    #[serde(default, rename = "probe")]
+    pub probes: Vec<crate::probes::Probe>,
 }
 
 /// What the scene simulates.

@@ -64,6 +64,7 @@ impl Scene {
         if let Some(sp) = &self.splitting {
             sp.validate(self.dim)?;
         }
+        crate::probes::validate_all(&self.probes, self.dim, (&self.domain.min, &self.domain.max))?;
         self.validate_run_length()
     }
 

@@ -57,6 +57,15 @@ pub struct RunArgs {
     /// many subscribers (launch passes 1, the recorder). 0: not published.
     #[arg(long, default_value_t = 0)]
     pub ipc_body_subscribers: usize,
+    /// Write each `[[probe]]`'s samples to `DIR/<name>.csv` (the directory is
+    /// created if needed; an existing CSV is refused, never overwritten).
+    #[arg(long, value_name = "DIR")]
+    pub probes_csv: Option<PathBuf>,
+    /// With `--ipc-prefix` and a scene with probes: also publish the probe
+    /// samples on the probes service, waiting for this many subscribers
+    /// (launch passes 1, the recorder). 0: not published.
+    #[arg(long, default_value_t = 0)]
+    pub ipc_probe_subscribers: usize,
 }
 
 /// Subcommands.
@@ -191,13 +200,107 @@ fn run_dim<V: Vector>(scene: Scene, text: &str, args: &RunArgs) -> anyhow::Resul
             Ok(())
         }));
     }
+    let probe_pub = match (&args.ipc_prefix, args.ipc_probe_subscribers) {
+        (Some(prefix), n) if n > 0 && !sim.scene.probes.is_empty() => {
+            let base = sph_wire::FrameHeader {
+                run_id: args.run_id,
+                scene_hash: scene_hash(text),
+                dim: V::DIM as u32,
+                h: sim.ctx.kernel.h,
+                ..Default::default()
+            };
+            Some(std::rc::Rc::new(std::cell::RefCell::new(
+                sph_wire::ProbePublisher::create(prefix, n, base, Duration::from_secs(30))?,
+            )))
+        }
+        _ => None,
+    };
+    let mut probe_csv = match &args.probes_csv {
+        Some(dir) => Some(probes_csv_sink(dir, &sim.scene)?),
+        None => None,
+    };
+    if probe_csv.is_some() || probe_pub.is_some() {
+        let publ = probe_pub.clone();
+        sim.probe_sink = Some(Box::new(
+            move |step: u64, time: f64, values: &[sph_wire::ProbeRecord]| {
+                if let Some(c) = probe_csv.as_mut() {
+                    c(step, time, values)?;
+                }
+                if let Some(p) = &publ {
+                    p.borrow_mut().publish(step, time, values).map_err(|e| {
+                        sph_core::SinkWriteError {
+                            sink: "shm probes".into(),
+                            message: e.to_string(),
+                        }
+                    })?;
+                }
+                Ok(())
+            },
+        ));
+    }
     let mut bar = ProgressLine::new(args.quiet);
     let result = sim.run(&mut sinks, &mut |p| bar.update(p));
     bar.finish();
     if let Some(p) = &body_pub {
         p.borrow_mut().end(result.is_err())?;
     }
+    if let Some(p) = &probe_pub {
+        p.borrow_mut().end(result.is_err())?;
+    }
     Ok(result?)
+}
+
+/// A probe sink writing each probe's samples to `dir/<name>.csv` (columns of
+/// [`sph_wire::probes::csv_header`]); every file must be new.
+fn probes_csv_sink(dir: &Path, scene: &Scene) -> anyhow::Result<crate::sim::ProbeSink> {
+    use anyhow::Context;
+    use std::io::Write;
+    std::fs::create_dir_all(dir)
+        .with_context(|| format!("{}: cannot create the probes directory", dir.display()))?;
+    let layouts = scene.probe_layouts();
+    let mut files = Vec::new();
+    for (name, cols) in &layouts {
+        let path = dir.join(format!("{name}.csv"));
+        let file = std::fs::OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .open(&path)
+            .with_context(|| {
+                format!(
+                    "{}: cannot create the probe CSV (it must not exist)",
+                    path.display()
+                )
+            })?;
+        let mut w = std::io::BufWriter::new(file);
+        writeln!(w, "{}", sph_wire::probes::csv_header(cols))?;
+        files.push((path.display().to_string(), w));
+    }
+    let widths: Vec<usize> = layouts
+        .iter()
+        .map(|(_, c)| c.iter().map(|(_, l)| l).sum())
+        .collect();
+    Ok(Box::new(move |step, time, values| {
+        let mut rows: Vec<Option<Vec<f64>>> = vec![None; files.len()];
+        for r in values {
+            let k = r.probe as usize;
+            if let (Some(row), Some(w)) = (rows.get_mut(k), widths.get(k)) {
+                let row = row.get_or_insert_with(|| vec![f64::NAN; *w]);
+                if let Some(v) = row.get_mut(r.slot as usize) {
+                    *v = r.value;
+                }
+            }
+        }
+        for ((name, w), row) in files.iter_mut().zip(rows) {
+            let Some(row) = row else { continue };
+            writeln!(w, "{}", sph_wire::probes::csv_row(time, step, &row))
+                .and_then(|_| w.flush())
+                .map_err(|e| sph_core::SinkWriteError {
+                    sink: name.clone(),
+                    message: e.to_string(),
+                })?;
+        }
+        Ok(())
+    }))
 }
 
 /// A body sink appending [`sph_wire::BodyState`] rows to a new CSV file.

@@ -20,6 +20,7 @@ pub mod driver;
 pub mod fields;
 pub mod free;
 pub mod geometry;
+pub mod probes;
 pub mod scaling;
 pub mod scene;
 pub mod setup;

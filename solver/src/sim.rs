@@ -177,10 +177,19 @@ pub struct Simulation<V: Vector> {
     pub body_sink: Option<BodySink>,
     /// Fluid particles at the start.
     pub fluid_start: usize,
+    /// The scene's probes (`None`: it has none).
+    probes: Option<crate::probes::ProbeSampler>,
+    /// Called with the probe values of every instant at which a probe is due
+    /// (step, time, values); without a sink the probes are not sampled.
+    pub probe_sink: Option<ProbeSink>,
 }
 
 /// Receiver of the body states at each output.
 pub type BodySink = Box<dyn FnMut(&[sph_wire::BodyState]) -> Result<(), SinkWriteError>>;
+
+/// Receiver of the probe values of one instant: (step, time, values).
+pub type ProbeSink =
+    Box<dyn FnMut(u64, f64, &[sph_wire::ProbeRecord]) -> Result<(), SinkWriteError>>;
 
 impl<V: Vector> Simulation<V> {
     /// Build a simulation from a validated scene whose `dim` equals `V::DIM`:
@@ -224,7 +233,10 @@ impl<V: Vector> Simulation<V> {
             timers,
             body_sink: None,
             fluid_start: 0,
+            probes: None,
+            probe_sink: None,
         };
+        sim.probes = crate::probes::ProbeSampler::from_scene(&sim.scene);
         sim.fluid_start = sim.fields.n_fluid;
         if sim.stepper.reorders() {
             sim.reorder();
@@ -328,6 +340,27 @@ impl<V: Vector> Simulation<V> {
         }
     }
 
+    /// Sample the probes due now into the probe sink (nothing without
+    /// probes or without a sink).
+    fn sample_probes(&mut self) -> Result<(), RunError> {
+        let (Some(p), Some(sink)) = (self.probes.as_mut(), self.probe_sink.as_mut()) else {
+            return Ok(());
+        };
+        let t0 = Instant::now();
+        let values = p.sample(
+            &self.scene,
+            &self.ctx,
+            &self.fields,
+            self.bodies.as_deref(),
+            self.time,
+        );
+        if !values.is_empty() {
+            sink(self.step, self.time, &values)?;
+        }
+        self.timers.add("probes", t0.elapsed());
+        Ok(())
+    }
+
     fn emit(&mut self, sinks: &mut [&mut dyn FrameSink<V>]) -> Result<(), RunError> {
         if self.body_sink.is_some() {
             let states = self.body_states();
@@ -360,6 +393,7 @@ impl<V: Vector> Simulation<V> {
         let every = self.scene.time.output_interval;
         let result = (|| -> Result<(), RunError> {
             self.emit(sinks)?;
+            self.sample_probes()?;
             let mut next_out = every;
             while self.time < end * (1.0 - 1e-12) {
                 let mut dt = self.next_dt();
@@ -378,6 +412,7 @@ impl<V: Vector> Simulation<V> {
                         next_out = (self.frames as f64) * every;
                     }
                 }
+                self.sample_probes()?;
                 progress(&Progress {
                     time: self.time,
                     end,

@@ -904,6 +904,7 @@ fn panel(b: &Bench, pts: &[&StudyPoint], front: &[usize], knee: Option<usize>) -
         series,
         front: front.iter().map(|&i| (x(pts[i]), pts[i].error)).collect(),
         knee: knee.map(|i| (x(pts[i]), pts[i].error)),
+        ..Panel::default()
     }
 }
 
@@ -937,6 +938,7 @@ fn rate_panel(rep: &StudyReport, b: &Bench) -> Option<Panel> {
         series,
         front: Vec::new(),
         knee: None,
+        ..Panel::default()
     })
 }
 

@@ -4,8 +4,9 @@
 //! solver that writes it, the recorder (`/bodies`, JSON) and replay (CSV).
 
 use crate::records::{f, FieldType, PackedField, WireRecord};
-use crate::transport::{Stream, StreamPublisher, WireNode};
-use crate::{kind, FrameHeader, WireError, HEADER_ABORTED};
+use crate::series::SeriesPublisher;
+use crate::transport::Stream;
+use crate::{kind, FrameHeader, WireError};
 use core::mem::{offset_of, size_of};
 use iceoryx2::prelude::ZeroCopySend;
 use serde::{Deserialize, Serialize};
@@ -182,15 +183,7 @@ impl BodyPose {
 /// Publishes the body states of each output on [`Stream::Bodies`] (lossless,
 /// with the ready handshake, like the particle frames).
 #[derive(Debug)]
-pub struct BodyPublisher {
-    publisher: StreamPublisher<BodyRecord>,
-    run_id: u64,
-    scene_hash: u64,
-    dim: u32,
-    last: FrameHeader,
-    ended: bool,
-    failed: bool,
-}
+pub struct BodyPublisher(SeriesPublisher<BodyRecord>);
 
 impl BodyPublisher {
     /// Create the publisher on the solver's node name `solver-bodies` and
@@ -203,17 +196,22 @@ impl BodyPublisher {
         dim: u32,
         timeout: Duration,
     ) -> Result<Self, WireError> {
-        let node = WireNode::create(prefix, "solver-bodies")?;
-        let publisher = StreamPublisher::create(&node, Stream::Bodies, expected, 8, timeout)?;
-        Ok(Self {
-            publisher,
+        let base = FrameHeader {
             run_id,
             scene_hash,
             dim,
-            last: FrameHeader::default(),
-            ended: false,
-            failed: false,
-        })
+            kind: kind::BODIES,
+            ..FrameHeader::default()
+        };
+        SeriesPublisher::create(
+            prefix,
+            "solver-bodies",
+            Stream::Bodies,
+            expected,
+            base,
+            timeout,
+        )
+        .map(Self)
     }
 
     /// Publish the states of output `index` (step `step`).
@@ -223,42 +221,16 @@ impl BodyPublisher {
         step: u64,
         states: &[BodyState],
     ) -> Result<(), WireError> {
-        let header = FrameHeader {
-            run_id: self.run_id,
-            scene_hash: self.scene_hash,
-            index,
-            step,
-            time: states.first().map(|s| s.time).unwrap_or(0.0),
-            dim: self.dim,
-            kind: kind::BODIES,
-            ..FrameHeader::default()
-        };
-        self.last = header;
-        let r = self
-            .publisher
-            .send_with(header, states.len(), |i| BodyRecord::from(&states[i]));
-        self.failed |= r.is_err();
-        r
+        let time = states.first().map(|s| s.time).unwrap_or(0.0);
+        self.0.publish((index, step, time), states.len(), |i| {
+            BodyRecord::from(&states[i])
+        })
     }
 
-    /// Send the end marker (idempotent; [`HEADER_ABORTED`] after a failure or
-    /// when `aborted`).
+    /// Send the end marker (idempotent; [`crate::HEADER_ABORTED`] after a
+    /// failure or when `aborted`).
     pub fn end(&mut self, aborted: bool) -> Result<(), WireError> {
-        if self.ended {
-            return Ok(());
-        }
-        self.ended = true;
-        let mut h = self.last;
-        if self.failed || aborted {
-            h.flags |= HEADER_ABORTED;
-        }
-        self.publisher.send_end(h)
-    }
-}
-
-impl Drop for BodyPublisher {
-    fn drop(&mut self) {
-        let _ = self.end(true);
+        self.0.end(aborted)
     }
 }
 

@@ -19,8 +19,10 @@ pub mod bodies;
 pub mod frame;
 pub mod leftovers;
 pub mod messages;
+pub mod probes;
 pub mod progress;
 pub mod records;
+pub mod series;
 pub mod transport;
 
 pub use bodies::{
@@ -28,10 +30,12 @@ pub use bodies::{
     BODY_POSES_TOPIC,
 };
 pub use frame::{particles_from_ftle, Frame, FullFrame};
+pub use probes::{ProbePublisher, ProbeRecord, PROBES_TOPIC_PREFIX};
 pub use records::{
     ftle_flags, kind, FieldType, FrameHeader, FtleRecord, PackedField, ParticleRecord, WireRecord,
     HEADER_ABORTED, HEADER_END,
 };
+pub use series::SeriesPublisher;
 pub use transport::{
     cleanup_dead_nodes, iceoryx_config, new_run_prefix, sleep_checked, stop_requested,
     PublisherStats, Received, Stream, StreamPublisher, StreamSubscriber, SubscriberRole, WireNode,

@@ -26,6 +26,9 @@ pub mod kind {
     pub const FTLE_FORWARD: u32 = 2;
     /// The rigid-body states of an output (one [`crate::BodyRecord`] per body).
     pub const BODIES: u32 = 3;
+    /// The probe samples of one solver instant (one
+    /// [`crate::ProbeRecord`] per value).
+    pub const PROBES: u32 = 4;
 }
 
 /// Per-particle flag bits of an [`FtleRecord`].

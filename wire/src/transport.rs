@@ -106,6 +106,9 @@ pub enum Stream {
     /// Rigid-body states from the solver, one message per output
     /// ([`crate::BodyRecord`], one record per body).
     Bodies,
+    /// Probe samples from the solver, one message per instant at which a
+    /// probe is due ([`crate::ProbeRecord`], one record per value).
+    Probes,
 }
 
 impl Stream {
@@ -116,6 +119,7 @@ impl Stream {
             Stream::FtleBackward => "sph-lcs/ftle-backward",
             Stream::FtleForward => "sph-lcs/ftle-forward",
             Stream::Bodies => "sph-lcs/bodies",
+            Stream::Probes => "sph-lcs/probes",
         }
     }
 

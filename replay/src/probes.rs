@@ -1,0 +1,181 @@
+//! The probe samples a run recorded (`/probes/<name>`, issue 16): read them
+//! back, export them as CSV (`replay probes FILE --csv DIR`) and plot them
+//! (`--png FILE`). The layout of each probe's values comes from its
+//! channel's metadata ([`sph_wire::probes::COLUMNS_KEY`]).
+
+use crate::read::{Event, RecordingReader};
+use crate::{io_err, ReplayError};
+use sph_wire::probes::{csv_header, csv_row, parse_columns, COLUMNS_KEY};
+use sph_wire::PROBES_TOPIC_PREFIX;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+/// One probe's recorded series.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RecordedProbe {
+    /// The probe's name (topic `/probes/<name>`).
+    pub name: String,
+    /// Its layout: column name and length, in value order.
+    pub columns: Vec<(String, usize)>,
+    /// (time, step, values in slot order; NaN where there is none).
+    pub samples: Vec<(f64, u64, Vec<f64>)>,
+}
+
+/// Every probe recorded in `file`, in the order their topics first appear.
+pub fn read_probes(file: &Path) -> Result<Vec<RecordedProbe>, ReplayError> {
+    let content = |what: String| ReplayError::Content {
+        path: file.to_path_buf(),
+        what,
+    };
+    let mut reader = RecordingReader::open(file)?;
+    let mut out: Vec<RecordedProbe> = Vec::new();
+    while let Some(ev) = reader.next_event()? {
+        let Event::Other { topic, data, .. } = ev else {
+            continue;
+        };
+        let Some(name) = topic.strip_prefix(PROBES_TOPIC_PREFIX) else {
+            continue;
+        };
+        let k = match out.iter().position(|p| p.name == name) {
+            Some(k) => k,
+            None => {
+                let meta = reader
+                    .channels()
+                    .values()
+                    .find(|c| c.topic == topic)
+                    .and_then(|c| c.metadata.get(COLUMNS_KEY).cloned());
+                let columns = meta.as_deref().and_then(parse_columns).ok_or_else(|| {
+                    content(format!(
+                        "{topic}: the channel has no readable `{COLUMNS_KEY}` layout"
+                    ))
+                })?;
+                out.push(RecordedProbe {
+                    name: name.to_string(),
+                    columns,
+                    samples: Vec::new(),
+                });
+                out.len() - 1
+            }
+        };
+        let v: serde_json::Value = serde_json::from_slice(&data)
+            .map_err(|e| content(format!("{topic}: not a probe sample: {e}")))?;
+        let p = &mut out[k];
+        let num = |x: &serde_json::Value| x.as_f64().unwrap_or(f64::NAN);
+        let time = v.get("time").and_then(|t| t.as_f64());
+        let step = v.get("step").and_then(|t| t.as_u64());
+        let (Some(time), Some(step)) = (time, step) else {
+            return Err(content(format!("{topic}: a sample without time or step")));
+        };
+        let mut values = Vec::new();
+        for (c, len) in &p.columns {
+            match (v.get(c), *len) {
+                (Some(x), 1) => values.push(num(x)),
+                (Some(serde_json::Value::Array(a)), n) if a.len() == n => {
+                    values.extend(a.iter().map(num))
+                }
+                _ => {
+                    return Err(content(format!(
+                        "{topic}: sample at t = {time} lacks column `{c}` of length {len}"
+                    )))
+                }
+            }
+        }
+        p.samples.push((time, step, values));
+    }
+    Ok(out)
+}
+
+/// Write each recorded probe to `dir/<name>.csv` (the directory is created;
+/// an existing file is refused); returns the files and their row counts.
+pub fn export_probes_csv(file: &Path, dir: &Path) -> Result<Vec<(PathBuf, usize)>, ReplayError> {
+    let probes = read_probes(file)?;
+    if probes.is_empty() {
+        return Err(ReplayError::Content {
+            path: file.to_path_buf(),
+            what: format!(
+                "no {PROBES_TOPIC_PREFIX}<name> topic (the scene has no [[probe]], or it was recorded without them)"
+            ),
+        });
+    }
+    std::fs::create_dir_all(dir).map_err(io_err(dir))?;
+    let mut written = Vec::new();
+    for p in &probes {
+        let path = dir.join(format!("{}.csv", p.name));
+        let mut text = csv_header(&p.columns);
+        text.push('\n');
+        for (t, s, v) in &p.samples {
+            text.push_str(&csv_row(*t, *s, v));
+            text.push('\n');
+        }
+        let mut f = std::fs::OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .open(&path)
+            .map_err(io_err(&path))?;
+        f.write_all(text.as_bytes()).map_err(io_err(&path))?;
+        written.push((path, p.samples.len()));
+    }
+    Ok(written)
+}
+
+/// Plot every recorded probe: one panel per probe, one curve per scalar
+/// column against time (a line probe's points as separate curves, up to 8
+/// of them evenly chosen), linear axes; written as one PNG.
+pub fn plot_probes(file: &Path, png: &Path) -> Result<usize, ReplayError> {
+    use sph_render::plot::{write_panels, Marker, Panel, Scale, Series, PALETTE};
+    let probes = read_probes(file)?;
+    if probes.is_empty() {
+        return Err(ReplayError::Content {
+            path: file.to_path_buf(),
+            what: format!("no {PROBES_TOPIC_PREFIX}<name> topic to plot"),
+        });
+    }
+    let mut panels = Vec::new();
+    for p in &probes {
+        let mut series = Vec::new();
+        let mut slot = 0;
+        for (c, len) in &p.columns {
+            let picks: Vec<usize> = if *len <= 8 {
+                (0..*len).collect()
+            } else {
+                (0..8).map(|i| i * (len - 1) / 7).collect()
+            };
+            for i in picks {
+                let label = if *len == 1 {
+                    c.clone()
+                } else {
+                    format!("{c}[{i}]")
+                };
+                series.push(Series {
+                    label,
+                    color: PALETTE[series.len() % PALETTE.len()],
+                    marker: Marker::None,
+                    points: p
+                        .samples
+                        .iter()
+                        .map(|(t, _, v)| (*t, v[slot + i]))
+                        .collect(),
+                });
+            }
+            slot += len;
+        }
+        panels.push(Panel {
+            title: format!("probe {}", p.name),
+            xlabel: "t (s)".into(),
+            ylabel: p
+                .columns
+                .iter()
+                .map(|c| c.0.as_str())
+                .collect::<Vec<_>>()
+                .join(", "),
+            series,
+            scale: Scale::Linear,
+            ..Panel::default()
+        });
+    }
+    write_panels(&panels, panels.len().min(2), png).map_err(|e| ReplayError::Io {
+        path: png.to_path_buf(),
+        source: std::io::Error::other(e.to_string()),
+    })?;
+    Ok(panels.len())
+}
