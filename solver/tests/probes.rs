@@ -117,7 +117,11 @@ fn hydrostatic_probes_read_rho_g_depth_on_walls_and_inside() {
     for (what, k, slot, y) in checks {
         let p = mean(&s, k, slot, 1.5);
         let e = (p - exact(y)) / exact(y);
-        println!("{what}: p = {p:.2} Pa, exact {:.2}, error {:+.3}%", exact(y), 100.0 * e);
+        println!(
+            "{what}: p = {p:.2} Pa, exact {:.2}, error {:+.3}%",
+            exact(y),
+            100.0 * e
+        );
         assert!(e.abs() < 0.005, "{what}: {p} vs {}", exact(y));
     }
     // Velocity on the free-slip wall: the normal component vanishes with the
@@ -136,7 +140,10 @@ fn hydrostatic_probes_read_rho_g_depth_on_walls_and_inside() {
         gauge.iter().cloned().fold(f64::INFINITY, f64::min),
         gauge.iter().cloned().fold(0.0, f64::max)
     );
-    assert!(all.iter().filter(|x| x.1 == 4).all(|x| x.3.is_nan()), "dry gauge");
+    assert!(
+        all.iter().filter(|x| x.1 == 4).all(|x| x.3.is_nan()),
+        "dry gauge"
+    );
     let energy = |slot: u32| -> Vec<f64> {
         all.iter()
             .filter(|x| x.1 == 5 && x.2 == slot)
@@ -150,7 +157,10 @@ fn hydrostatic_probes_read_rho_g_depth_on_walls_and_inside() {
     assert!(mass.iter().all(|x| (x - m).abs() < 1e-12 * m), "{mass:?}");
     assert!(count.iter().all(|c| *c == 2500.0));
     let pe_exact = m * g * h / 2.0;
-    assert!(pe.iter().all(|p| (p - pe_exact).abs() < 0.005 * pe_exact), "{pe:?}");
+    assert!(
+        pe.iter().all(|p| (p - pe_exact).abs() < 0.005 * pe_exact),
+        "{pe:?}"
+    );
     // Still water: the kinetic energy stays far below M g H.
     assert!(ke.iter().all(|k| *k < 1e-5 * m * g * h), "{ke:?}");
 }
@@ -190,7 +200,10 @@ interval = 0.5
         let exact = g / (2.0 * nu) * y * (d - y);
         worst = worst.max((u - exact).abs() / umax);
     }
-    println!("worst |u − u_exact| / u_max on the line probe: {:.3}%", 100.0 * worst);
+    println!(
+        "worst |u − u_exact| / u_max on the line probe: {:.3}%",
+        100.0 * worst
+    );
     assert!(worst < 0.01, "worst {worst}");
 }
 

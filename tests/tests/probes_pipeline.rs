@@ -1,0 +1,203 @@
+//! Probes through the real pipeline (issue 16): `launch` runs solver and
+//! recorder on a small dam break with probes; each probe is its own MCAP
+//! topic `/probes/<name>` (JSON with a JSON schema, the layout in the
+//! channel metadata), `replay probes --csv` exports the same values bit for
+//! bit, `--png` draws them, and a probe sampled every step equals `replay
+//! probe` applied afterwards to frames written every step.
+
+use sph_lcs_tests::procs::{pipeline_bins, Launched};
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::Duration;
+
+/// A 1 m × 0.6 m tank with a 0.4 m × 0.4 m water column at the left. With
+/// U = 3 m/s (c0 = 30 m/s) and h = 0.04 m the CFL step is about 0.0013 s, so
+/// the output interval of 0.001 s sets every step: a frame is written at
+/// the end of each step.
+const DAM: &str = r#"
+name = "probed-dam"
+dim = 2
+[domain]
+min = [0.0, 0.0]
+max = [1.0, 0.6]
+[resolution]
+dx = 0.02
+[time]
+end = 0.06
+output_interval = 0.001
+[fluid]
+rho0 = 1000.0
+reference_velocity = 3.0
+[[fluid-block]]
+min = [0.0, 0.0]
+max = [0.4, 0.4]
+pressure = "hydrostatic"
+[[solid]]
+shape = { type = "container", min = [0.0, 0.0], max = [1.0, 0.6] }
+[effects.gravity]
+g = [0.0, -9.81]
+[effects.density-diffusion]
+[effects.artificial-viscosity]
+alpha = 0.02
+
+[[probe]]
+name = "inside"
+kind = "point"
+at = [0.2, 0.15]
+fields = ["pressure", "velocity"]
+every_step = true
+
+[[probe]]
+name = "profile"
+kind = "line"
+from = [0.1, 0.1]
+to = [0.3, 0.3]
+points = 4
+every_step = true
+
+[[probe]]
+name = "gauge"
+kind = "gauge"
+from = [0.6, 0.0]
+to = [0.6, 0.6]
+interval = 0.01
+
+[[probe]]
+name = "energy"
+kind = "global"
+interval = 0.01
+"#;
+
+fn tmpdir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("sphlcs-e2e-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).expect("temp dir");
+    d
+}
+
+/// `(channel metadata, JSON payload)` of every message on `topic`.
+fn messages(
+    path: &Path,
+    topic: &str,
+) -> Vec<(
+    std::collections::BTreeMap<String, String>,
+    serde_json::Value,
+)> {
+    let buf = std::fs::read(path).expect("recording");
+    mcap::MessageStream::new(&buf)
+        .expect("mcap")
+        .map(|m| m.expect("valid message"))
+        .filter(|m| m.channel.topic == topic)
+        .map(|m| {
+            assert_eq!(m.channel.message_encoding, "json", "{topic}");
+            let schema = m.channel.schema.as_ref().expect("a schema");
+            assert_eq!(schema.encoding, "jsonschema");
+            let _: serde_json::Value =
+                serde_json::from_slice(&schema.data).expect("the schema is JSON");
+            (
+                m.channel.metadata.clone(),
+                serde_json::from_slice(&m.data).expect("JSON"),
+            )
+        })
+        .collect()
+}
+
+fn csv(path: &Path) -> Vec<Vec<String>> {
+    std::fs::read_to_string(path)
+        .expect("csv")
+        .lines()
+        .map(|l| l.split(',').map(str::to_string).collect())
+        .collect()
+}
+
+/// Without the probes service, the recorder's `/probes/<name>` channels and
+/// `replay probes` this fails at its first assertion (no topic).
+#[test]
+fn probes_are_recorded_exported_and_match_replay_probe() {
+    let dir = tmpdir("probes");
+    let scene = dir.join("dam.toml");
+    std::fs::write(&scene, DAM).expect("scene");
+    let out = dir.join("run.mcap");
+    let mut l = Launched::start(
+        &pipeline_bins().join("launch"),
+        &[
+            scene.to_str().unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+            "--no-ftle",
+        ],
+        &dir,
+        &[],
+        false,
+    );
+    let st = l.wait(Duration::from_secs(240));
+    assert!(st.success(), "launch failed: {st:?}\n{}", l.err());
+
+    let inside = messages(&out, "/probes/inside");
+    assert!(inside.len() > 20, "{} samples", inside.len());
+    assert_eq!(inside[0].0["columns"], "p:1,u:1,v:1");
+    let profile = messages(&out, "/probes/profile");
+    assert_eq!(profile[0].0["columns"], "p:4");
+    assert_eq!(profile[0].1["p"].as_array().map(Vec::len), Some(4));
+    let gauge = messages(&out, "/probes/gauge");
+    assert_eq!(gauge.len(), 7, "t = 0, 0.01, …, 0.06");
+    // The front has not reached x = 0.6 m by t = 0.06 s: the gauge is dry.
+    assert!(gauge.iter().all(|g| g.1["elevation"].is_null()));
+    let energy = messages(&out, "/probes/energy");
+    assert_eq!(energy.len(), 7);
+    let (pe0, ke_end) = (
+        energy[0].1["potential_energy"].as_f64().unwrap(),
+        energy[6].1["kinetic_energy"].as_f64().unwrap(),
+    );
+    assert!(ke_end > 0.0 && pe0 > 0.0, "the column has started to fall");
+
+    // replay probes --csv: the JSON values, bit for bit; --png draws them.
+    let csv_dir = dir.join("csv");
+    let png = dir.join("probes.png");
+    let st = Command::new(pipeline_bins().join("replay"))
+        .args(["probes", out.to_str().unwrap(), "--csv"])
+        .arg(&csv_dir)
+        .arg("--png")
+        .arg(&png)
+        .status()
+        .expect("replay runs");
+    assert!(st.success(), "replay probes failed");
+    assert!(std::fs::metadata(&png).expect("png").len() > 1000);
+    let rows = csv(&csv_dir.join("inside.csv"));
+    assert_eq!(rows[0], ["time", "step", "p", "u", "v"]);
+    assert_eq!(rows.len() - 1, inside.len());
+    for (row, (_, j)) in rows[1..].iter().zip(&inside) {
+        let f = |i: usize| row[i].parse::<f64>().expect("number");
+        assert_eq!(f(0), j["time"].as_f64().unwrap());
+        assert_eq!(f(2), j["p"].as_f64().unwrap());
+        assert_eq!(f(3), j["u"].as_f64().unwrap());
+        assert_eq!(f(4), j["v"].as_f64().unwrap());
+    }
+    let prow = csv(&csv_dir.join("profile.csv"));
+    assert_eq!(prow[0], ["time", "step", "p[0]", "p[1]", "p[2]", "p[3]"]);
+
+    // replay probe on the recorded frames (one per step) at the same point:
+    // the same interpolation over the same particles (no ghost within 2h of
+    // (0.2, 0.15)), so the series agree to round-off (the summation order
+    // of the two neighbour grids differs).
+    let replayed = dir.join("replayed.csv");
+    let st = Command::new(pipeline_bins().join("replay"))
+        .args(["probe", out.to_str().unwrap(), "--at", "0.2,0.15", "--csv"])
+        .arg(&replayed)
+        .status()
+        .expect("replay runs");
+    assert!(st.success(), "replay probe failed");
+    let r = csv(&replayed);
+    assert_eq!(r.len() - 1, inside.len(), "one frame per probe sample");
+    let mut worst = 0.0f64;
+    for (row, (_, j)) in r[1..].iter().zip(&inside) {
+        let t: f64 = row[0].parse().unwrap();
+        assert!((t - j["time"].as_f64().unwrap()).abs() < 1e-12, "{t}");
+        let p: f64 = row[1].parse().unwrap();
+        let q = j["p"].as_f64().unwrap();
+        worst = worst.max((p - q).abs() / q.abs().max(1.0));
+    }
+    println!("probe vs replay probe: worst relative difference {worst:.2e}");
+    assert!(worst < 1e-9, "{worst}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
