@@ -18,6 +18,8 @@ pub struct FrameView<'a, V: Vector> {
     pub dt: f64,
     /// Smoothing length h of the run (m); the kernel support is 2h.
     pub h: f64,
+    /// Initial particle spacing Δx (m); h/Δx is the kernel's ratio.
+    pub dx: f64,
     /// Stable particle ids.
     pub id: &'a [u64],
     /// Positions x (m).

@@ -407,7 +407,7 @@ fn mcap_err(path: &Path, source: mcap::McapError) -> RecorderError {
 /// gets the exact bits back.
 pub fn header_json(topic: &str, h: &FrameHeader) -> String {
     format!(
-        "{{\"topic\":\"{topic}\",\"run_id\":{},\"scene_hash\":{},\"index\":{},\"step\":{},\"time\":{:e},\"dt\":{:e},\"h\":{:e},\"horizon\":{:e},\"count\":{},\"dim\":{},\"kind\":{}}}",
-        h.run_id, h.scene_hash, h.index, h.step, h.time, h.dt, h.h, h.horizon, h.count, h.dim, h.kind
+        "{{\"topic\":\"{topic}\",\"run_id\":{},\"scene_hash\":{},\"index\":{},\"step\":{},\"time\":{:e},\"dt\":{:e},\"h\":{:e},\"horizon\":{:e},\"dx\":{:e},\"count\":{},\"dim\":{},\"kind\":{}}}",
+        h.run_id, h.scene_hash, h.index, h.step, h.time, h.dt, h.h, h.horizon, h.dx, h.count, h.dim, h.kind
     )
 }

@@ -194,6 +194,10 @@ pub enum Command {
         /// Plot every probe against time into this PNG.
         #[arg(long, value_name = "FILE")]
         png: Option<PathBuf>,
+        /// With `--png`: draw a `t,value` CSV (e.g. an experiment) over the
+        /// panels, or over probe PROBE's panel only; repeatable.
+        #[arg(long, value_name = "[PROBE=]CSV")]
+        reference: Vec<String>,
     },
     /// The body states (`/bodies`) as CSV: id, time, pose, velocity,
     /// pressure and viscous force, torque, Cd, Cl per body and output.
@@ -286,7 +290,12 @@ pub fn run(cli: Cli) -> Result<(), ReplayError> {
             );
             warn_truncated(&file, s.truncated_at, s.inexact_skipped);
         }
-        Command::Probes { file, csv, png } => {
+        Command::Probes {
+            file,
+            csv,
+            png,
+            reference,
+        } => {
             if csv.is_none() && png.is_none() {
                 return Err(ReplayError::Argument(
                     "replay probes: give --csv DIR and/or --png FILE".into(),
@@ -298,7 +307,11 @@ pub fn run(cli: Cli) -> Result<(), ReplayError> {
                 }
             }
             if let Some(p) = &png {
-                let n = crate::probes::plot_probes(&file, p)?;
+                let refs = reference
+                    .iter()
+                    .map(|r| crate::probes::read_reference(r))
+                    .collect::<Result<Vec<_>, _>>()?;
+                let n = crate::probes::plot_probes(&file, p, &refs)?;
                 eprintln!("replay: {n} probe panels -> {}", p.display());
             }
         }

@@ -118,10 +118,76 @@ pub fn export_probes_csv(file: &Path, dir: &Path) -> Result<Vec<(PathBuf, usize)
     Ok(written)
 }
 
+/// A reference series to draw over the probes (e.g. an experiment): its
+/// label, the probes it applies to (`None`: every panel) and its points.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Reference {
+    /// Legend text.
+    pub label: String,
+    /// Draw it on this probe's panel only (`None`: on every panel).
+    pub probe: Option<String>,
+    /// (t, value) points.
+    pub points: Vec<(f64, f64)>,
+}
+
+/// Read a reference series from a CSV of `t,value` rows (a header line and
+/// `#` comments are skipped), given as `[PROBE=]FILE`; the label is the file
+/// stem. Errors name the file and line.
+pub fn read_reference(arg: &str) -> Result<Reference, ReplayError> {
+    let (probe, path) = match arg.split_once('=') {
+        Some((p, f)) => (Some(p.to_string()), Path::new(f)),
+        None => (None, Path::new(arg)),
+    };
+    let text = std::fs::read_to_string(path).map_err(io_err(path))?;
+    let mut points = Vec::new();
+    for (n, line) in text.lines().enumerate() {
+        let l = line.trim();
+        if l.is_empty() || l.starts_with('#') {
+            continue;
+        }
+        let cols: Vec<&str> = l.split(',').map(str::trim).collect();
+        let parsed = match cols.as_slice() {
+            [t, v, ..] => t.parse::<f64>().ok().zip(v.parse::<f64>().ok()),
+            _ => None,
+        };
+        match parsed {
+            Some(p) => points.push(p),
+            None if points.is_empty() => {} // a header line
+            None => {
+                return Err(ReplayError::Argument(format!(
+                    "--reference {}: line {}: expected `t,value`, found {l:?}",
+                    path.display(),
+                    n + 1
+                )))
+            }
+        }
+    }
+    if points.is_empty() {
+        return Err(ReplayError::Argument(format!(
+            "--reference {}: no `t,value` row",
+            path.display()
+        )));
+    }
+    let label = path
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "reference".into());
+    Ok(Reference {
+        label,
+        probe,
+        points,
+    })
+}
+
 /// Plot every recorded probe: one panel per probe, one curve per scalar
 /// column against time (a line probe's points as separate curves, up to 8
-/// of them evenly chosen), linear axes; written as one PNG.
-pub fn plot_probes(file: &Path, png: &Path) -> Result<usize, ReplayError> {
+/// of them evenly chosen), linear axes, with the `references` drawn as
+/// discs; written as one PNG.
+pub fn plot_probes(
+    file: &Path,
+    png: &Path,
+    references: &[Reference],
+) -> Result<usize, ReplayError> {
     use sph_render::plot::{write_panels, Marker, Panel, Scale, Series, PALETTE};
     let probes = read_probes(file)?;
     if probes.is_empty() {
@@ -158,6 +224,17 @@ pub fn plot_probes(file: &Path, png: &Path) -> Result<usize, ReplayError> {
                 });
             }
             slot += len;
+        }
+        for r in references
+            .iter()
+            .filter(|r| r.probe.as_deref().is_none_or(|n| n == p.name))
+        {
+            series.push(Series {
+                label: r.label.clone(),
+                color: [0, 0, 0],
+                marker: Marker::Disc,
+                points: r.points.clone(),
+            });
         }
         panels.push(Panel {
             title: format!("probe {}", p.name),

@@ -556,6 +556,8 @@ pub fn parse_header_json(json: &str) -> Option<(String, FrameHeader)> {
         dt: f("dt")?,
         h: f("h")?,
         horizon: f("horizon")?,
+        // Recordings before Δx was in the header have no `dx`: 0 (unknown).
+        dx: f("dx").unwrap_or(0.0),
         count: u("count")?,
         dim: u32::try_from(u("dim")?).ok()?,
         kind: u32::try_from(u("kind")?).ok()?,
@@ -580,6 +582,7 @@ mod tests {
             dt: 1.234_567_890_123_456_7e-5,
             h: 0.02,
             horizon: 1.0 / 3.0,
+            dx: 0.01,
             count: 12,
             dim: 2,
             kind: 1,

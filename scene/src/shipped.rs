@@ -4,6 +4,9 @@
 
 /// `default.toml`: the scene `launch` runs when none is given (2D dam break at L/40).
 pub const DEFAULT: &str = include_str!("../scenes/default.toml");
+/// `buchner_wall_pressure_2d.toml` (the SPHinXsys dam break with Buchner's
+/// wall-pressure sensor as a probe).
+pub const BUCHNER_WALL_PRESSURE_2D: &str = include_str!("../scenes/buchner_wall_pressure_2d.toml");
 /// `dam_break_2d.toml`.
 pub const DAM_BREAK_2D: &str = include_str!("../scenes/dam_break_2d.toml");
 /// `dam_break_3d.toml`.
@@ -35,6 +38,7 @@ pub const TAYLOR_GREEN_2D: &str = include_str!("../scenes/taylor_green_2d.toml")
 
 /// Every shipped scene as `(file name, text)`.
 pub const ALL: &[(&str, &str)] = &[
+    ("buchner_wall_pressure_2d.toml", BUCHNER_WALL_PRESSURE_2D),
     ("default.toml", DEFAULT),
     ("dam_break_2d.toml", DAM_BREAK_2D),
     ("dam_break_3d.toml", DAM_BREAK_3D),

@@ -329,6 +329,7 @@ impl<V: Vector> Simulation<V> {
             time: self.time,
             dt: self.dt,
             h: self.ctx.kernel.h,
+            dx: self.ctx.dx,
             id: &f.id,
             pos: &f.pos[..n],
             vel: &f.vel[..n],

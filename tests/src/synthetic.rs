@@ -84,6 +84,7 @@ pub fn run(opts: &PublishOptions, p: &SyntheticParams) -> Result<u64, WireError>
             time: t,
             dt: p.frame_dt / 10.0,
             h: 2.0 * dx,
+            dx,
             id: &id[s..],
             pos: &pos[s..],
             vel: &vel[s..],

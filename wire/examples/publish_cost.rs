@@ -59,6 +59,7 @@ fn main() {
                 time: k as f64,
                 dt: 1.0,
                 h: 1.0,
+                dx: 0.5,
                 id: &id,
                 pos: &pos,
                 vel: &pos,

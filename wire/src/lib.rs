@@ -165,6 +165,7 @@ impl ShmFrameSink {
             time: frame.time,
             dt: frame.dt,
             h: frame.h,
+            dx: frame.dx,
             horizon: 0.0,
             count: n as u64,
             dim: V::DIM as u32,

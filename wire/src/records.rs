@@ -43,7 +43,7 @@ pub mod ftle_flags {
 
 /// User header of every message (particle frames and FTLE frames).
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-#[type_name("sph_lcs::FrameHeader/1")]
+#[type_name("sph_lcs::FrameHeader/2")]
 #[repr(C)]
 pub struct FrameHeader {
     /// Run identifier chosen by `launch` (or the solver's `--run-id`).
@@ -62,6 +62,9 @@ pub struct FrameHeader {
     pub h: f64,
     /// FTLE integration time |T| (s); 0 for particle frames.
     pub horizon: f64,
+    /// Initial particle spacing Δx (m), so h/Δx and per-particle lengths
+    /// can be read off a frame; 0 where the publisher does not know it.
+    pub dx: f64,
     /// Number of records in the slice; for an end marker the frames sent.
     pub count: u64,
     /// Spatial dimension (2 or 3).
@@ -262,7 +265,7 @@ mod tests {
     fn record_layouts_are_the_documented_sizes() {
         assert_eq!(size_of::<ParticleRecord>(), 112);
         assert_eq!(size_of::<FtleRecord>(), 48);
-        assert_eq!(size_of::<FrameHeader>(), 88);
+        assert_eq!(size_of::<FrameHeader>(), 96);
     }
 
     #[test]

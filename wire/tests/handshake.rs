@@ -30,6 +30,7 @@ fn publish(prefix: String, frames: u64) -> u64 {
             time: k as f64,
             dt: 1.0,
             h: 1.0,
+            dx: 0.5,
             id: &id,
             pos: &pos,
             vel: &pos,
