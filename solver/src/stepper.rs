@@ -69,7 +69,8 @@ pub trait Stepper<V: Vector>: Send {
 pub fn for_scene<V: Vector>(scene: &Scene, ctx: &Ctx<V>, has_ghosts: bool) -> Box<dyn Stepper<V>> {
     if let (crate::scene::SceneKind::Kinematic, Some(flow)) = (scene.kind, scene.flow.clone()) {
         let mut post = Vec::new();
-        crate::stages::add_open_boundary(scene, ctx, &mut Vec::new(), &mut post);
+        let open = crate::stages::Buffers::from_scene(scene, ctx);
+        crate::stages::add_open_boundary(open, &mut Vec::new(), &mut post);
         return Box::new(KinematicStepper {
             flow,
             dt: scene.time.dt,

@@ -16,7 +16,23 @@ use glam::DVec2;
 /// phase). Shipped run: 2 flow-through times; `OPEN_LONG=1`: 10.
 #[test]
 fn open_uniform_stream_stays_uniform_with_constant_count_and_mass() {
+    uniform_stream(false);
+}
+
+/// The same uniform stream with particle shifting (A = 4), which leaves the
+/// buffer particles in place: the same bounds (count and mass within 0.5%,
+/// velocity error below 1% of U). With the buffers shifted the count grows
+/// beyond the bound (checked).
+#[test]
+fn open_uniform_stream_with_shifting_keeps_its_count() {
+    uniform_stream(true);
+}
+
+fn uniform_stream(shifting: bool) {
     let mut scene = common::load("open_uniform_stream_2d.toml");
+    if shifting {
+        scene.effects.shifting = Some(sph_scene::Shifting { coefficient: 4.0 });
+    }
     if std::env::var_os("OPEN_LONG").is_some() {
         scene.time.end = 40.0;
         scene.time.output_interval = 2.0;
@@ -238,4 +254,67 @@ fn the_run_summary_accounts_for_the_particle_count() {
         .run(&mut [], &mut |_| {})
         .expect("run");
     assert_eq!(s.count_line(), None);
+}
+
+/// Particle shifting in an open channel (`open_poiseuille_2d.toml` with
+/// `[effects.shifting]`, A = 4): shifting leaves the buffer particles alone,
+/// so the emitter's lanes stay intact.
+/// - At every step the count is start + injected − deleted (exact). Every
+///   0.5 s it is within one particle per lane (20 lanes: 1.7%) of its start:
+///   the lanes move at different speeds, so each lane's inflow and outflow
+///   ends are in different lattice phases and its count is off by up to one
+///   (measured: 1196–1206 of 1200). The mean over the frames is within 0.5%
+///   of the start, the bound. With the buffers shifted the count grew
+///   from 1200 to 3319 and the profile was 39% off (checked: the truncated
+///   ends of the buffers were pulled open).
+/// - Once developed (t ≥ 6 s) every mid-channel layer is within 1% of u_max
+///   of the analytic profile, the same bound as without shifting.
+#[test]
+fn open_poiseuille_with_shifting_keeps_its_count_and_profile() {
+    let mut scene = common::load("open_poiseuille_2d.toml");
+    scene.effects.shifting = Some(sph_scene::Shifting { coefficient: 4.0 });
+    let dx = scene.resolution.dx;
+    let end = scene.time.end;
+    let mut sim = sph_solver::Simulation::<DVec2>::new(scene);
+    let n0 = sim.fields.n_fluid;
+    let (mut worst, mut counts, mut checks) = (0.0f64, Vec::new(), 0);
+    let mut next = 0.5;
+    while sim.time < end - 1e-9 {
+        let dt = sim.next_dt().min(next - sim.time);
+        common::step_counted(&mut sim, dt, n0);
+        if sim.time < next - 1e-9 {
+            continue;
+        }
+        next += 0.5;
+        let f = &sim.fields;
+        let n = f.n_fluid;
+        assert!(n.abs_diff(n0) <= 20, "t = {}: count {n} vs {n0}", sim.time);
+        counts.push(n as f64);
+        if sim.time < 6.0 - 1e-9 {
+            continue;
+        }
+        let e = layer_errors_of(&f.pos[..n], &f.vel[..n], dx, (1.0, 2.0));
+        assert_eq!(e.len(), (1.0 / dx).round() as usize, "every layer occupied");
+        let w = e.iter().fold(0.0f64, |a, b| a.max(b.abs()));
+        println!(
+            "t = {:4.1}: N = {n} (start {n0}), worst layer |u − u_exact|/u_max = {:.3}%",
+            sim.time,
+            100.0 * w
+        );
+        worst = worst.max(w);
+        checks += 1;
+    }
+    assert_eq!(checks, 5);
+    let c = sim.particle_counts();
+    assert!(c.injected > 0 && c.deleted > 0, "{c:?}");
+    let mean = counts.iter().sum::<f64>() / counts.len() as f64;
+    let drift = (mean / n0 as f64 - 1.0).abs();
+    println!(
+        "mean count {mean:.2} of {n0} ({:.3}%), worst layer {:.3}%",
+        100.0 * drift,
+        100.0 * worst
+    );
+    assert_eq!(counts.len(), 16);
+    assert!(drift < 0.005, "mean count {mean} vs {n0}");
+    assert!(worst < 0.01, "worst layer deviation {worst}");
 }

@@ -44,7 +44,7 @@ pub use open_boundary::{add_open_boundary, Buffers, HoldBuffers, InjectDelete};
 pub use renormalise::{
     min_sym_eigenvalue, renormalise, Renormalise, NEAR_SURFACE_LAMBDA, RENORM_COND_MAX,
 };
-pub use shifting::{shift, Shifting};
+pub use shifting::{shift, Frozen, NoneFrozen, Shifting};
 pub use splitting::Split;
 pub use wall_friction::{wall_friction, WallFriction, WallLaw};
 pub use wall_guard::{wall_guard, WallGuard};
@@ -191,11 +191,14 @@ impl<V: Vector> Pipeline<V> {
                 lambda_interior: fs.lambda_interior,
             }));
         }
+        // Open-boundary buffers (issue 14): shifting leaves their particles.
+        let open = Buffers::from_scene(scene, ctx);
         if let Some(s) = &e.shifting {
             post.push(Shifting::new(
                 s.coefficient,
                 scene.reference_velocity(),
                 fs.is_some(),
+                open.clone(),
             ));
         }
         if let (true, Some(b)) = (has_ghosts, &bodies) {
@@ -208,7 +211,7 @@ impl<V: Vector> Pipeline<V> {
         if let Some(sp) = &scene.splitting {
             post.push(Box::new(Split::new(sp.clone())));
         }
-        add_open_boundary(scene, ctx, &mut eval, &mut post);
+        add_open_boundary(open, &mut eval, &mut post);
         Pipeline { eval, post, bodies }
     }
 

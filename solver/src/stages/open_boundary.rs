@@ -387,15 +387,15 @@ impl<V: Vector> Stage<V> for InjectDelete<V> {
     }
 }
 
-/// Append the open-boundary stages of `scene` (if it names the table) to the
-/// evaluation and to the corrections.
+/// Append the open-boundary stages of the buffers `open`
+/// ([`Buffers::from_scene`]; `None`: the scene has no `[open-boundary]`) to
+/// the evaluation and to the corrections.
 pub fn add_open_boundary<V: Vector>(
-    scene: &Scene,
-    ctx: &Ctx<V>,
+    open: Option<Arc<Buffers<V>>>,
     eval: &mut Vec<Box<dyn Stage<V>>>,
     post: &mut Vec<Box<dyn Stage<V>>>,
 ) {
-    if let Some(b) = Buffers::from_scene(scene, ctx) {
+    if let Some(b) = open {
         eval.push(Box::new(HoldBuffers(b.clone())));
         post.push(Box::new(InjectDelete(b)));
     }

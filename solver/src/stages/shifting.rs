@@ -1,31 +1,97 @@
 //! Particle shifting (Lind et al. 2012), once per step.
+//!
+//! In a scene with open boundaries the particles in the inflow and outflow
+//! buffers are not shifted ([`Frozen`]): their positions belong to the
+//! emitter's lanes, which the buffers carry with the prescribed stream. The
+//! buffers' upstream and downstream ends have a truncated kernel, so their
+//! ∇C is large and points out of the fluid; shifted, the lanes were pulled
+//! apart and out of the buffer (the count of one open channel grew from 1200
+//! to 3300). Fluid particles next to a buffer still see its particles as
+//! neighbours in ∇C, so a buffer looks like more fluid to them. This is what
+//! DualSPHysics does for its inlet/outlet ("inout") particles, whose
+//! positions the inlet sets, and what SPHinXsys' open-channel cases do by
+//! applying the transport-velocity correction to bulk particles only (the
+//! buffer ends are indicated as surface there).
 
-use super::{Stage, StepCtx, NEAR_SURFACE_LAMBDA};
+use super::{Buffers, Stage, StepCtx, NEAR_SURFACE_LAMBDA};
 use crate::driver::par_for_each;
 use crate::fields::{Array, Ctx, Fields};
 use sph_core::Vector;
+use std::sync::Arc;
 
-/// The shifting stage; `SURFACE` removes the normal shift near the free surface.
+/// Which particles shifting leaves where they are, by position.
+pub trait Frozen<V: Vector>: Send + Sync + std::fmt::Debug {
+    /// True when the particle at `x` is not shifted.
+    fn frozen(&self, x: V) -> bool;
+}
+
+/// Every particle is shifted (a scene without open boundaries; the check
+/// compiles away, so such a scene runs exactly as before).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct NoneFrozen;
+
+impl<V: Vector> Frozen<V> for NoneFrozen {
+    #[inline(always)]
+    fn frozen(&self, _x: V) -> bool {
+        false
+    }
+}
+
+/// The particles in an inflow or outflow buffer are not shifted.
+impl<V: Vector> Frozen<V> for Arc<Buffers<V>> {
+    #[inline]
+    fn frozen(&self, x: V) -> bool {
+        self.in_buffer(x)
+    }
+}
+
+/// The shifting stage; `SURFACE` removes the normal shift near the free
+/// surface; `M` says which particles are not shifted.
 #[derive(Clone, Copy, Debug)]
-pub struct Shifting<const SURFACE: bool> {
+pub struct Shifting<const SURFACE: bool, M = NoneFrozen> {
     /// Shifting coefficient A.
     pub coefficient: f64,
     /// Reference velocity U of the scene (m/s).
     pub u_ref: f64,
+    /// The particles left in place.
+    pub frozen: M,
 }
 
 impl Shifting<false> {
-    /// The stage, monomorphised on whether free-surface data exists.
-    pub fn new<V: Vector>(coefficient: f64, u_ref: f64, surface: bool) -> Box<dyn Stage<V>> {
-        if surface {
-            Box::new(Shifting::<true> { coefficient, u_ref })
-        } else {
-            Box::new(Shifting::<false> { coefficient, u_ref })
+    /// The stage, monomorphised on whether free-surface data exists and on
+    /// whether there are open-boundary buffers (whose particles it skips).
+    pub fn new<V: Vector>(
+        coefficient: f64,
+        u_ref: f64,
+        surface: bool,
+        buffers: Option<Arc<Buffers<V>>>,
+    ) -> Box<dyn Stage<V>> {
+        match (surface, buffers) {
+            (true, None) => Box::new(Shifting::<true> {
+                coefficient,
+                u_ref,
+                frozen: NoneFrozen,
+            }),
+            (false, None) => Box::new(Shifting::<false> {
+                coefficient,
+                u_ref,
+                frozen: NoneFrozen,
+            }),
+            (true, Some(b)) => Box::new(Shifting::<true, _> {
+                coefficient,
+                u_ref,
+                frozen: b,
+            }),
+            (false, Some(b)) => Box::new(Shifting::<false, _> {
+                coefficient,
+                u_ref,
+                frozen: b,
+            }),
         }
     }
 }
 
-impl<V: Vector, const SURFACE: bool> Stage<V> for Shifting<SURFACE> {
+impl<V: Vector, const SURFACE: bool, M: Frozen<V>> Stage<V> for Shifting<SURFACE, M> {
     fn name(&self) -> &'static str {
         "particle shifting"
     }
@@ -34,7 +100,14 @@ impl<V: Vector, const SURFACE: bool> Stage<V> for Shifting<SURFACE> {
     }
     fn run(&self, f: &mut Fields<V>, cx: &StepCtx<'_, V>) {
         f.grid.update(&f.pos);
-        shift::<V, SURFACE>(f, cx.consts, self.coefficient, self.u_ref, cx.dt);
+        shift::<V, SURFACE, M>(
+            f,
+            cx.consts,
+            self.coefficient,
+            self.u_ref,
+            cx.dt,
+            &self.frozen,
+        );
         f.wrap_fluid(&cx.consts.periodic);
     }
 }
@@ -45,13 +118,15 @@ impl<V: Vector, const SURFACE: bool> Stage<V> for Shifting<SURFACE> {
 /// ∇C_i = Σ_j [1 + 0.2 (W_ij / W(Δx))⁴] ∇_i W_ij ΔV_j; on free-surface particles
 /// the normal component is removed, δr = (I − n⊗n) δr, on free-surface
 /// particles and on particles with λ < [`NEAR_SURFACE_LAMBDA`]. |δr| is capped
-/// at 0.1 Δx.
-pub fn shift<V: Vector, const SURFACE: bool>(
+/// at 0.1 Δx. Particles that `frozen` names are not shifted (they still
+/// count as neighbours of the others).
+pub fn shift<V: Vector, const SURFACE: bool, M: Frozen<V>>(
     f: &mut Fields<V>,
     ctx: &Ctx<V>,
     a: f64,
     u_ref: f64,
     dt: f64,
+    frozen: &M,
 ) {
     let n = f.n_fluid;
     let (pos, vol, grid, flags, normal, lambda) =
@@ -62,6 +137,9 @@ pub fn shift<V: Vector, const SURFACE: bool>(
     let cap = 0.1 * ctx.dx;
     let mut out = vec![V::ZERO; n];
     par_for_each(&mut out[..], |i, o| {
+        if frozen.frozen(pos[i]) {
+            return;
+        }
         let mut gc = V::ZERO;
         grid.for_each_neighbor(pos, i, |j, xij, r2| {
             let r = r2.sqrt();
