@@ -23,6 +23,7 @@ pub mod geometry;
 pub mod scaling;
 pub mod scene;
 pub mod setup;
+pub mod shedding;
 pub mod sim;
 pub mod stages;
 pub mod stepper;
