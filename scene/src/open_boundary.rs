@@ -178,6 +178,39 @@ impl OpenBoundary {
         self.outflow.position - self.inflow.position
     }
 
+    /// Check that the inflow buffer is full of fluid at t = 0: the emitter
+    /// founds its lanes on the particles in the buffer at the end of the
+    /// first step, so an empty or half-filled buffer would feed no or too
+    /// few lanes. `blocks` are the fluid blocks' extents `(min, max)` along
+    /// the flow axis; their union must cover the buffer `[lo, hi]` (to
+    /// 1e-9 of the support). Errors are `(key, what was expected)`.
+    pub fn validate_inflow_filled(
+        &self,
+        blocks: &[(f64, f64)],
+        support: f64,
+    ) -> Result<(), (String, String)> {
+        let (lo, hi) = self.inflow_span(support);
+        let tol = 1e-9 * support;
+        let mut spans: Vec<(f64, f64)> = blocks.to_vec();
+        spans.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let mut reach = lo;
+        for (a, b) in spans {
+            if a <= reach + tol && b > reach {
+                reach = b;
+            }
+        }
+        if reach + tol >= hi {
+            return Ok(());
+        }
+        Err((
+            "open-boundary.inflow".into(),
+            format!(
+                "expected the inflow buffer [{lo}, {hi}] on the {:?} axis to be filled with fluid at t = 0 (a [[fluid-block]] covering it; the emitter's lanes are the buffer's particles), but the fluid blocks cover it only up to {reach}",
+                self.axis
+            ),
+        ))
+    }
+
     /// Check the keys against a scene of dimension `dim`, domain `min`/`max`,
     /// periodic axes `periodic`, spacing `dx` and support `support`.
     /// Errors are `(key, what was expected)`.
@@ -266,6 +299,28 @@ impl OpenBoundary {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The inflow buffer [0, 0.2] (support 0.2, thickness 1) is full when
+    /// the blocks' union covers it, also as two touching blocks; a block
+    /// that starts downstream of the inflow, or a gap, is refused with the
+    /// key `open-boundary.inflow`.
+    #[test]
+    fn an_unfilled_inflow_buffer_is_refused() {
+        let o = ob(None);
+        let s = 0.2;
+        let (lo, _) = o.inflow_span(s);
+        assert!(o.validate_inflow_filled(&[(lo, 3.0)], s).is_ok());
+        assert!(o
+            .validate_inflow_filled(&[(lo + 0.1, 3.0), (lo, lo + 0.1)], s)
+            .is_ok());
+        let e = o.validate_inflow_filled(&[(lo + 0.1, 3.0)], s).unwrap_err();
+        assert_eq!(e.0, "open-boundary.inflow");
+        assert!(e.1.contains("filled with fluid"), "{}", e.1);
+        assert!(o
+            .validate_inflow_filled(&[(lo, lo + 0.05), (lo + 0.1, 3.0)], s)
+            .is_err());
+        assert!(o.validate_inflow_filled(&[], s).is_err());
+    }
 
     fn ob(ramp: Option<f64>) -> OpenBoundary {
         OpenBoundary {

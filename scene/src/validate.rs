@@ -60,6 +60,13 @@ impl Scene {
                 &d.periodic,
                 (self.resolution.dx, support),
             )?;
+            let a = ob.axis.index();
+            let blocks: Vec<(f64, f64)> = self
+                .fluid_blocks
+                .iter()
+                .filter_map(|b| Some((*b.min.get(a)?, *b.max.get(a)?)))
+                .collect();
+            ob.validate_inflow_filled(&blocks, support)?;
         }
         if let Some(sp) = &self.splitting {
             sp.validate(self.dim)?;

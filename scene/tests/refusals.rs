@@ -247,3 +247,22 @@ fn meminfo_is_parsed() {
     assert_eq!(m.available, 65536 * 1024);
     assert_eq!(MachineMemory::parse("nothing"), None);
 }
+
+/// An open channel whose fluid starts downstream of the inflow buffer (the
+/// shipped uniform stream with its block moved 0.5 m downstream) is refused
+/// before it runs, naming `open-boundary.inflow`: the emitter founds its
+/// lanes on the buffer's particles, so an empty buffer would feed nothing.
+/// The shipped scene itself loads.
+#[test]
+fn an_inflow_buffer_without_fluid_is_an_error() {
+    let text = shipped::OPEN_UNIFORM_STREAM_2D.to_string();
+    assert!(Scene::parse(&text, Path::new("s.toml")).is_ok());
+    let from = "[[fluid-block]]\nmin = [0.0, 0.0]";
+    assert!(text.contains(from));
+    let (k, m) = refused(
+        &text.replacen(from, "[[fluid-block]]\nmin = [0.5, 0.0]", 1),
+        false,
+    );
+    assert_eq!(k, "open-boundary.inflow");
+    assert!(m.contains("filled with fluid"), "{m}");
+}
