@@ -107,7 +107,7 @@ pub fn shedding(hist: &[(f64, f64)], t_from: f64, band: f64) -> Option<Shedding>
         .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
             (a.min(p.1), b.max(p.1))
         });
-    if tail.len() < 3 || !(hi > lo) {
+    if tail.len() < 3 || hi.partial_cmp(&lo) != Some(std::cmp::Ordering::Greater) {
         return None;
     }
     let half = 0.5 * (hi - lo);
@@ -158,7 +158,7 @@ pub fn spectral_peak(hist: &[(f64, f64)], t_from: f64) -> Option<f64> {
     }
     let (t0, t1) = (tail[0].0, tail[n - 1].0);
     let span = t1 - t0;
-    if !(span > 0.0) {
+    if span.partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater) {
         return None;
     }
     let mean = tail.iter().map(|p| p.1).sum::<f64>() / n as f64;

@@ -98,9 +98,11 @@ fn ellipse_free_surface_short_run_is_finite_and_its_count_adds_up() {
 /// the channel's acoustic noise (its largest peak, at 0.655 Hz), so crossings
 /// drop out. The mean Cd over the same window is printed beside the
 /// published 1.33–1.38 (unbounded; blockage 0.1 raises it). Measured here:
-/// St = 0.168, mean Cd 1.69. Long: `OPEN_LONG=1 cargo test --release -p
-/// sph-solver --test open_scenes strouhal -- --nocapture` (≈ 19 min on one
-/// core); without `OPEN_LONG` the test only says how to run it (the CI
+/// St = 0.1653, mean Cd 1.718 (a `solver` run of the same scene, whose steps
+/// meet the outputs differently, gave 0.1705 and 1.686: the coarse wake is
+/// that sensitive). Long: `OPEN_LONG=1 cargo test --release -p
+/// sph-solver --test open_scenes strouhal -- --nocapture` (32 min on one
+/// core under load); without `OPEN_LONG` the test only says how to run it (the CI
 /// checks of this scene are in
 /// `open_cylinder_short_run_is_finite_and_its_count_adds_up`).
 #[test]
