@@ -24,6 +24,7 @@ pub mod probes;
 pub mod scaling;
 pub mod scene;
 pub mod setup;
+pub mod shedding;
 pub mod sim;
 pub mod stages;
 pub mod stepper;
