@@ -155,7 +155,7 @@ fn run_dim<V: Vector>(scene: Scene, text: &str, args: &RunArgs) -> anyhow::Resul
     if let Some(p) = publisher.as_mut() {
         sinks.push(p);
     }
-    let mut csv = match &args.bodies_csv {
+    let csv = match &args.bodies_csv {
         Some(path) => Some(bodies_csv_sink(path)?),
         None => None,
     };
@@ -174,22 +174,17 @@ fn run_dim<V: Vector>(scene: Scene, text: &str, args: &RunArgs) -> anyhow::Resul
     };
     if csv.is_some() || body_pub.is_some() {
         let publ = body_pub.clone();
-        let mut index = 0u64;
-        sim.body_sink = Some(Box::new(move |states: &[sph_wire::BodyState]| {
-            if let Some(c) = csv.as_mut() {
-                c(states)?;
-            }
-            if let Some(p) = &publ {
+        let publish = publ.map(|p| {
+            move |index: u64, step: u64, states: &[sph_wire::BodyState]| {
                 p.borrow_mut()
-                    .publish(index, 0, states)
+                    .publish(index, step, states)
                     .map_err(|e| sph_core::SinkWriteError {
                         sink: "shm bodies".into(),
                         message: e.to_string(),
-                    })?;
+                    })
             }
-            index += 1;
-            Ok(())
-        }));
+        });
+        sim.body_sink = Some(body_output(csv, publish));
     }
     let mut bar = ProgressLine::new(args.quiet);
     let result = sim.run(&mut sinks, &mut |p| bar.update(p));
@@ -198,6 +193,29 @@ fn run_dim<V: Vector>(scene: Scene, text: &str, args: &RunArgs) -> anyhow::Resul
         p.borrow_mut().end(result.is_err())?;
     }
     Ok(result?)
+}
+
+/// The run's body sink: each output's states to the CSV writer `csv` (if
+/// any) and to `publish(index, step, states)` (if any), with the output's
+/// index (0 at t = 0) and the solver step of the frame written with it.
+pub fn body_output<P>(
+    mut csv: Option<crate::sim::BodySink>,
+    mut publish: Option<P>,
+) -> crate::sim::BodySink
+where
+    P: FnMut(u64, u64, &[sph_wire::BodyState]) -> Result<(), sph_core::SinkWriteError> + 'static,
+{
+    let mut index = 0u64;
+    Box::new(move |step: u64, states: &[sph_wire::BodyState]| {
+        if let Some(c) = csv.as_mut() {
+            c(step, states)?;
+        }
+        if let Some(p) = publish.as_mut() {
+            p(index, step, states)?;
+        }
+        index += 1;
+        Ok(())
+    })
 }
 
 /// A body sink appending [`sph_wire::BodyState`] rows to a new CSV file.
@@ -217,7 +235,7 @@ fn bodies_csv_sink(path: &Path) -> anyhow::Result<crate::sim::BodySink> {
     let mut w = std::io::BufWriter::new(file);
     writeln!(w, "{}", sph_wire::BODY_CSV_HEADER)?;
     let name = path.display().to_string();
-    Ok(Box::new(move |states: &[sph_wire::BodyState]| {
+    Ok(Box::new(move |_step, states: &[sph_wire::BodyState]| {
         let res = states
             .iter()
             .try_for_each(|s| writeln!(w, "{}", s.csv_row()))
@@ -271,6 +289,50 @@ pub fn load_scene(path: &Path) -> Result<Scene, crate::scene::SceneLoadError> {
 
 #[cfg(test)]
 mod tests {
+    use glam::DVec2;
+    use std::sync::{Arc, Mutex};
+
+    /// The body states of each output are published with the output's index
+    /// and the solver step of the frame written at that output (the header's
+    /// `step` was 0 at every output before: this test then fails at the
+    /// first output after t = 0).
+    #[test]
+    fn published_body_outputs_carry_the_frame_step() {
+        let mut scene = crate::scene::Scene::parse(
+            sph_scene::shipped::TOWED_CYLINDER_2D,
+            std::path::Path::new("towed_cylinder_2d.toml"),
+        )
+        .expect("shipped scene");
+        scene.time.end = 0.5;
+        let got: Arc<Mutex<Vec<(u64, u64, f64)>>> = Arc::default();
+        let g2 = got.clone();
+        let publish = move |index: u64, step: u64, s: &[sph_wire::BodyState]| {
+            g2.lock().unwrap().push((index, step, s[0].time));
+            Ok(())
+        };
+        let mut sim = crate::Simulation::<DVec2>::new(scene);
+        sim.body_sink = Some(super::body_output(None, Some(publish)));
+        let mut frames = Vec::new();
+        struct Steps<'a>(&'a mut Vec<(u64, u64, f64)>);
+        impl sph_core::FrameSink<DVec2> for Steps<'_> {
+            fn write(
+                &mut self,
+                f: &sph_core::FrameView<'_, DVec2>,
+            ) -> Result<(), sph_core::SinkWriteError> {
+                self.0.push((f.index, f.step, f.time));
+                Ok(())
+            }
+        }
+        let mut sink = Steps(&mut frames);
+        sim.run(&mut [&mut sink], &mut |_| {}).expect("run");
+        let got = got.lock().unwrap();
+        assert_eq!(*got, frames, "(index, step, time) of bodies and frames");
+        assert!(
+            frames.len() >= 3 && frames.last().unwrap().1 > 0,
+            "{frames:?}"
+        );
+    }
+
     #[test]
     fn a_sink_error_is_printed_once_in_the_error_chain() {
         let e = crate::sim::RunError::from(sph_core::SinkWriteError {

@@ -172,15 +172,18 @@ pub struct Simulation<V: Vector> {
     pub reorder_every: u64,
     /// Per-stage wall times.
     pub timers: StageTimers,
-    /// Called with every body's state at each output (t = 0 included) when
-    /// set; scenes without a sink never compute body forces.
+    /// Called with the step count and every body's state at each output
+    /// (t = 0, step 0, included) when set; scenes without a sink never
+    /// compute body forces.
     pub body_sink: Option<BodySink>,
     /// Fluid particles at the start.
     pub fluid_start: usize,
 }
 
-/// Receiver of the body states at each output.
-pub type BodySink = Box<dyn FnMut(&[sph_wire::BodyState]) -> Result<(), SinkWriteError>>;
+/// Receiver of the body states at each output: `(step, states)`, the step
+/// being the one of the frame written at the same output
+/// ([`FrameView::step`]).
+pub type BodySink = Box<dyn FnMut(u64, &[sph_wire::BodyState]) -> Result<(), SinkWriteError>>;
 
 impl<V: Vector> Simulation<V> {
     /// Build a simulation from a validated scene whose `dim` equals `V::DIM`:
@@ -332,7 +335,7 @@ impl<V: Vector> Simulation<V> {
         if self.body_sink.is_some() {
             let states = self.body_states();
             if let Some(sink) = self.body_sink.as_mut() {
-                sink(&states)?;
+                sink(self.step, &states)?;
             }
         }
         let frame = self.frame();

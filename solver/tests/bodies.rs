@@ -74,7 +74,7 @@ fn prescribed_pose_equals_the_law_at_every_output() {
     let log: Arc<Mutex<Vec<BodyState>>> = Arc::default();
     let mut sim = Simulation::<DVec2>::new(sc.clone());
     let l2 = log.clone();
-    sim.body_sink = Some(Box::new(move |s: &[BodyState]| {
+    sim.body_sink = Some(Box::new(move |_step, s: &[BodyState]| {
         l2.lock().unwrap().extend_from_slice(s);
         Ok(())
     }));
@@ -224,7 +224,7 @@ fn towed_cylinder_re20_drag_sign_and_range() {
     let log: Arc<Mutex<Vec<BodyState>>> = Arc::default();
     let mut sim = Simulation::<DVec2>::new(sc);
     let l2 = log.clone();
-    sim.body_sink = Some(Box::new(move |s: &[BodyState]| {
+    sim.body_sink = Some(Box::new(move |_step, s: &[BodyState]| {
         l2.lock().unwrap().extend_from_slice(s);
         Ok(())
     }));

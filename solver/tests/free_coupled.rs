@@ -71,7 +71,7 @@ fn run_logged(sc: Scene) -> (Simulation<DVec2>, Vec<BodyState>) {
     let log: Arc<Mutex<Vec<BodyState>>> = Arc::default();
     let mut sim = Simulation::<DVec2>::new(sc);
     let l2 = log.clone();
-    sim.body_sink = Some(Box::new(move |s: &[BodyState]| {
+    sim.body_sink = Some(Box::new(move |_step, s: &[BodyState]| {
         l2.lock().unwrap().extend_from_slice(s);
         Ok(())
     }));
@@ -108,7 +108,7 @@ fn archimedes_box_of_half_density_floats_at_half_draught() {
     let states: Arc<Mutex<Vec<BodyState>>> = Arc::default();
     let mut sim = Simulation::<DVec2>::new(sc);
     let s2 = states.clone();
-    sim.body_sink = Some(Box::new(move |s: &[BodyState]| {
+    sim.body_sink = Some(Box::new(move |_step, s: &[BodyState]| {
         s2.lock().unwrap().extend_from_slice(s);
         Ok(())
     }));

@@ -40,7 +40,7 @@ fn run_checked(sc: Scene) -> Vec<BodyState> {
     let log: Arc<Mutex<Vec<BodyState>>> = Arc::default();
     let mut sim = Simulation::<DVec2>::new(sc.clone());
     let l2 = log.clone();
-    sim.body_sink = Some(Box::new(move |s: &[BodyState]| {
+    sim.body_sink = Some(Box::new(move |_step, s: &[BodyState]| {
         l2.lock().unwrap().extend_from_slice(s);
         Ok(())
     }));
