@@ -31,7 +31,7 @@ pub mod status;
 pub mod supervise;
 
 pub use report::{print_summary, LaunchSummary};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 /// The scene run when no scene is given (`scene/scenes/default.toml`).
@@ -218,6 +218,13 @@ pub fn launch(opts: &LaunchOptions) -> Result<LaunchSummary, LaunchError> {
     let ids = plan::RunIds::fresh();
     let dir = scene_input::RunDir::create(&ids.prefix)?;
     let plan = plan::Plan::build(opts, &bins, &ids, &scene, &facts, &dir)?;
+    // The processes read a copy in the run directory: motion tables named by
+    // a relative path must still resolve against the original's directory.
+    let scene = scene_input::SceneText {
+        text: sph_scene::edit::with_absolute_paths(&scene.text, Path::new(&scene.label))
+            .map_err(io(format!("resolving the paths of {}", scene.label)))?,
+        ..scene
+    };
     dir.write_scene(&scene)?;
     let claim = scene_input::OutputLock::claim(&plan.output, opts.overwrite)?;
     let mut sup = match supervise::Supervisor::spawn(&plan) {

@@ -51,6 +51,47 @@ pub fn without_ftle_windows(text: &str, path: &Path) -> Result<String, SceneLoad
     Ok(out)
 }
 
+/// `text` with every relative motion-table path (`[solid.motion] type =
+/// "table"`, `file`) made absolute against the directory of `path`, the
+/// scene file it was read from (made absolute against the current directory
+/// when it is relative). `launch` hands its processes a copy of the scene in
+/// a private directory; this keeps the copy's tables where the original's
+/// are. A scene without a relative table path is returned unchanged, byte for
+/// byte; one with such a path is rewritten through the TOML table (its
+/// comments and layout are not kept). Text that is not TOML is returned
+/// unchanged (the scene parser reports it).
+pub fn with_absolute_paths(text: &str, path: &Path) -> std::io::Result<String> {
+    let Ok(mut v) = toml::from_str::<toml::Table>(text) else {
+        return Ok(text.to_string());
+    };
+    let mut dir = path.parent().unwrap_or(Path::new("")).to_path_buf();
+    if dir.is_relative() {
+        dir = std::env::current_dir()?.join(dir);
+    }
+    let mut changed = false;
+    let solids = v.get_mut("solid").and_then(|s| s.as_array_mut());
+    for solid in solids.into_iter().flatten() {
+        let Some(m) = solid.get_mut("motion").and_then(|m| m.as_table_mut()) else {
+            continue;
+        };
+        if m.get("type").and_then(|t| t.as_str()) != Some("table") {
+            continue;
+        }
+        let Some(file) = m.get("file").and_then(|f| f.as_str()) else {
+            continue;
+        };
+        if Path::new(file).is_relative() {
+            let abs = dir.join(file).display().to_string();
+            m.insert("file".into(), toml::Value::String(abs));
+            changed = true;
+        }
+    }
+    if !changed {
+        return Ok(text.to_string());
+    }
+    toml::to_string(&v).map_err(std::io::Error::other)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

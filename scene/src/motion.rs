@@ -10,6 +10,7 @@
 //! says.
 
 use serde::Deserialize;
+use std::path::{Path, PathBuf};
 
 /// A prescribed motion law.
 #[derive(Clone, Debug, Deserialize, PartialEq)]
@@ -47,6 +48,26 @@ pub enum Motion {
         /// Phase φ (degrees); default 0.
         #[serde(default)]
         phase_deg: f64,
+    },
+    /// A tabulated pose: a CSV file of rows `t, x, y, theta` (2D: the
+    /// displacement of the body's reference point (m) and its rotation about
+    /// it (rad, counter-clockwise)) or `t, x, y, z` (3D: translation only),
+    /// linearly interpolated in time. The first row is t = 0 with zero
+    /// displacement and angle (the body starts where its shape is); times
+    /// increase strictly; after the last row the body stays at its last pose
+    /// (at rest). A first line whose first field is not a number is a header;
+    /// blank lines and lines starting with `#` are skipped. Between rows the
+    /// velocity is the row-to-row slope (at a row's own time, that of the
+    /// interval starting there) and the acceleration is zero (the linear
+    /// interpolant has none between rows; the velocity jumps at a row).
+    Table {
+        /// The CSV file: absolute, or relative to the directory of the scene
+        /// file (`launch` hands its processes a copy of the scene with the
+        /// path made absolute, [`crate::edit::with_absolute_paths`]).
+        file: PathBuf,
+        /// The rows, read by [`crate::Scene::parse`] (not a scene key).
+        #[serde(skip)]
+        rows: PoseTable,
     },
     /// A free rigid body (2D, 3 degrees of freedom), two-way coupled with the
     /// fluid: no law, the solver integrates its motion under the fluid's
@@ -124,6 +145,7 @@ impl Motion {
             Motion::Rotation { .. } => "rotation",
             Motion::Harmonic { .. } => "harmonic",
             Motion::Free { .. } => "free",
+            Motion::Table { .. } => "table",
         }
     }
 
@@ -133,6 +155,7 @@ impl Motion {
         let mut k = Kinematics::default();
         match self {
             Motion::Free { .. } => {}
+            Motion::Table { rows, .. } => k = rows.at(t),
             Motion::Ramp { velocity, t_ramp } => {
                 let (i, f, df) = ramp_factor(t, *t_ramp);
                 let u = vec3(velocity);
@@ -203,6 +226,156 @@ impl Motion {
             } => vec3(o),
             _ => [0.0; 3],
         }
+    }
+}
+
+/// One row of a tabulated pose: time, displacement, angle.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct PoseRow {
+    /// Time (s).
+    pub t: f64,
+    /// Displacement of the reference point (m, z = 0 in 2D).
+    pub offset: [f64; 3],
+    /// Rotation angle (rad, 0 in 3D).
+    pub angle: f64,
+}
+
+/// The rows of a [`Motion::Table`] and the file they came from.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct PoseTable {
+    /// The file as read (the scene's `file` resolved against the scene's
+    /// directory).
+    pub path: PathBuf,
+    /// The rows, times strictly increasing from 0.
+    pub rows: Vec<PoseRow>,
+}
+
+/// Largest motion table read (16 MiB: some 300,000 rows).
+pub const MAX_TABLE_BYTES: u64 = 16 << 20;
+
+impl PoseTable {
+    /// Read and check the table at `path` for a `dim`-dimensional scene. The
+    /// error message names the file and, for a bad row, its line (1-based).
+    pub fn read(path: &Path, dim: usize) -> Result<Self, String> {
+        let name = path.display();
+        let meta = std::fs::metadata(path).map_err(|e| format!("{name}: cannot read: {e}"))?;
+        if !meta.is_file() {
+            return Err(format!("{name}: expected a CSV file"));
+        }
+        if meta.len() > MAX_TABLE_BYTES {
+            return Err(format!(
+                "{name}: larger than {MAX_TABLE_BYTES} bytes; expected a motion table"
+            ));
+        }
+        let text =
+            std::fs::read_to_string(path).map_err(|e| format!("{name}: cannot read: {e}"))?;
+        let rows = Self::parse(&text, dim).map_err(|(line, m)| match line {
+            Some(l) => format!("{name}:{l}: {m}"),
+            None => format!("{name}: {m}"),
+        })?;
+        Ok(Self {
+            path: path.to_owned(),
+            rows,
+        })
+    }
+
+    /// The rows of CSV `text`; an error carries the 1-based line it is about.
+    pub fn parse(text: &str, dim: usize) -> Result<Vec<PoseRow>, (Option<usize>, String)> {
+        let cols = if dim == 2 {
+            "t, x, y, theta"
+        } else {
+            "t, x, y, z"
+        };
+        let mut rows: Vec<PoseRow> = Vec::new();
+        let mut seen_line = false;
+        for (n, line) in text.lines().enumerate() {
+            let (l, line) = (n + 1, line.trim());
+            if line.is_empty() || line.starts_with('#') {
+                continue;
+            }
+            let fields: Vec<&str> = line.split(',').map(str::trim).collect();
+            let first_line = !seen_line;
+            seen_line = true;
+            if first_line && fields[0].parse::<f64>().is_err() {
+                continue; // the header
+            }
+            let bad = |m: String| Err((Some(l), m));
+            if fields.len() != 4 {
+                return bad(format!(
+                    "expected 4 numbers ({cols}), found {} fields",
+                    fields.len()
+                ));
+            }
+            let mut v = [0.0; 4];
+            for (k, f) in fields.iter().enumerate() {
+                match f.parse::<f64>() {
+                    Ok(x) if x.is_finite() => v[k] = x,
+                    _ => return bad(format!("field {} `{f}` is not a finite number", k + 1)),
+                }
+            }
+            let row = if dim == 2 {
+                PoseRow {
+                    t: v[0],
+                    offset: [v[1], v[2], 0.0],
+                    angle: v[3],
+                }
+            } else {
+                PoseRow {
+                    t: v[0],
+                    offset: [v[1], v[2], v[3]],
+                    angle: 0.0,
+                }
+            };
+            match rows.last() {
+                None if row.t != 0.0 || row.offset != [0.0; 3] || row.angle != 0.0 => {
+                    return bad(format!(
+                        "the first row must be t = 0 with zero displacement and angle (the body starts where its shape is), found {line}"
+                    ));
+                }
+                Some(p) if !(row.t > p.t) => {
+                    return bad(format!(
+                        "t = {} does not follow the previous row's t = {} (times must increase)",
+                        row.t, p.t
+                    ));
+                }
+                _ => {}
+            }
+            rows.push(row);
+        }
+        if rows.is_empty() {
+            return Err((None, format!("no rows; expected lines of {cols}")));
+        }
+        Ok(rows)
+    }
+
+    /// The linear interpolant at time `t` (clamped to ≥ 0): pose, the
+    /// interval's slope as velocity, zero acceleration; the last pose at rest
+    /// from the last row's time on.
+    pub fn at(&self, t: f64) -> Kinematics {
+        let mut k = Kinematics::default();
+        let Some(last) = self.rows.last() else {
+            return k;
+        };
+        let t = t.max(0.0);
+        if t >= last.t {
+            k.offset = last.offset;
+            k.angle = last.angle;
+            return k;
+        }
+        // rows[0].t = 0 ≤ t < last.t: the interval [t_i, t_i+1) holding t.
+        let i = self.rows.partition_point(|r| r.t <= t) - 1;
+        let (a, b) = (self.rows[i], self.rows[i + 1]);
+        let span = b.t - a.t;
+        let s = (t - a.t) / span;
+        for ax in 0..3 {
+            let d = b.offset[ax] - a.offset[ax];
+            k.offset[ax] = a.offset[ax] + s * d;
+            k.velocity[ax] = d / span;
+        }
+        let d = b.angle - a.angle;
+        k.angle = a.angle + s * d;
+        k.omega = d / span;
+        k
     }
 }
 
@@ -309,6 +482,54 @@ mod tests {
         assert!((p[0] - 1.0).abs() < 1e-15 && (p[1] - 2.0).abs() < 1e-15);
         let u = k.velocity_at([1.0, 1.0, 0.0], p);
         assert!((u[0] + std::f64::consts::PI).abs() < 1e-15 && u[1].abs() < 1e-15);
+    }
+}
+
+#[cfg(test)]
+mod table_tests {
+    use super::*;
+
+    /// Interpolation between rows, the velocity of the interval, rest after
+    /// the last row (exact arithmetic on binary fractions: bitwise).
+    #[test]
+    fn table_interpolates_linearly_and_holds_its_last_pose() {
+        let rows = PoseTable::parse(
+            "t,x,y,theta\n0,0,0,0\n# comment\n\n1, 2, -1, 0.5\n3,2,1,0.5\n",
+            2,
+        )
+        .expect("valid table");
+        let tab = PoseTable {
+            path: "m.csv".into(),
+            rows,
+        };
+        let k = tab.at(0.25);
+        assert_eq!(k.offset, [0.5, -0.25, 0.0]);
+        assert_eq!((k.angle, k.omega), (0.125, 0.5));
+        assert_eq!(k.velocity, [2.0, -1.0, 0.0]);
+        let k = tab.at(1.0); // a row's own time: the next interval's slope
+        assert_eq!((k.offset, k.velocity), ([2.0, -1.0, 0.0], [0.0, 1.0, 0.0]));
+        let k = tab.at(5.0);
+        assert_eq!((k.offset, k.angle), ([2.0, 1.0, 0.0], 0.5));
+        assert_eq!((k.velocity, k.omega), ([0.0; 3], 0.0));
+        assert_eq!(tab.at(-1.0).offset, [0.0; 3]);
+    }
+
+    /// Each bad row is named by its line (blank and comment lines counted).
+    #[test]
+    fn bad_rows_name_their_line() {
+        let cases = [
+            ("0,0,0,0\n1,2,3\n", 2, "expected 4 numbers"),
+            ("t,x,y,theta\n0,0,0,0\n\n1,2,abc,0\n", 4, "field 3 `abc`"),
+            ("0,0,0,0\n1,0,0,0\n1,1,0,0\n", 3, "times must increase"),
+            ("# c\n0.5,0,0,0\n", 2, "first row must be t = 0"),
+            ("0,0,0,0\n2,0,0,inf\n", 2, "not a finite number"),
+        ];
+        for (text, line, what) in cases {
+            let (l, m) = PoseTable::parse(text, 2).expect_err(text);
+            assert_eq!(l, Some(line), "{text:?}: {m}");
+            assert!(m.contains(what), "{m}");
+        }
+        assert_eq!(PoseTable::parse("t,x,y,z\n", 3).unwrap_err().0, None);
     }
 }
 

@@ -501,14 +501,41 @@ impl Scene {
         Scene::parse(&text, path)
     }
 
-    /// Parse and validate scene text; `path` is used in messages only.
+    /// Parse and validate scene text; `path` names the scene in messages,
+    /// and a relative motion table (`[solid.motion] type = "table"`) is read
+    /// from `path`'s directory.
     pub fn parse(text: &str, path: &Path) -> Result<Scene, SceneLoadError> {
-        let scene: Scene = toml::from_str(text).map_err(|e| SceneLoadError::Parse {
+        let mut scene: Scene = toml::from_str(text).map_err(|e| SceneLoadError::Parse {
             path: path.to_owned(),
             message: e.to_string().trim_end().to_string(),
         })?;
         scene.check(path)?;
+        scene.read_motion_tables(path)?;
         Ok(scene)
+    }
+
+    /// Read every `type = "table"` motion's CSV file (relative paths against
+    /// the directory of `path`, the scene file).
+    fn read_motion_tables(&mut self, path: &Path) -> Result<(), SceneLoadError> {
+        let dim = self.dim;
+        let dir = path.parent().unwrap_or(Path::new(""));
+        for (i, s) in self.solids.iter_mut().enumerate() {
+            if let Some(crate::Motion::Table { file, rows }) = s.motion.as_mut() {
+                let resolved = if file.is_absolute() {
+                    file.clone()
+                } else {
+                    dir.join(&*file)
+                };
+                *rows = crate::motion::PoseTable::read(&resolved, dim).map_err(|message| {
+                    SceneLoadError::Invalid {
+                        path: path.to_owned(),
+                        key: format!("solid[{i}].motion.file"),
+                        message,
+                    }
+                })?;
+            }
+        }
+        Ok(())
     }
 
     /// Validate the scene (again, e.g. after a command-line override of

@@ -394,6 +394,12 @@ impl Scene {
                 }
                 ramp(*t_ramp)
             }
+            Motion::Table { file, .. } => {
+                if file.as_os_str().is_empty() {
+                    return err(format!("{k}.file"), "expected the path of a CSV file");
+                }
+                Ok(())
+            }
             Motion::Free {
                 density,
                 density_ratio,

@@ -251,3 +251,73 @@ fn towed_cylinder_re20_drag_sign_and_range() {
     eprintln!("towed cylinder Re = 20: mean Cd over t in [3, 5] = {cd:.3}");
     assert!((1.8..=3.2).contains(&cd), "mean Cd {cd}");
 }
+
+/// A tabulated motion (`type = "table"`, a CSV beside the scene named by a
+/// relative path): the rectangle of [`TWO_BODIES`] moved and turned by the
+/// table's rows. The recorded pose at every output is the linear interpolant
+/// of the rows, computed here independently, to 1e-12 m and rad (round-off:
+/// the interpolant is a few operations on numbers of order 1). Before tables
+/// existed the scene was refused (`unknown variant table`).
+#[test]
+fn tabulated_pose_is_the_linear_interpolant_at_every_output() {
+    let dir = std::env::temp_dir().join(format!("sph-table-{}", std::process::id()));
+    std::fs::create_dir_all(dir.join("tables")).expect("temp dir");
+    let rows = [
+        [0.0, 0.0, 0.0, 0.0],
+        [0.1, 0.01, 0.0, 0.05],
+        [0.25, 0.03, -0.01, 0.2],
+        [0.4, 0.05, 0.0, 0.3],
+    ];
+    let mut csv = String::from("t,x,y,theta\n");
+    for r in rows {
+        csv += &format!("{},{},{},{}\n", r[0], r[1], r[2], r[3]);
+    }
+    std::fs::write(dir.join("tables/pose.csv"), csv).expect("csv");
+    let text = TWO_BODIES.replacen(
+        "type = \"rotation\"\nomega = 2.0\nt_ramp = 0.1",
+        "type = \"table\"\nfile = \"tables/pose.csv\"",
+        1,
+    );
+    assert_ne!(text, TWO_BODIES);
+    let path = dir.join("table.toml");
+    std::fs::write(&path, &text).expect("scene");
+    let sc = Scene::load(&path).expect("the table is read beside the scene");
+    let log: Arc<Mutex<Vec<BodyState>>> = Arc::default();
+    let mut sim = Simulation::<DVec2>::new(sc.clone());
+    let l2 = log.clone();
+    sim.body_sink = Some(Box::new(move |_step, s: &[BodyState]| {
+        l2.lock().unwrap().extend_from_slice(s);
+        Ok(())
+    }));
+    sim.run(&mut [], &mut |_| {}).expect("run finishes");
+    let c = sc.solids[1].reference_point();
+    let log = log.lock().unwrap();
+    let mut seen = 0;
+    for s in log.iter().filter(|s| s.id == 1) {
+        let t = s.time;
+        let k = rows.partition_point(|r| r[0] <= t) - 1;
+        let (a, b) = (rows[k], rows[k + 1]);
+        let w = (t - a[0]) / (b[0] - a[0]);
+        let want: Vec<f64> = (1..4).map(|j| a[j] + w * (b[j] - a[j])).collect();
+        let got = [
+            s.pose.position[0] - c[0],
+            s.pose.position[1] - c[1],
+            s.pose.angle,
+        ];
+        for j in 0..3 {
+            assert!(
+                (got[j] - want[j]).abs() < 1e-12,
+                "t = {t}: {got:?} vs {want:?}"
+            );
+        }
+        let slope = (b[1] - a[1]) / (b[0] - a[0]);
+        assert!((s.velocity.linear[0] - slope).abs() < 1e-12, "t = {t}");
+        assert!(s.force_pressure.iter().all(|x| x.is_finite()));
+        seen += 1;
+    }
+    assert_eq!(seen, 7, "t = 0, 0.05, …, 0.3");
+    // The angle at t = 0.3 is between the rows: 0.2 + (0.05/0.15) · 0.1.
+    let last = log.iter().rfind(|s| s.id == 1).expect("body 1");
+    assert!((last.pose.angle - (0.2 + 0.1 / 3.0)).abs() < 1e-12);
+    let _ = std::fs::remove_dir_all(&dir);
+}

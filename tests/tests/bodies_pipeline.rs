@@ -166,3 +166,64 @@ fn recorded_body_poses_equal_the_law_and_the_csv_round_trips() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// A tabulated motion named by a path relative to the scene file, run by
+/// `launch` (which hands the solver a copy of the scene in its private run
+/// directory): the table is read from the original scene's directory, and the
+/// recorded pose of every frame is the table's linear interpolant (to 1e-12:
+/// round-off of a few operations on numbers of order 1). Before launch made
+/// the copy's table path absolute, the solver looked for `pose.csv` in the
+/// run directory and the run failed.
+#[test]
+fn a_relative_motion_table_resolves_against_the_original_scene() {
+    let dir = tmpdir("table");
+    std::fs::write(
+        dir.join("pose.csv"),
+        "t,x,y,theta\n0,0,0,0\n0.1,0.02,0,0.1\n0.5,0.06,0.01,0.3\n",
+    )
+    .expect("csv");
+    let text = TWO_BODIES.replacen(
+        "type = \"rotation\"\nomega = 2.0\nt_ramp = 0.1",
+        "type = \"table\"\nfile = \"pose.csv\"",
+        1,
+    );
+    let scene_path = dir.join("table.toml");
+    std::fs::write(&scene_path, &text).expect("scene");
+    let out = dir.join("run.mcap");
+    let mut l = Launched::start(
+        &pipeline_bins().join("launch"),
+        &[
+            scene_path.to_str().unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+            "--no-ftle",
+        ],
+        &dir,
+        &[],
+        false,
+    );
+    let st = l.wait(Duration::from_secs(240));
+    assert!(st.success(), "launch failed: {st:?}\n{}", l.err());
+    let states: Vec<BodyState> = messages(&out, BODIES_TOPIC)
+        .into_iter()
+        .map(|(_, v)| serde_json::from_value(v).expect("a BodyState"))
+        .filter(|s: &BodyState| s.id == 1)
+        .collect();
+    assert_eq!(states.len(), 7, "t = 0, 0.05, …, 0.3");
+    let rows = [
+        [0.0, 0.0, 0.0, 0.0],
+        [0.1, 0.02, 0.0, 0.1],
+        [0.5, 0.06, 0.01, 0.3],
+    ];
+    let c = [0.8, 0.75]; // the rectangle's centre
+    for s in &states {
+        let k = if s.time < 0.1 { 0 } else { 1 };
+        let (a, b) = (rows[k], rows[k + 1]);
+        let w = (s.time - a[0]) / (b[0] - a[0]);
+        let want = |j: usize| a[j] + w * (b[j] - a[j]);
+        assert!((s.pose.position[0] - c[0] - want(1)).abs() < 1e-12, "{s:?}");
+        assert!((s.pose.position[1] - c[1] - want(2)).abs() < 1e-12, "{s:?}");
+        assert!((s.pose.angle - want(3)).abs() < 1e-12, "{s:?}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
