@@ -188,6 +188,11 @@ pub enum InitialPressure {
     Hydrostatic,
     /// The Taylor–Green pressure p = −¼ρU²(cos 4πx/L + cos 4πy/L).
     TaylorGreen,
+    /// A uniform pressure p (Pa), `pressure = { uniform = 10.0 }`: in a closed
+    /// box it stays as a background pressure (the fluid's mass and volume are
+    /// fixed), which keeps the pressure behind a towed body positive (no
+    /// tensile instability in its wake).
+    Uniform(f64),
 }
 
 /// A solid: the region it occupies is filled with fixed ghost particles down to

@@ -30,6 +30,8 @@ pub const SINKING_BOX_2D: &str = include_str!("../scenes/sinking_box_2d.toml");
 pub const SPHINXSYS_DAM_BREAK_2D: &str = include_str!("../scenes/sphinxsys_dam_break_2d.toml");
 /// `towed_cylinder_2d.toml` (moving body, Re = 20).
 pub const TOWED_CYLINDER_2D: &str = include_str!("../scenes/towed_cylinder_2d.toml");
+/// `towed_cylinder_re100_2d.toml` (moving body, Re = 100, the paper's Fig. 1).
+pub const TOWED_CYLINDER_RE100_2D: &str = include_str!("../scenes/towed_cylinder_re100_2d.toml");
 /// `taylor_green_2d.toml`.
 pub const TAYLOR_GREEN_2D: &str = include_str!("../scenes/taylor_green_2d.toml");
 
@@ -50,6 +52,7 @@ pub const ALL: &[(&str, &str)] = &[
     ("sphinxsys_dam_break_2d.toml", SPHINXSYS_DAM_BREAK_2D),
     ("taylor_green_2d.toml", TAYLOR_GREEN_2D),
     ("towed_cylinder_2d.toml", TOWED_CYLINDER_2D),
+    ("towed_cylinder_re100_2d.toml", TOWED_CYLINDER_RE100_2D),
 ];
 
 /// The text of a shipped scene by file name, with or without `.toml`

@@ -271,6 +271,14 @@ impl Scene {
                     "hydrostatic initial pressure needs the gravity effect",
                 );
             }
+            if let InitialPressure::Uniform(p) = b.pressure {
+                if !p.is_finite() {
+                    return err(
+                        format!("fluid-block[{i}].pressure.uniform"),
+                        "expected a finite pressure (Pa)",
+                    );
+                }
+            }
         }
         Ok(())
     }

@@ -229,3 +229,107 @@ pub fn coefficients(
     let dot = |a: [f64; 3], b: [f64; 3]| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
     (Some(dot(f, e) / q), Some(dot(f, lift_dir) / q))
 }
+
+/// Mean (Cd, Cl) of body `id` over its outputs with `t0 ≤ t ≤ t1` (`None`:
+/// no such output, or the scene gives no `[solid.coefficients]`).
+pub fn mean_coefficients(states: &[BodyState], id: u32, t0: f64, t1: f64) -> Option<(f64, f64)> {
+    let (mut n, mut cd, mut cl) = (0usize, 0.0, 0.0);
+    for s in states
+        .iter()
+        .filter(|s| s.id == id && s.time >= t0 && s.time <= t1)
+    {
+        cd += s.cd?;
+        cl += s.cl?;
+        n += 1;
+    }
+    (n > 0).then(|| (cd / n as f64, cl / n as f64))
+}
+
+/// The frequency of a periodic signal (e.g. the lift of a shedding body).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Shedding {
+    /// Frequency f (Hz): whole periods between the first and the last upward
+    /// crossing of the mean, over the time between them.
+    pub frequency: f64,
+    /// Whole periods measured.
+    pub periods: usize,
+}
+
+impl Shedding {
+    /// The Strouhal number f L / U for length `length` (m) and speed `speed`
+    /// (m/s).
+    pub fn strouhal(&self, length: f64, speed: f64) -> f64 {
+        self.frequency * length / speed
+    }
+}
+
+/// The frequency of `signal` sampled at times `t` (increasing): the upward
+/// crossings of its mean, each placed by linear interpolation between the two
+/// samples around it; f = (crossings − 1) / (last − first crossing). Exact for
+/// a sampled sine whose period is a whole number of sample intervals (every
+/// crossing then carries the same interpolation offset). `None` with fewer
+/// than two crossings (less than one period). Call it on the signal after the
+/// start-up transient.
+pub fn shedding_frequency(t: &[f64], signal: &[f64]) -> Option<Shedding> {
+    let n = t.len().min(signal.len());
+    if n < 2 {
+        return None;
+    }
+    let mean = signal[..n].iter().sum::<f64>() / n as f64;
+    let mut crossings = Vec::new();
+    for k in 1..n {
+        let (a, b) = (signal[k - 1] - mean, signal[k] - mean);
+        if a < 0.0 && b >= 0.0 {
+            crossings.push(t[k - 1] + (t[k] - t[k - 1]) * (-a / (b - a)));
+        }
+    }
+    let (first, last) = (*crossings.first()?, *crossings.last()?);
+    let periods = crossings.len() - 1;
+    (periods > 0).then(|| Shedding {
+        frequency: periods as f64 / (last - first),
+        periods,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A sampled sine of St = 0.164 (D = 1, U = 1: f = 0.164 Hz) plus an
+    /// offset, sampled every period/50 s over 12.4 periods starting at a
+    /// phase of 1 rad: the estimate is exact to round-off (1e-12), because
+    /// every upward crossing sits at the same place between two samples.
+    #[test]
+    fn strouhal_of_a_sampled_sine_is_exact() {
+        let f = 0.164;
+        let dt = 1.0 / (50.0 * f);
+        let t: Vec<f64> = (0..620).map(|k| 40.0 + k as f64 * dt).collect();
+        let y: Vec<f64> = t
+            .iter()
+            .map(|&t| 0.3 * (2.0 * std::f64::consts::PI * f * (t - 40.0) + 1.0).sin() + 0.05)
+            .collect();
+        let s = shedding_frequency(&t, &y).expect("periodic");
+        assert_eq!(s.periods, 11);
+        assert!((s.strouhal(1.0, 1.0) - 0.164).abs() < 1e-12, "{s:?}");
+        assert_eq!(shedding_frequency(&t[..30], &y[..30]), None);
+    }
+
+    #[test]
+    fn mean_coefficients_over_a_window() {
+        let st = |id, time, cd| BodyState {
+            id,
+            time,
+            cd: Some(cd),
+            cl: Some(-cd),
+            ..Default::default()
+        };
+        let v = [
+            st(1, 0.0, 9.0),
+            st(1, 1.0, 2.0),
+            st(2, 1.5, 7.0),
+            st(1, 2.0, 3.0),
+        ];
+        assert_eq!(mean_coefficients(&v, 1, 0.5, 2.0), Some((2.5, -2.5)));
+        assert_eq!(mean_coefficients(&v, 3, 0.0, 2.0), None);
+    }
+}

@@ -62,6 +62,7 @@ fn initial_pressure<V: Vector>(b: &FluidBlock, x: V, top: V, ctx: &Ctx<V>) -> f6
     let rho0 = ctx.rho0;
     match &b.pressure {
         InitialPressure::Zero => 0.0,
+        InitialPressure::Uniform(p) => *p,
         InitialPressure::Hydrostatic => rho0 * ctx.gravity.dot(x - top),
         InitialPressure::TaylorGreen => {
             let (uu, l) = match &b.velocity {

@@ -6,7 +6,9 @@ mod common;
 
 use glam::DVec2;
 use sph_scene::Motion;
-use sph_solver::bodies::{force_state, solid_forces, viscous_coefficient};
+use sph_solver::bodies::{
+    force_state, mean_coefficients, shedding_frequency, solid_forces, viscous_coefficient,
+};
 use sph_solver::stages::{interact, BodyTable, InteractCoeffs};
 use sph_solver::{Scene, Simulation};
 use sph_wire::BodyState;
@@ -208,6 +210,61 @@ fn action_equals_reaction_on_every_body() {
     }
 }
 
+/// The states of a run of `sc` (every output).
+fn body_log(sc: Scene) -> Vec<BodyState> {
+    let log: Arc<Mutex<Vec<BodyState>>> = Arc::default();
+    let mut sim = Simulation::<DVec2>::new(sc);
+    let l2 = log.clone();
+    sim.body_sink = Some(Box::new(move |_step, s: &[BodyState]| {
+        l2.lock().unwrap().extend_from_slice(s);
+        Ok(())
+    }));
+    sim.run(&mut [], &mut |_| {}).expect("run finishes");
+    let v = log.lock().unwrap().clone();
+    v
+}
+
+/// Every force and torque of every output is finite; from `t0` on, the drag
+/// (pressure and viscous parts) points along the flow past the body (+x).
+fn check_finite_and_drag_sign(log: &[BodyState], t0: f64) {
+    for s in log {
+        let all = s
+            .force_pressure
+            .iter()
+            .chain(&s.force_viscous)
+            .chain(&s.torque);
+        assert!(all.clone().all(|x| x.is_finite()), "{s:?}");
+        if s.time >= t0 {
+            assert!(
+                s.force_pressure[0] > 0.0 && s.force_viscous[0] > 0.0,
+                "{s:?}"
+            );
+        }
+    }
+}
+
+/// The shipped towed cylinder in a box `width` D wide and 20 D long, towed
+/// from x = 16.5 D for 12 s (11.5 D) with an output every 0.1 s: the
+/// `BODIES_LONG` domain study.
+fn re20_in_box(width: f64) -> Scene {
+    let mut sc = common::load("towed_cylinder_2d.toml");
+    let max = vec![20.0, width];
+    sc.domain.max = max.clone();
+    sc.fluid_blocks[0].max = max.clone();
+    sc.solids[0].shape = sph_scene::Shape::Container {
+        min: vec![0.0, 0.0],
+        max,
+    };
+    sc.solids[1].shape = sph_scene::Shape::Circle {
+        center: vec![16.5, 0.5 * width],
+        radius: 0.5,
+    };
+    sc.time.end = 12.0;
+    sc.time.output_interval = 0.1;
+    sc.check(Path::new("re20_in_box")).expect("valid variant");
+    sc
+}
+
 /// The shipped towed cylinder (Re = 20, D/Δx = 10, blockage D/W = 1/8),
 /// run to t = 5 (4 D of steady towing after the 1 s ramp): the drag points
 /// along the flow past the body (+x, the cylinder moves along −x), every
@@ -217,39 +274,111 @@ fn action_equals_reaction_on_every_body() {
 /// 2.05 (validation.md; Dennis & Chang 2.045), the 1/8 blockage raises it by
 /// roughly 10–25 % and the coarse resolution and weakly compressible
 /// acoustics (±15 % oscillation seen) widen the band. Measured 2.4–2.6 here.
+///
+/// `BODIES_LONG=1 cargo test --release -p sph-solver --test bodies towed --
+/// --nocapture` adds the domain study ([`re20_in_box`], D/Δx = 10, 20 D
+/// long, widths 16 D and 32 D: blockage 1/16 and 1/32; Δt = h/(c0 + |u|) =
+/// 0.018 s, acoustic — the viscous bound 0.125 h²/ν = 0.1 s does not bind at
+/// this resolution): the mean Cd over t ∈ [6, 12] (after 5 D of steady
+/// towing) changes by less than 2 % when the width doubles, and is within 5 %
+/// of Dennis & Chang's 2.045 (validation.md) in the wider box. Measured on
+/// the 2-core machine (the same scenes through `solver --bodies-csv`, 4.8 and
+/// 12.7 min, shared): 2.252 (W = 16 D) and 2.207 (W = 32 D), a change of
+/// 2.1 %, and +7.9 % from 2.045: both long assertions FAIL (just, for the
+/// width; by 2.9 points for the drag). The drag still falls at t = 12
+/// (mean over [9, 12]: 2.237 and 2.182): the start-up transient of a
+/// Re = 20 wake is not over after 11 D.
 #[test]
 fn towed_cylinder_re20_drag_sign_and_range() {
     let mut sc = common::load("towed_cylinder_2d.toml");
     sc.time.end = 5.0;
-    let log: Arc<Mutex<Vec<BodyState>>> = Arc::default();
-    let mut sim = Simulation::<DVec2>::new(sc);
-    let l2 = log.clone();
-    sim.body_sink = Some(Box::new(move |_step, s: &[BodyState]| {
-        l2.lock().unwrap().extend_from_slice(s);
-        Ok(())
-    }));
-    sim.run(&mut [], &mut |_| {}).expect("run finishes");
-    let log = log.lock().unwrap();
+    let log = body_log(sc);
     let late: Vec<&BodyState> = log.iter().filter(|s| s.time >= 3.0).collect();
     assert!(late.len() >= 8, "{} late outputs", late.len());
-    for s in log.iter() {
-        let all = s
-            .force_pressure
-            .iter()
-            .chain(&s.force_viscous)
-            .chain(&s.torque);
-        assert!(all.clone().all(|x| x.is_finite()), "{s:?}");
-    }
+    check_finite_and_drag_sign(&log, 3.0);
     for s in &late {
-        assert!(
-            s.force_pressure[0] > 0.0 && s.force_viscous[0] > 0.0,
-            "{s:?}"
-        );
         assert!(s.cl.unwrap().abs() < 1e-3, "lift {:?} at {}", s.cl, s.time);
     }
-    let cd = late.iter().map(|s| s.cd.unwrap()).sum::<f64>() / late.len() as f64;
+    let (cd, _) = mean_coefficients(&log, 1, 3.0, 5.0).expect("coefficients");
     eprintln!("towed cylinder Re = 20: mean Cd over t in [3, 5] = {cd:.3}");
     assert!((1.8..=3.2).contains(&cd), "mean Cd {cd}");
+    if std::env::var_os("BODIES_LONG").is_none() {
+        return;
+    }
+    let cds: Vec<f64> = [16.0, 32.0]
+        .iter()
+        .map(|&w| {
+            let log = body_log(re20_in_box(w));
+            check_finite_and_drag_sign(&log, 3.0);
+            let (cd, _) = mean_coefficients(&log, 1, 6.0, 12.0).expect("coefficients");
+            eprintln!("Re = 20, width {w} D: mean Cd over t in [6, 12] = {cd:.4}");
+            cd
+        })
+        .collect();
+    let change = (cds[0] - cds[1]).abs() / cds[1];
+    assert!(
+        change < 0.02,
+        "doubling the width changes Cd by {change:.4}"
+    );
+    let off = cds[1] / 2.045 - 1.0;
+    assert!(off.abs() < 0.05, "Cd {} is {off:+.4} from 2.045", cds[1]);
+}
+
+/// Fig. 1, Re = 100 (`towed_cylinder_re100_2d.toml`: D/Δx = 10, box 60 D ×
+/// 12 D, blockage 1/12). CI: the first 16 D of the box (cylinder from
+/// x = 12 D) to t = 3: finite forces, drag along the flow past the body from
+/// the end of the ramp on, and a mean Cd over t ∈ [1.5, 3] in [1, 4] (the
+/// start-up drag of an accelerated cylinder lies above the periodic mean of
+/// 1.33–1.38 (validation.md), raised further by the blockage; ±30 %
+/// acoustic oscillation seen in these runs).
+///
+/// `BODIES_LONG=1` runs the shipped scene (t = 50 s, 49.5 D of towing;
+/// projected ≈ 30 min on the 2-core machine alone, more when shared) and
+/// asserts St from the lift after tU/D = 25 ([`shedding_frequency`]) within
+/// 3 % of Williamson's 0.164 over at least 3 periods, and the mean Cd over
+/// the same window in the published 1.33–1.38 (validation.md; unconfined:
+/// the 1/12 blockage raises both St and Cd) — see the README for what was
+/// measured.
+#[test]
+fn towed_cylinder_re100_sheds_at_the_strouhal_number() {
+    let mut sc = common::load("towed_cylinder_re100_2d.toml");
+    let long = std::env::var_os("BODIES_LONG").is_some();
+    if !long {
+        let max = vec![16.0, 12.0];
+        sc.domain.max = max.clone();
+        sc.fluid_blocks[0].max = max.clone();
+        sc.solids[0].shape = sph_scene::Shape::Container {
+            min: vec![0.0, 0.0],
+            max,
+        };
+        sc.solids[1].shape = sph_scene::Shape::Circle {
+            center: vec![12.0, 6.0],
+            radius: 0.5,
+        };
+        sc.time.end = 3.0;
+        sc.check(Path::new("re100_ci")).expect("valid variant");
+    }
+    let log = body_log(sc);
+    check_finite_and_drag_sign(&log, 1.0);
+    if !long {
+        let (cd, _) = mean_coefficients(&log, 1, 1.5, 3.0).expect("coefficients");
+        eprintln!("towed cylinder Re = 100, start-up: mean Cd over t in [1.5, 3] = {cd:.3}");
+        assert!((1.0..=4.0).contains(&cd), "mean Cd {cd}");
+        return;
+    }
+    let late: Vec<&BodyState> = log.iter().filter(|s| s.id == 1 && s.time >= 25.0).collect();
+    let t: Vec<f64> = late.iter().map(|s| s.time).collect();
+    let cl: Vec<f64> = late.iter().map(|s| s.cl.unwrap()).collect();
+    let shed = shedding_frequency(&t, &cl).expect("the lift oscillates");
+    let st = shed.strouhal(1.0, 1.0);
+    let (cd, _) = mean_coefficients(&log, 1, 25.0, 50.0).expect("coefficients");
+    eprintln!(
+        "Re = 100: St = {st:.4} over {} periods, mean Cd = {cd:.3}",
+        shed.periods
+    );
+    assert!(shed.periods >= 3, "{shed:?}");
+    assert!((st / 0.164 - 1.0).abs() < 0.03, "St {st}");
+    assert!((1.33..=1.38).contains(&cd), "mean Cd {cd}");
 }
 
 /// A tabulated motion (`type = "table"`, a CSV beside the scene named by a
