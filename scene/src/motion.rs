@@ -332,7 +332,7 @@ impl PoseTable {
                         "the first row must be t = 0 with zero displacement and angle (the body starts where its shape is), found {line}"
                     ));
                 }
-                Some(p) if !(row.t > p.t) => {
+                Some(p) if row.t <= p.t => {
                     return bad(format!(
                         "t = {} does not follow the previous row's t = {} (times must increase)",
                         row.t, p.t

@@ -269,7 +269,9 @@ impl Shedding {
 /// a sampled sine whose period is a whole number of sample intervals (every
 /// crossing then carries the same interpolation offset). `None` with fewer
 /// than two crossings (less than one period). Call it on the signal after the
-/// start-up transient.
+/// start-up transient. Noise that crosses the mean between two samples is
+/// counted as a period: a lift with sample-to-sample noise comparable to its
+/// amplitude (measured at D/Δx = 10, Re = 100) must be low-passed first.
 pub fn shedding_frequency(t: &[f64], signal: &[f64]) -> Option<Shedding> {
     let n = t.len().min(signal.len());
     if n < 2 {

@@ -337,8 +337,11 @@ fn towed_cylinder_re20_drag_sign_and_range() {
 /// asserts St from the lift after tU/D = 25 ([`shedding_frequency`]) within
 /// 3 % of Williamson's 0.164 over at least 3 periods, and the mean Cd over
 /// the same window in the published 1.33–1.38 (validation.md; unconfined:
-/// the 1/12 blockage raises both St and Cd) — see the README for what was
-/// measured.
+/// the 1/12 blockage raises both St and Cd). Not run to the end in this
+/// session: stopped at t = 22 s (33 min, shared machine), the lift had left
+/// symmetry at t ≈ 6–8 s but carries ±0.1–0.2 sample-to-sample noise at
+/// D/Δx = 10, which the raw crossing count would take for periods; mean Cd
+/// over t ∈ [10, 22] 1.60 (README).
 #[test]
 fn towed_cylinder_re100_sheds_at_the_strouhal_number() {
     let mut sc = common::load("towed_cylinder_re100_2d.toml");
