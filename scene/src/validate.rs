@@ -279,6 +279,14 @@ impl Scene {
                     "hydrostatic initial pressure needs the gravity effect",
                 );
             }
+            if let InitialPressure::Uniform(p) = b.pressure {
+                if !p.is_finite() {
+                    return err(
+                        format!("fluid-block[{i}].pressure.uniform"),
+                        "expected a finite pressure (Pa)",
+                    );
+                }
+            }
         }
         Ok(())
     }
@@ -401,6 +409,12 @@ impl Scene {
                     vec_len(d, &format!("{k}.pivot"), p)?;
                 }
                 ramp(*t_ramp)
+            }
+            Motion::Table { file, .. } => {
+                if file.as_os_str().is_empty() {
+                    return err(format!("{k}.file"), "expected the path of a CSV file");
+                }
+                Ok(())
             }
             Motion::Free {
                 density,
