@@ -58,6 +58,9 @@ pub struct Panel {
     pub knee: Option<(f64, f64)>,
     /// Axis scaling.
     pub scale: Scale,
+    /// Linear axes: the y range to show instead of the data's (points
+    /// outside are clipped to the frame).
+    pub y_range: Option<(f64, f64)>,
 }
 
 /// A palette of distinguishable colours.
@@ -334,7 +337,11 @@ fn draw_linear_panel(img: &mut Image, p: &Panel, ox: i64, oy: i64) {
             .filter(|q| finite(q))
     };
     let (x0, x1, xs) = linear_range(pts().map(|q| q.0));
-    let (y0, y1, ys) = linear_range(pts().map(|q| q.1));
+    let (y0, y1, ys) = match p.y_range {
+        Some((a, b)) if a < b => linear_range([a, b].into_iter()),
+        _ => linear_range(pts().map(|q| q.1)),
+    };
+    let clip = |y: f64| y.clamp(t as f64, b as f64);
     let sx = |x: f64| l as f64 + (x - x0) / (x1 - x0) * (r - l) as f64;
     let sy = |y: f64| b as f64 - (y - y0) / (y1 - y0) * (b - t) as f64;
     let ticks = |lo: f64, hi: f64, st: f64| {
@@ -361,7 +368,7 @@ fn draw_linear_panel(img: &mut Image, p: &Panel, ox: i64, oy: i64) {
                 last = None;
                 continue;
             }
-            let c = (sx(q.0), sy(q.1));
+            let c = (sx(q.0), clip(sy(q.1)));
             if let Some(a) = last {
                 img.line(a, c, 1.5, s.color);
             }

@@ -198,6 +198,12 @@ pub enum Command {
         /// panels, or over probe PROBE's panel only; repeatable.
         #[arg(long, value_name = "[PROBE=]CSV")]
         reference: Vec<String>,
+        /// With `--png`: plot only this probe (repeatable).
+        #[arg(long, value_name = "PROBE")]
+        only: Vec<String>,
+        /// With `--png`: the y range of the panels, `LO:HI`.
+        #[arg(long, value_name = "LO:HI")]
+        y_range: Option<String>,
     },
     /// The body states (`/bodies`) as CSV: id, time, pose, velocity,
     /// pressure and viscous force, torque, Cd, Cl per body and output.
@@ -295,6 +301,8 @@ pub fn run(cli: Cli) -> Result<(), ReplayError> {
             csv,
             png,
             reference,
+            only,
+            y_range,
         } => {
             if csv.is_none() && png.is_none() {
                 return Err(ReplayError::Argument(
@@ -311,7 +319,24 @@ pub fn run(cli: Cli) -> Result<(), ReplayError> {
                     .iter()
                     .map(|r| crate::probes::read_reference(r))
                     .collect::<Result<Vec<_>, _>>()?;
-                let n = crate::probes::plot_probes(&file, p, &refs)?;
+                let y_range = match &y_range {
+                    None => None,
+                    Some(s) => {
+                        let r = s.split_once(':').and_then(|(a, b)| {
+                            Some((a.trim().parse::<f64>().ok()?, b.trim().parse::<f64>().ok()?))
+                        });
+                        match r {
+                            Some((a, b)) if a.is_finite() && b.is_finite() && a < b => Some((a, b)),
+                            _ => {
+                                return Err(ReplayError::Argument(format!(
+                                    "--y-range {s:?}: expected LO:HI with LO < HI"
+                                )))
+                            }
+                        }
+                    }
+                };
+                let view = crate::probes::PlotView { only, y_range };
+                let n = crate::probes::plot_probes(&file, p, &refs, &view)?;
                 eprintln!("replay: {n} probe panels -> {}", p.display());
             }
         }

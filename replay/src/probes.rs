@@ -118,6 +118,15 @@ pub fn export_probes_csv(file: &Path, dir: &Path) -> Result<Vec<(PathBuf, usize)
     Ok(written)
 }
 
+/// Which probes a plot shows and how.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct PlotView {
+    /// Only these probes (empty: all).
+    pub only: Vec<String>,
+    /// The y range of every panel (`None`: the data's).
+    pub y_range: Option<(f64, f64)>,
+}
+
 /// A reference series to draw over the probes (e.g. an experiment): its
 /// label, the probes it applies to (`None`: every panel) and its points.
 #[derive(Debug, Clone, PartialEq)]
@@ -187,9 +196,27 @@ pub fn plot_probes(
     file: &Path,
     png: &Path,
     references: &[Reference],
+    view: &PlotView,
 ) -> Result<usize, ReplayError> {
     use sph_render::plot::{write_panels, Marker, Panel, Scale, Series, PALETTE};
-    let probes = read_probes(file)?;
+    let mut probes = read_probes(file)?;
+    if !view.only.is_empty() {
+        if let Some(n) = view
+            .only
+            .iter()
+            .find(|n| !probes.iter().any(|p| &p.name == *n))
+        {
+            return Err(ReplayError::Argument(format!(
+                "--only {n}: no such probe in the recording (it has {})",
+                probes
+                    .iter()
+                    .map(|p| p.name.as_str())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            )));
+        }
+        probes.retain(|p| view.only.contains(&p.name));
+    }
     if probes.is_empty() {
         return Err(ReplayError::Content {
             path: file.to_path_buf(),
@@ -247,6 +274,7 @@ pub fn plot_probes(
                 .join(", "),
             series,
             scale: Scale::Linear,
+            y_range: view.y_range,
             ..Panel::default()
         });
     }
