@@ -187,6 +187,28 @@ mod tests {
         v
     }
 
+    fn grid_of<V: Vector>(pos: &[V], k: &WendlandC2) -> NeighborGrid<V> {
+        let mut grid = NeighborGrid::new(k.support(), Periodicity::NONE);
+        grid.rebuild(pos);
+        grid
+    }
+
+    /// An interpolator over 2D data.
+    fn planar<'a, V: Vector>(
+        pos: &'a [V],
+        vol: &'a [f64],
+        grid: &'a NeighborGrid<V>,
+        kernel: WendlandC2,
+    ) -> Interpolator<'a, V> {
+        Interpolator {
+            pos,
+            vol,
+            grid,
+            kernel,
+            dim: 2,
+        }
+    }
+
     /// A linear field is reproduced to round-off inside, on the edge (a
     /// one-sided support, as at a wall) and at the corner; the Shepard average
     /// alone is off by O(h |∇f|) at the edge, which is why the fit is first
@@ -198,15 +220,8 @@ mod tests {
         let pos = lattice(dx, 40);
         let vol = vec![dx * dx; pos.len()];
         let k = WendlandC2::new(2, h);
-        let mut grid = NeighborGrid::new(k.support(), Periodicity::NONE);
-        grid.rebuild(&pos);
-        let ip = Interpolator {
-            pos: &pos,
-            vol: &vol,
-            grid: &grid,
-            kernel: k,
-            dim: 2,
-        };
+        let grid = grid_of(&pos, &k);
+        let ip = planar(&pos, &vol, &grid, k);
         for x in [[0.4, 0.4], [0.0, 0.3], [0.3, 0.0], [0.0, 0.0]] {
             let x = DVec2::from_array(x);
             let (v, fit) = ip.value(x, |j| f(pos[j])).unwrap();
@@ -235,15 +250,8 @@ mod tests {
         let pos: Vec<DVec3> = lattice(dx, 20).iter().map(|p| p.extend(0.0)).collect();
         let vol = vec![dx * dx; pos.len()];
         let k = WendlandC2::new(2, h);
-        let mut grid = NeighborGrid::new(k.support(), Periodicity::NONE);
-        grid.rebuild(&pos);
-        let ip = Interpolator {
-            pos: &pos,
-            vol: &vol,
-            grid: &grid,
-            kernel: k,
-            dim: 2,
-        };
+        let grid = grid_of(&pos, &k);
+        let ip = planar(&pos, &vol, &grid, k);
         let (v, fit) = ip.value(DVec3::new(0.2, 0.0, 0.0), |j| pos[j].y).unwrap();
         assert_eq!(fit, Fit::Linear);
         assert!(v.abs() < 1e-12, "{v}");
@@ -254,15 +262,8 @@ mod tests {
         let pos = vec![DVec2::new(0.1, 0.1)];
         let vol = vec![4e-4];
         let k = WendlandC2::new(2, 0.04);
-        let mut grid = NeighborGrid::new(k.support(), Periodicity::NONE);
-        grid.rebuild(&pos);
-        let ip = Interpolator {
-            pos: &pos,
-            vol: &vol,
-            grid: &grid,
-            kernel: k,
-            dim: 2,
-        };
+        let grid = grid_of(&pos, &k);
+        let ip = planar(&pos, &vol, &grid, k);
         assert!(ip.value(DVec2::new(3.0, 3.0), |_| 5.0).is_none());
         let (v, fit) = ip.value(DVec2::new(0.11, 0.1), |_| 5.0).unwrap();
         assert_eq!(fit, Fit::Shepard);

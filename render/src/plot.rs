@@ -180,29 +180,7 @@ fn draw_panel(img: &mut Image, p: &Panel, ox: i64, oy: i64) {
         let s = format!("1e{d}");
         img.text(l - 8 - 8 * s.len() as i64, y as i64 - 4, 1, &s, black);
     }
-    // Frame.
-    img.rect(l, t, r + 1, t + 1, black);
-    img.rect(l, b, r + 1, b + 1, black);
-    img.rect(l, t, l + 1, b + 1, black);
-    img.rect(r, t, r + 1, b + 1, black);
-    // Title and axis labels.
-    img.text(l, oy + 12, 2, &p.title, black);
-    let xl = &p.xlabel;
-    img.text(
-        (l + r) / 2 - 4 * xl.chars().count() as i64,
-        b + 28,
-        1,
-        xl,
-        black,
-    );
-    let yl = &p.ylabel;
-    img.text_up(
-        ox + 12,
-        (t + b) / 2 + 4 * yl.chars().count() as i64,
-        1,
-        yl,
-        black,
-    );
+    frame_and_labels(img, p, (l, r, t, b), (ox, oy));
     // Pareto front: dashed staircase, then rings.
     let mut front: Vec<(f64, f64)> = p.front.iter().copied().filter(ok).collect();
     front.sort_by(|a, b| a.0.total_cmp(&b.0));
@@ -275,13 +253,13 @@ fn draw_panel(img: &mut Image, p: &Panel, ox: i64, oy: i64) {
     }
 }
 
-/// Frame, title, axis labels and a legend of `series` in the panel's box.
-fn frame_and_legend(
+/// The frame of the plot box `(l, r, t, b)`, the title and the axis labels
+/// of a panel at `(ox, oy)`.
+fn frame_and_labels(
     img: &mut Image,
     p: &Panel,
     (l, r, t, b): (i64, i64, i64, i64),
-    oy: i64,
-    ox: i64,
+    (ox, oy): (i64, i64),
 ) {
     let black = [0, 0, 0];
     img.rect(l, t, r + 1, t + 1, black);
@@ -290,21 +268,17 @@ fn frame_and_legend(
     img.rect(r, t, r + 1, b + 1, black);
     img.text(l, oy + 12, 2, &p.title, black);
     let xl = &p.xlabel;
-    img.text(
-        (l + r) / 2 - 4 * xl.chars().count() as i64,
-        b + 28,
-        1,
-        xl,
-        black,
-    );
+    let xw = 4 * xl.chars().count() as i64;
+    img.text((l + r) / 2 - xw, b + 28, 1, xl, black);
     let yl = &p.ylabel;
-    img.text_up(
-        ox + 12,
-        (t + b) / 2 + 4 * yl.chars().count() as i64,
-        1,
-        yl,
-        black,
-    );
+    let yw = 4 * yl.chars().count() as i64;
+    img.text_up(ox + 12, (t + b) / 2 + yw, 1, yl, black);
+}
+
+/// A legend of a linear panel's series (lines only), top right in the box
+/// whose right and top edges are `(r, t)`.
+fn line_legend(img: &mut Image, p: &Panel, (r, t): (i64, i64)) {
+    let black = [0, 0, 0];
     let n = p.series.len() as i64;
     let wmax = p
         .series
@@ -316,12 +290,8 @@ fn frame_and_legend(
     img.rect(lx - 6, ly - 4, r - 4, ly + 14 * n + 2, [250, 250, 250]);
     for (k, s) in p.series.iter().enumerate() {
         let y = ly + 14 * k as i64 + 4;
-        img.line(
-            (lx as f64, y as f64),
-            (lx as f64 + 16.0, y as f64),
-            2.0,
-            s.color,
-        );
+        let (x0, yf) = (lx as f64, y as f64);
+        img.line((x0, yf), (x0 + 16.0, yf), 2.0, s.color);
         img.text(lx + 22, y - 4, 1, &s.label, black);
     }
 }
@@ -380,7 +350,8 @@ fn draw_linear_panel(img: &mut Image, p: &Panel, ox: i64, oy: i64) {
             last = Some(c);
         }
     }
-    frame_and_legend(img, p, (l, r, t, b), oy, ox);
+    frame_and_labels(img, p, (l, r, t, b), (ox, oy));
+    line_legend(img, p, (r, t));
 }
 
 #[cfg(test)]

@@ -188,3 +188,35 @@ impl Launched {
         }
     }
 }
+
+/// A fresh temporary directory for an end-to-end test named `name`.
+pub fn fresh_dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("sphlcs-e2e-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).expect("temp dir");
+    d
+}
+
+/// Write `scene` to `dir/<file>`, run `launch` on it without FTLE into
+/// `dir/run.mcap` (panicking with launch's stderr if it fails or takes more
+/// than 240 s) and return the recording's path.
+pub fn launch_recorded(dir: &Path, file: &str, scene: &str) -> PathBuf {
+    let scene_path = dir.join(file);
+    std::fs::write(&scene_path, scene).expect("scene");
+    let out = dir.join("run.mcap");
+    let mut l = Launched::start(
+        &pipeline_bins().join("launch"),
+        &[
+            scene_path.to_str().expect("UTF-8 path"),
+            "-o",
+            out.to_str().expect("UTF-8 path"),
+            "--no-ftle",
+        ],
+        dir,
+        &[],
+        false,
+    );
+    let st = l.wait(std::time::Duration::from_secs(240));
+    assert!(st.success(), "launch failed: {st:?}\n{}", l.err());
+    out
+}

@@ -4,7 +4,7 @@
 //! hold each body's pose equal to its prescribed law at every frame, and
 //! `replay bodies` exports the same states as CSV, bit for bit.
 
-use sph_lcs_tests::procs::{pipeline_bins, Launched};
+use sph_lcs_tests::procs::{fresh_dir, launch_recorded, pipeline_bins};
 use sph_scene::Scene;
 use sph_wire::{BodyState, BODIES_TOPIC, BODY_CSV_HEADER, BODY_POSES_TOPIC};
 use std::path::{Path, PathBuf};
@@ -52,13 +52,6 @@ nu = 0.01
 [effects.density-diffusion]
 "#;
 
-fn tmpdir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("sphlcs-e2e-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).expect("temp dir");
-    d
-}
-
 /// `(log time, JSON payload)` of every message on `topic`, in file order.
 fn messages(path: &Path, topic: &str) -> Vec<(u64, serde_json::Value)> {
     let buf = std::fs::read(path).expect("recording");
@@ -85,25 +78,9 @@ fn num(v: &serde_json::Value) -> f64 {
 /// assertion).
 #[test]
 fn recorded_body_poses_equal_the_law_and_the_csv_round_trips() {
-    let dir = tmpdir("bodies");
-    let scene_path = dir.join("two_bodies.toml");
-    std::fs::write(&scene_path, TWO_BODIES).expect("scene");
-    let scene = Scene::parse(TWO_BODIES, &scene_path).expect("scene parses");
-    let out = dir.join("run.mcap");
-    let mut l = Launched::start(
-        &pipeline_bins().join("launch"),
-        &[
-            scene_path.to_str().unwrap(),
-            "-o",
-            out.to_str().unwrap(),
-            "--no-ftle",
-        ],
-        &dir,
-        &[],
-        false,
-    );
-    let st = l.wait(Duration::from_secs(240));
-    assert!(st.success(), "launch failed: {st:?}\n{}", l.err());
+    let dir = fresh_dir("bodies");
+    let scene = Scene::parse(TWO_BODIES, &dir.join("two_bodies.toml")).expect("scene parses");
+    let out = launch_recorded(&dir, "two_bodies.toml", TWO_BODIES);
 
     let states: Vec<(u64, BodyState)> = messages(&out, BODIES_TOPIC)
         .into_iter()
@@ -176,7 +153,7 @@ fn recorded_body_poses_equal_the_law_and_the_csv_round_trips() {
 /// run directory and the run failed.
 #[test]
 fn a_relative_motion_table_resolves_against_the_original_scene() {
-    let dir = tmpdir("table");
+    let dir = fresh_dir("table");
     std::fs::write(
         dir.join("pose.csv"),
         "t,x,y,theta\n0,0,0,0\n0.1,0.02,0,0.1\n0.5,0.06,0.01,0.3\n",
@@ -187,23 +164,7 @@ fn a_relative_motion_table_resolves_against_the_original_scene() {
         "type = \"table\"\nfile = \"pose.csv\"",
         1,
     );
-    let scene_path = dir.join("table.toml");
-    std::fs::write(&scene_path, &text).expect("scene");
-    let out = dir.join("run.mcap");
-    let mut l = Launched::start(
-        &pipeline_bins().join("launch"),
-        &[
-            scene_path.to_str().unwrap(),
-            "-o",
-            out.to_str().unwrap(),
-            "--no-ftle",
-        ],
-        &dir,
-        &[],
-        false,
-    );
-    let st = l.wait(Duration::from_secs(240));
-    assert!(st.success(), "launch failed: {st:?}\n{}", l.err());
+    let out = launch_recorded(&dir, "table.toml", &text);
     let states: Vec<BodyState> = messages(&out, BODIES_TOPIC)
         .into_iter()
         .map(|(_, v)| serde_json::from_value(v).expect("a BodyState"))

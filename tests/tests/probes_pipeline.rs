@@ -5,10 +5,9 @@
 //! bit, `--png` draws them, and a probe sampled every step equals `replay
 //! probe` applied afterwards to frames written every step.
 
-use sph_lcs_tests::procs::{pipeline_bins, Launched};
-use std::path::{Path, PathBuf};
+use sph_lcs_tests::procs::{fresh_dir, launch_recorded, pipeline_bins};
+use std::path::Path;
 use std::process::Command;
-use std::time::Duration;
 
 /// A 1 m × 0.6 m tank with a 0.4 m × 0.4 m water column at the left. With
 /// U = 3 m/s (c0 = 30 m/s) and h = 0.04 m the CFL step is about 0.0013 s, so
@@ -68,13 +67,6 @@ kind = "global"
 interval = 0.01
 "#;
 
-fn tmpdir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("sphlcs-e2e-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).expect("temp dir");
-    d
-}
-
 /// `(channel metadata, JSON payload)` of every message on `topic`.
 fn messages(
     path: &Path,
@@ -114,24 +106,8 @@ fn csv(path: &Path) -> Vec<Vec<String>> {
 /// `replay probes` this fails at its first assertion (no topic).
 #[test]
 fn probes_are_recorded_exported_and_match_replay_probe() {
-    let dir = tmpdir("probes");
-    let scene = dir.join("dam.toml");
-    std::fs::write(&scene, DAM).expect("scene");
-    let out = dir.join("run.mcap");
-    let mut l = Launched::start(
-        &pipeline_bins().join("launch"),
-        &[
-            scene.to_str().unwrap(),
-            "-o",
-            out.to_str().unwrap(),
-            "--no-ftle",
-        ],
-        &dir,
-        &[],
-        false,
-    );
-    let st = l.wait(Duration::from_secs(240));
-    assert!(st.success(), "launch failed: {st:?}\n{}", l.err());
+    let dir = fresh_dir("probes");
+    let out = launch_recorded(&dir, "dam.toml", DAM);
 
     let inside = messages(&out, "/probes/inside");
     assert!(inside.len() > 20, "{} samples", inside.len());
