@@ -31,7 +31,7 @@ pub const MAX_SHAPE_TESTS: f64 = 4.0e7;
 /// pinned against it by a solver test; this crate does not link the wire).
 pub const WIRE_BYTES_PER_PARTICLE: f64 = 112.0;
 /// Bytes of a frame header on the wire (`sph_wire::FrameHeader`).
-pub const WIRE_FRAME_HEADER_BYTES: f64 = 88.0;
+pub const WIRE_FRAME_HEADER_BYTES: f64 = 96.0;
 /// Process memory that does not grow with the particles (binary, thread pool).
 pub const FIXED_BYTES: f64 = 4.0e6;
 /// Per-particle bytes besides the neighbour list (fields, RK4 stages, grids).

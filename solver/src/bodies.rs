@@ -245,76 +245,9 @@ pub fn mean_coefficients(states: &[BodyState], id: u32, t0: f64, t1: f64) -> Opt
     (n > 0).then(|| (cd / n as f64, cl / n as f64))
 }
 
-/// The frequency of a periodic signal (e.g. the lift of a shedding body).
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Shedding {
-    /// Frequency f (Hz): whole periods between the first and the last upward
-    /// crossing of the mean, over the time between them.
-    pub frequency: f64,
-    /// Whole periods measured.
-    pub periods: usize,
-}
-
-impl Shedding {
-    /// The Strouhal number f L / U for length `length` (m) and speed `speed`
-    /// (m/s).
-    pub fn strouhal(&self, length: f64, speed: f64) -> f64 {
-        self.frequency * length / speed
-    }
-}
-
-/// The frequency of `signal` sampled at times `t` (increasing): the upward
-/// crossings of its mean, each placed by linear interpolation between the two
-/// samples around it; f = (crossings − 1) / (last − first crossing). Exact for
-/// a sampled sine whose period is a whole number of sample intervals (every
-/// crossing then carries the same interpolation offset). `None` with fewer
-/// than two crossings (less than one period). Call it on the signal after the
-/// start-up transient. Noise that crosses the mean between two samples is
-/// counted as a period: a lift with sample-to-sample noise comparable to its
-/// amplitude (measured at D/Δx = 10, Re = 100) must be low-passed first.
-pub fn shedding_frequency(t: &[f64], signal: &[f64]) -> Option<Shedding> {
-    let n = t.len().min(signal.len());
-    if n < 2 {
-        return None;
-    }
-    let mean = signal[..n].iter().sum::<f64>() / n as f64;
-    let mut crossings = Vec::new();
-    for k in 1..n {
-        let (a, b) = (signal[k - 1] - mean, signal[k] - mean);
-        if a < 0.0 && b >= 0.0 {
-            crossings.push(t[k - 1] + (t[k] - t[k - 1]) * (-a / (b - a)));
-        }
-    }
-    let (first, last) = (*crossings.first()?, *crossings.last()?);
-    let periods = crossings.len() - 1;
-    (periods > 0).then(|| Shedding {
-        frequency: periods as f64 / (last - first),
-        periods,
-    })
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    /// A sampled sine of St = 0.164 (D = 1, U = 1: f = 0.164 Hz) plus an
-    /// offset, sampled every period/50 s over 12.4 periods starting at a
-    /// phase of 1 rad: the estimate is exact to round-off (1e-12), because
-    /// every upward crossing sits at the same place between two samples.
-    #[test]
-    fn strouhal_of_a_sampled_sine_is_exact() {
-        let f = 0.164;
-        let dt = 1.0 / (50.0 * f);
-        let t: Vec<f64> = (0..620).map(|k| 40.0 + k as f64 * dt).collect();
-        let y: Vec<f64> = t
-            .iter()
-            .map(|&t| 0.3 * (2.0 * std::f64::consts::PI * f * (t - 40.0) + 1.0).sin() + 0.05)
-            .collect();
-        let s = shedding_frequency(&t, &y).expect("periodic");
-        assert_eq!(s.periods, 11);
-        assert!((s.strouhal(1.0, 1.0) - 0.164).abs() < 1e-12, "{s:?}");
-        assert_eq!(shedding_frequency(&t[..30], &y[..30]), None);
-    }
 
     #[test]
     fn mean_coefficients_over_a_window() {

@@ -6,9 +6,7 @@ mod common;
 
 use glam::DVec2;
 use sph_scene::Motion;
-use sph_solver::bodies::{
-    force_state, mean_coefficients, shedding_frequency, solid_forces, viscous_coefficient,
-};
+use sph_solver::bodies::{force_state, mean_coefficients, solid_forces, viscous_coefficient};
 use sph_solver::stages::{interact, BodyTable, InteractCoeffs};
 use sph_solver::{Scene, Simulation};
 use sph_wire::BodyState;
@@ -334,8 +332,9 @@ fn towed_cylinder_re20_drag_sign_and_range() {
 ///
 /// `BODIES_LONG=1` runs the shipped scene (t = 50 s, 49.5 D of towing;
 /// projected ≈ 30 min on the 2-core machine alone, more when shared) and
-/// asserts St from the lift after tU/D = 25 ([`shedding_frequency`]) within
-/// 3 % of Williamson's 0.164 over at least 3 periods, and the mean Cd over
+/// asserts St from the lift after tU/D = 25 (the Hann-windowed spectral
+/// peak, [`sph_solver::shedding::spectral_peak`], as the open-boundary
+/// cylinder does) within 3 % of Williamson's 0.164 over at least 3 periods, and the mean Cd over
 /// the same window in the published 1.33–1.38 (validation.md; unconfined:
 /// the 1/12 blockage raises both St and Cd). Not run to the end in this
 /// session: stopped at t = 22 s (33 min, shared machine), the lift had left
@@ -369,17 +368,17 @@ fn towed_cylinder_re100_sheds_at_the_strouhal_number() {
         assert!((1.0..=4.0).contains(&cd), "mean Cd {cd}");
         return;
     }
-    let late: Vec<&BodyState> = log.iter().filter(|s| s.id == 1 && s.time >= 25.0).collect();
-    let t: Vec<f64> = late.iter().map(|s| s.time).collect();
-    let cl: Vec<f64> = late.iter().map(|s| s.cl.unwrap()).collect();
-    let shed = shedding_frequency(&t, &cl).expect("the lift oscillates");
-    let st = shed.strouhal(1.0, 1.0);
+    let lift: Vec<(f64, f64)> = log
+        .iter()
+        .filter(|s| s.id == 1)
+        .map(|s| (s.time, s.cl.unwrap_or(f64::NAN)))
+        .collect();
+    let f = sph_solver::shedding::spectral_peak(&lift, 25.0).expect("the lift oscillates");
+    let st = f * 1.0 / 1.0; // f D / U with D = 1 m, U = 1 m/s
+    let periods = f * (lift.last().map_or(0.0, |p| p.0) - 25.0);
     let (cd, _) = mean_coefficients(&log, 1, 25.0, 50.0).expect("coefficients");
-    eprintln!(
-        "Re = 100: St = {st:.4} over {} periods, mean Cd = {cd:.3}",
-        shed.periods
-    );
-    assert!(shed.periods >= 3, "{shed:?}");
+    eprintln!("Re = 100: St = {st:.4} over {periods:.1} periods, mean Cd = {cd:.3}");
+    assert!(periods >= 3.0, "{periods} periods");
     assert!((st / 0.164 - 1.0).abs() < 0.03, "St {st}");
     assert!((1.33..=1.38).contains(&cd), "mean Cd {cd}");
 }
