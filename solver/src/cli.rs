@@ -276,16 +276,11 @@ fn probes_csv_sink(dir: &Path, scene: &Scene) -> anyhow::Result<crate::sim::Prob
         .map(|(_, c)| c.iter().map(|(_, l)| l).sum())
         .collect();
     Ok(Box::new(move |step, time, values| {
-        let mut rows: Vec<Option<Vec<f64>>> = vec![None; files.len()];
-        for r in values {
-            let k = r.probe as usize;
-            if let (Some(row), Some(w)) = (rows.get_mut(k), widths.get(k)) {
-                let row = row.get_or_insert_with(|| vec![f64::NAN; *w]);
-                if let Some(v) = row.get_mut(r.slot as usize) {
-                    *v = r.value;
-                }
-            }
-        }
+        let rows =
+            sph_wire::probes::group(values, &widths).map_err(|r| sph_core::SinkWriteError {
+                sink: "probes CSV".into(),
+                message: format!("record outside the scene's probes: {r:?}"),
+            })?;
         for ((name, w), row) in files.iter_mut().zip(rows) {
             let Some(row) = row else { continue };
             writeln!(w, "{}", sph_wire::probes::csv_row(time, step, &row))

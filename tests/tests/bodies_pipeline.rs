@@ -7,9 +7,8 @@
 use sph_lcs_tests::procs::{fresh_dir, launch_recorded, pipeline_bins};
 use sph_scene::Scene;
 use sph_wire::{BodyState, BODIES_TOPIC, BODY_CSV_HEADER, BODY_POSES_TOPIC};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
-use std::time::Duration;
 
 /// A 3 × 1.5 box with a rotating rectangle (ramped ω about its centre) and a
 /// harmonically oscillating circle, viscous fluid at rest.

@@ -67,8 +67,7 @@ pub fn parse_columns(text: &str) -> Option<Vec<(String, usize)>> {
 fn json_number(x: f64) -> String {
     if x.is_finite() {
         // Shortest round-trip form; JSON has no NaN.
-        let s = format!("{x:?}");
-        s
+        format!("{x:?}")
     } else {
         "null".into()
     }
@@ -95,6 +94,31 @@ pub fn sample_json(time: f64, step: u64, columns: &[(String, usize)], values: &[
     }
     out.push('}');
     out
+}
+
+/// One instant's records grouped per probe: `rows[k]` holds probe k's
+/// values in slot order (NaN where a slot got no record), `None` when probe k
+/// was not due. `widths[k]` is probe k's value count. A record naming a probe
+/// or slot outside `widths` is returned as the error.
+pub fn group(
+    records: &[ProbeRecord],
+    widths: &[usize],
+) -> Result<Vec<Option<Vec<f64>>>, ProbeRecord> {
+    let mut rows: Vec<Option<Vec<f64>>> = vec![None; widths.len()];
+    for r in records {
+        let k = r.probe as usize;
+        let (Some(row), Some(w)) = (rows.get_mut(k), widths.get(k)) else {
+            return Err(*r);
+        };
+        match row
+            .get_or_insert_with(|| vec![f64::NAN; *w])
+            .get_mut(r.slot as usize)
+        {
+            Some(v) => *v = r.value,
+            None => return Err(*r),
+        }
+    }
+    Ok(rows)
 }
 
 /// The CSV header of a probe: `time,step`, then one column per value (`p`,
