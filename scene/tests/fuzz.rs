@@ -236,6 +236,7 @@ const TOP_KEYS: &[&str] = &[
     "ftle",
     "open-boundary",
     "splitting",
+    "probe",
 ];
 
 /// A rejection must name the file, and a value rejection its key.
@@ -342,4 +343,24 @@ fn the_mutations_reach_every_outcome() {
     ] {
         assert!(c * 20 >= n, "{what}: {c} of {n}");
     }
+}
+
+/// Every number of every shipped scene, one at a time, set to a tiny
+/// positive value (the mutation that found `probe[0].at` missing from
+/// [`TOP_KEYS`] in CI: a domain shrunk to 1e-300 puts each probe outside it).
+/// Deterministic, so a new scene's keys are checked on every run rather than
+/// when the random cases happen to reach them.
+#[test]
+fn each_number_of_each_shipped_scene_made_tiny_is_refused_by_key_or_fits() {
+    let mut cases = 0;
+    for (name, text) in shipped::ALL {
+        for n in 0..number_spans(text).len() {
+            let mutated = apply(text, &Mutation::Number(n, 1e-300));
+            cases += 1;
+            if let Err(e) = run_case(&mutated) {
+                panic!("{name}, number {n} made 1e-300: {e}");
+            }
+        }
+    }
+    assert!(cases > 10 * shipped::ALL.len(), "only {cases} cases");
 }
