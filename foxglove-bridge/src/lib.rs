@@ -15,6 +15,12 @@
 //! the bodies are). Every body message that arrives is forwarded: they are a
 //! few hundred bytes per output, and a plot needs them all.
 //!
+//! Probe samples (a scene with `[[probe]]`, given with `--scene`) go out on
+//! `/probes/<name>` as the recorder writes them: one JSON message per sample
+//! ([`sph_wire::probes::sample_json`]) with the recorder's JSON schema, so
+//! Foxglove's Plot panel plots `/probes/sensor.p` live. Every sample is
+//! forwarded (16 bytes a value).
+//!
 //! Memory: the WebSocket server queues up to `--backlog` messages per client
 //! (the `foxglove` crate's default of 1024 would be gigabytes at our frame
 //! sizes: a 300k-particle frame is 33 MB) and drops the oldest beyond that;
@@ -25,10 +31,11 @@ use foxglove::{Context, PartialMetadata, RawChannel, Schema};
 use recorder::foxglove::{point_cloud_descriptor_set, point_cloud_prefix, POINT_CLOUD_SCHEMA};
 use recorder::{TOPIC_FTLE_BACKWARD, TOPIC_FTLE_FORWARD, TOPIC_PARTICLES};
 use sph_wire::{
-    BodyRecord, BodyState, FtleRecord, ParticleRecord, Received, Stream, StreamSubscriber,
-    SubscriberRole, WireNode, WireRecord,
+    BodyRecord, BodyState, FtleRecord, ParticleRecord, ProbeRecord, Received, Stream,
+    StreamSubscriber, SubscriberRole, WireNode, WireRecord,
 };
 use std::net::IpAddr;
+use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Duration;
 
@@ -45,6 +52,19 @@ pub enum BridgeError {
     /// The Foxglove server or a channel could not be created.
     #[error("foxglove: {0}")]
     Foxglove(String),
+    /// The scene given with `--scene` could not be read.
+    #[error(transparent)]
+    Scene(#[from] sph_scene::SceneLoadError),
+    /// A probe sample does not fit the scene's probe layouts.
+    #[error("probe record (probe {probe}, slot {slot}) outside the scene's {layouts} probe layouts: is --scene the scene that runs?")]
+    ProbeLayout {
+        /// The record's probe index.
+        probe: u32,
+        /// The record's slot.
+        slot: u32,
+        /// Probes in the scene.
+        layouts: usize,
+    },
 }
 
 /// Command line of `foxglove-bridge`.
@@ -67,6 +87,10 @@ pub struct BridgeOptions {
     /// Messages queued per client before the oldest are dropped.
     #[arg(long, default_value_t = DEFAULT_BACKLOG)]
     pub backlog: usize,
+    /// The run's scene file: its `[[probe]]` layouts name the values of
+    /// `/probes/<name>` (without it the probe stream is not forwarded).
+    #[arg(long)]
+    pub scene: Option<PathBuf>,
 }
 
 fn channel(context: &Arc<Context>, topic: &str) -> Result<Arc<RawChannel>, BridgeError> {
@@ -160,6 +184,84 @@ impl BodiesTopic {
     }
 }
 
+/// The probe stream: one `/probes/<name>` JSON channel per probe of the scene.
+struct ProbesTopic {
+    sub: StreamSubscriber<ProbeRecord>,
+    layouts: Vec<(String, Vec<(String, usize)>)>,
+    widths: Vec<usize>,
+    channels: Vec<Arc<RawChannel>>,
+    sent: u64,
+}
+
+impl ProbesTopic {
+    fn new(
+        node: &WireNode,
+        context: &Arc<Context>,
+        layouts: Vec<(String, Vec<(String, usize)>)>,
+    ) -> Result<Self, BridgeError> {
+        let channels = layouts
+            .iter()
+            .map(|(name, cols)| {
+                json_channel(
+                    context,
+                    &format!("{}{name}", sph_wire::PROBES_TOPIC_PREFIX),
+                    &format!("sph_lcs.Probe.{name}"),
+                    &recorder::foxglove::probe_json_schema(name, cols),
+                )
+            })
+            .collect::<Result<_, _>>()?;
+        Ok(Self {
+            sub: StreamSubscriber::create(node, Stream::Probes, SubscriberRole::LiveView(2))?,
+            widths: layouts
+                .iter()
+                .map(|(_, c)| c.iter().map(|(_, l)| l).sum())
+                .collect(),
+            layouts,
+            channels,
+            sent: 0,
+        })
+    }
+
+    /// Forward every sample that arrived. Returns true when something did.
+    fn pump(&mut self) -> Result<bool, BridgeError> {
+        let mut got = false;
+        loop {
+            match self.sub.poll()? {
+                Received::Frame(s) => {
+                    got = true;
+                    let h = *s.user_header();
+                    let rows = sph_wire::probes::group(s.payload(), &self.widths).map_err(|r| {
+                        BridgeError::ProbeLayout {
+                            probe: r.probe,
+                            slot: r.slot,
+                            layouts: self.widths.len(),
+                        }
+                    })?;
+                    let meta = PartialMetadata {
+                        log_time: Some((h.time.max(0.0) * 1e9).round() as u64),
+                    };
+                    for (k, row) in rows.into_iter().enumerate() {
+                        let Some(row) = row else { continue };
+                        if self.channels[k].has_sinks() {
+                            let json = sph_wire::probes::sample_json(
+                                h.time,
+                                h.step,
+                                &self.layouts[k].1,
+                                &row,
+                            );
+                            self.channels[k].log_with_meta(json.as_bytes(), meta);
+                        }
+                    }
+                    self.sent += 1;
+                }
+                Received::End { .. } => got = true,
+                Received::Idle | Received::PublisherLost => break,
+            }
+        }
+        Ok(got)
+    }
+}
+
 /// One stream: subscriber, channel, message buffer.
 struct Topic<R: WireRecord> {
     sub: StreamSubscriber<R>,
@@ -241,6 +343,13 @@ pub fn run(opts: &BridgeOptions) -> Result<(), BridgeError> {
     let mut fwd =
         Topic::<FtleRecord>::new(&node, &context, Stream::FtleForward, TOPIC_FTLE_FORWARD)?;
     let mut bodies = BodiesTopic::new(&node, &context)?;
+    let layouts = match &opts.scene {
+        Some(p) => sph_scene::Scene::load(p)?.probe_layouts(),
+        None => Vec::new(),
+    };
+    let mut probes = (!layouts.is_empty())
+        .then(|| ProbesTopic::new(&node, &context, layouts))
+        .transpose()?;
     let server = context
         .websocket_server()
         .name("sph-lcs")
@@ -254,13 +363,21 @@ pub fn run(opts: &BridgeOptions) -> Result<(), BridgeError> {
         let b = back.pump()?;
         let c = fwd.pump()?;
         let d = bodies.pump()?;
-        if !(a || b || c || d) {
+        let e = match probes.as_mut() {
+            Some(p) => p.pump()?,
+            None => false,
+        };
+        if !(a || b || c || d || e) {
             node.wait_for_data(Duration::from_millis(50));
         }
     }
     eprintln!(
-        "foxglove-bridge: sent {} particle, {} FTLE-, {} FTLE+ frames, {} body outputs",
-        parts.sent, back.sent, fwd.sent, bodies.sent
+        "foxglove-bridge: sent {} particle, {} FTLE-, {} FTLE+ frames, {} body outputs, {} probe instants",
+        parts.sent,
+        back.sent,
+        fwd.sent,
+        bodies.sent,
+        probes.as_ref().map_or(0, |p| p.sent)
     );
     server.stop().wait_blocking();
     Ok(())

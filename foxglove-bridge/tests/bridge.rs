@@ -64,10 +64,12 @@ fn records(k: u64) -> Vec<ParticleRecord> {
 fn bridge_and_first_message(
     prefix: &str,
     topic: &str,
+    extra: &[&str],
 ) -> (KillOnDrop, serde_json::Value, u64, Vec<u8>) {
     let mut bridge = KillOnDrop(
         Command::new(env!("CARGO_BIN_EXE_foxglove-bridge"))
             .args(["--ipc-prefix", prefix, "--port", "0", "--backlog", "4"])
+            .args(extra)
             .stdin(Stdio::null())
             .stderr(Stdio::piped())
             .spawn()
@@ -205,7 +207,7 @@ fn a_subscribed_client_gets_the_recorders_point_cloud_of_a_live_frame() {
         }
         pb.send_end(FrameHeader::default()).unwrap();
     });
-    let (bridge, channel, log_time, msg) = bridge_and_first_message(&prefix, "/particles");
+    let (bridge, channel, log_time, msg) = bridge_and_first_message(&prefix, "/particles", &[]);
     assert_eq!(channel["schemaName"], "foxglove.PointCloud");
     assert_eq!(channel["encoding"], "protobuf");
     stop.store(true, Ordering::SeqCst);
@@ -255,7 +257,7 @@ fn a_subscribed_client_gets_the_body_poses_of_a_live_output() {
         }
         pb.end(false).unwrap();
     });
-    let (bridge, channel, log_time, msg) = bridge_and_first_message(&prefix, "/bodies/poses");
+    let (bridge, channel, log_time, msg) = bridge_and_first_message(&prefix, "/bodies/poses", &[]);
     stop.store(true, Ordering::SeqCst);
     assert_eq!(channel["schemaName"], "foxglove.PosesInFrame");
     assert_eq!(channel["encoding"], "json");
@@ -279,4 +281,71 @@ fn a_subscribed_client_gets_the_body_poses_of_a_live_output() {
     );
     publisher.join().unwrap();
     stop_bridge(bridge);
+}
+
+/// A scene with probes (`--scene`): the client subscribed to
+/// `/probes/sensor` gets the recorder's JSON sample for a live instant, with
+/// the value the solver published (p = 2t at step 10k) and the recorder's
+/// JSON schema. Without the probe forwarding the topic is never advertised
+/// and the test fails on its 20 s read timeout (checked: it does without
+/// `--scene`).
+#[test]
+fn a_subscribed_client_gets_the_probe_samples_of_a_live_run() {
+    let prefix = format!("fgprobes_{}_", std::process::id());
+    let dir = std::env::temp_dir().join(format!("fgprobes_{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let scene_path = dir.join("buchner.toml");
+    std::fs::write(&scene_path, sph_scene::shipped::BUCHNER_WALL_PRESSURE_2D).unwrap();
+    let scene = sph_scene::Scene::load(&scene_path).unwrap();
+    let layouts = scene.probe_layouts();
+    assert_eq!(layouts[0].0, "sensor");
+    let width: usize = layouts[0].1.iter().map(|c| c.1).sum();
+    let stop = Arc::new(AtomicBool::new(false));
+    let (p, st) = (prefix.clone(), stop.clone());
+    let publisher = std::thread::spawn(move || {
+        let base = FrameHeader {
+            dim: 2,
+            ..Default::default()
+        };
+        let mut pb = sph_wire::ProbePublisher::create(&p, 0, base, Duration::from_secs(5)).unwrap();
+        let t = Instant::now();
+        let mut k = 0u64;
+        while !st.load(Ordering::SeqCst) && t.elapsed() < Duration::from_secs(60) {
+            let time = k as f64 * 0.25;
+            let recs: Vec<sph_wire::ProbeRecord> = (0..width)
+                .map(|slot| sph_wire::ProbeRecord {
+                    value: 2.0 * time + slot as f64,
+                    probe: 0,
+                    slot: slot as u32,
+                })
+                .collect();
+            pb.publish(10 * k, time, &recs).unwrap();
+            k += 1;
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        pb.end(false).unwrap();
+    });
+    let sp = scene_path.display().to_string();
+    let (bridge, channel, log_time, msg) =
+        bridge_and_first_message(&prefix, "/probes/sensor", &["--scene", &sp]);
+    stop.store(true, Ordering::SeqCst);
+    assert_eq!(channel["schemaName"], "sph_lcs.Probe.sensor");
+    assert_eq!(channel["encoding"], "json");
+    assert_eq!(
+        channel["schema"].as_str(),
+        Some(recorder::foxglove::probe_json_schema("sensor", &layouts[0].1).as_str())
+    );
+    let v: serde_json::Value = serde_json::from_slice(&msg).expect("JSON");
+    let t = log_time as f64 * 1e-9;
+    assert!((v["time"].as_f64().unwrap() - t).abs() < 1e-9, "{v}");
+    let k = (t / 0.25).round() as u64;
+    assert_eq!(v["step"].as_u64(), Some(10 * k), "{v}");
+    let first = &layouts[0].1[0].0;
+    assert!(
+        (v[first.as_str()].as_f64().unwrap() - 2.0 * t).abs() < 1e-12,
+        "{v}"
+    );
+    publisher.join().unwrap();
+    stop_bridge(bridge);
+    let _ = std::fs::remove_dir_all(&dir);
 }

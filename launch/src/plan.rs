@@ -140,7 +140,12 @@ impl Plan {
         let prefix = ids.prefix.clone();
         let mut procs = Vec::new();
         if let (Some(exe), Some(port)) = (fox_bin, opts.foxglove) {
-            let mut args = vec!["--ipc-prefix".to_string(), prefix.clone()];
+            let mut args = vec![
+                "--ipc-prefix".to_string(),
+                prefix.clone(),
+                "--scene".into(),
+                sp.clone(),
+            ];
             push_port(&mut args, port);
             procs.push(optional("foxglove-bridge", exe, args));
         }

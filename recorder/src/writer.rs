@@ -285,30 +285,20 @@ impl McapSink {
         h: &FrameHeader,
         records: &[sph_wire::ProbeRecord],
     ) -> Result<(), RecorderError> {
-        let mut rows: Vec<Option<Vec<f64>>> = vec![None; self.probe_layouts.len()];
-        for r in records {
-            let k = r.probe as usize;
-            let bad = || {
-                RecorderError::Io {
-                path: self.path.clone(),
-                source: std::io::Error::other(format!(
-                    "probe record (probe {}, slot {}) outside the scene's {} probe layouts: is --scene the scene that runs?",
-                    r.probe,
-                    r.slot,
-                    self.probe_layouts.len()
-                )),
-            }
-            };
-            let width: usize = match self.probe_layouts.get(k) {
-                Some((_, cols)) => cols.iter().map(|(_, l)| l).sum(),
-                None => return Err(bad()),
-            };
-            let row = rows[k].get_or_insert_with(|| vec![f64::NAN; width]);
-            match row.get_mut(r.slot as usize) {
-                Some(v) => *v = r.value,
-                None => return Err(bad()),
-            }
-        }
+        let widths: Vec<usize> = self
+            .probe_layouts
+            .iter()
+            .map(|(_, cols)| cols.iter().map(|(_, l)| l).sum())
+            .collect();
+        let rows = sph_wire::probes::group(records, &widths).map_err(|r| RecorderError::Io {
+            path: self.path.clone(),
+            source: std::io::Error::other(format!(
+                "probe record (probe {}, slot {}) outside the scene's {} probe layouts: is --scene the scene that runs?",
+                r.probe,
+                r.slot,
+                self.probe_layouts.len()
+            )),
+        })?;
         for (k, row) in rows.into_iter().enumerate() {
             let Some(row) = row else { continue };
             let (name, cols) = self.probe_layouts[k].clone();
