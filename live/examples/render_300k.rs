@@ -89,13 +89,14 @@ fn main() {
                 width: 1000,
                 slice_z: None,
                 threshold,
+                zoom_particles: false,
             };
             let mut vort = None;
             let t = Instant::now();
-            let r = render(&snap, &q, &[], &mut vort).expect("render");
+            let r = render(&snap, &q, &[], None, &mut vort).expect("render");
             let first = t.elapsed().as_secs_f64() * 1e3;
             let t = Instant::now();
-            let r2 = render(&snap, &q, &[], &mut vort).expect("render");
+            let r2 = render(&snap, &q, &[], None, &mut vort).expect("render");
             let cached = t.elapsed().as_secs_f64() * 1e3;
             println!(
                 "{}D {n} particles {:<13} {:<14} {first:7.1} ms (again: {cached:.1} ms), PNG {} kB",

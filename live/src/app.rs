@@ -1,4 +1,4 @@
-//! The routes: `/` (the page), `/frame.png`, `/status.json`.
+//! The routes: `/` (the page), `/frame.png`, `/probes.png`, `/status.json`.
 
 use crate::http::Response;
 use crate::render::{self, FrameQuery, FrameRenderError, Rendered, Snapshot};
@@ -34,6 +34,8 @@ struct RenderStats {
 pub struct App {
     store: Arc<Store>,
     bodies: Vec<Body>,
+    /// The scene's domain in x–y, `[x0, y0, x1, y1]`: what the pictures frame.
+    domain: Option<[f64; 4]>,
     scene: Option<String>,
     status_file: Option<PathBuf>,
     url: String,
@@ -49,9 +51,16 @@ impl App {
         status_file: Option<PathBuf>,
         url: String,
     ) -> Self {
+        let domain = scene
+            .and_then(|t| sph_scene::Scene::parse(t, std::path::Path::new("scene.toml")).ok())
+            .and_then(|s| {
+                let (lo, hi) = (&s.domain.min, &s.domain.max);
+                (lo.len() >= 2 && hi.len() >= 2).then(|| [lo[0], lo[1], hi[0], hi[1]])
+            });
         Self {
             store,
             bodies: scene.map(bodies_of_scene).unwrap_or_default(),
+            domain,
             scene: scene.map(str::to_string),
             status_file,
             url,
@@ -65,6 +74,7 @@ impl App {
         match path {
             "/" | "/index.html" => Response::new(200, "text/html; charset=utf-8", PAGE),
             "/frame.png" => self.frame(query),
+            "/probes.png" => self.probes(query),
             "/status.json" => Response::new(
                 200,
                 "application/json",
@@ -87,13 +97,75 @@ impl App {
             })
         };
         let l = self.store.lock();
-        crate::status::status_json(
+        let mut v = crate::status::status_json(
             &l,
             &self.url,
             self.store.uptime(),
             render,
             self.status_file.as_deref(),
-        )
+        );
+        if let (Some(h), Some(o)) = (&l.probes, v.as_object_mut()) {
+            let probes: Vec<_> = h
+                .series
+                .iter()
+                .map(|s| {
+                    json!({
+                        "name": s.name,
+                        "samples": s.samples.len(),
+                        "time": s.samples.last().map(|x| x.0),
+                    })
+                })
+                .collect();
+            o.insert(
+                "probes".into(),
+                json!({ "received": h.received, "dropped": h.dropped, "series": probes }),
+            );
+        }
+        v
+    }
+
+    /// The probe series plotted (`/probes.png?only=NAME,…`): one panel per
+    /// probe, two columns, the newest [`crate::store::PROBE_HISTORY`]
+    /// samples of each.
+    pub fn probe_plot(&self, query: &str) -> Result<Vec<u8>, String> {
+        let only: Vec<String> = query
+            .split('&')
+            .filter_map(|kv| kv.strip_prefix("only="))
+            .flat_map(|v| {
+                crate::render::url_decode(v)
+                    .split(',')
+                    .filter(|n| !n.is_empty())
+                    .map(str::to_string)
+                    .collect::<Vec<_>>()
+            })
+            .collect();
+        let series = {
+            let l = self.store.lock();
+            let Some(h) = &l.probes else {
+                return Err("this run's scene has no probes (or live-view has no --scene)".into());
+            };
+            if let Some(n) = only
+                .iter()
+                .find(|n| !h.series.iter().any(|s| &s.name == *n))
+            {
+                return Err(format!("only={n}: no such probe"));
+            }
+            h.series
+                .iter()
+                .filter(|s| only.is_empty() || only.contains(&s.name))
+                .cloned()
+                .collect::<Vec<_>>()
+        };
+        let panels = sph_render::plot::probe_panels(&series, None);
+        let img = sph_render::plot::draw_panels(&panels, panels.len().min(2));
+        Ok(render::encode_png(&img))
+    }
+
+    fn probes(&self, query: &str) -> Response {
+        match self.probe_plot(query) {
+            Ok(png) => Response::new(200, "image/png", png),
+            Err(e) => Response::text(404, format!("{e}\n")),
+        }
     }
 
     /// Draw (or take from the cache) the picture for `query`.
@@ -129,6 +201,7 @@ impl App {
             &snap,
             q,
             posed.as_deref().unwrap_or(&self.bodies),
+            self.domain,
             &mut vort,
         );
         r.vorticity = vort;

@@ -7,7 +7,10 @@
 //!   (particles coloured by λT, speed, pressure or vorticity, colour bar, free
 //!   surface, walls and bodies of the scene; 3D slice or λT threshold), so the
 //!   page loads one PNG however many particles the run has.
-//! - [`http`]: `/`, `/frame.png`, `/status.json` on `127.0.0.1` (another
+//! - the pictures frame the scene's domain (the tank), or the particles on
+//!   request (`zoom=particles`); a scene with `[[probe]]`s gets its probe
+//!   series plotted live beside the picture (`/probes.png`).
+//! - [`http`]: `/`, `/frame.png`, `/probes.png`, `/status.json` on `127.0.0.1` (another
 //!   address only with `--bind`); the page is self-contained (inline JS and
 //!   CSS, no network beyond the server).
 //! - [`status`]: `/status.json` joins the view's own stream counters with the
@@ -51,6 +54,16 @@ pub enum LiveError {
     /// The shared-memory side failed.
     #[error(transparent)]
     Wire(#[from] sph_wire::WireError),
+    /// A probe sample does not fit the scene's probe layouts.
+    #[error("probe record (probe {probe}, slot {slot}) outside the scene's {layouts} probe layouts: is --scene the scene that runs?")]
+    ProbeLayout {
+        /// The record's probe index.
+        probe: u32,
+        /// The record's slot.
+        slot: u32,
+        /// Probes in the scene.
+        layouts: usize,
+    },
     /// The scene file could not be read.
     #[error("{path}: cannot read scene: {source}")]
     Scene {
@@ -128,6 +141,9 @@ pub fn run(opts: &LiveOptions) -> Result<(), LiveError> {
     }
     eprintln!("live-view: {url}");
     let store = Arc::new(store::Store::new());
+    if let (Some(text), Some(path)) = (&scene, &opts.scene) {
+        store.lock().probes = store::ProbeHistory::of_scene(text, path);
+    }
     let stop = Arc::new(AtomicBool::new(false));
     let sub = {
         let (store, stop, prefix) = (store.clone(), stop.clone(), opts.ipc_prefix.clone());

@@ -68,6 +68,9 @@ pub struct FrameQuery {
     pub slice_z: Option<f64>,
     /// 3D: draw only λT (or the field) above this, projected (the paper's Fig. 12).
     pub threshold: Option<f64>,
+    /// Frame the particles (`zoom=particles`) rather than the scene's
+    /// domain (`zoom=domain`, the default when the scene is known).
+    pub zoom_particles: bool,
 }
 
 /// A bad query.
@@ -123,7 +126,7 @@ pub fn url_decode(s: &str) -> String {
 }
 
 impl FrameQuery {
-    /// Parse `field=…&range=auto|LO,HI&w=PX&slice_z=Z0&threshold=T` (unknown keys
+    /// Parse `field=…&range=auto|LO,HI&w=PX&slice_z=Z0&threshold=T&zoom=domain|particles` (unknown keys
     /// such as the page's cache-busting `k=` are ignored).
     pub fn parse(query: &str) -> Result<Self, QueryParseError> {
         let mut q = FrameQuery {
@@ -132,6 +135,7 @@ impl FrameQuery {
             width: 1000,
             slice_z: None,
             threshold: None,
+            zoom_particles: false,
         };
         for kv in query.split('&').filter(|s| !s.is_empty()) {
             let (k, v) = kv.split_once('=').unwrap_or((kv, ""));
@@ -180,6 +184,19 @@ impl FrameQuery {
                 }
                 "threshold" if !v.is_empty() => {
                     q.threshold = Some(num("threshold", &v, "a number")?)
+                }
+                "zoom" => {
+                    q.zoom_particles = match v.as_str() {
+                        "particles" => true,
+                        "domain" | "" => false,
+                        _ => {
+                            return Err(QueryParseError::Value {
+                                key: "zoom",
+                                expected: "domain or particles",
+                                got: v,
+                            })
+                        }
+                    }
                 }
                 _ => {}
             }
@@ -364,11 +381,14 @@ pub fn encode_png(img: &Image) -> Vec<u8> {
     img.encode_png(PngCompression::Fast).unwrap_or_default()
 }
 
-/// Draw `q` from the frames of `snap`, with `bodies` as the solids.
+/// Draw `q` from the frames of `snap`, with `bodies` as the solids, framing
+/// `domain` (`[x0, y0, x1, y1]`, the scene's) unless `q` asks for the
+/// particles or there is none.
 pub fn render(
     snap: &Snapshot,
     q: &FrameQuery,
     bodies: &[Body],
+    domain: Option<[f64; 4]>,
     vort_cache: &mut Option<(u64, Arc<Vec<f64>>)>,
 ) -> Result<Rendered, FrameRenderError> {
     let t0 = Instant::now();
@@ -457,6 +477,7 @@ pub fn render(
     o.threshold = q.threshold;
     o.slice_z = q.slice_z;
     o.bodies = bodies.to_vec();
+    o.view = domain.filter(|_| !q.zoom_particles);
     o.title = title;
     o.range = q.range.or_else(|| {
         // Signed vorticity: a range symmetric about 0 (viridis midpoint = 0).

@@ -76,6 +76,63 @@ impl SurfaceInfo {
     }
 }
 
+/// Samples kept per probe for the live plot (the newest; older ones are
+/// dropped half at a time, so a probe sampled every step over a long run
+/// costs at most this many samples).
+pub const PROBE_HISTORY: usize = 20_000;
+
+/// The probe series of the run so far (the newest [`PROBE_HISTORY`] samples
+/// of each probe), in the scene's `[[probe]]` order.
+#[derive(Debug, Clone, Default)]
+pub struct ProbeHistory {
+    /// One series per probe of the scene.
+    pub series: Vec<sph_wire::probes::ProbeSeries>,
+    /// Instants received.
+    pub received: u64,
+    /// Samples dropped to keep [`PROBE_HISTORY`].
+    pub dropped: u64,
+}
+
+impl ProbeHistory {
+    /// Empty series for the scene's probe layouts.
+    pub fn new(layouts: Vec<(String, Vec<(String, usize)>)>) -> Self {
+        Self {
+            series: layouts
+                .into_iter()
+                .map(|(n, c)| sph_wire::probes::ProbeSeries::new(&n, c))
+                .collect(),
+            received: 0,
+            dropped: 0,
+        }
+    }
+
+    /// The history for scene `text` (read from `path`), `None` when it has
+    /// no probes or does not parse (the walls and bodies are drawn anyway).
+    pub fn of_scene(text: &str, path: &std::path::Path) -> Option<Self> {
+        let layouts = sph_scene::Scene::parse(text, path).ok()?.probe_layouts();
+        (!layouts.is_empty()).then(|| Self::new(layouts))
+    }
+
+    /// The value count of each probe.
+    pub fn widths(&self) -> Vec<usize> {
+        self.series.iter().map(|s| s.width()).collect()
+    }
+
+    /// Append one instant's grouped rows ([`sph_wire::probes::group`]).
+    pub fn push(&mut self, time: f64, step: u64, rows: Vec<Option<Vec<f64>>>) {
+        self.received += 1;
+        for (s, row) in self.series.iter_mut().zip(rows) {
+            let Some(row) = row else { continue };
+            if s.samples.len() >= PROBE_HISTORY {
+                let n = PROBE_HISTORY / 2;
+                s.samples.drain(..n);
+                self.dropped += n as u64;
+            }
+            s.samples.push((time, step, row));
+        }
+    }
+}
+
 /// The shared state.
 #[derive(Debug, Default)]
 pub struct Latest {
@@ -88,6 +145,8 @@ pub struct Latest {
     /// Newest rigid-body states (one record per body), so pictures draw
     /// each body where it is.
     pub bodies: Option<Arc<Frame<sph_wire::BodyRecord>>>,
+    /// The probe series (a scene with `[[probe]]`s).
+    pub probes: Option<ProbeHistory>,
     /// Free-surface ids of recent particle frames, newest last.
     pub surfaces: VecDeque<Arc<SurfaceInfo>>,
     /// Counters of the particle stream.

@@ -5,8 +5,8 @@ use crate::store::{Store, StreamCounts, SurfaceInfo};
 use crate::LiveError;
 use sph_wire::frame::Frame;
 use sph_wire::{
-    BodyRecord, FrameHeader, FtleRecord, ParticleRecord, Received, Stream, StreamSubscriber,
-    SubscriberRole, WireNode, WireRecord,
+    BodyRecord, FrameHeader, FtleRecord, ParticleRecord, ProbeRecord, Received, Stream,
+    StreamSubscriber, SubscriberRole, WireNode, WireRecord,
 };
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -92,6 +92,15 @@ pub fn run_subscriber(prefix: &str, store: &Store, stop: &AtomicBool) -> Result<
     let mut back = StreamSubscriber::<FtleRecord>::create(&node, Stream::FtleBackward, role)?;
     let mut fwd = StreamSubscriber::<FtleRecord>::create(&node, Stream::FtleForward, role)?;
     let mut bodies = StreamSubscriber::<BodyRecord>::create(&node, Stream::Bodies, role)?;
+    // The probe stream only for a scene with probes (their layouts are in the store).
+    let widths = store.lock().probes.as_ref().map(|p| p.widths());
+    let mut probes = match widths {
+        Some(w) => Some((
+            StreamSubscriber::<ProbeRecord>::create(&node, Stream::Probes, role)?,
+            w,
+        )),
+        None => None,
+    };
     loop {
         if stop.load(Ordering::Relaxed) || sph_wire::stop_requested() {
             return Ok(());
@@ -102,11 +111,35 @@ pub fn run_subscriber(prefix: &str, store: &Store, stop: &AtomicBool) -> Result<
         let f = drain(&mut fwd, copy)?;
         // A few hundred bytes per output: always copied.
         let bd = drain(&mut bodies, true)?;
+        // Every probe sample is kept (16 bytes a value), not only the newest.
+        let mut samples = Vec::new();
+        if let Some((sub, widths)) = probes.as_mut() {
+            loop {
+                match sub.poll()? {
+                    Received::Frame(s) => {
+                        let h = *s.user_header();
+                        let rows = sph_wire::probes::group(s.payload(), widths).map_err(|r| {
+                            LiveError::ProbeLayout {
+                                probe: r.probe,
+                                slot: r.slot,
+                                layouts: widths.len(),
+                            }
+                        })?;
+                        samples.push((h.time, h.step, rows));
+                    }
+                    Received::End { .. } => {}
+                    Received::Idle | Received::PublisherLost => break,
+                }
+            }
+        }
         let surface = match &p.newest {
             Some((h, Some(r))) => Some(SurfaceInfo::of(h.index, r)),
             _ => None,
         };
-        let got = !(p.headers.is_empty() && b.headers.is_empty() && f.headers.is_empty());
+        let got = !(p.headers.is_empty()
+            && b.headers.is_empty()
+            && f.headers.is_empty()
+            && samples.is_empty());
         {
             let mut l = store.lock();
             count(&mut l.particles_count, &p.headers, p.ended, p.lost);
@@ -126,6 +159,11 @@ pub fn run_subscriber(prefix: &str, store: &Store, stop: &AtomicBool) -> Result<
             }
             if let Some((h, Some(r))) = bd.newest {
                 l.bodies = Some(Arc::new(frame(h, r)));
+            }
+            if let Some(hist) = l.probes.as_mut() {
+                for (t, step, rows) in samples {
+                    hist.push(t, step, rows);
+                }
             }
         }
         if !got {

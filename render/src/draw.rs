@@ -71,6 +71,10 @@ pub struct RenderOptions {
     pub bodies: Vec<Body>,
     /// Polylines drawn over the particles in red (LCS ridges, 2D: x, y).
     pub ridges: Vec<Vec<[f64; 2]>>,
+    /// The x–y window drawn, `[x0, y0, x1, y1]` (e.g. the scene's domain);
+    /// default (or an empty window) every particle and body, one spacing
+    /// around. Particles outside it are clipped.
+    pub view: Option<[f64; 4]>,
 }
 
 impl RenderOptions {
@@ -85,6 +89,7 @@ impl RenderOptions {
             title: None,
             bodies: Vec::new(),
             ridges: Vec::new(),
+            view: None,
         }
     }
 }
@@ -268,7 +273,25 @@ pub fn draw(f: &FullFrame, vals: &[f64], o: &RenderOptions) -> Image {
     let dx = spacing(f);
     let (sel, z0) = selection(f, vals, o, dx);
     let all: Vec<usize> = (0..p.len()).filter(|&i| p[i].pos[0].is_finite()).collect();
-    let (x0, y0, x1, y1) = extent(f, &all, &o.bodies, dx);
+    let (x0, y0, x1, y1) = match o.view {
+        Some([a, b, c, d]) if [a, b, c, d].iter().all(|v| v.is_finite()) && c > a && d > b => {
+            (a, b, c, d)
+        }
+        _ => extent(f, &all, &o.bodies, dx),
+    };
+    // A given window clips: what lies more than a spacing outside is not drawn.
+    let inside = |i: &usize| {
+        let q = p[*i].pos;
+        (x0 - dx..=x1 + dx).contains(&q[0]) && (y0 - dx..=y1 + dx).contains(&q[1])
+    };
+    let (sel, all) = if o.view.is_some() {
+        (
+            sel.into_iter().filter(inside).collect(),
+            all.into_iter().filter(inside).collect(),
+        )
+    } else {
+        (sel, all)
+    };
     let (lo, hi) = colour_range(&sel, vals, o);
     let margin = 40u32;
     let bar_w = 150u32;

@@ -125,6 +125,11 @@ fn tick_label(v: f64, step: f64) -> String {
 
 /// Draw panels in a grid of `cols` columns and write the PNG.
 pub fn write_panels(panels: &[Panel], cols: usize, path: &Path) -> Result<(), PngWriteError> {
+    draw_panels(panels, cols).write_png(path)
+}
+
+/// Draw panels in a grid of `cols` columns.
+pub fn draw_panels(panels: &[Panel], cols: usize) -> Image {
     let cols = cols.max(1);
     let rows = panels.len().div_ceil(cols).max(1);
     let mut img = Image::new(PW * cols as u32, PH * rows as u32);
@@ -132,7 +137,63 @@ pub fn write_panels(panels: &[Panel], cols: usize, path: &Path) -> Result<(), Pn
         let (ox, oy) = ((k % cols) as i64 * PW as i64, (k / cols) as i64 * PH as i64);
         draw_panel(&mut img, p, ox, oy);
     }
-    img.write_png(path)
+    img
+}
+
+/// One linear panel per probe: one curve per scalar column against time (a
+/// line probe's points as separate curves, up to 8 of them evenly chosen),
+/// clipped to `y_range` when given. `replay probes --png` and the live view
+/// draw these.
+pub fn probe_panels(
+    probes: &[sph_wire::probes::ProbeSeries],
+    y_range: Option<(f64, f64)>,
+) -> Vec<Panel> {
+    probes
+        .iter()
+        .map(|p| {
+            let mut series = Vec::new();
+            let mut slot = 0;
+            for (c, len) in &p.columns {
+                let picks: Vec<usize> = if *len <= 8 {
+                    (0..*len).collect()
+                } else {
+                    (0..8).map(|i| i * (len - 1) / 7).collect()
+                };
+                for i in picks {
+                    let label = if *len == 1 {
+                        c.clone()
+                    } else {
+                        format!("{c}[{i}]")
+                    };
+                    series.push(Series {
+                        label,
+                        color: PALETTE[series.len() % PALETTE.len()],
+                        marker: Marker::None,
+                        points: p
+                            .samples
+                            .iter()
+                            .map(|(t, _, v)| (*t, v.get(slot + i).copied().unwrap_or(f64::NAN)))
+                            .collect(),
+                    });
+                }
+                slot += len;
+            }
+            Panel {
+                title: format!("probe {}", p.name),
+                xlabel: "t (s)".into(),
+                ylabel: p
+                    .columns
+                    .iter()
+                    .map(|c| c.0.as_str())
+                    .collect::<Vec<_>>()
+                    .join(", "),
+                series,
+                scale: Scale::Linear,
+                y_range,
+                ..Panel::default()
+            }
+        })
+        .collect()
 }
 
 fn decade_range(vals: impl Iterator<Item = f64>) -> (f64, f64) {

@@ -11,15 +11,7 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 
 /// One probe's recorded series.
-#[derive(Debug, Clone, PartialEq)]
-pub struct RecordedProbe {
-    /// The probe's name (topic `/probes/<name>`).
-    pub name: String,
-    /// Its layout: column name and length, in value order.
-    pub columns: Vec<(String, usize)>,
-    /// (time, step, values in slot order; NaN where there is none).
-    pub samples: Vec<(f64, u64, Vec<f64>)>,
-}
+pub type RecordedProbe = sph_wire::probes::ProbeSeries;
 
 /// Every probe recorded in `file`, in the order their topics first appear.
 pub fn read_probes(file: &Path) -> Result<Vec<RecordedProbe>, ReplayError> {
@@ -198,7 +190,7 @@ pub fn plot_probes(
     references: &[Reference],
     view: &PlotView,
 ) -> Result<usize, ReplayError> {
-    use sph_render::plot::{write_panels, Marker, Panel, Scale, Series, PALETTE};
+    use sph_render::plot::{probe_panels, write_panels, Marker, Series};
     let mut probes = read_probes(file)?;
     if !view.only.is_empty() {
         if let Some(n) = view
@@ -223,60 +215,19 @@ pub fn plot_probes(
             what: format!("no {PROBES_TOPIC_PREFIX}<name> topic to plot"),
         });
     }
-    let mut panels = Vec::new();
-    for p in &probes {
-        let mut series = Vec::new();
-        let mut slot = 0;
-        for (c, len) in &p.columns {
-            let picks: Vec<usize> = if *len <= 8 {
-                (0..*len).collect()
-            } else {
-                (0..8).map(|i| i * (len - 1) / 7).collect()
-            };
-            for i in picks {
-                let label = if *len == 1 {
-                    c.clone()
-                } else {
-                    format!("{c}[{i}]")
-                };
-                series.push(Series {
-                    label,
-                    color: PALETTE[series.len() % PALETTE.len()],
-                    marker: Marker::None,
-                    points: p
-                        .samples
-                        .iter()
-                        .map(|(t, _, v)| (*t, v[slot + i]))
-                        .collect(),
-                });
-            }
-            slot += len;
-        }
+    let mut panels = probe_panels(&probes, view.y_range);
+    for (panel, p) in panels.iter_mut().zip(&probes) {
         for r in references
             .iter()
             .filter(|r| r.probe.as_deref().is_none_or(|n| n == p.name))
         {
-            series.push(Series {
+            panel.series.push(Series {
                 label: r.label.clone(),
                 color: [0, 0, 0],
                 marker: Marker::Disc,
                 points: r.points.clone(),
             });
         }
-        panels.push(Panel {
-            title: format!("probe {}", p.name),
-            xlabel: "t (s)".into(),
-            ylabel: p
-                .columns
-                .iter()
-                .map(|c| c.0.as_str())
-                .collect::<Vec<_>>()
-                .join(", "),
-            series,
-            scale: Scale::Linear,
-            y_range: view.y_range,
-            ..Panel::default()
-        });
     }
     write_panels(&panels, panels.len().min(2), png).map_err(|e| ReplayError::Io {
         path: png.to_path_buf(),

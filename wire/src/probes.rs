@@ -96,6 +96,35 @@ pub fn sample_json(time: f64, step: u64, columns: &[(String, usize)], values: &[
     out
 }
 
+/// One probe's series: its name, layout (column name and length, in value
+/// order) and samples (time, step, values in slot order; NaN where there is
+/// none). What replay reads back from a recording and the live view keeps.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct ProbeSeries {
+    /// The probe's name (topic `/probes/<name>`).
+    pub name: String,
+    /// Its layout: column name and length, in value order.
+    pub columns: Vec<(String, usize)>,
+    /// (time, step, values in slot order).
+    pub samples: Vec<(f64, u64, Vec<f64>)>,
+}
+
+impl ProbeSeries {
+    /// An empty series of probe `name` with layout `columns`.
+    pub fn new(name: &str, columns: Vec<(String, usize)>) -> Self {
+        Self {
+            name: name.to_string(),
+            columns,
+            samples: Vec::new(),
+        }
+    }
+
+    /// Values per sample (the layout's lengths summed).
+    pub fn width(&self) -> usize {
+        self.columns.iter().map(|(_, l)| l).sum()
+    }
+}
+
 /// One instant's records grouped per probe: `rows[k]` holds probe k's
 /// values in slot order (NaN where a slot got no record), `None` when probe k
 /// was not due. `widths[k]` is probe k's value count. A record naming a probe
