@@ -175,5 +175,64 @@ fn probes_are_recorded_exported_and_match_replay_probe() {
     }
     println!("probe vs replay probe: worst relative difference {worst:.2e}");
     assert!(worst < 1e-9, "{worst}");
+
+    // The README's Python snippet reads the same samples back, bit for bit.
+    python_reads_back(&out, &inside);
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The code block after `<!-- probes-python -->` in the README.
+fn readme_python_snippet() -> String {
+    let readme = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../README.md"))
+        .expect("README.md");
+    let at = readme
+        .find("<!-- probes-python -->")
+        .expect("the README marks its probe snippet");
+    let rest = &readme[at..];
+    let start = rest.find("```python\n").expect("a python block") + "```python\n".len();
+    let len = rest[start..].find("```").expect("the block ends");
+    rest[start..start + len].to_string()
+}
+
+/// Run the README snippet with `python3` on `/probes/inside` and compare
+/// each printed (time, p) with the recorded JSON. Needs `python3` with the
+/// `mcap` and `zstandard` packages (`.ci/run` installs them from
+/// `.ci/requirements.txt`); `SPH_LCS_SKIP_PYTHON=1` skips it, saying so.
+fn python_reads_back(
+    out: &Path,
+    inside: &[(
+        std::collections::BTreeMap<String, String>,
+        serde_json::Value,
+    )],
+) {
+    if std::env::var("SPH_LCS_SKIP_PYTHON").as_deref() == Ok("1") {
+        eprintln!("SKIPPED: the README's Python snippet (SPH_LCS_SKIP_PYTHON=1)");
+        return;
+    }
+    let py = std::env::var("SPH_LCS_PYTHON").unwrap_or_else(|_| "python3".into());
+    let o = Command::new(&py)
+        .arg("-c")
+        .arg(readme_python_snippet())
+        .arg(out)
+        .args(["/probes/inside", "p"])
+        .output()
+        .unwrap_or_else(|e| panic!("{py}: {e} (set SPH_LCS_SKIP_PYTHON=1 to skip)"));
+    assert!(
+        o.status.success(),
+        "the README snippet failed (pip install mcap zstandard, or SPH_LCS_SKIP_PYTHON=1):\n{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let text = String::from_utf8(o.stdout).expect("utf-8");
+    let rows: Vec<(f64, f64)> = text
+        .lines()
+        .map(|l| {
+            let (t, p) = l.split_once(' ').expect("time and value");
+            (t.parse().expect("time"), p.parse().expect("value"))
+        })
+        .collect();
+    assert_eq!(rows.len(), inside.len(), "one line per sample");
+    for ((t, p), (_, j)) in rows.iter().zip(inside) {
+        assert_eq!(*t, j["time"].as_f64().unwrap());
+        assert_eq!(*p, j["p"].as_f64().unwrap());
+    }
 }
