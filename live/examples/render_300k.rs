@@ -90,6 +90,7 @@ fn main() {
                 slice_z: None,
                 threshold,
                 zoom_particles: false,
+                ridges: false,
             };
             let mut vort = None;
             let t = Instant::now();

@@ -71,6 +71,9 @@ pub struct FrameQuery {
     /// Frame the particles (`zoom=particles`) rather than the scene's
     /// domain (`zoom=domain`, the default when the scene is known).
     pub zoom_particles: bool,
+    /// 2D FTLE fields: draw the LCS ridges ([`ftle::ridges`], the same
+    /// extraction as `replay png --ridges`) over the particles (`ridges=1`).
+    pub ridges: bool,
 }
 
 /// A bad query.
@@ -136,6 +139,7 @@ impl FrameQuery {
             slice_z: None,
             threshold: None,
             zoom_particles: false,
+            ridges: false,
         };
         for kv in query.split('&').filter(|s| !s.is_empty()) {
             let (k, v) = kv.split_once('=').unwrap_or((kv, ""));
@@ -184,6 +188,19 @@ impl FrameQuery {
                 }
                 "threshold" if !v.is_empty() => {
                     q.threshold = Some(num("threshold", &v, "a number")?)
+                }
+                "ridges" => {
+                    q.ridges = match v.as_str() {
+                        "1" | "true" | "on" => true,
+                        "0" | "false" | "off" | "" => false,
+                        _ => {
+                            return Err(QueryParseError::Value {
+                                key: "ridges",
+                                expected: "1 or 0",
+                                got: v,
+                            })
+                        }
+                    }
                 }
                 "zoom" => {
                     q.zoom_particles = match v.as_str() {
@@ -276,6 +293,45 @@ fn particles_of_ftle(f: &Frame<FtleRecord>, s: Option<&SurfaceInfo>) -> Frame<Pa
         Some(s) if s.free_surface.contains(&id) => FREE_SURFACE,
         _ => 0,
     })
+}
+
+/// The LCS ridges of a 2D frame's FTLE values `vals` as polylines (none in
+/// 3D, where they are surfaces, or when the field has no ridge): quantile
+/// 0.9, at least 5 points, the defaults of `replay ridges`.
+pub fn ridges_of(f: &Frame<ParticleRecord>, vals: &[f64]) -> Vec<Vec<[f64; 2]>> {
+    use ftle::ridges::{extract, RidgeParams};
+    if f.header.dim == 3 || !(f.header.h.is_finite() && f.header.h > 0.0) {
+        return Vec::new();
+    }
+    let dx = if f.header.dx > 0.0 {
+        f.header.dx
+    } else {
+        0.5 * f.header.h
+    };
+    let pos: Vec<glam::DVec2> = f
+        .records
+        .iter()
+        .map(|r| glam::DVec2::new(r.pos[0], r.pos[1]))
+        .collect();
+    let vol: Vec<f64> = f
+        .records
+        .iter()
+        .map(|r| {
+            if r.volume.is_finite() && r.volume > 0.0 {
+                r.volume
+            } else {
+                dx * dx
+            }
+        })
+        .collect();
+    extract(&pos, vals, &vol, &RidgeParams::new(f.header.h))
+        .map(|lines| {
+            lines
+                .iter()
+                .map(|l| l.points.iter().map(|q| [q.x, q.y]).collect())
+                .collect()
+        })
+        .unwrap_or_default()
 }
 
 /// Vorticity of a particle frame from the corrected SPH velocity gradient
@@ -478,6 +534,9 @@ pub fn render(
     o.slice_z = q.slice_z;
     o.bodies = bodies.to_vec();
     o.view = domain.filter(|_| !q.zoom_particles);
+    if q.ridges && matches!(q.field, LiveField::FtleBackward | LiveField::FtleForward) {
+        o.ridges = ridges_of(&full.particles, &vals);
+    }
     o.title = title;
     o.range = q.range.or_else(|| {
         // Signed vorticity: a range symmetric about 0 (viridis midpoint = 0).

@@ -204,3 +204,65 @@ fn probe_samples_from_the_wire_are_plotted_and_listed() {
     assert!(plain.probe_plot("").is_err());
     assert!(plain.status().get("probes").is_none());
 }
+
+/// `ridges=1` draws the FTLE field's ridge over the particles: a field
+/// peaked along the particle column x = 0.31 m of a 0.6 m block gets a red curve at that x, and
+/// none without the option (nor for a field that is not an FTLE).
+#[test]
+fn ridges_are_drawn_over_the_ftle_field_on_request() {
+    let store = Arc::new(Store::new());
+    let p = block_frame();
+    let ftle = Frame {
+        header: FrameHeader {
+            kind: sph_wire::kind::FTLE_BACKWARD,
+            horizon: 1.0,
+            ..p.header
+        },
+        log_time: 0,
+        records: p
+            .records
+            .iter()
+            .map(|r| sph_wire::FtleRecord {
+                pos: r.pos,
+                ftle: (-((r.pos[0] - 0.31) / 0.06).powi(2)).exp(),
+                id: r.id,
+                ..Default::default()
+            })
+            .collect(),
+        exact_header: true,
+    };
+    {
+        let mut l = store.lock();
+        l.backward = Some(Arc::new(ftle));
+        l.particles = Some(Arc::new(p));
+    }
+    let app = App::new(store, None, None, "http://test/".into());
+    let red = |query: &str| {
+        let q = sph_live::FrameQuery::parse(query).unwrap();
+        let (w, h, px) = decode_png(&app.picture(&q).expect("a picture").png);
+        let xs: Vec<u32> = (0..w * h)
+            .filter(|&k| {
+                let i = 3 * k as usize;
+                px[i] > 180 && px[i + 1] < 60 && px[i + 2] < 60
+            })
+            .map(|k| k % w)
+            .collect();
+        (w, xs)
+    };
+    let (w, xs) = red("field=ftle_backward&w=800&ridges=1");
+    assert!(xs.len() > 100, "{} red pixels", xs.len());
+    // Zoomed on the particles (no scene): x = 0.01..0.59 m spans the plot.
+    let plot_w = f64::from(w - 2 * 40 - 150);
+    let mean = xs.iter().map(|&x| f64::from(x)).sum::<f64>() / xs.len() as f64;
+    let x_m = (mean - 40.0) / plot_w * (0.58 + 2.0 * 0.02) - 0.01;
+    assert!((x_m - 0.31).abs() < 0.02, "ridge drawn at x = {x_m:.3} m");
+    assert!(
+        red("field=ftle_backward&w=800").1.is_empty(),
+        "no ridges asked"
+    );
+    assert!(
+        red("field=speed&w=800&ridges=1").1.is_empty(),
+        "speed has no ridges"
+    );
+    assert!(sph_live::FrameQuery::parse("ridges=maybe").is_err());
+}
