@@ -243,6 +243,30 @@ pub fn extract(
     Ok(link(points, 2.0 * params.h, params.min_points))
 }
 
+/// [`extract`] on frame records: positions padded to 3 components (z is
+/// ignored), each particle's volume from `volume` where it is given and
+/// positive, else `dx²` (a recording's FTLE frames carry no volume). What
+/// the recorder, the live view and replay's pictures call.
+pub fn extract_xy(
+    pos: &[[f64; 3]],
+    value: &[f64],
+    volume: &[f64],
+    dx: f64,
+    params: &RidgeParams,
+) -> Result<Vec<Polyline>, RidgeError> {
+    let p: Vec<DVec2> = pos.iter().map(|q| DVec2::new(q[0], q[1])).collect();
+    let v: Vec<f64> = (0..pos.len())
+        .map(|i| {
+            volume
+                .get(i)
+                .copied()
+                .filter(|v| v.is_finite() && *v > 0.0)
+                .unwrap_or(dx * dx)
+        })
+        .collect();
+    extract(&p, value, &v, params)
+}
+
 /// Link ridge points into polylines (see the module doc).
 fn link(points: Vec<RidgePoint>, radius: f64, min_points: usize) -> Vec<Polyline> {
     let pos: Vec<DVec2> = points.iter().map(|r| r.p).collect();

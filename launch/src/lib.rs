@@ -107,6 +107,11 @@ pub struct LaunchOptions {
     /// Run without the FTLE daemon.
     #[arg(long)]
     pub no_ftle: bool,
+    /// 2D: also record the LCS ridges of every FTLE frame as curves
+    /// (`/ftle/backward/ridges`, `/ftle/forward/ridges`: `foxglove.SceneUpdate`
+    /// line strips that Foxglove's 3D panel draws over the particles).
+    #[arg(long, conflicts_with = "no_ftle")]
+    pub ridges: bool,
     /// FTLE⁽⁺⁾ lag in output frames (default: the scene's
     /// `ftle.forward_horizon`, else a tenth of the run).
     #[arg(long, conflicts_with = "forward_horizon")]

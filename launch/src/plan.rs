@@ -175,6 +175,7 @@ impl Plan {
                     &output,
                     t_end,
                     daemon.is_some(),
+                    opts.ridges,
                     facts.bodies,
                 ),
             )
@@ -343,6 +344,7 @@ fn recorder_args(
     output: &Path,
     t_end: f64,
     ftle: bool,
+    ridges: bool,
     bodies: bool,
 ) -> Vec<String> {
     let mut a: Vec<String> = vec![
@@ -357,6 +359,9 @@ fn recorder_args(
     ];
     if ftle {
         a.push("--ftle".into());
+        if ridges {
+            a.push("--ridges".into());
+        }
     }
     if bodies {
         a.push("--bodies".into());

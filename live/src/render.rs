@@ -299,7 +299,7 @@ fn particles_of_ftle(f: &Frame<FtleRecord>, s: Option<&SurfaceInfo>) -> Frame<Pa
 /// 3D, where they are surfaces, or when the field has no ridge): quantile
 /// 0.9, at least 5 points, the defaults of `replay ridges`.
 pub fn ridges_of(f: &Frame<ParticleRecord>, vals: &[f64]) -> Vec<Vec<[f64; 2]>> {
-    use ftle::ridges::{extract, RidgeParams};
+    use ftle::ridges::{extract_xy, RidgeParams};
     if f.header.dim == 3 || !(f.header.h.is_finite() && f.header.h > 0.0) {
         return Vec::new();
     }
@@ -308,23 +308,9 @@ pub fn ridges_of(f: &Frame<ParticleRecord>, vals: &[f64]) -> Vec<Vec<[f64; 2]>> 
     } else {
         0.5 * f.header.h
     };
-    let pos: Vec<glam::DVec2> = f
-        .records
-        .iter()
-        .map(|r| glam::DVec2::new(r.pos[0], r.pos[1]))
-        .collect();
-    let vol: Vec<f64> = f
-        .records
-        .iter()
-        .map(|r| {
-            if r.volume.is_finite() && r.volume > 0.0 {
-                r.volume
-            } else {
-                dx * dx
-            }
-        })
-        .collect();
-    extract(&pos, vals, &vol, &RidgeParams::new(f.header.h))
+    let pos: Vec<[f64; 3]> = f.records.iter().map(|r| r.pos).collect();
+    let vol: Vec<f64> = f.records.iter().map(|r| r.volume).collect();
+    extract_xy(&pos, vals, &vol, dx, &RidgeParams::new(f.header.h))
         .map(|lines| {
             lines
                 .iter()

@@ -31,6 +31,11 @@ pub enum Command {
         /// Also record the FTLE⁽⁻⁾ and FTLE⁽⁺⁾ streams.
         #[arg(long)]
         ftle: bool,
+        /// With --ftle: also the LCS ridges of each 2D FTLE frame on
+        /// `/ftle/backward/ridges` and `/ftle/forward/ridges`
+        /// (`foxglove.SceneUpdate` line strips).
+        #[arg(long, requires = "ftle")]
+        ridges: bool,
         /// Also record the solver's body states (`/bodies`, `/bodies/poses`).
         #[arg(long)]
         bodies: bool,
@@ -92,6 +97,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             ipc_prefix,
             output,
             ftle,
+            ridges,
             bodies,
             probes,
             scene,
@@ -110,6 +116,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 prefix: ipc_prefix,
                 output,
                 ftle,
+                ridges,
                 bodies,
                 scene,
                 metadata: meta.into_iter().collect::<BTreeMap<_, _>>(),

@@ -371,6 +371,45 @@ pub fn poses_in_frame_json(time: f64, states: &[sph_wire::BodyState]) -> String 
     )
 }
 
+/// JSON schema of the `foxglove.SceneUpdate` messages of the ridge topics
+/// (the subset written: entities with line strips), so Foxglove's 3D panel
+/// draws the LCS ridges over the particles.
+pub const SCENE_UPDATE_JSON_SCHEMA: &str = r#"{"title":"foxglove.SceneUpdate","type":"object","properties":{"deletions":{"type":"array"},"entities":{"type":"array","items":{"type":"object","properties":{"timestamp":{"type":"object","properties":{"sec":{"type":"integer","minimum":0},"nsec":{"type":"integer","minimum":0,"maximum":999999999}}},"frame_id":{"type":"string"},"id":{"type":"string"},"lifetime":{"type":"object","properties":{"sec":{"type":"integer"},"nsec":{"type":"integer"}}},"frame_locked":{"type":"boolean"},"lines":{"type":"array","items":{"type":"object","properties":{"type":{"type":"integer"},"thickness":{"type":"number"},"scale_invariant":{"type":"boolean"},"points":{"type":"array","items":{"type":"object","properties":{"x":{"type":"number"},"y":{"type":"number"},"z":{"type":"number"}}}},"color":{"type":"object","properties":{"r":{"type":"number"},"g":{"type":"number"},"b":{"type":"number"},"a":{"type":"number"}}}}}}}}}}}"#;
+
+/// One `foxglove.SceneUpdate` JSON message: entity `id` in [`FRAME_ID`]
+/// holding each polyline (x, y; z = 0) as a red LINE_STRIP (type 0) 3 px
+/// wide. It replaces the entity of the same id (the previous frame's
+/// ridges); lifetime 0 = until replaced.
+pub fn ridges_scene_update_json(time: f64, id: &str, lines: &[Vec<[f64; 2]>]) -> String {
+    let ns = if time.is_finite() && time > 0.0 {
+        (time * 1e9).round() as u64
+    } else {
+        0
+    };
+    let stamp = format!(
+        "{{\"sec\":{},\"nsec\":{}}}",
+        ns / 1_000_000_000,
+        ns % 1_000_000_000
+    );
+    let lines: Vec<String> = lines
+        .iter()
+        .map(|l| {
+            let pts: Vec<String> = l
+                .iter()
+                .map(|p| format!("{{\"x\":{:e},\"y\":{:e},\"z\":0}}", p[0], p[1]))
+                .collect();
+            format!(
+                "{{\"type\":0,\"pose\":{{\"position\":{{\"x\":0,\"y\":0,\"z\":0}},\"orientation\":{{\"x\":0,\"y\":0,\"z\":0,\"w\":1}}}},\"thickness\":3,\"scale_invariant\":true,\"points\":[{}],\"color\":{{\"r\":0.86,\"g\":0.08,\"b\":0.08,\"a\":1}},\"colors\":[],\"indices\":[]}}",
+                pts.join(",")
+            )
+        })
+        .collect();
+    format!(
+        "{{\"deletions\":[],\"entities\":[{{\"timestamp\":{stamp},\"frame_id\":\"{FRAME_ID}\",\"id\":\"{id}\",\"lifetime\":{{\"sec\":0,\"nsec\":0}},\"frame_locked\":false,\"metadata\":[],\"arrows\":[],\"cubes\":[],\"spheres\":[],\"cylinders\":[],\"lines\":[{}],\"triangles\":[],\"texts\":[],\"models\":[]}}]}}",
+        lines.join(",")
+    )
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

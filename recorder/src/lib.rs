@@ -106,6 +106,10 @@ pub struct RecordOptions {
     pub output: PathBuf,
     /// Also record both FTLE streams.
     pub ftle: bool,
+    /// With `ftle`: also the LCS ridges of each 2D FTLE frame
+    /// ([`ftle::ridges`], quantile 0.9) on `<FTLE topic>/ridges` as a
+    /// `foxglove.SceneUpdate` of line strips.
+    pub ridges: bool,
     /// Also record the solver's body states ([`sph_wire::BODIES_TOPIC`] and
     /// [`sph_wire::BODY_POSES_TOPIC`]).
     pub bodies: bool,
@@ -160,6 +164,34 @@ fn write_cloud_frame<R: WireRecord>(
     records: &[R],
 ) -> Result<(), RecorderError> {
     sink.write_frame::<R>(topic, h, R::as_bytes(records))
+}
+
+fn write_ftle_and_ridges(
+    sink: &mut McapSink,
+    topic: &'static str,
+    h: &FrameHeader,
+    records: &[FtleRecord],
+) -> Result<(), RecorderError> {
+    sink.write_frame::<FtleRecord>(topic, h, FtleRecord::as_bytes(records))?;
+    if h.dim != 2 || !(h.h.is_finite() && h.h > 0.0) {
+        return Ok(());
+    }
+    let dx = if h.dx > 0.0 { h.dx } else { 0.5 * h.h };
+    let pos: Vec<[f64; 3]> = records.iter().map(|r| r.pos).collect();
+    let vals: Vec<f64> = records.iter().map(|r| r.ftle).collect();
+    let params = ftle::ridges::RidgeParams::new(h.h);
+    // A field with no ridge (or too few particles) records an empty update.
+    let lines: Vec<Vec<[f64; 2]>> = ftle::ridges::extract_xy(&pos, &vals, &[], dx, &params)
+        .unwrap_or_default()
+        .iter()
+        .map(|l| l.points.iter().map(|q| [q.x, q.y]).collect())
+        .collect();
+    let id = if topic == TOPIC_FTLE_FORWARD {
+        "repelling"
+    } else {
+        "attracting"
+    };
+    sink.write_ridges(&format!("{topic}/ridges"), id, h, &lines)
 }
 
 fn write_probe_samples(
@@ -289,10 +321,14 @@ pub fn record(opts: &RecordOptions) -> Result<RecordSummary, RecorderError> {
             (Stream::FtleBackward, TOPIC_FTLE_BACKWARD),
             (Stream::FtleForward, TOPIC_FTLE_FORWARD),
         ] {
-            ftle.push(Tracked::new(
+            let mut t = Tracked::new(
                 StreamSubscriber::create(&node, stream, SubscriberRole::Recorder)?,
                 topic,
-            ));
+            );
+            if opts.ridges {
+                t.write = write_ftle_and_ridges;
+            }
+            ftle.push(t);
         }
     }
     let mut sink = McapSink::create(&opts.output, &opts.writer)?;

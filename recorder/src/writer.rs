@@ -270,6 +270,32 @@ impl McapSink {
         self.write_json(poses, h.time, &json)
     }
 
+    /// Write the LCS ridges of one FTLE frame on `topic` (e.g.
+    /// `/ftle/backward/ridges`) as a `foxglove.SceneUpdate` (JSON) whose
+    /// entity `id` holds one line strip per ridge. Log time = simulation time.
+    pub fn write_ridges(
+        &mut self,
+        topic: &str,
+        id: &str,
+        h: &FrameHeader,
+        lines: &[Vec<[f64; 2]>],
+    ) -> Result<(), RecorderError> {
+        let mut meta = BTreeMap::new();
+        meta.insert("frame_index".into(), "per message: the FTLE frame's".into());
+        let ch = self.channel(
+            topic,
+            Some((
+                "foxglove.SceneUpdate",
+                "jsonschema",
+                crate::foxglove::SCENE_UPDATE_JSON_SCHEMA.as_bytes(),
+            )),
+            "json",
+            meta,
+        )?;
+        let json = crate::foxglove::ridges_scene_update_json(h.time, id, lines);
+        self.write_json(ch, h.time, &json)
+    }
+
     /// The layouts [`McapSink::write_probes`] names the probe values with.
     pub fn set_probe_layouts(&mut self, layouts: Vec<ProbeLayout>) {
         self.probe_layouts = layouts;
