@@ -109,6 +109,34 @@ impl<V: Vector> Interpolator<'_, V> {
         Some(Fit::Shepard)
     }
 
+    /// The Shepard weights W_j ΔV_j / Σ W ΔV at `x` into `out` (cleared
+    /// first): a convex average, never amplifying the particle values;
+    /// `None` (and `out` empty) when no particle lies within the support.
+    pub fn shepard_weights(&self, x: V, out: &mut Vec<(usize, f64)>) -> Option<Fit> {
+        out.clear();
+        let s2 = self.kernel.support2();
+        let mut sw = 0.0;
+        self.grid.for_each_near(self.pos, x, |j, _, d2| {
+            if d2 >= s2 {
+                return;
+            }
+            let w = self.kernel.w(d2.sqrt()) * self.vol[j];
+            if w > 0.0 && w.is_finite() {
+                sw += w;
+                out.push((j, w));
+            }
+        });
+        if out.is_empty() || !(sw > 0.0) {
+            out.clear();
+            return None;
+        }
+        let inv = 1.0 / sw;
+        for (_, w) in out.iter_mut() {
+            *w *= inv;
+        }
+        Some(Fit::Shepard)
+    }
+
     /// The estimate of `f` at `x` and how it was made; `None` with no
     /// particle within the support.
     pub fn value(&self, x: V, f: impl Fn(usize) -> f64) -> Option<(f64, Fit)> {
@@ -268,5 +296,41 @@ mod tests {
         let (v, fit) = ip.value(DVec2::new(0.11, 0.1), |_| 5.0).unwrap();
         assert_eq!(fit, Fit::Shepard);
         assert!((v - 5.0).abs() < 1e-15);
+    }
+
+    /// Off a thin sheet of particles (two rows, as a jet running up a wall)
+    /// the linear fit extrapolates: its weights sum to 1 but their absolute
+    /// sum, the factor by which particle noise is amplified, is far above 1.
+    /// The Shepard weights are a convex average: non-negative, summing to 1,
+    /// so the estimate stays within the particle values.
+    #[test]
+    fn shepard_weights_are_convex_where_the_linear_fit_extrapolates() {
+        let (dx, h) = (0.02, 0.026);
+        let mut pos = Vec::new();
+        for i in 0..30 {
+            for j in 0..2 {
+                pos.push(DVec2::new(i as f64 * dx, j as f64 * dx));
+            }
+        }
+        let vol = vec![dx * dx; pos.len()];
+        let k = WendlandC2::new(2, h);
+        let grid = grid_of(&pos, &k);
+        let ip = planar(&pos, &vol, &grid, k);
+        let x = DVec2::new(0.3, dx + 0.8 * h);
+        let mut w = Vec::new();
+        assert_eq!(ip.weights(x, &mut w), Some(Fit::Linear));
+        let (sum, abs) = w
+            .iter()
+            .fold((0.0, 0.0), |(s, a), (_, v)| (s + v, a + v.abs()));
+        assert!((sum - 1.0).abs() < 1e-9, "{sum}");
+        assert!(abs > 3.0, "linear-fit amplification {abs}");
+        assert_eq!(ip.shepard_weights(x, &mut w), Some(Fit::Shepard));
+        let sum: f64 = w.iter().map(|(_, v)| v).sum();
+        assert!((sum - 1.0).abs() < 1e-12, "{sum}");
+        assert!(w.iter().all(|(_, v)| *v >= 0.0));
+        // Alternating noise ±1: the Shepard estimate stays within it.
+        let noise = |j: usize| if j % 2 == 0 { 1.0 } else { -1.0 };
+        assert!(apply(&w, noise).abs() <= 1.0);
+        assert!(ip.shepard_weights(DVec2::new(3.0, 3.0), &mut w).is_none());
     }
 }

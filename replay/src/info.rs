@@ -187,15 +187,26 @@ impl RecordingInfo {
         if let Some((a, b)) = self.time_range {
             let _ = writeln!(s, "simulation time {a} .. {b} s");
         }
+        // Columns as wide as their longest entry (topics like /ftle/backward/ridges).
+        let tw = self
+            .channels
+            .iter()
+            .map(|c| c.topic.len())
+            .fold(16, usize::max);
+        let sw = self
+            .channels
+            .iter()
+            .map(|c| c.schema.len())
+            .fold(30, usize::max);
         let _ = writeln!(
             s,
-            "\n{:<16} {:<30} {:>9} {:>12} {:>12} {:>12}",
+            "\n{:<tw$} {:<sw$} {:>9} {:>12} {:>12} {:>12}",
             "topic", "schema", "messages", "first (s)", "last (s)", "records"
         );
         for c in &self.channels {
             let _ = writeln!(
                 s,
-                "{:<16} {:<30} {:>9} {:>12} {:>12} {:>12}",
+                "{:<tw$} {:<sw$} {:>9} {:>12} {:>12} {:>12}",
                 c.topic,
                 c.schema,
                 c.messages,

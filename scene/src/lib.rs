@@ -38,7 +38,7 @@ pub use ftle::FtleWindows;
 pub use motion::{Kinematics, Motion};
 pub use open_boundary::{InflowProfile, OpenBoundary};
 pub use preflight::{MachineMemory, Preflight, SceneWarning};
-pub use probes::{Probe, ProbeField, ProbeKind};
+pub use probes::{Probe, ProbeField, ProbeInterpolation, ProbeKind};
 pub use read::read_scene_text;
 pub use scene::*;
 pub use splitting::Splitting;

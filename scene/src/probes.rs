@@ -7,6 +7,7 @@
 //! kind = "point"           # point | line | gauge | global
 //! at = [3.22, 0.12]        # point: where
 //! fields = ["pressure"]    # point and line: pressure | density | velocity (default pressure)
+//! interpolation = "mls"    # point and line: mls (first order, default) | shepard
 //! interval = 1e-3          # seconds between samples, or `every_step = true`
 //!
 //! [[probe]]
@@ -64,6 +65,19 @@ pub enum ProbeField {
     Velocity,
 }
 
+/// How a point or line probe interpolates (`interpolation = …`).
+#[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "kebab-case")]
+pub enum ProbeInterpolation {
+    /// First-order moving least squares, Shepard where ill-conditioned (the default).
+    #[default]
+    Mls,
+    /// The Shepard (zeroth-order) average Σ W ΔV f / Σ W ΔV: biased by
+    /// about h·|∇f| where the support is one-sided, but a convex average of
+    /// the particle values, so it never amplifies them.
+    Shepard,
+}
+
 /// One `[[probe]]`.
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -95,6 +109,9 @@ pub struct Probe {
     /// Sample at the end of every step (instead of `interval`).
     #[serde(default)]
     pub every_step: bool,
+    /// Point and line probes: `"mls"` (default) or `"shepard"`.
+    #[serde(default)]
+    pub interpolation: ProbeInterpolation,
 }
 
 /// Most points of a line probe.
@@ -269,6 +286,12 @@ impl Probe {
             }
             Ok(())
         };
+        if matches!(self.kind, ProbeKind::Gauge | ProbeKind::Global) {
+            unused(
+                "interpolation",
+                self.interpolation != ProbeInterpolation::Mls,
+            )?;
+        }
         match self.kind {
             ProbeKind::Point => {
                 inside("at", &self.at)?;
@@ -510,6 +533,16 @@ mod tests {
             bad(&format!("{base}at = [1.0, 0.5]\n")),
             "probe[0].interval"
         );
+        // Interpolation is for point and line probes only.
+        assert_eq!(
+            bad("[[probe]]\nname = \"g\"\nkind = \"global\"\ninterval = 0.1\ninterpolation = \"shepard\"\n"),
+            "probe[0].interpolation"
+        );
+        let ok = parse(&format!(
+            "{base}at = [1.0, 0.5]\ninterval = 0.1\ninterpolation = \"shepard\"\n"
+        ));
+        assert_eq!(ok[0].interpolation, ProbeInterpolation::Shepard);
+        assert!(validate_all(&ok, 2, DOM).is_ok());
         assert_eq!(
             bad(&format!(
                 "{base}at = [1.0, 0.5]\ninterval = 0.1\nevery_step = true\n"

@@ -24,7 +24,7 @@ use crate::scene::Scene;
 use crate::stages::BodyTable;
 use sph_core::interp::Interpolator;
 use sph_core::{NeighborGrid, Vector};
-use sph_scene::probes::{Probe, ProbeField, ProbeKind, Schedule};
+use sph_scene::probes::{Probe, ProbeField, ProbeInterpolation, ProbeKind, Schedule};
 use sph_wire::ProbeRecord;
 
 /// The run's probes and their schedule.
@@ -146,7 +146,11 @@ fn interpolate<V: Vector>(
         .iter()
         .map(|x| {
             let mut w = Vec::new();
-            ip.weights(V::from_xyz(*x), &mut w).map(|_| w)
+            match p.interpolation {
+                ProbeInterpolation::Mls => ip.weights(V::from_xyz(*x), &mut w),
+                ProbeInterpolation::Shepard => ip.shepard_weights(V::from_xyz(*x), &mut w),
+            }
+            .map(|_| w)
         })
         .collect();
     let mut out = Vec::new();
