@@ -8,9 +8,10 @@
 //! a linear field exactly, also where the support holds particles on one side
 //! only (a free surface, or a wall when the ghost particles are left out).
 //! Where the fit is ill-conditioned (the particles in the support do not span
-//! the D + 1 basis functions, e.g. a lone droplet) it falls back to the
-//! Shepard average Σ W ΔV f / Σ W ΔV; with no particle in the support there is
-//! no estimate.
+//! the D + 1 basis functions, e.g. a lone droplet) or would amplify the
+//! particle values by more than [`AMPLIFICATION_MAX`] (a point off a thin
+//! filament of particles), it falls back to the Shepard average
+//! Σ W ΔV f / Σ W ΔV; with no particle in the support there is no estimate.
 //!
 //! The estimate is linear in the sampled values, a = Σ_j w_j f_j, so
 //! [`Interpolator::weights`] computes the weights w_j once per point and any
@@ -32,6 +33,16 @@ pub enum Fit {
 /// Pivot below this fraction of the largest diagonal entry of the moment
 /// matrix: the fit is ill-conditioned.
 pub const PIVOT_MIN: f64 = 1e-6;
+
+/// Largest amplification Σ_j |w_j| of a linear fit: the estimate is
+/// Σ_j w_j f_j, so particle noise is multiplied by up to this. In the bulk it
+/// is 1; on a straight edge about 2, in a quarter-support corner 2.9, and at
+/// a point one spacing outside an edge 4.3 (jittered lattice, h = 1.3Δx,
+/// the unit tests). Above it the point lies outside the span of the
+/// particles (off a thin jet or a filament of a few particles: a Buchner
+/// run at H/80 read 1288 ρgH 4Δx from the wall where the Shepard average
+/// read 18) and the Shepard average is used instead.
+pub const AMPLIFICATION_MAX: f64 = 5.0;
 
 /// Particles indexed for interpolation: positions, volumes ΔV and a cell grid
 /// of search radius ≥ the kernel support built over those positions.
@@ -95,7 +106,8 @@ impl<V: Vector> Interpolator<'_, V> {
                 .zip(&offsets)
                 .map(|((_, w), p)| w * (0..n).map(|a| y[a] * p[a]).sum::<f64>())
                 .collect();
-            if lin.iter().all(|w| w.is_finite()) {
+            let amplification: f64 = lin.iter().map(|w| w.abs()).sum();
+            if lin.iter().all(|w| w.is_finite()) && amplification <= AMPLIFICATION_MAX {
                 for ((_, w), l) in out.iter_mut().zip(lin) {
                     *w = l;
                 }
@@ -332,5 +344,37 @@ mod tests {
         let noise = |j: usize| if j % 2 == 0 { 1.0 } else { -1.0 };
         assert!(apply(&w, noise).abs() <= 1.0);
         assert!(ip.shepard_weights(DVec2::new(3.0, 3.0), &mut w).is_none());
+    }
+
+    /// Beside a filament of particles (one row with a small transverse
+    /// jitter, as a jet tip) the linear fit would read the transverse
+    /// gradient off the jitter and amplify the values many times over; the
+    /// estimate falls back to Shepard there. Legitimate one-sided fits (up to
+    /// one spacing outside an edge) stay linear and within the bound.
+    #[test]
+    fn fits_that_would_amplify_noise_fall_back_to_shepard() {
+        let (dx, h) = (0.02, 0.026);
+        let pos: Vec<DVec2> = (0..30)
+            .map(|i| DVec2::new(i as f64 * dx, if i % 2 == 0 { 0.02 } else { -0.02 } * dx))
+            .collect();
+        let vol = vec![dx * dx; pos.len()];
+        let k = WendlandC2::new(2, h);
+        let grid = grid_of(&pos, &k);
+        let ip = planar(&pos, &vol, &grid, k);
+        let mut w = Vec::new();
+        let x = DVec2::new(0.3, 0.6 * h);
+        assert_eq!(ip.weights(x, &mut w), Some(Fit::Shepard));
+        assert!(w.iter().all(|(_, v)| *v >= 0.0));
+        // The edge of a jittered lattice, moved out to one spacing beyond it.
+        let pos = lattice(dx, 40);
+        let vol = vec![dx * dx; pos.len()];
+        let grid = grid_of(&pos, &k);
+        let ip = planar(&pos, &vol, &grid, k);
+        for s in 0..=20 {
+            let x = DVec2::new(-0.001 * s as f64, 0.3);
+            assert_eq!(ip.weights(x, &mut w), Some(Fit::Linear), "{x:?}");
+            let a: f64 = w.iter().map(|(_, v)| v.abs()).sum();
+            assert!(a <= AMPLIFICATION_MAX, "{x:?}: {a}");
+        }
     }
 }
