@@ -56,6 +56,30 @@ pub enum SolidGeom<V: Vector> {
         /// Vertices.
         vertices: Vec<(f64, f64)>,
     },
+    /// A box turned in space (a 3D free body's box where it is now): the
+    /// points `center + R b` with `|b_k| ≤ half_k`.
+    OrientedBox {
+        /// Centre (m).
+        center: [f64; 3],
+        /// Half-sizes along the box's own axes (m).
+        half: [f64; 3],
+        /// Rotation R from the scene axes to the box's.
+        rotation: glam::DQuat,
+    },
+}
+
+impl<V: Vector> SolidGeom<V> {
+    /// `p` in an oriented box's frame (`None`: not an oriented box).
+    fn box_local(&self, p: V) -> Option<glam::DVec3> {
+        let SolidGeom::OrientedBox {
+            center, rotation, ..
+        } = self
+        else {
+            return None;
+        };
+        let d = glam::DVec3::from_array(p.to_xyz()) - glam::DVec3::from_array(*center);
+        Some(rotation.inverse().mul_vec3(d))
+    }
 }
 
 pub(crate) fn v<V: Vector>(c: &[f64]) -> V {
@@ -126,6 +150,10 @@ impl<V: Vector> SolidGeom<V> {
                 (x / a).powi(2) + (y / b).powi(2) < 1.0
             }
             SolidGeom::Polygon { vertices } => point_in_polygon((p.get(0), p.get(1)), vertices),
+            SolidGeom::OrientedBox { half, .. } => {
+                let b = self.box_local(p).unwrap_or_default().to_array();
+                (0..3).all(|k| b[k].abs() < half[k])
+            }
         }
     }
 
@@ -195,6 +223,28 @@ impl<V: Vector> SolidGeom<V> {
                 out.set(1, best.1 .1);
                 out
             }
+            SolidGeom::OrientedBox {
+                center,
+                half,
+                rotation,
+            } => {
+                // The Rectangle rule in the box's frame: inside, the nearest
+                // face; outside, the clamp.
+                let mut b = self.box_local(p).unwrap_or_default().to_array();
+                if (0..3).all(|k| b[k].abs() < half[k]) {
+                    let k = (0..3)
+                        .min_by(|&i, &j| (half[i] - b[i].abs()).total_cmp(&(half[j] - b[j].abs())))
+                        .unwrap_or(0);
+                    b[k] = half[k].copysign(b[k]);
+                } else {
+                    for k in 0..3 {
+                        b[k] = b[k].clamp(-half[k], half[k]);
+                    }
+                }
+                let q = glam::DVec3::from_array(*center)
+                    + rotation.mul_vec3(glam::DVec3::from_array(b));
+                V::from_xyz(q.to_array())
+            }
         }
     }
 }
@@ -205,6 +255,9 @@ impl<V: Vector> SolidGeom<V> {
     /// scene validation refuses rotation in 3D). Containers and planes do not
     /// move (validation refuses motion on them) and are returned unchanged.
     pub fn moved(&self, c: [f64; 3], k: &crate::Kinematics) -> SolidGeom<V> {
+        if let Some(sp) = &k.spin {
+            return self.turned(c, k, sp.rotation);
+        }
         let place = |p: V| -> V {
             let q = k.place(
                 c,
@@ -249,11 +302,43 @@ impl<V: Vector> SolidGeom<V> {
             SolidGeom::Polygon { vertices } => SolidGeom::Polygon {
                 vertices: vertices.iter().map(|p| place2(*p)).collect(),
             },
+            SolidGeom::OrientedBox { .. } => self.turned(c, k, glam::DQuat::IDENTITY),
         }
     }
 }
 
 impl<V: Vector> SolidGeom<V> {
+    /// [`SolidGeom::moved`] for a pose with a 3D rotation `rot`: a sphere
+    /// moves its centre, a box becomes an [`SolidGeom::OrientedBox`]; 2D
+    /// shapes (never given a 3D rotation) and walls are returned unchanged.
+    fn turned(&self, c: [f64; 3], k: &crate::Kinematics, rot: glam::DQuat) -> SolidGeom<V> {
+        match self {
+            SolidGeom::Circle { center, radius } => SolidGeom::Circle {
+                center: V::from_xyz(k.place(c, center.to_xyz())),
+                radius: *radius,
+            },
+            SolidGeom::Rectangle { min, max } => {
+                let (lo, hi) = (min.to_xyz(), max.to_xyz());
+                let mid = [0, 1, 2].map(|i| 0.5 * (lo[i] + hi[i]));
+                SolidGeom::OrientedBox {
+                    center: k.place(c, mid),
+                    half: [0, 1, 2].map(|i| 0.5 * (hi[i] - lo[i])),
+                    rotation: rot,
+                }
+            }
+            SolidGeom::OrientedBox {
+                center,
+                half,
+                rotation,
+            } => SolidGeom::OrientedBox {
+                center: k.place(c, *center),
+                half: *half,
+                rotation: rot * *rotation,
+            },
+            _ => self.clone(),
+        }
+    }
+
     /// Distance from a point `p` on the fluid side to the solid's surface and
     /// the unit normal pointing from the surface into the fluid; `None` when
     /// `p` is inside the solid or exactly on its surface.

@@ -69,9 +69,10 @@ pub enum Motion {
         #[serde(skip)]
         rows: PoseTable,
     },
-    /// A free rigid body (2D, 3 degrees of freedom), two-way coupled with the
-    /// fluid: no law, the solver integrates its motion under the fluid's
-    /// force and torque and gravity. Its mass is ρ_b × area (per unit depth),
+    /// A free rigid body (3 degrees of freedom in 2D, 6 in 3D), two-way
+    /// coupled with the fluid: no law, the solver integrates its motion under
+    /// the fluid's force and torque and gravity. Its mass is ρ_b × area (per
+    /// unit depth; ρ_b × volume in 3D, a box or a sphere),
     /// ρ_b from `density` or `density_ratio` × ρ0 (exactly one of them). Its
     /// pivot (reference point) is its centre of gravity: the area centroid
     /// plus `cog_offset`. [`Motion::at`] of a free body is the identity pose.
@@ -90,7 +91,8 @@ pub enum Motion {
         /// default at rest.
         #[serde(default)]
         velocity: Option<Vec<f64>>,
-        /// Initial angular velocity (rad/s, counter-clockwise); default 0.
+        /// Initial angular velocity (rad/s, counter-clockwise; in 3D about
+        /// the z axis); default 0.
         #[serde(default)]
         omega: f64,
     },
@@ -112,6 +114,28 @@ pub struct Kinematics {
     pub acceleration: [f64; 3],
     /// Angular acceleration α (rad/s²).
     pub alpha: f64,
+    /// A rotation in 3D (free bodies in 3D): when set, it replaces the
+    /// rotation by `angle` about z (`angle`, `omega`, `alpha` are then 0).
+    pub spin: Option<Spin>,
+}
+
+/// A rotation in space and its rates (3D free bodies, 6 degrees of freedom).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Spin {
+    /// Rotation from the t = 0 orientation (unit quaternion).
+    pub rotation: glam::DQuat,
+    /// Angular velocity ω in the scene frame (rad/s).
+    pub omega: [f64; 3],
+    /// Angular acceleration dω/dt in the scene frame (rad/s²).
+    pub alpha: [f64; 3],
+}
+
+fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
 }
 
 /// The smooth ramp's (integral, value, derivative) of the unit velocity
@@ -390,8 +414,11 @@ impl Kinematics {
         ]
     }
 
-    /// `v` rotated by θ about z.
+    /// `v` rotated by θ about z (or by the 3D rotation, [`Kinematics::spin`]).
     pub fn rotate(&self, v: [f64; 3]) -> [f64; 3] {
+        if let Some(sp) = &self.spin {
+            return sp.rotation.mul_vec3(glam::DVec3::from_array(v)).to_array();
+        }
         if self.angle == 0.0 {
             return v;
         }
@@ -402,6 +429,10 @@ impl Kinematics {
     /// Velocity of the body point now at `x` for pivot `c` (its t = 0
     /// position): U + ω ẑ × (x − c − d).
     pub fn velocity_at(&self, c: [f64; 3], x: [f64; 3]) -> [f64; 3] {
+        if let Some(sp) = &self.spin {
+            let w = cross(sp.omega, self.arm3(c, x));
+            return [0, 1, 2].map(|k| self.velocity[k] + w[k]);
+        }
         let r = self.arm(c, x);
         [
             self.velocity[0] - self.omega * r[1],
@@ -413,6 +444,12 @@ impl Kinematics {
     /// Acceleration of the body point now at `x`: a + α ẑ × r − ω² r (r in
     /// the plane of rotation).
     pub fn acceleration_at(&self, c: [f64; 3], x: [f64; 3]) -> [f64; 3] {
+        if let Some(sp) = &self.spin {
+            // a + α × r + ω × (ω × r)
+            let r = self.arm3(c, x);
+            let (t, n) = (cross(sp.alpha, r), cross(sp.omega, cross(sp.omega, r)));
+            return [0, 1, 2].map(|k| self.acceleration[k] + t[k] + n[k]);
+        }
         let r = self.arm(c, x);
         let w2 = self.omega * self.omega;
         [
@@ -420,6 +457,10 @@ impl Kinematics {
             self.acceleration[1] + self.alpha * r[0] - w2 * r[1],
             self.acceleration[2],
         ]
+    }
+
+    fn arm3(&self, c: [f64; 3], x: [f64; 3]) -> [f64; 3] {
+        [0, 1, 2].map(|k| x[k] - c[k] - self.offset[k])
     }
 
     fn arm(&self, c: [f64; 3], x: [f64; 3]) -> [f64; 3] {

@@ -15,6 +15,8 @@ pub const DAM_BREAK_3D: &str = include_str!("../scenes/dam_break_3d.toml");
 pub const DOUBLE_GYRE_2D: &str = include_str!("../scenes/double_gyre_2d.toml");
 /// `ellipse_free_surface_2d.toml` (paper §V.C, Fig. 10: inflow/outflow, splitting).
 pub const ELLIPSE_FREE_SURFACE_2D: &str = include_str!("../scenes/ellipse_free_surface_2d.toml");
+/// `floating_box_3d.toml` (3D free body, Archimedes).
+pub const FLOATING_BOX_3D: &str = include_str!("../scenes/floating_box_3d.toml");
 /// `hydrostatic_2d.toml`.
 pub const HYDROSTATIC_2D: &str = include_str!("../scenes/hydrostatic_2d.toml");
 /// `open_uniform_stream_2d.toml` (inflow/outflow buffers).
@@ -46,6 +48,7 @@ pub const ALL: &[(&str, &str)] = &[
     ("dam_break_3d.toml", DAM_BREAK_3D),
     ("double_gyre_2d.toml", DOUBLE_GYRE_2D),
     ("ellipse_free_surface_2d.toml", ELLIPSE_FREE_SURFACE_2D),
+    ("floating_box_3d.toml", FLOATING_BOX_3D),
     ("hydrostatic_2d.toml", HYDROSTATIC_2D),
     ("open_cylinder_2d.toml", OPEN_CYLINDER_2D),
     ("open_poiseuille_2d.toml", OPEN_POISEUILLE_2D),

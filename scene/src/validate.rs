@@ -423,8 +423,11 @@ impl Scene {
                 velocity,
                 omega,
             } => {
-                if d != 2 {
-                    return err(&k, "free bodies are 2D only (3 degrees of freedom)");
+                if d == 3 && !matches!(s.shape, Shape::Circle { .. } | Shape::Rectangle { .. }) {
+                    return err(
+                        &k,
+                        "a free body in 3D is a box (`rectangle`) or a sphere (`circle`)",
+                    );
                 }
                 match (density, density_ratio) {
                     (Some(r), None) => positive(&format!("{k}.density"), *r, "density (kg/m³)")?,
@@ -463,8 +466,12 @@ impl Scene {
                 if let Some(o) = cog_offset {
                     vec_len(d, &format!("{k}.cog_offset"), o)?;
                     let g = s.reference_point();
-                    let inside =
-                        crate::Body::from_shape(&s.shape).is_some_and(|b| b.contains(g[0], g[1]));
+                    let inside = if d == 3 {
+                        crate::SolidGeom::<glam::DVec3>::from_shape(&s.shape)
+                            .contains(glam::DVec3::from_array(g))
+                    } else {
+                        crate::Body::from_shape(&s.shape).is_some_and(|b| b.contains(g[0], g[1]))
+                    };
                     if !inside {
                         return err(
                             format!("{k}.cog_offset"),

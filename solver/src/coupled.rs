@@ -180,6 +180,7 @@ impl Coupled {
             omega: st.omega,
             acceleration: [sl.acc[0], sl.acc[1], 0.0],
             alpha: sl.alpha,
+            spin: None,
         })
     }
 
@@ -449,5 +450,119 @@ impl Contact {
             s.omega += av - w;
         }
         moved
+    }
+}
+
+/// The free bodies of a run, in the scene's dimension: 3 degrees of freedom
+/// each in 2D ([`Coupled`]), 6 in 3D ([`crate::coupled3::Coupled3`]).
+#[derive(Debug)]
+#[allow(clippy::large_enum_variant)]
+pub enum FreeBodies {
+    /// 2D.
+    Plane(Coupled),
+    /// 3D.
+    Space(crate::coupled3::Coupled3),
+}
+
+impl FreeBodies {
+    /// The free bodies of a validated scene (`None`: none is free).
+    pub fn from_scene(scene: &Scene) -> Option<Self> {
+        if scene.dim == 3 {
+            crate::coupled3::Coupled3::from_scene(scene).map(FreeBodies::Space)
+        } else {
+            Coupled::from_scene(scene).map(FreeBodies::Plane)
+        }
+    }
+
+    /// Pose and rates of free solid `s` at the current stage.
+    pub fn kinematics(&self, s: usize) -> Option<Kinematics> {
+        match self {
+            FreeBodies::Plane(c) => c.kinematics(s),
+            FreeBodies::Space(c) => c.kinematics(s),
+        }
+    }
+
+    /// The fluid's force and torque about G on free solid `s` (three entries
+    /// each; in 2D the force's x, y and the torque's z are used).
+    pub fn set_load(&mut self, s: usize, force: [f64; 3], torque: [f64; 3]) {
+        match self {
+            FreeBodies::Plane(c) => c.set_load(s, [force[0], force[1]], torque[2]),
+            FreeBodies::Space(c) => c.set_load(s, force, torque),
+        }
+    }
+
+    /// Start a step.
+    pub fn begin_step(&mut self) {
+        match self {
+            FreeBodies::Plane(c) => c.begin_step(),
+            FreeBodies::Space(c) => c.begin_step(),
+        }
+    }
+
+    /// RK4 bookkeeping ([`Coupled::rk4_stage`]).
+    pub fn rk4_stage(&mut self, w: f64, c: f64, last: bool, d6: f64) {
+        match self {
+            FreeBodies::Plane(b) => b.rk4_stage(w, c, last, d6),
+            FreeBodies::Space(b) => b.rk4_stage(w, c, last, d6),
+        }
+    }
+
+    /// The symplectic predictor ([`Coupled::half_step`]).
+    pub fn half_step(&mut self, half: f64) {
+        match self {
+            FreeBodies::Plane(c) => c.half_step(half),
+            FreeBodies::Space(c) => c.half_step(half),
+        }
+    }
+
+    /// The symplectic corrector ([`Coupled::finish_symplectic`]).
+    pub fn finish_symplectic(&mut self, dt: f64) {
+        match self {
+            FreeBodies::Plane(c) => c.finish_symplectic(dt),
+            FreeBodies::Space(c) => c.finish_symplectic(dt),
+        }
+    }
+
+    /// Keep the whole state.
+    pub fn snapshot(&mut self) {
+        match self {
+            FreeBodies::Plane(c) => c.snapshot(),
+            FreeBodies::Space(c) => c.snapshot(),
+        }
+    }
+
+    /// Put back the state of [`Self::snapshot`].
+    pub fn restore(&mut self) {
+        match self {
+            FreeBodies::Plane(c) => c.restore(),
+            FreeBodies::Space(c) => c.restore(),
+        }
+    }
+
+    /// Contact over the step just taken (rapier); how many bodies it moved.
+    pub fn resolve_contacts(&mut self, dt: f64) -> usize {
+        match self {
+            FreeBodies::Plane(c) => c.resolve_contacts(dt),
+            FreeBodies::Space(c) => c.resolve_contacts(dt),
+        }
+    }
+
+    /// A report on the first free body whose state is not finite.
+    pub fn non_finite(&self) -> Option<String> {
+        match self {
+            FreeBodies::Plane(c) => {
+                let sl = c.slots.iter().find(|sl| {
+                    let s = &sl.body.state;
+                    ![s.cog[0], s.cog[1], s.angle, s.vel[0], s.vel[1], s.omega]
+                        .iter()
+                        .all(|x| x.is_finite())
+                })?;
+                Some(format!(
+                    "(free body: solid {}, state {:?}, last fluid force {:?}, torque {:e})",
+                    sl.solid, sl.body.state, sl.force, sl.torque
+                ))
+            }
+            FreeBodies::Space(c) => c.non_finite(),
+        }
     }
 }

@@ -275,20 +275,11 @@ impl<V: Vector> SphStepper<V> {
     fn free_body_error(&self, end: &StepCtx<'_, V>) -> Option<RunError> {
         let b = self.free.as_ref()?;
         b.with_free(|c| {
-            let sl = c.slots.iter().find(|sl| {
-                let s = &sl.body.state;
-                ![s.cog[0], s.cog[1], s.angle, s.vel[0], s.vel[1], s.omega]
-                    .iter()
-                    .all(|x| x.is_finite())
-            })?;
             Some(RunError::NonFinite {
                 step: end.step,
                 time: end.time,
                 stage: "free bodies",
-                particles: format!(
-                    "(free body: solid {}, state {:?}, last fluid force {:?}, torque {:e})",
-                    sl.solid, sl.body.state, sl.force, sl.torque
-                ),
+                particles: c.non_finite()?,
             })
         })
         .flatten()

@@ -13,7 +13,7 @@
 
 use super::ghosts::{mirror_ghosts, WallMotion};
 use super::{Stage, StepCtx};
-use crate::coupled::Coupled;
+use crate::coupled::FreeBodies;
 use crate::driver::par_for_each;
 use crate::fields::{Array, Fields};
 use crate::geometry::{GhostSpec, SolidGeom};
@@ -40,7 +40,7 @@ pub struct BodyTable<V: Vector> {
     pub pivots: Vec<[f64; 3]>,
     rest: OnceLock<Rest<V>>,
     /// The free bodies' states (`None`: no free body; see [`crate::coupled`]).
-    free: Option<Mutex<Coupled>>,
+    free: Option<Mutex<FreeBodies>>,
 }
 
 impl<V: Vector> BodyTable<V> {
@@ -54,7 +54,7 @@ impl<V: Vector> BodyTable<V> {
             laws,
             pivots: scene.solids.iter().map(|s| s.reference_point()).collect(),
             rest: OnceLock::new(),
-            free: Coupled::from_scene(scene).map(Mutex::new),
+            free: FreeBodies::from_scene(scene).map(Mutex::new),
         }))
     }
 
@@ -64,7 +64,7 @@ impl<V: Vector> BodyTable<V> {
     }
 
     /// Run `op` on the free bodies' states (`None`: no free body).
-    pub fn with_free<R>(&self, op: impl FnOnce(&mut Coupled) -> R) -> Option<R> {
+    pub fn with_free<R>(&self, op: impl FnOnce(&mut FreeBodies) -> R) -> Option<R> {
         let m = self.free.as_ref()?;
         let mut g = m.lock().unwrap_or_else(|e| e.into_inner());
         Some(op(&mut g))

@@ -62,8 +62,7 @@ impl<V: Vector> Stage<V> for FreeBodyForces<V> {
         let forces = solid_forces_among(f, cx.consts, self.visc, &centres, Some(ids));
         t.with_free(|c| {
             for (s, fs) in forces.iter().enumerate() {
-                let fo = fs.total();
-                c.set_load(s, [fo[0], fo[1]], fs.torque[2]);
+                c.set_load(s, fs.total(), fs.torque);
             }
         });
     }

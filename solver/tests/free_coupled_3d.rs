@@ -1,0 +1,151 @@
+//! Free bodies two-way coupled with the fluid in 3D (issue 13, 6 degrees of
+//! freedom): Archimedes on the shipped `floating_box_3d.toml` and action
+//! equals reaction at every output.
+
+mod common;
+
+use glam::DVec3;
+use sph_solver::bodies::{force_state, viscous_coefficient};
+use sph_solver::stages::{interact, InteractCoeffs};
+use sph_solver::{Scene, Simulation};
+use sph_wire::BodyState;
+use std::path::Path;
+use std::sync::{Arc, Mutex};
+
+/// The shipped scene, run to `end`.
+fn floating_box(end: f64) -> Scene {
+    let mut sc = Scene::parse(
+        sph_scene::shipped::FLOATING_BOX_3D,
+        Path::new("floating_box_3d.toml"),
+    )
+    .expect("the shipped scene parses");
+    sc.time.end = end;
+    sc
+}
+
+/// The water level around the box from the fluid's volume (the 2D test's
+/// reading, `free_coupled.rs`): V = W² L − A_b (L − z_bottom), with the
+/// tank's W² = 1.44 m² and the box's A_b = 0.16 m² (the box stays level).
+fn level(volume: f64, bottom: f64) -> f64 {
+    (volume - 0.16 * bottom) / (0.64 - 0.16)
+}
+
+/// Archimedes in 3D: the box of half the water's density (H = 0.2 m),
+/// released at rest with a draught of 0.6 H, heaves and settles at 0.5 H.
+/// Asserted over the last 0.5 s of the scene's 1.5 s: draught within 2 % of
+/// H of 0.5 H and |v| < 1 % √(gH) (the issue's bounds). The resolution is
+/// coarse (H/Δx = 5, h/Δx = 1.3, 2,900 fluid particles, to stay well under a
+/// minute) and the viscosity high (ν = 0.03 m²/s, Re = √(gH) H/ν = 9) so that
+/// the heave is damped within the run; the equilibrium does not depend on ν.
+/// Measured (2-core machine, shared): |draught/H − 0.5| ≤ 0.0093 over
+/// t ∈ [1.0, 1.5] (0.0019 at 1.5 s), |v| ≤ 0.0042 m/s (bound 0.014), tilt
+/// 6.7e-3 rad at the end. Without the coupling the box stays at 0.6 H
+/// (error 10 % H) and the test fails; the roll and pitch must stay small
+/// (|tilt| < 0.05 rad: the flat box is stable, GM = 5H/12).
+#[test]
+fn archimedes_box_of_half_density_floats_at_half_draught_in_3d() {
+    let end = 1.5;
+    let sc = floating_box(end);
+    let vols: Arc<Mutex<Vec<f64>>> = Arc::default();
+    let states: Arc<Mutex<Vec<BodyState>>> = Arc::default();
+    let mut sim = Simulation::<DVec3>::new(sc);
+    let s2 = states.clone();
+    sim.body_sink = Some(Box::new(move |_step, s: &[BodyState]| {
+        s2.lock().unwrap().extend_from_slice(s);
+        Ok(())
+    }));
+    let v2 = vols.clone();
+    let mut sink = common::FnSink(|f: &sph_core::FrameView<'_, DVec3>| {
+        v2.lock().unwrap().push(f.volume.iter().sum());
+    });
+    let mut sinks: Vec<&mut dyn sph_core::FrameSink<DVec3>> = vec![&mut sink];
+    sim.run(&mut sinks, &mut |_| {}).expect("run finishes");
+    let (states, vols) = (states.lock().unwrap(), vols.lock().unwrap());
+    assert_eq!(states.len(), vols.len());
+    let (h, vmax) = (0.2, 0.01 * (9.81f64 * 0.2).sqrt());
+    let mut worst = (0.0f64, 0.0f64);
+    for (s, v) in states.iter().zip(vols.iter()) {
+        let p = s.pose.position;
+        let bottom = p[2] - 0.5 * h;
+        let d = (level(*v, bottom) - bottom) / h;
+        let u = DVec3::from_array(s.velocity.linear).length();
+        eprintln!(
+            "t {:.2} draught/H {d:.4} |v| {u:.4} x {:+.4} y {:+.4}",
+            s.time,
+            p[0] - 0.6,
+            p[1] - 0.6
+        );
+        assert!(p.iter().all(|x| x.is_finite()));
+        if s.time >= end - 0.5 {
+            worst = (worst.0.max((d - 0.5).abs()), worst.1.max(u));
+        }
+    }
+    eprintln!(
+        "last second: |draught/H − 0.5| ≤ {:.4}, |v| ≤ {:.4} m/s",
+        worst.0, worst.1
+    );
+    assert!(worst.0 < 0.02, "draught off by {} H", worst.0);
+    assert!(worst.1 < vmax, "residual velocity {} m/s", worst.1);
+    let table = sim.bodies().expect("a free body").clone();
+    let k = table.kinematics(1, sim.time).expect("free body kinematics");
+    let spin = k.spin.expect("a 3D rotation");
+    let tilt = spin.rotation.mul_vec3(DVec3::Z).angle_between(DVec3::Z);
+    eprintln!("tilt at the end {tilt:e} rad");
+    assert!(tilt < 0.05, "the box tipped by {tilt} rad");
+}
+
+/// Action equals reaction for a 3D free body at every output: the force
+/// recorded on the body is minus the force its ghosts exert on the fluid,
+/// Σ_i m_i (a_i − a_i without the body's ghosts), to 1e-12 of Σ |m_i Δa_i|
+/// (the same pair terms summed in two orders; as in 2D). The body moves.
+#[test]
+fn action_equals_reaction_on_a_free_body_in_3d() {
+    let sc = floating_box(1.0);
+    let mut sim = Simulation::<DVec3>::new(sc.clone());
+    let visc = viscous_coefficient(&sc, &sim.ctx);
+    let n = sim.fields.n_fluid;
+    for out in 0..3 {
+        for _ in 0..10 {
+            let dt = sim.next_dt();
+            sim.step_by(dt).expect("step");
+        }
+        let recorded = sim.body_states();
+        let table = sim.bodies().expect("a free body").clone();
+        let mut f = force_state(&sc, &sim.ctx, &sim.fields, Some(&table), sim.time);
+        f.grid.rebuild(&f.pos);
+        let acc = |f: &mut sph_solver::fields::Fields<DVec3>| -> Vec<DVec3> {
+            let c = InteractCoeffs {
+                delta_h_c0: 0.0,
+                visc,
+            };
+            interact::<DVec3, false, true>(f, &sim.ctx, c);
+            f.deriv[..n].iter().map(|d| d.acc).collect()
+        };
+        let full = acc(&mut f);
+        let mut g = f.clone();
+        for (k, spec) in f.ghosts.iter().enumerate() {
+            if spec.solid == 1 {
+                g.vol[n + k] = 0.0;
+            }
+        }
+        let without = acc(&mut g);
+        let (mut on_fluid, mut scale) = (DVec3::ZERO, 0.0);
+        for i in 0..n {
+            let d = (full[i] - without[i]) * f.mass[i];
+            on_fluid += d;
+            scale += d.length();
+        }
+        let b = recorded
+            .iter()
+            .find(|s| s.id == 1)
+            .expect("body 1 recorded");
+        let on_body = DVec3::from_array(b.force_pressure) + DVec3::from_array(b.force_viscous);
+        let err = (on_body + on_fluid).length();
+        assert!(b.velocity.linear[2].abs() > 0.0, "the body moves");
+        assert!(
+            err <= 1e-12 * scale,
+            "output {out} t {}: on body {on_body}, on fluid {on_fluid}, |sum| {err:e}, scale {scale:e}",
+            sim.time
+        );
+    }
+}
