@@ -149,3 +149,101 @@ fn torque_free_symmetric_top_precesses() {
     assert!(worst_w < 1e-7 * scale, "body rate off by {worst_w:e}");
     assert!(worst_l < 1e-7, "angular momentum drifts by {worst_l:e}");
 }
+
+/// Contact in 3D, no fluid (rapier3d-f64 on each step's displacement, the
+/// coupled path of `coupled3.rs` driven by RK4 stages as the stepper does):
+/// a heavy box thrown down at 1 m/s while tumbling (ω = (3, 2, 0) rad/s)
+/// hits the floor of its tank at ≈ 1.7 m/s. rapier's contact is soft: a
+/// resting body sags into the floor by its allowed penetration (1e-3 of its
+/// length unit, the box's diagonal: 0.3 mm) plus the static deflection of
+/// its contact spring, g/(2π · 30 Hz)² = 0.28 mm, 0.58 mm in all (measured
+/// 0.68 mm, at rest and at the impact alike; 2D's sinking boxes: 1.3 mm).
+/// Asserted: no corner ever goes deeper than one step's travel at the impact
+/// speed (|v| Δt = 1.7 mm), and the box ends at rest (|v| < 0.05 m/s after
+/// 1.5 s). Without the contact pass the box falls through the floor (metres
+/// below it by the end) and the test fails.
+#[test]
+fn contact_keeps_a_tumbling_box_out_of_the_floor() {
+    let text = r#"name = "box-drop-3d"
+dim = 3
+[domain]
+min = [0.0, 0.0, 0.0]
+max = [1.0, 1.0, 1.0]
+[resolution]
+dx = 0.05
+[time]
+end = 1.0
+output_interval = 0.1
+[fluid]
+rho0 = 1000.0
+reference_velocity = 1.0
+[[fluid-block]]
+min = [0.0, 0.0, 0.0]
+max = [1.0, 1.0, 0.1]
+[[solid]]
+shape = { type = "container", min = [0.0, 0.0, 0.0], max = [1.0, 1.0, 1.0] }
+[[solid]]
+shape = { type = "rectangle", min = [0.4, 0.4, 0.2], max = [0.6, 0.6, 0.3] }
+[solid.motion]
+type = "free"
+density = 3000.0
+velocity = [0.0, 0.0, -1.0]
+[effects.gravity]
+g = [0.0, 0.0, -9.81]
+"#;
+    let sc = sph_solver::Scene::parse(text, std::path::Path::new("drop.toml")).expect("scene");
+    let mut c = sph_solver::coupled3::Coupled3::from_scene(&sc).expect("a free body");
+    c.slots[0].body.state.omega_b = DVec3::new(3.0, 2.0, 0.0);
+    let corners: Vec<[f64; 3]> = (0..8)
+        .map(|k| {
+            [
+                if k & 1 == 0 { 0.4 } else { 0.6 },
+                if k & 2 == 0 { 0.4 } else { 0.6 },
+                if k & 4 == 0 { 0.2 } else { 0.3 },
+            ]
+        })
+        .collect();
+    let diag = (0.2f64 * 0.2 + 0.2 * 0.2 + 0.1 * 0.1).sqrt();
+    let dt = 1e-3;
+    let (mut lowest, mut late, mut touched) = (f64::INFINITY, f64::INFINITY, 0usize);
+    for n in 0..1500 {
+        c.begin_step();
+        for (w, cf, last) in [
+            (1.0, 0.5, false),
+            (2.0, 0.5, false),
+            (2.0, 1.0, false),
+            (1.0, 0.0, true),
+        ] {
+            c.set_load(1, [0.0; 3], [0.0; 3]);
+            c.rk4_stage(w, cf * dt, last, dt / 6.0);
+        }
+        touched += c.resolve_contacts(dt);
+        let b = &c.slots[0].body;
+        let z = corners
+            .iter()
+            .map(|p| b.place(*p)[2])
+            .fold(f64::INFINITY, f64::min);
+        lowest = lowest.min(z);
+        if n >= 1000 {
+            late = late.min(z);
+        }
+    }
+    let s = &c.slots[0].body.state;
+    eprintln!(
+        "lowest corner {lowest:e} m ({:.2e} of the diagonal), over the last 0.5 s {late:e} m, contact on {touched} steps, |v| {:.2e}, |ω| {:.2e}",
+        lowest / diag,
+        s.vel.length(),
+        s.omega().length()
+    );
+    assert!(touched > 0, "the box never touched the floor");
+    let travel = 1.7 * dt;
+    assert!(
+        lowest > -travel,
+        "a corner went {lowest:e} m into the floor"
+    );
+    assert!(
+        s.vel.length() < 0.05,
+        "not at rest: |v| = {}",
+        s.vel.length()
+    );
+}
