@@ -37,6 +37,8 @@ pub const SPHINXSYS_DAM_BREAK_2D: &str = include_str!("../scenes/sphinxsys_dam_b
 pub const TOWED_CYLINDER_2D: &str = include_str!("../scenes/towed_cylinder_2d.toml");
 /// `towed_cylinder_re100_2d.toml` (moving body, Re = 100, the paper's Fig. 1).
 pub const TOWED_CYLINDER_RE100_2D: &str = include_str!("../scenes/towed_cylinder_re100_2d.toml");
+/// `towed_ellipse_2d.toml` (moving body, the paper's §V.A).
+pub const TOWED_ELLIPSE_2D: &str = include_str!("../scenes/towed_ellipse_2d.toml");
 /// `taylor_green_2d.toml`.
 pub const TAYLOR_GREEN_2D: &str = include_str!("../scenes/taylor_green_2d.toml");
 
@@ -60,6 +62,7 @@ pub const ALL: &[(&str, &str)] = &[
     ("taylor_green_2d.toml", TAYLOR_GREEN_2D),
     ("towed_cylinder_2d.toml", TOWED_CYLINDER_2D),
     ("towed_cylinder_re100_2d.toml", TOWED_CYLINDER_RE100_2D),
+    ("towed_ellipse_2d.toml", TOWED_ELLIPSE_2D),
 ];
 
 /// The text of a shipped scene by file name, with or without `.toml`
