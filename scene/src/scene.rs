@@ -107,7 +107,8 @@ pub struct TimeControl {
     #[serde(default)]
     pub integrator: Integrator,
     /// Acoustic Courant number: Δt ≤ cfl · h / (c0 + max|u|). Default 1.0 for
-    /// RK4, 0.5 for the symplectic scheme.
+    /// RK4, 0.5 for the symplectic scheme and the dual scheme's acoustic
+    /// sub-steps.
     #[serde(default)]
     pub cfl: Option<f64>,
     /// Fixed time step for kinematic scenes (s); SPH scenes adapt Δt.
@@ -126,6 +127,16 @@ pub enum Integrator {
     /// 2nd-order symplectic position-Verlet predictor–corrector (two
     /// evaluations per step).
     Symplectic,
+    /// Dual time stepping (as SPHinXsys does): an advection step of
+    /// Δt = 0.25 h / max(max|u|, U) (also bounded by the viscous and
+    /// body-force limits) rebuilds the neighbour pairs with their kernel
+    /// gradients, renormalises, fits the ghosts' MLS weights, detects the free
+    /// surface and shifts once; inside it, acoustic sub-steps of
+    /// Δt ≤ cfl · h / (c0 + max|u|) (default cfl 0.5) update density,
+    /// pressure, velocity and position over the frozen pairs. Only for scenes
+    /// without moving or free bodies, open boundaries, splitting or wall
+    /// friction (validation refuses the others).
+    Dual,
 }
 
 /// Fluid properties.

@@ -137,6 +137,33 @@ impl Scene {
                 );
             }
         }
+        if t.integrator == crate::Integrator::Dual {
+            // The acoustic sub-steps run only density, pressure, ghosts,
+            // momentum and gravity over frozen pairs: a stage that moves
+            // ghosts, makes or removes particles or adds a force would be
+            // skipped there.
+            let unsupported = if self.has_bodies() {
+                Some("a body (a solid other than a container or a plane)")
+            } else if self.open_boundary.is_some() {
+                Some("[open-boundary]")
+            } else if self.splitting.is_some() {
+                Some("[splitting]")
+            } else if self.effects.wall_friction.is_some() {
+                Some("[effects.wall-friction]")
+            } else if self.kind == SceneKind::Kinematic {
+                Some("kind = \"kinematic\"")
+            } else {
+                None
+            };
+            if let Some(what) = unsupported {
+                return err(
+                    "time.integrator",
+                    format!(
+                        "\"dual\" time stepping does not support {what}; expected \"rk4\" or \"symplectic\" for this scene"
+                    ),
+                );
+            }
+        }
         if let Some(w) = &self.effects.wall_friction {
             if !(w.nu.is_finite() && w.nu > 0.0) {
                 return err(
@@ -575,7 +602,7 @@ impl Scene {
             SceneKind::Sph => {
                 let cfl = t.cfl.unwrap_or(match t.integrator {
                     crate::Integrator::Rk4 => 1.0,
-                    crate::Integrator::Symplectic => 0.5,
+                    crate::Integrator::Symplectic | crate::Integrator::Dual => 0.5,
                 });
                 cfl * self.h() / self.c0()
             }

@@ -266,3 +266,17 @@ fn an_inflow_buffer_without_fluid_is_an_error() {
     assert_eq!(k, "open-boundary.inflow");
     assert!(m.contains("filled with fluid"), "{m}");
 }
+
+/// `integrator = "dual"` runs only density, pressure, ghosts, momentum and
+/// gravity in its acoustic sub-steps: a scene with wall friction (a force
+/// those sub-steps would skip) is refused naming the key; the plain scene is
+/// accepted.
+#[test]
+fn dual_time_stepping_with_an_unsupported_effect_is_an_error() {
+    let dual = with("integrator = \"rk4\"", "integrator = \"dual\"");
+    Scene::parse(&dual, Path::new("s.toml")).expect("dual hydrostatic column");
+    let text = format!("{dual}\n[effects.wall-friction]\nnu = 1e-6\n");
+    let (key, m) = refused(&text, false);
+    assert_eq!(key, "time.integrator", "{m}");
+    assert!(m.contains("wall-friction"), "{m}");
+}

@@ -33,6 +33,53 @@ pub struct BenchArgs {
     /// process; prints one `scaling-case` line.
     #[arg(long, hide = true)]
     pub scaling_case: Option<String>,
+    /// With --sphinxsys: only the cases of this integrator (`rk4`,
+    /// `symplectic` or `dual`).
+    #[arg(long)]
+    pub integrator: Option<String>,
+    /// With --sphinxsys: the SPHinXsys peer script (`run.sh DX`, prints
+    /// `wall_s=S`), run before and after each of our cases at its Δx to print
+    /// our time over its time. Default: `$SPHINXSYS_PEER`, else
+    /// `/work/shared/peers/sphinxsys/run.sh` when it exists; none: no ratio.
+    #[arg(long)]
+    pub peer: Option<std::path::PathBuf>,
+    /// With --sphinxsys: end time of every case instead of the scene's t = 20
+    /// (the fronts need ≥ 2.05).
+    #[arg(long)]
+    pub end: Option<f64>,
+}
+
+/// The peer script of `--peer`, `$SPHINXSYS_PEER` or the shared default.
+fn peer_script(arg: &Option<std::path::PathBuf>) -> Option<std::path::PathBuf> {
+    if let Some(p) = arg {
+        return Some(p.clone());
+    }
+    if let Some(p) = std::env::var_os("SPHINXSYS_PEER") {
+        return Some(p.into());
+    }
+    let p = std::path::PathBuf::from("/work/shared/peers/sphinxsys/run.sh");
+    p.exists().then_some(p)
+}
+
+/// One run of the peer at `dx`: its own wall time (s), or why not.
+fn run_peer(script: &Path, dx: f64) -> Result<f64, String> {
+    let out = std::process::Command::new(script)
+        .arg(format!("{dx}"))
+        .output()
+        .map_err(|e| format!("{}: {e}", script.display()))?;
+    let text = String::from_utf8_lossy(&out.stdout);
+    if !out.status.success() {
+        return Err(format!(
+            "{} {dx}: {} {}",
+            script.display(),
+            out.status,
+            String::from_utf8_lossy(&out.stderr).trim()
+        ));
+    }
+    text.split_whitespace()
+        .find_map(|w| w.strip_prefix("wall_s="))
+        .and_then(|v| v.parse().ok())
+        .ok_or_else(|| format!("{}: no wall_s= in {text:?}", script.display()))
 }
 
 const SPHINXSYS: &str = sph_scene::shipped::SPHINXSYS_DAM_BREAK_2D;
@@ -54,30 +101,61 @@ impl sph_core::FrameSink<DVec2> for FrontSink {
     }
 }
 
-fn sphinxsys(quick: bool) -> anyhow::Result<()> {
+fn sphinxsys(args: &BenchArgs) -> anyhow::Result<()> {
+    let quick = args.quick;
     let base = Scene::parse(SPHINXSYS, Path::new("sphinxsys_dam_break_2d.toml"))?;
-    println!("| Δx | integrator | CFL | fluid particles | steps | wall s (ours) | wall s (SPHinXsys) | front x at t = 0.51, 1.02, 1.53, 2.05 (SPHinXsys Δx=0.025: 2.29, 2.94, 3.76, 4.66) |");
-    println!("|---|---|---|---|---|---|---|---|");
+    let peer = peer_script(&args.peer);
+    match &peer {
+        Some(p) => println!(
+            "peer: {} (run before and after each case; ratio = ours / mean of the two)",
+            p.display()
+        ),
+        None => println!("peer: none (--peer or SPHINXSYS_PEER to time SPHinXsys side by side)"),
+    }
+    println!("| Δx | integrator | CFL | fluid particles | steps | wall s (ours) | wall s (SPHinXsys) | ours / SPHinXsys | front x at t = 0.51, 1.02, 1.53, 2.05 (SPHinXsys Δx=0.025: 2.29, 2.94, 3.76, 4.66) |");
+    println!("|---|---|---|---|---|---|---|---|---|");
     // The default step (CFL 1.0 RK4, 0.5 symplectic) and a doubled one: how
-    // much of the gap a larger stable step closes.
+    // much of the gap a larger stable step closes; the dual scheme.
+    let mut last_peer: Option<(f64, f64)> = None;
     for (dx, integ, cfl) in [
+        (0.025, Integrator::Dual, None),
         (0.025, Integrator::Rk4, None),
         (0.025, Integrator::Rk4, Some(1.5)),
         (0.025, Integrator::Symplectic, None),
         (0.025, Integrator::Symplectic, Some(1.0)),
+        (0.0125, Integrator::Dual, None),
         (0.0125, Integrator::Symplectic, None),
     ] {
         if quick && dx < 0.02 {
             continue;
         }
+        if let Some(only) = &args.integrator {
+            if !format!("{integ:?}").eq_ignore_ascii_case(only) {
+                continue;
+            }
+        }
         let mut s = base.clone();
         s.resolution.dx = dx;
         s.time.integrator = integ;
         s.time.cfl = cfl;
+        if let Some(end) = args.end {
+            s.time.end = end;
+        }
         let cfl_shown = cfl.unwrap_or(match integ {
             Integrator::Rk4 => 1.0,
-            Integrator::Symplectic => 0.5,
+            Integrator::Symplectic | Integrator::Dual => 0.5,
         });
+        // Peer before (unless the previous case's "after" run is at this Δx).
+        let mut peer_times = Vec::new();
+        if let Some(p) = &peer {
+            match last_peer {
+                Some((d, t)) if d == dx => peer_times.push(t),
+                _ => match run_peer(p, dx) {
+                    Ok(t) => peer_times.push(t),
+                    Err(e) => eprintln!("peer: {e}"),
+                },
+            }
+        }
         let mut sim = Simulation::<DVec2>::new(s);
         let mut sink = FrontSink(Vec::new());
         let t0 = std::time::Instant::now();
@@ -85,11 +163,20 @@ fn sphinxsys(quick: bool) -> anyhow::Result<()> {
             let mut sinks: Vec<&mut dyn sph_core::FrameSink<DVec2>> = vec![&mut sink];
             sim.run(&mut sinks, &mut |_| {})
         };
+        if let Some(p) = &peer {
+            match run_peer(p, dx) {
+                Ok(t) => {
+                    peer_times.push(t);
+                    last_peer = Some((dx, t));
+                }
+                Err(e) => eprintln!("peer: {e}"),
+            }
+        }
         let summary = match summary {
             Ok(s) => s,
             Err(e) => {
                 println!(
-                    "| {dx} | {integ:?} | {cfl_shown} | {} | {} | diverged after {:.1} s wall: {e} | | |",
+                    "| {dx} | {integ:?} | {cfl_shown} | {} | {} | diverged after {:.1} s wall: {e} | | | |",
                     sim.fields.n_fluid,
                     sim.step,
                     t0.elapsed().as_secs_f64()
@@ -99,22 +186,22 @@ fn sphinxsys(quick: bool) -> anyhow::Result<()> {
         };
         let fronts: Vec<String> = SPHINXSYS_FRONT
             .iter()
-            .map(|&(t, _)| {
-                let k = sink
-                    .0
-                    .partition_point(|p| p.0 < t)
-                    .clamp(1, sink.0.len() - 1);
-                let (a, b) = (sink.0[k - 1], sink.0[k]);
-                format!("{:.2}", a.1 + (b.1 - a.1) * (t - a.0) / (b.0 - a.0))
-            })
+            .map(|&(t, _)| format!("{:.2}", front_at(&sink.0, t)))
             .collect();
-        let theirs = SPHINXSYS_WALL
-            .iter()
-            .find(|w| w.0 == dx)
-            .map(|w| w.1)
-            .unwrap_or(f64::NAN);
+        let (theirs, ratio) = if peer_times.is_empty() {
+            let w = SPHINXSYS_WALL
+                .iter()
+                .find(|w| w.0 == dx)
+                .map(|w| w.1)
+                .unwrap_or(f64::NAN);
+            (format!("{w} (recorded)"), String::new())
+        } else {
+            let mean = peer_times.iter().sum::<f64>() / peer_times.len() as f64;
+            let shown: Vec<String> = peer_times.iter().map(|t| format!("{t:.1}")).collect();
+            (shown.join(", "), format!("{:.2}", summary.wall / mean))
+        };
         println!(
-            "| {dx} | {integ:?} | {cfl_shown} | {} | {} | {:.1} | {theirs} | {} |",
+            "| {dx} | {integ:?} | {cfl_shown} | {} | {} | {:.1} | {theirs} | {ratio} | {} |",
             summary.fluid_particles,
             summary.steps,
             summary.wall,
@@ -122,6 +209,18 @@ fn sphinxsys(quick: bool) -> anyhow::Result<()> {
         );
     }
     Ok(())
+}
+
+/// The front (largest x) at time `t`, linear between the frames around it.
+pub fn front_at(frames: &[(f64, f64)], t: f64) -> f64 {
+    if frames.len() < 2 {
+        return frames.first().map(|f| f.1).unwrap_or(f64::NAN);
+    }
+    let k = frames
+        .partition_point(|p| p.0 < t)
+        .clamp(1, frames.len() - 1);
+    let (a, b) = (frames[k - 1], frames[k]);
+    a.1 + (b.1 - a.1) * (t - a.0) / (b.0 - a.0)
 }
 
 pub(crate) const DAM_2D: &str = sph_scene::shipped::DAM_BREAK_2D;
@@ -171,7 +270,7 @@ pub(crate) fn case_timed<V: Vector>(scene: Scene, steps: u64) -> (usize, f64, St
 /// Run the benchmark table.
 pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
     if args.sphinxsys {
-        return sphinxsys(args.quick);
+        return sphinxsys(args);
     }
     if let Some(spec) = &args.scaling_case {
         return crate::scaling::run_case(spec, args.steps);

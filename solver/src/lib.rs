@@ -17,6 +17,7 @@ pub mod bodies;
 pub mod cli;
 pub mod coupled;
 pub mod driver;
+pub mod dual;
 pub mod fields;
 pub mod free;
 pub mod geometry;

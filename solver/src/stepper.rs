@@ -77,6 +77,9 @@ pub fn for_scene<V: Vector>(scene: &Scene, ctx: &Ctx<V>, has_ghosts: bool) -> Bo
             post,
         });
     }
+    if scene.time.integrator == Integrator::Dual {
+        return Box::new(crate::dual::DualStepper::new(scene, ctx, has_ghosts));
+    }
     Box::new(SphStepper::new(scene, ctx, has_ghosts))
 }
 
@@ -116,6 +119,22 @@ fn check_state<V: Vector>(
     }
     timers.add(CHECKS, t0.elapsed());
     r
+}
+
+/// The end-of-step check of a stepper that does not replay a failed step:
+/// the published state finite and ρ > 0, else a report naming `stage`.
+pub(crate) fn check_end_of_step<V: Vector>(
+    f: &Fields<V>,
+    cx: &StepCtx<'_, V>,
+    stage: &'static str,
+) -> Result<(), RunError> {
+    check_arrays(f, END_OF_STEP, stage, cx)?;
+    let bad = crate::driver::first_where(&f.rho[..f.n_fluid], 5, |r| !(*r > 0.0));
+    if bad.is_empty() {
+        Ok(())
+    } else {
+        Err(RunError::non_finite(f, &bad, stage, cx.step, cx.time))
+    }
 }
 
 /// Run `stages` in order, timing each and, with `checked`, checking what it
@@ -260,7 +279,7 @@ impl<V: Vector> SphStepper<V> {
             integrator,
             cfl: scene.time.cfl.unwrap_or(match integrator {
                 Integrator::Rk4 => 1.0,
-                Integrator::Symplectic => 0.5,
+                Integrator::Symplectic | Integrator::Dual => 0.5,
             }),
             nu_eff: effective_viscosity(scene, V::DIM, scene.h(), scene.c0()),
             y0: (Vec::new(), Vec::new(), Vec::new()),
@@ -333,7 +352,8 @@ impl<V: Vector> SphStepper<V> {
     ) -> Result<(), RunError> {
         match self.integrator {
             Integrator::Rk4 => self.rk4(f, cx, timers)?,
-            Integrator::Symplectic => self.symplectic(f, cx, timers)?,
+            // The dual scheme has its own stepper ([`for_scene`]).
+            Integrator::Symplectic | Integrator::Dual => self.symplectic(f, cx, timers)?,
         }
         let end = cx.at(cx.time + cx.dt);
         run_stages(&self.pipeline.post, f, &end, timers, self.checked)

@@ -18,6 +18,13 @@ fn hydrostatic_pressure_error_below_one_percent_symplectic() {
     check(sph_solver::scene::Integrator::Symplectic);
 }
 
+/// The same bounds with dual time stepping (advection steps with acoustic
+/// sub-steps over frozen pairs and cached ghost weights).
+#[test]
+fn hydrostatic_pressure_error_below_one_percent_dual() {
+    check(sph_solver::scene::Integrator::Dual);
+}
+
 fn check(integrator: sph_solver::scene::Integrator) {
     let mut scene = common::load("hydrostatic_2d.toml");
     scene.time.integrator = integrator;

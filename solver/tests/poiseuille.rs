@@ -10,7 +10,20 @@ use glam::DVec2;
 /// operator and the no-slip ghost walls together.
 #[test]
 fn poiseuille_profile_within_one_percent() {
-    let scene = common::load("poiseuille_2d.toml");
+    check(None);
+}
+
+/// The same bound with dual time stepping.
+#[test]
+fn poiseuille_profile_within_one_percent_dual() {
+    check(Some(sph_solver::scene::Integrator::Dual));
+}
+
+fn check(integrator: Option<sph_solver::scene::Integrator>) {
+    let mut scene = common::load("poiseuille_2d.toml");
+    if let Some(i) = integrator {
+        scene.time.integrator = i;
+    }
     let (g, nu, d) = (0.8, 0.1, 1.0);
     let umax = g * d * d / (8.0 * nu);
     let dx = scene.resolution.dx;
@@ -35,7 +48,7 @@ fn poiseuille_profile_within_one_percent() {
             }
         }
         println!(
-            "t = {:.1}: worst layer |u − u_exact| / u_max = {:.3}%",
+            "{integrator:?} t = {:.1}: worst layer |u − u_exact| / u_max = {:.3}%",
             f.time,
             100.0 * w
         );

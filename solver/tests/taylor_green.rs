@@ -2,10 +2,14 @@
 //! KE(t) = KE(0) exp(−16π² t / Re).
 mod common;
 use glam::DVec2;
+use sph_solver::scene::Integrator;
 
-fn ke_ratio_at_1(dx: f64) -> f64 {
+fn ke_ratio_at_1(dx: f64, integrator: Option<Integrator>) -> f64 {
     let mut scene = common::load("taylor_green_2d.toml");
     scene.resolution.dx = dx;
+    if let Some(i) = integrator {
+        scene.time.integrator = i;
+    }
     let mut ke0 = None;
     let mut ke1 = 0.0;
     common::run_with::<DVec2, _>(scene, |f| {
@@ -23,13 +27,23 @@ fn ke_ratio_at_1(dx: f64) -> f64 {
 /// the error is not in the asymptotic range; it is not asserted.)
 #[test]
 fn taylor_green_energy_decay_matches_exact_law() {
+    check(None);
+}
+
+/// The same bounds with dual time stepping.
+#[test]
+fn taylor_green_energy_decay_matches_exact_law_dual() {
+    check(Some(Integrator::Dual));
+}
+
+fn check(integrator: Option<Integrator>) {
     let exact = (-16.0 * std::f64::consts::PI.powi(2) / 100.0).exp();
     let mut errs = Vec::new();
     for &dx in &[1.0 / 50.0, 1.0 / 100.0] {
-        let r = ke_ratio_at_1(dx);
+        let r = ke_ratio_at_1(dx, integrator);
         let e = (r - exact).abs() / exact;
         println!(
-            "dx = 1/{:.0}: KE(1)/KE(0) = {r:.5} (exact {exact:.5}), error {:.2}%",
+            "{integrator:?} dx = 1/{:.0}: KE(1)/KE(0) = {r:.5} (exact {exact:.5}), error {:.2}%",
             1.0 / dx,
             100.0 * e
         );

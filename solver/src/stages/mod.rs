@@ -44,7 +44,9 @@ pub use open_boundary::{add_open_boundary, Buffers, HoldBuffers, InjectDelete};
 pub use renormalise::{
     min_sym_eigenvalue, renormalise, Renormalise, NEAR_SURFACE_LAMBDA, RENORM_COND_MAX,
 };
-pub use shifting::{shift, Frozen, NoneFrozen, Shifting};
+pub use shifting::{
+    shift, shift_vectors, shift_vectors_over, Frozen, NeighbourWalk, NoneFrozen, Shifting,
+};
 pub use splitting::Split;
 pub use wall_friction::{wall_friction, WallFriction, WallLaw};
 pub use wall_guard::{wall_guard, WallGuard};

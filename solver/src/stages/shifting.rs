@@ -129,19 +129,62 @@ pub fn shift<V: Vector, const SURFACE: bool, M: Frozen<V>>(
     frozen: &M,
 ) {
     let n = f.n_fluid;
-    let (pos, vol, grid, flags, normal, lambda) =
-        (&f.pos, &f.vol, &f.grid, &f.flags, &f.normal, &f.lambda);
+    let mut out = Vec::new();
+    shift_vectors::<V, SURFACE, M>(f, ctx, (a, u_ref, dt), frozen, &mut out);
+    par_for_each((&mut f.pos[..n], &mut out[..]), |_, (x, d)| *x += *d);
+}
+
+/// The displacements δr_i of [`shift`] for a step of `dt` (coefficients
+/// `(A, U, Δt)`), into `out` (one per fluid particle), without moving any
+/// particle: the dual scheme applies them once per acoustic sub-step.
+pub fn shift_vectors<V: Vector, const SURFACE: bool, M: Frozen<V>>(
+    f: &Fields<V>,
+    ctx: &Ctx<V>,
+    coeffs: (f64, f64, f64),
+    frozen: &M,
+    out: &mut Vec<V>,
+) {
+    shift_vectors_over::<V, SURFACE, M, _>(f, &f.grid, ctx, coeffs, frozen, out);
+}
+
+/// Who a particle's neighbours are, for [`shift_vectors_over`]: the Verlet
+/// list, or the dual scheme's pair list of the advection step.
+pub trait NeighbourWalk<V: Vector>: Sync {
+    /// Call `f(j, x_i − x_j, r²)` for every neighbour `j ≠ i` within the
+    /// kernel support at the positions `pos`.
+    fn walk<F: FnMut(usize, V, f64)>(&self, pos: &[V], i: usize, f: F);
+}
+
+impl<V: Vector> NeighbourWalk<V> for sph_core::VerletList<V> {
+    #[inline]
+    fn walk<F: FnMut(usize, V, f64)>(&self, pos: &[V], i: usize, f: F) {
+        self.for_each_neighbor(pos, i, f)
+    }
+}
+
+/// [`shift_vectors`] over the neighbours `walk` names.
+pub fn shift_vectors_over<V: Vector, const SURFACE: bool, M: Frozen<V>, G: NeighbourWalk<V>>(
+    f: &Fields<V>,
+    grid: &G,
+    ctx: &Ctx<V>,
+    (a, u_ref, dt): (f64, f64, f64),
+    frozen: &M,
+    out: &mut Vec<V>,
+) {
+    let n = f.n_fluid;
+    let (pos, vol, flags, normal, lambda) = (&f.pos, &f.vol, &f.flags, &f.normal, &f.lambda);
     let kernel = &ctx.kernel;
     let wdx = kernel.w(ctx.dx);
     let h = kernel.h;
     let cap = 0.1 * ctx.dx;
-    let mut out = vec![V::ZERO; n];
+    out.clear();
+    out.resize(n, V::ZERO);
     par_for_each(&mut out[..], |i, o| {
         if frozen.frozen(pos[i]) {
             return;
         }
         let mut gc = V::ZERO;
-        grid.for_each_neighbor(pos, i, |j, xij, r2| {
+        grid.walk(pos, i, |j, xij, r2| {
             let r = r2.sqrt();
             let q = kernel.w(r) / wdx;
             let q2 = q * q;
@@ -164,5 +207,4 @@ pub fn shift<V: Vector, const SURFACE: bool, M: Frozen<V>>(
         }
         *o = dr;
     });
-    par_for_each((&mut f.pos[..n], &mut out[..]), |_, (x, d)| *x += *d);
 }

@@ -1,0 +1,671 @@
+//! Dual time stepping (`[time] integrator = "dual"`), as SPHinXsys does it
+//! (Zhang, Rezavand & Hu 2021): one advection step of
+//! Δt = 0.25 h / max(max|u|, U) does the expensive, slowly varying work once —
+//! the neighbour list, a pair list with each pair's kernel gradient, the
+//! renormalisation matrices (and λ, normals), the ghosts' MLS weights, and
+//! after the step free-surface detection, shifting and the wall guard — and
+//! k acoustic sub-steps of δt = Δt / k ≤ cfl · h / (c0 + max|u|) (and the
+//! viscous and body-force limits) advance density, pressure, velocity and
+//! position over the frozen pairs.
+//!
+//! One acoustic sub-step (the kick–drift split of SPHinXsys' "1st/2nd half"):
+//! ρ += ½δt D; p, ΔV from ρ; x += ½δt u; ghost p and u re-interpolated with
+//! the cached weights; a = −(1/ρ_i) Σ (p_i + p_j) ∇W ΔV_j + viscosity + g, and
+//! the renormalised ⟨∇ρ⟩ with the frozen L; u += δt a; x += ½δt u; ghost u
+//! re-interpolated; D = δ-SPH continuity (with the δ-term); ρ += ½δt D.
+//! Each sub-step walks the pair list twice (momentum, then continuity), the
+//! cost of one full derivative evaluation, against two evaluations per
+//! symplectic step of cfl 0.5.
+//!
+//! Every sum runs over one particle's pairs in the Verlet list's fixed order:
+//! bitwise identical for any thread count.
+
+use crate::driver::{par_for_each, par_max2};
+use crate::fields::{Ctx, Fields};
+use crate::scene::{Scene, WallCondition};
+use crate::sim::RunError;
+use crate::stages::{
+    effective_viscosity, renormalise, InteractCoeffs, Pipeline, Stage, StepCtx, RENORM_COND_MAX,
+};
+use crate::stepper::{run_stages, Stepper, CHECKS, INTEGRATION};
+use crate::timers::StageTimers;
+use sph_core::{Matrix, Vector};
+use std::time::Instant;
+
+/// Advection Courant number: Δt_adv = 0.25 h / max(max|u|, U) (SPHinXsys'
+/// value).
+pub const ADVECTION_CFL: f64 = 0.25;
+
+/// Timer names of the dual scheme's own passes.
+pub const PAIRS: &str = "pair list (W, ∇W)";
+/// Timer of the acoustic momentum pass.
+pub const MOMENTUM: &str = "acoustic momentum";
+/// Timer of the acoustic continuity pass.
+pub const CONTINUITY: &str = "acoustic continuity";
+/// Timer of the ghost MLS weights.
+pub const GHOST_WEIGHTS: &str = "ghost MLS weights";
+/// Timer of the ghost re-interpolation.
+pub const GHOST_VALUES: &str = "ghost particles";
+/// Timer of the renormalisation.
+pub const RENORM: &str = "renormalisation";
+/// Timer of the neighbour search.
+pub const NEIGHBOURS: &str = "neighbour search";
+/// Timer of the equation of state.
+pub const EOS: &str = "equation of state";
+/// Timer of the free-surface detection.
+pub const FREE_SURFACE: &str = "free-surface detection";
+/// Timer of the shifting displacements.
+pub const SHIFTING: &str = "particle shifting";
+
+/// Rows of compressed data: row `r` is `start[r]..start[r + 1]`.
+#[derive(Debug, Default)]
+struct Rows<T> {
+    start: Vec<u32>,
+    data: Vec<T>,
+}
+
+impl<T: Copy + Default + Send + Sync> Rows<T> {
+    /// Rebuild with `count(r)` entries per row, filled by `fill(r, row)`.
+    fn build(
+        &mut self,
+        rows: usize,
+        count: impl Fn(usize) -> u32 + Sync,
+        fill: impl Fn(usize, &mut [T]) + Sync,
+    ) {
+        let mut counts = vec![0u32; rows];
+        par_for_each(&mut counts[..], |r, c| *c = count(r));
+        self.start.clear();
+        self.start.push(0);
+        let mut acc = 0u32;
+        for c in &counts {
+            acc += c;
+            self.start.push(acc);
+        }
+        self.data.clear();
+        self.data.resize(acc as usize, T::default());
+        let mut slices: Vec<&mut [T]> = Vec::with_capacity(rows);
+        let mut rest: &mut [T] = &mut self.data;
+        for c in &counts {
+            let (a, b) = rest.split_at_mut(*c as usize);
+            slices.push(a);
+            rest = b;
+        }
+        par_for_each(&mut slices[..], |r, s| fill(r, s));
+    }
+
+    #[inline]
+    fn row(&self, r: usize) -> &[T] {
+        &self.data[self.start[r] as usize..self.start[r + 1] as usize]
+    }
+}
+
+/// One fluid particle's neighbour j (fluid or ghost) as it was at the start of
+/// the advection step: x_ij and W'(r)/r, so ∇_i W_ij = x_ij · fw.
+#[derive(Clone, Copy, Debug, Default)]
+struct Pair<V> {
+    j: u32,
+    fw: f64,
+    xij: V,
+}
+
+/// The pair list as a neighbour walk at the current positions (the pairs of
+/// the advection step, distances recomputed, those beyond the support
+/// dropped).
+struct PairWalk<'a, V: Vector> {
+    pairs: &'a Rows<Pair<V>>,
+    periodic: sph_core::Periodicity,
+    radius2: f64,
+}
+
+impl<V: Vector> crate::stages::NeighbourWalk<V> for PairWalk<'_, V> {
+    #[inline]
+    fn walk<F: FnMut(usize, V, f64)>(&self, pos: &[V], i: usize, mut f: F) {
+        let xi = pos[i];
+        let periodic = !self.periodic.is_none();
+        for e in self.pairs.row(i) {
+            let j = e.j as usize;
+            let d = if periodic {
+                self.periodic.diff(xi, pos[j])
+            } else {
+                xi - pos[j]
+            };
+            let r2 = d.length_squared();
+            if r2 < self.radius2 {
+                f(j, d, r2);
+            }
+        }
+    }
+}
+
+/// One fluid particle's MLS weight at a ghost's mirror point: the limited
+/// linear fit is value_m = Σ α_j value_j (then limited to the sampled range).
+#[derive(Clone, Copy, Debug, Default)]
+struct GhostWeight {
+    j: u32,
+    alpha: f64,
+}
+
+/// Set on `j` of a ghost's last weight when its fit is the limited linear
+/// one (else Shepard); a ghost with no fluid in range has no weights and
+/// gets p = 0, u = 0.
+const LINEAR: u32 = 1 << 31;
+
+/// The dual-time-stepping stepper.
+#[derive(Debug)]
+pub struct DualStepper<V: Vector> {
+    /// The post-step corrections (free surface, shifting, wall guard).
+    post: Vec<Box<dyn Stage<V>>>,
+    pipeline_names: Vec<&'static str>,
+    cfl: f64,
+    nu_eff: f64,
+    u_ref: f64,
+    coeffs: InteractCoeffs,
+    delta: bool,
+    visc: bool,
+    gravity: bool,
+    renorm: Option<bool>,
+    /// Free-surface thresholds (λ_surface, λ_interior), when detected.
+    free_surface: Option<(f64, f64)>,
+    /// Shifting coefficient A, when the scene shifts.
+    shifting: Option<f64>,
+    /// This advection step's shift per acoustic sub-step.
+    shift: Vec<V>,
+    pairs: Rows<Pair<V>>,
+    ghost_w: Rows<GhostWeight>,
+}
+
+impl<V: Vector> DualStepper<V> {
+    /// The stepper of a scene that names `integrator = "dual"` (validated:
+    /// no bodies, open boundaries, splitting or wall friction).
+    pub fn new(scene: &Scene, ctx: &Ctx<V>, has_ghosts: bool) -> Self {
+        let pipeline = Pipeline::assemble(scene, ctx, has_ghosts);
+        let e = &scene.effects;
+        let (h, c0) = (scene.h(), scene.c0());
+        let nu_eff = effective_viscosity(scene, V::DIM, h, c0);
+        // Shifting needs the free-surface flags and normals: Marrone's
+        // defaults (as `Pipeline::assemble`).
+        let fs = e
+            .free_surface
+            .as_ref()
+            .map(|f| (f.lambda_surface, f.lambda_interior))
+            .or(e.shifting.as_ref().map(|_| (0.2, 0.75)));
+        let mut names = vec![NEIGHBOURS, EOS];
+        if has_ghosts {
+            names.extend([GHOST_WEIGHTS, GHOST_VALUES]);
+        }
+        let renorm = (e.density_diffusion.is_some() || fs.is_some()).then_some(fs.is_some());
+        if renorm.is_some() {
+            names.push(RENORM);
+        }
+        if fs.is_some() {
+            names.push(FREE_SURFACE);
+        }
+        names.push(PAIRS);
+        if e.shifting.is_some() {
+            names.push(SHIFTING);
+        }
+        names.extend([MOMENTUM, CONTINUITY]);
+        // Free surface and shifting run at the start of the advection step
+        // (above); the wall guard stays after it.
+        let post: Vec<Box<dyn Stage<V>>> = pipeline
+            .post
+            .into_iter()
+            .filter(|s| s.name() != FREE_SURFACE && s.name() != SHIFTING)
+            .collect();
+        names.extend(post.iter().map(|s| s.name()));
+        DualStepper {
+            post,
+            free_surface: fs,
+            shifting: e.shifting.as_ref().map(|s| s.coefficient),
+            shift: Vec::new(),
+            pipeline_names: names,
+            cfl: scene.time.cfl.unwrap_or(0.5),
+            nu_eff,
+            u_ref: scene.reference_velocity(),
+            coeffs: InteractCoeffs {
+                delta_h_c0: e.density_diffusion.as_ref().map(|d| d.delta).unwrap_or(0.0) * h * c0,
+                visc: 2.0 * ctx.rho0 * nu_eff,
+            },
+            delta: e.density_diffusion.is_some(),
+            visc: e.viscosity.is_some() || e.artificial_viscosity.is_some(),
+            gravity: e.gravity.is_some(),
+            renorm,
+            pairs: Rows::default(),
+            ghost_w: Rows::default(),
+        }
+    }
+
+    /// The acoustic sub-step bound: cfl · h / (c0 + max|u|), 0.125 h²/ν_eff
+    /// and 0.25 √(h / max|a|).
+    fn acoustic_dt(&self, f: &Fields<V>, ctx: &Ctx<V>) -> f64 {
+        let n = f.n_fluid;
+        let h = ctx.kernel.h;
+        let (vel, deriv) = (&f.vel[..n], &f.deriv[..n]);
+        let (umax2, amax2) = par_max2(n, |i| {
+            (vel[i].length_squared(), deriv[i].acc.length_squared())
+        });
+        let mut dt = self.cfl * h / (ctx.c0 + umax2.sqrt());
+        if self.nu_eff > 0.0 {
+            dt = dt.min(0.125 * h * h / self.nu_eff);
+        }
+        if amax2 > 0.0 {
+            dt = dt.min(0.25 * (h / amax2.sqrt()).sqrt());
+        }
+        dt
+    }
+
+    /// The pair list of the fluid particles at the current positions.
+    fn build_pairs(&mut self, f: &Fields<V>, ctx: &Ctx<V>) {
+        let (pos, grid) = (&f.pos, &f.grid);
+        let kernel = &ctx.kernel;
+        self.pairs.build(
+            f.n_fluid,
+            |i| {
+                let mut k = 0;
+                grid.for_each_neighbor(pos, i, |_, _, _| k += 1);
+                k
+            },
+            |i, row| {
+                let mut k = 0;
+                grid.for_each_neighbor(pos, i, |j, xij, r2| {
+                    row[k] = Pair {
+                        j: j as u32,
+                        fw: kernel.dw_over_r(r2.sqrt()),
+                        xij,
+                    };
+                    k += 1;
+                });
+            },
+        );
+    }
+
+    /// The ghosts' MLS weights at their mirror points (the fit of
+    /// [`crate::stages::mirror_ghosts`] for fixed walls, written as weights
+    /// on the fluid values so the sub-steps only re-interpolate).
+    fn build_ghost_weights(&mut self, f: &mut Fields<V>, ctx: &Ctx<V>) {
+        let n = f.n_fluid;
+        f.fluid_grid.rebuild(&f.pos[..n]);
+        let (pos, grid, ghosts, vol) = (&f.pos[..n], &f.fluid_grid, &f.ghosts, &f.vol[..n]);
+        let kernel = &ctx.interp_kernel;
+        let r2max = kernel.support2();
+        let ng = ghosts.len();
+        self.ghost_w.build(
+            ng,
+            |g| {
+                let mut k = 0;
+                grid.for_each_near(pos, ghosts[g].mirror, |_, _, r2| {
+                    if r2 < r2max {
+                        k += 1;
+                    }
+                });
+                k
+            },
+            |g, row| {
+                let m = ghosts[g].mirror;
+                let (mut sw, mut sd, mut sdd) = (0.0, V::ZERO, V::Matrix::ZERO);
+                let mut k = 0;
+                grid.for_each_near(pos, m, |j, dmj, r2| {
+                    if r2 >= r2max {
+                        return;
+                    }
+                    let w = kernel.w(r2.sqrt()) * vol[j];
+                    let d = -dmj;
+                    sw += w;
+                    sd += d * w;
+                    sdd += d.outer(d) * w;
+                    row[k] = GhostWeight {
+                        j: j as u32,
+                        alpha: w,
+                    };
+                    k += 1;
+                });
+                if sw <= 0.0 {
+                    return;
+                }
+                let inv = 1.0 / sw;
+                let xb = sd * inv;
+                let cov = sdd * inv - xb.outer(xb);
+                if cov.condition_estimate() < RENORM_COND_MAX {
+                    // value_m = value_b − ∇value · x̄ with the weighted
+                    // least-squares gradient: α_j = w_j/Σw (1 − (d_j − x̄)·C⁻¹x̄).
+                    let cx = cov.inverse().mul_vec(xb);
+                    for e in row.iter_mut() {
+                        let d = pos[e.j as usize] - m;
+                        e.alpha *= inv * (1.0 - (d - xb).dot(cx));
+                    }
+                    // Marks the row as a limited linear fit (see `ghost_values`).
+                    if let Some(e) = row.last_mut() {
+                        e.j |= LINEAR;
+                    }
+                } else {
+                    for e in row.iter_mut() {
+                        e.alpha *= inv;
+                    }
+                }
+            },
+        );
+    }
+
+    /// Ghost pressure, density, velocity and volume from the cached weights
+    /// (with `pressure`; else the velocity only).
+    fn ghost_values(&self, f: &mut Fields<V>, ctx: &Ctx<V>, pressure: bool) {
+        let n = f.n_fluid;
+        if f.ghosts.is_empty() {
+            return;
+        }
+        let (vel, vel_g) = f.vel.split_at_mut(n);
+        let (p, p_g) = f.pressure.split_at_mut(n);
+        let (vel, p) = (&*vel, &*p);
+        let rho_g = &mut f.rho[n..];
+        let vol_g = &mut f.vol[n..];
+        let ghosts = &f.ghosts;
+        let w = &self.ghost_w;
+        let c2 = ctx.c0 * ctx.c0;
+        let g = if self.gravity { ctx.gravity } else { V::ZERO };
+        par_for_each(
+            (p_g, rho_g, vel_g, vol_g),
+            |k, (p_out, rho_out, u_out, vol_out)| {
+                let row = w.row(k);
+                let spec = &ghosts[k];
+                let Some(last) = row.last() else {
+                    if pressure {
+                        *p_out = 0.0;
+                        *rho_out = ctx.rho0;
+                        *vol_out = ctx.ghost_vol;
+                    }
+                    *u_out = V::ZERO;
+                    return;
+                };
+                let linear = last.j & (LINEAR) != 0;
+                let (mut pm, mut um) = (0.0, V::ZERO);
+                let (mut pmin, mut pmax, mut umax2) = (f64::INFINITY, f64::NEG_INFINITY, 0.0f64);
+                for e in row {
+                    let j = (e.j & !(LINEAR)) as usize;
+                    if pressure {
+                        pm += e.alpha * p[j];
+                        pmin = pmin.min(p[j]);
+                        pmax = pmax.max(p[j]);
+                    }
+                    um += vel[j] * e.alpha;
+                    umax2 = umax2.max(vel[j].length_squared());
+                }
+                if linear {
+                    if pressure {
+                        pm = pm.clamp(pmin, pmax);
+                    }
+                    let ul2 = um.length_squared();
+                    if ul2 > umax2 {
+                        um = um * (umax2 / ul2).sqrt();
+                    }
+                }
+                if pressure {
+                    let pg = pm + ctx.rho0 * g.dot(spec.pos - spec.mirror);
+                    *p_out = pg;
+                    *rho_out = ctx.rho0 + pg / c2;
+                    *vol_out = ctx.ghost_vol;
+                }
+                *u_out = match spec.wall {
+                    WallCondition::FreeSlip => um - spec.normal * (2.0 * um.dot(spec.normal)),
+                    WallCondition::NoSlip => -um,
+                };
+            },
+        );
+    }
+
+    /// The momentum pass: acceleration and, with `DELTA`, the renormalised
+    /// density gradient with the frozen L.
+    fn momentum<const DELTA: bool, const VISC: bool>(&self, f: &mut Fields<V>, ctx: &Ctx<V>) {
+        let n = f.n_fluid;
+        let (vel, rho, p, vol, renorm) = (&f.vel, &f.rho, &f.pressure, &f.vol, &f.renorm);
+        let pairs = &self.pairs;
+        let g = if self.gravity { ctx.gravity } else { V::ZERO };
+        let visc = self.coeffs.visc;
+        par_for_each(
+            (&mut f.deriv[..n], &mut f.grad_rho[..n]),
+            |i, (d, gr_out)| {
+                let (ui, rhoi, pi) = (vel[i], rho[i], p[i]);
+                let (mut fp, mut fv, mut gr) = (V::ZERO, V::ZERO, V::ZERO);
+                for e in pairs.row(i) {
+                    let j = e.j as usize;
+                    let gw = e.xij * e.fw;
+                    let vj = vol[j];
+                    fp += gw * ((pi + p[j]) * vj);
+                    if VISC {
+                        fv += (ui - vel[j]) * (e.fw * vj);
+                    }
+                    if DELTA {
+                        gr += gw * ((rho[j] - rhoi) * vj);
+                    }
+                }
+                let inv_rho = 1.0 / rhoi;
+                let mut acc = fp * (-inv_rho) + g;
+                if VISC {
+                    acc += fv * (visc * inv_rho);
+                }
+                d.acc = acc;
+                if DELTA {
+                    *gr_out = renorm[i].transpose().mul_vec(gr);
+                }
+            },
+        );
+    }
+
+    /// The continuity pass with the optional δ-term: dρ/dt into `deriv.drho`.
+    fn continuity<const DELTA: bool>(&self, f: &mut Fields<V>) {
+        let n = f.n_fluid;
+        let (vel, rho, vol, grad_rho) = (&f.vel, &f.rho, &f.vol, &f.grad_rho);
+        let pairs = &self.pairs;
+        let dhc0 = self.coeffs.delta_h_c0;
+        par_for_each(&mut f.deriv[..n], |i, d| {
+            let (ui, rhoi) = (vel[i], rho[i]);
+            let gri = if DELTA { grad_rho[i] } else { V::ZERO };
+            let (mut div, mut diff) = (0.0, 0.0);
+            for e in pairs.row(i) {
+                let j = e.j as usize;
+                let vj = vol[j];
+                div += (ui - vel[j]).dot(e.xij * e.fw) * vj;
+                if DELTA {
+                    let grj = if j < n { grad_rho[j] } else { gri };
+                    let psi = 2.0 * (rho[j] - rhoi) + (gri + grj).dot(e.xij);
+                    diff -= psi * e.fw * vj;
+                }
+            }
+            let mut drho = rhoi * div;
+            if DELTA {
+                drho += dhc0 * diff;
+            }
+            d.drho = drho;
+        });
+    }
+
+    fn run_momentum(&self, f: &mut Fields<V>, ctx: &Ctx<V>) {
+        match (self.delta, self.visc) {
+            (true, true) => self.momentum::<true, true>(f, ctx),
+            (true, false) => self.momentum::<true, false>(f, ctx),
+            (false, true) => self.momentum::<false, true>(f, ctx),
+            (false, false) => self.momentum::<false, false>(f, ctx),
+        }
+    }
+
+    fn run_continuity(&self, f: &mut Fields<V>) {
+        if self.delta {
+            self.continuity::<true>(f)
+        } else {
+            self.continuity::<false>(f)
+        }
+    }
+
+    /// One advection step of `cx.dt` with its acoustic sub-steps.
+    fn advance(
+        &mut self,
+        f: &mut Fields<V>,
+        cx: &StepCtx<'_, V>,
+        timers: &mut StageTimers,
+    ) -> Result<(), RunError> {
+        let ctx = cx.consts;
+        let n = f.n_fluid;
+        let has_ghosts = !f.ghosts.is_empty();
+        let t0 = Instant::now();
+        f.grid.update(&f.pos);
+        timers.add(NEIGHBOURS, t0.elapsed());
+        let t0 = Instant::now();
+        crate::stages::equation_of_state(f, ctx);
+        timers.add(EOS, t0.elapsed());
+        if has_ghosts {
+            let t0 = Instant::now();
+            self.build_ghost_weights(f, ctx);
+            timers.add(GHOST_WEIGHTS, t0.elapsed());
+            let t0 = Instant::now();
+            self.ghost_values(f, ctx, true);
+            timers.add(GHOST_VALUES, t0.elapsed());
+        }
+        if let Some(fs) = self.renorm {
+            let t0 = Instant::now();
+            if fs {
+                renormalise::<V, true>(f, ctx);
+            } else {
+                renormalise::<V, false>(f, ctx);
+            }
+            timers.add(RENORM, t0.elapsed());
+        }
+        if let Some((ls, li)) = self.free_surface {
+            let t0 = Instant::now();
+            crate::stages::free_surface(f, ctx, ls, li);
+            timers.add(FREE_SURFACE, t0.elapsed());
+        }
+        let t0 = Instant::now();
+        self.build_pairs(f, ctx);
+        timers.add(PAIRS, t0.elapsed());
+
+        let dt_ac = self.acoustic_dt(f, ctx);
+        let k = (cx.dt / dt_ac).ceil().max(1.0) as usize;
+        let dt = cx.dt / k as f64;
+        let half = 0.5 * dt;
+        // Shifting in every sub-step, δr = −A h U δt ∇C capped at 0.1 Δx per
+        // sub-step as in the single-step schemes, with ∇C over the pair list
+        // at the current positions (flags and normals of the advection step).
+        // Shifting is an explicit diffusion of diffusivity A h U: once per
+        // advection step with Δt its number A h U Δt / h² = 0.25 A = 1
+        // overshoots (the dam-break front fell to 4.55 against 4.66 at
+        // t = 2.05); once per advection step with δt it is 1/k of the rate
+        // (fronts right, but Taylor–Green's KE(1) error rose from 1.2% to 24%
+        // at 1/100); the same vector applied k times is not self-limiting
+        // (front 3.81).
+        let shifting = self.shifting.is_some();
+        for _ in 0..k {
+            if let (Some(a), true) = (self.shifting, shifting) {
+                let t0 = Instant::now();
+                let walk = PairWalk {
+                    pairs: &self.pairs,
+                    periodic: ctx.periodic,
+                    radius2: ctx.kernel.support2(),
+                };
+                crate::stages::shift_vectors_over::<V, true, crate::stages::NoneFrozen, _>(
+                    f,
+                    &walk,
+                    ctx,
+                    (a, self.u_ref, dt),
+                    &crate::stages::NoneFrozen,
+                    &mut self.shift,
+                );
+                let sh = &self.shift;
+                par_for_each(&mut f.pos[..n], |i, x| *x += sh[i]);
+                timers.add(SHIFTING, t0.elapsed());
+            }
+            // First half: density, pressure, half drift, kick.
+            let t0 = Instant::now();
+            {
+                let (deriv, vel) = (&f.deriv, &f.vel[..n]);
+                par_for_each((&mut f.rho[..n], &mut f.pos[..n]), |i, (r, x)| {
+                    *r += deriv[i].drho * half;
+                    *x += vel[i] * half;
+                });
+            }
+            timers.add(INTEGRATION, t0.elapsed());
+            let t0 = Instant::now();
+            crate::stages::equation_of_state(f, ctx);
+            timers.add(EOS, t0.elapsed());
+            if has_ghosts {
+                let t0 = Instant::now();
+                self.ghost_values(f, ctx, true);
+                timers.add(GHOST_VALUES, t0.elapsed());
+            }
+            let t0 = Instant::now();
+            self.run_momentum(f, ctx);
+            timers.add(MOMENTUM, t0.elapsed());
+            // Second half: kick, half drift, continuity, density.
+            let t0 = Instant::now();
+            {
+                let deriv = &f.deriv;
+                par_for_each((&mut f.vel[..n], &mut f.pos[..n]), |i, (u, x)| {
+                    *u += deriv[i].acc * dt;
+                    *x += *u * half;
+                });
+            }
+            timers.add(INTEGRATION, t0.elapsed());
+            if has_ghosts {
+                let t0 = Instant::now();
+                self.ghost_values(f, ctx, false);
+                timers.add(GHOST_VALUES, t0.elapsed());
+            }
+            let t0 = Instant::now();
+            self.run_continuity(f);
+            timers.add(CONTINUITY, t0.elapsed());
+            let t0 = Instant::now();
+            {
+                let deriv = &f.deriv;
+                par_for_each(&mut f.rho[..n], |i, r| *r += deriv[i].drho * half);
+            }
+            timers.add(INTEGRATION, t0.elapsed());
+        }
+        let t0 = Instant::now();
+        f.wrap_fluid(&ctx.periodic);
+        timers.add(INTEGRATION, t0.elapsed());
+        let end = cx.at(cx.time + cx.dt);
+        run_stages(&self.post, f, &end, timers, false)
+    }
+}
+
+impl<V: Vector> Stepper<V> for DualStepper<V> {
+    fn particle_counts(&self) -> crate::stages::ParticleCounts {
+        crate::stages::ParticleCounts::of(&self.post)
+    }
+    fn stage_names(&self) -> Vec<&'static str> {
+        self.pipeline_names.clone()
+    }
+    fn timer_names(&self) -> Vec<&'static str> {
+        let mut names = self.pipeline_names.clone();
+        names.extend([INTEGRATION, "reorder", CHECKS]);
+        names
+    }
+    /// The advection step: 0.25 h / max(max|u|, U), never shorter than one
+    /// acoustic sub-step.
+    fn next_dt(&self, f: &Fields<V>, ctx: &Ctx<V>) -> f64 {
+        let n = f.n_fluid;
+        let vel = &f.vel[..n];
+        let (umax2, _) = par_max2(n, |i| (vel[i].length_squared(), 0.0));
+        let u = umax2.sqrt().max(self.u_ref);
+        let adv = if u > 0.0 {
+            ADVECTION_CFL * ctx.kernel.h / u
+        } else {
+            f64::INFINITY
+        };
+        adv.max(self.acoustic_dt(f, ctx))
+    }
+    fn step(
+        &mut self,
+        f: &mut Fields<V>,
+        cx: &StepCtx<'_, V>,
+        timers: &mut StageTimers,
+    ) -> Result<(), RunError> {
+        self.advance(f, cx, timers)?;
+        let t0 = Instant::now();
+        let end = cx.at(cx.time + cx.dt);
+        let r = crate::stepper::check_end_of_step(f, &end, "dual time step (acoustic sub-steps)");
+        timers.add(CHECKS, t0.elapsed());
+        r
+    }
+    fn reorders(&self) -> bool {
+        true
+    }
+}
