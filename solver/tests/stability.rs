@@ -6,9 +6,22 @@ use glam::{DVec2, DVec3};
 /// every neighbour sum runs on one thread in the grid's fixed order.
 #[test]
 fn one_and_two_threads_give_bitwise_identical_states() {
+    parity(None);
+}
+
+/// The same with dual time stepping (pair list, cached ghost weights).
+#[test]
+fn one_and_two_threads_give_bitwise_identical_states_dual() {
+    parity(Some(sph_solver::scene::Integrator::Dual));
+}
+
+fn parity(integrator: Option<sph_solver::scene::Integrator>) {
     let run = |threads: usize| {
         common::on_threads(threads, || {
             let mut scene = common::load("dam_break_2d.toml");
+            if let Some(i) = integrator {
+                scene.time.integrator = i;
+            }
             scene.resolution.dx = 0.05;
             scene.time.end = 0.1;
             let sim = common::run_with::<DVec2, _>(scene, |_| {});

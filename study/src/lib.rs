@@ -187,9 +187,10 @@ const DAM: &str = sph_scene::shipped::DAM_BREAK_2D;
 const DOUBLE_GYRE: &str = sph_scene::shipped::DOUBLE_GYRE_2D;
 const DEFAULT_SCENE: &str = sph_scene::shipped::DEFAULT;
 
-const INTEGRATORS: [(Integrator, &str); 2] = [
+const INTEGRATORS: [(Integrator, &str); 3] = [
     (Integrator::Rk4, "rk4"),
     (Integrator::Symplectic, "symplectic"),
+    (Integrator::Dual, "dual"),
 ];
 const H_RATIOS: [f64; 2] = [2.0, 1.3];
 
@@ -300,7 +301,7 @@ fn dam_sweep(quick: bool, rep: &mut StudyReport) -> anyhow::Result<()> {
     rep.notes.push(format!(
         "dam-break: 2D dam break (L = 1 m) to T = t sqrt(2g/L) = {t_max}; error = mean |Z_sph - Z_exp| / Z_exp over the {} Koshizuka & Oka (1996) points with T <= {t_max} (signed: mean of (Z_sph - Z_exp)/Z_exp); Δx = {dxs:?} m{}",
         data.len(),
-        if quick { "; --quick: rk4 h/dx=2 and symplectic h/dx=1.3 only" } else { "" }
+        if quick { "; --quick: rk4 h/dx=2, symplectic and dual h/dx=1.3 only" } else { "" }
     ));
     rep.notes.push(format!(
         "dam-break-self: the same runs against the finest run ({} m) of the same integrator and h/Δx: mean |Z - Z_finest| / Z_finest over T = 0.4, 0.5, ..., {t_max} (self-convergence: what the scheme converges to, which leads the experiment; see dam-break)",
@@ -308,7 +309,7 @@ fn dam_sweep(quick: bool, rep: &mut StudyReport) -> anyhow::Result<()> {
     ));
     for (integ, iname) in INTEGRATORS {
         for hr in H_RATIOS {
-            // --quick: two of the four families (rk4 h/dx=2, symplectic h/dx=1.3).
+            // --quick: rk4 h/dx=2, symplectic and dual h/dx=1.3.
             if quick && (integ == Integrator::Rk4) != (hr == 2.0) {
                 continue;
             }
