@@ -2,13 +2,14 @@
 //! (Zhang, Rezavand & Hu 2021): one advection step of
 //! Δt = 0.25 h / max(max|u|, U) does the expensive, slowly varying work once —
 //! the neighbour list, a pair list with each pair's kernel gradient, the
-//! renormalisation matrices (and λ, normals), the ghosts' MLS weights, and
-//! after the step free-surface detection, shifting and the wall guard — and
+//! renormalisation matrices (and λ, normals), the ghosts' MLS weights and
+//! free-surface detection, and after the step the wall guard — and
 //! k acoustic sub-steps of δt = Δt / k ≤ cfl · h / (c0 + max|u|) (and the
 //! viscous and body-force limits) advance density, pressure, velocity and
 //! position over the frozen pairs.
 //!
-//! One acoustic sub-step (the kick–drift split of SPHinXsys' "1st/2nd half"):
+//! One acoustic sub-step (the kick–drift split of SPHinXsys' "1st/2nd half"),
+//! after the shift of the single-step schemes for δt (∇C over the pairs):
 //! ρ += ½δt D; p, ΔV from ρ; x += ½δt u; ghost p and u re-interpolated with
 //! the cached weights; a = −(1/ρ_i) Σ (p_i + p_j) ∇W ΔV_j + viscosity + g, and
 //! the renormalised ⟨∇ρ⟩ with the frozen L; u += δt a; x += ½δt u; ghost u
@@ -376,11 +377,11 @@ impl<V: Vector> DualStepper<V> {
                     *u_out = V::ZERO;
                     return;
                 };
-                let linear = last.j & (LINEAR) != 0;
+                let linear = last.j & LINEAR != 0;
                 let (mut pm, mut um) = (0.0, V::ZERO);
                 let (mut pmin, mut pmax, mut umax2) = (f64::INFINITY, f64::NEG_INFINITY, 0.0f64);
                 for e in row {
-                    let j = (e.j & !(LINEAR)) as usize;
+                    let j = (e.j & !LINEAR) as usize;
                     if pressure {
                         pm += e.alpha * p[j];
                         pmin = pmin.min(p[j]);
