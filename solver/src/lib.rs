@@ -18,6 +18,7 @@ pub mod cli;
 pub mod coupled;
 pub mod coupled3;
 pub mod driver;
+pub mod dual;
 pub mod fields;
 pub mod free;
 pub mod free3;
