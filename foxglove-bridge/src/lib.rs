@@ -31,7 +31,7 @@ use foxglove::{Context, PartialMetadata, RawChannel, Schema};
 use recorder::foxglove::{point_cloud_descriptor_set, point_cloud_prefix, POINT_CLOUD_SCHEMA};
 use recorder::{TOPIC_FTLE_BACKWARD, TOPIC_FTLE_FORWARD, TOPIC_PARTICLES};
 use sph_wire::{
-    BodyRecord, BodyState, FtleRecord, ParticleRecord, ProbeRecord, Received, Stream,
+    BodyRecord, BodyState, FrameHeader, FtleRecord, ParticleRecord, ProbeRecord, Received, Stream,
     StreamSubscriber, SubscriberRole, WireNode, WireRecord,
 };
 use std::net::IpAddr;
@@ -124,6 +124,26 @@ fn json_channel(
         .map_err(|e| BridgeError::Foxglove(e.to_string()))
 }
 
+/// Poll `sub` until its queue is empty, handing each message's header and
+/// records to `each`. Returns true when something (a message or the end
+/// marker) arrived.
+fn drain_all<R: WireRecord>(
+    sub: &mut StreamSubscriber<R>,
+    mut each: impl FnMut(&FrameHeader, &[R]) -> Result<(), BridgeError>,
+) -> Result<bool, BridgeError> {
+    let mut got = false;
+    loop {
+        match sub.poll()? {
+            Received::Frame(s) => {
+                got = true;
+                each(s.user_header(), s.payload())?;
+            }
+            Received::End { .. } => got = true,
+            Received::Idle | Received::PublisherLost => return Ok(got),
+        }
+    }
+}
+
 /// The body stream: `/bodies` (one JSON state per body) and `/bodies/poses`.
 struct BodiesTopic {
     sub: StreamSubscriber<BodyRecord>,
@@ -154,33 +174,25 @@ impl BodiesTopic {
 
     /// Forward every output that arrived. Returns true when something did.
     fn pump(&mut self) -> Result<bool, BridgeError> {
-        let mut got = false;
-        loop {
-            match self.sub.poll()? {
-                Received::Frame(s) => {
-                    got = true;
-                    let h = *s.user_header();
-                    let states: Vec<BodyState> = s.payload().iter().map(BodyState::from).collect();
-                    let t = (h.time.max(0.0) * 1e9).round() as u64;
-                    let meta = PartialMetadata { log_time: Some(t) };
-                    if self.states.has_sinks() {
-                        for st in &states {
-                            if let Ok(json) = serde_json::to_string(st) {
-                                self.states.log_with_meta(json.as_bytes(), meta);
-                            }
-                        }
+        let (states_ch, poses_ch, sent) = (&self.states, &self.poses, &mut self.sent);
+        drain_all(&mut self.sub, |h, payload| {
+            let states: Vec<BodyState> = payload.iter().map(BodyState::from).collect();
+            let t = (h.time.max(0.0) * 1e9).round() as u64;
+            let meta = PartialMetadata { log_time: Some(t) };
+            if states_ch.has_sinks() {
+                for st in &states {
+                    if let Ok(json) = serde_json::to_string(st) {
+                        states_ch.log_with_meta(json.as_bytes(), meta);
                     }
-                    if self.poses.has_sinks() {
-                        let json = recorder::foxglove::poses_in_frame_json(h.time, &states);
-                        self.poses.log_with_meta(json.as_bytes(), meta);
-                    }
-                    self.sent += 1;
                 }
-                Received::End { .. } => got = true,
-                Received::Idle | Received::PublisherLost => break,
             }
-        }
-        Ok(got)
+            if poses_ch.has_sinks() {
+                let json = recorder::foxglove::poses_in_frame_json(h.time, &states);
+                poses_ch.log_with_meta(json.as_bytes(), meta);
+            }
+            *sent += 1;
+            Ok(())
+        })
     }
 }
 
@@ -224,41 +236,28 @@ impl ProbesTopic {
 
     /// Forward every sample that arrived. Returns true when something did.
     fn pump(&mut self) -> Result<bool, BridgeError> {
-        let mut got = false;
-        loop {
-            match self.sub.poll()? {
-                Received::Frame(s) => {
-                    got = true;
-                    let h = *s.user_header();
-                    let rows = sph_wire::probes::group(s.payload(), &self.widths).map_err(|r| {
-                        BridgeError::ProbeLayout {
-                            probe: r.probe,
-                            slot: r.slot,
-                            layouts: self.widths.len(),
-                        }
-                    })?;
-                    let meta = PartialMetadata {
-                        log_time: Some((h.time.max(0.0) * 1e9).round() as u64),
-                    };
-                    for (k, row) in rows.into_iter().enumerate() {
-                        let Some(row) = row else { continue };
-                        if self.channels[k].has_sinks() {
-                            let json = sph_wire::probes::sample_json(
-                                h.time,
-                                h.step,
-                                &self.layouts[k].1,
-                                &row,
-                            );
-                            self.channels[k].log_with_meta(json.as_bytes(), meta);
-                        }
-                    }
-                    self.sent += 1;
+        let (widths, layouts, channels, sent) =
+            (&self.widths, &self.layouts, &self.channels, &mut self.sent);
+        drain_all(&mut self.sub, |h, payload| {
+            let rows =
+                sph_wire::probes::group(payload, widths).map_err(|r| BridgeError::ProbeLayout {
+                    probe: r.probe,
+                    slot: r.slot,
+                    layouts: widths.len(),
+                })?;
+            let meta = PartialMetadata {
+                log_time: Some((h.time.max(0.0) * 1e9).round() as u64),
+            };
+            for (k, row) in rows.into_iter().enumerate() {
+                let Some(row) = row else { continue };
+                if channels[k].has_sinks() {
+                    let json = sph_wire::probes::sample_json(h.time, h.step, &layouts[k].1, &row);
+                    channels[k].log_with_meta(json.as_bytes(), meta);
                 }
-                Received::End { .. } => got = true,
-                Received::Idle | Received::PublisherLost => break,
             }
-        }
-        Ok(got)
+            *sent += 1;
+            Ok(())
+        })
     }
 }
 
