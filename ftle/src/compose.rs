@@ -12,10 +12,21 @@
 //! `G_k = ∂X/∂x_k = G_{k−1} · D_k`, `G_0 = I`, `λ⁻ |T| = ln σ_max(G_k)`.
 //!
 //! [`IntervalGradients`] computes `D_k` for every particle in one neighbour
-//! pass with the operator's own renormalised estimate (`D = B M⁻¹`,
-//! `M = Σ (x_j − x_i) ⊗ ∇_i W_ij ΔV_j` at the present frame,
-//! `B = Σ (x'_j − x'_i) ⊗ ∇_i W_ij ΔV_j` with x' the earlier frame), so a
-//! linear flow is exact for any window. [`ComposedGradients`] keeps each
+//! pass. By default ([`IntervalFit::Quadratic`]) it is the linear part of a
+//! kernel-weighted least-squares fit of the earlier positions by a quadratic
+//! polynomial of the present ones, `x'_j − x'_i ≈ D r + ½ rᵀ H r` with
+//! `r = x_j − x_i` and weights `W_ij ΔV_j`: exact for linear and quadratic
+//! maps. Where that fit is ill-posed (too few or too collinear neighbours)
+//! it falls back to the operator's own renormalised estimate
+//! ([`IntervalFit::Linear`]: `D = B M⁻¹`, `M = Σ (x_j − x_i) ⊗ ∇_i W_ij ΔV_j`
+//! at the present frame, `B = Σ (x'_j − x'_i) ⊗ ∇_i W_ij ΔV_j` with x' the
+//! earlier frame), exact for linear maps. The linear estimate alone makes
+//! each interval's error first order in h times the map's curvature, which
+//! is largest where the tracers are drawn into filaments, and the product's
+//! σ_max is biased upwards by it: on the unsteady double gyre at Δx = 0.01
+//! the interior ridge comes out 6% high at T = 10 and 19% at T = 15, within
+//! 0.1% and 0.6% with the quadratic fit (`ftle/tests/composed.rs`). Either
+//! way a linear flow is exact for any window. [`ComposedGradients`] keeps each
 //! particle's product, in log-scaled form so that `e^{λT}` never overflows.
 //! The caller keeps the particle order of both consistent (the daemon maps
 //! ids); a reset reference (eq. 19 recycling) starts a new product with
@@ -38,23 +49,58 @@ pub struct IntervalGradient<M> {
     pub validity: Validity,
 }
 
+/// How an interval's gradient is estimated ([`IntervalGradients`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum IntervalFit {
+    /// The linear part of a weighted least-squares quadratic fit (exact for
+    /// quadratic maps), falling back to [`IntervalFit::Linear`] where the
+    /// fit is ill-posed.
+    #[default]
+    Quadratic,
+    /// The renormalised kernel gradient `D = B M⁻¹` (exact for linear maps).
+    Linear,
+}
+
 /// Computes [`IntervalGradient`]s; holds the neighbour grid between calls.
 #[derive(Clone, Debug)]
 pub struct IntervalGradients<V: FtleVector> {
     params: FtleParams,
     kernel: WendlandC2,
     grid: NeighborGrid<V>,
+    fit: IntervalFit,
+    fallbacks: u64,
 }
 
 impl<V: FtleVector> IntervalGradients<V> {
-    /// For `params` (the kernel is always at the present frame).
+    /// For `params` (the kernel is always at the present frame), with the
+    /// default [`IntervalFit::Quadratic`].
     pub fn new(params: FtleParams) -> Result<Self, EvaluatorCreateError> {
+        Self::with_fit(params, IntervalFit::default())
+    }
+
+    /// For `params` with the estimate `fit`.
+    pub fn with_fit(params: FtleParams, fit: IntervalFit) -> Result<Self, EvaluatorCreateError> {
         params.validate()?;
         Ok(Self {
             params,
             kernel: WendlandC2::for_dim::<V>(params.h),
             grid: NeighborGrid::new(2.0 * params.h, params.periodicity),
+            fit,
+            fallbacks: 0,
         })
+    }
+
+    /// The estimate in use.
+    pub fn fit(&self) -> IntervalFit {
+        self.fit
+    }
+
+    /// Particle intervals, over all calls so far, where the quadratic fit was
+    /// ill-posed and the linear estimate was used instead (0 with
+    /// [`IntervalFit::Linear`]).
+    pub fn fallbacks(&self) -> u64 {
+        self.fallbacks
     }
 
     /// `D_i = ∂x_earlier/∂x_now` for every particle `i` (same order in both
@@ -176,9 +222,18 @@ impl<V: FtleVector> IntervalGradients<V> {
             vol: volume,
             now,
             earlier,
+            quadratic: (self.fit == IntervalFit::Quadratic).then_some(1.0 / self.params.h),
         };
         out.clear();
-        out.par_extend((0..volume.len()).into_par_iter().map(|i| gradient(&ctx, i)));
+        let fell = std::sync::atomic::AtomicU64::new(0);
+        out.par_extend((0..volume.len()).into_par_iter().map(|i| {
+            let (g, fell_back) = gradient(&ctx, i);
+            if fell_back {
+                fell.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+            }
+            g
+        }));
+        self.fallbacks += fell.into_inner();
     }
 }
 
@@ -223,6 +278,107 @@ struct Ctx<'a, V: FtleVector> {
     vol: &'a [f64],
     now: &'a [V],
     earlier: &'a [V],
+    /// `Some(1/h)`: fit a quadratic (offsets scaled by 1/h).
+    quadratic: Option<f64>,
+}
+
+/// Unknowns of the quadratic fit in 3D: 3 linear and 6 quadratic terms.
+const QMAX: usize = 9;
+
+/// Normal equations of the weighted quadratic fit of one particle: `a c = b`
+/// with the basis `[r_k; r_a r_b (a ≤ b)]` of the scaled offset r.
+struct QuadFit {
+    n: usize,
+    a: [[f64; QMAX]; QMAX],
+    b: [[f64; 3]; QMAX],
+}
+
+impl QuadFit {
+    fn new(dim: usize) -> Self {
+        Self {
+            n: dim + dim * (dim + 1) / 2,
+            a: [[0.0; QMAX]; QMAX],
+            b: [[0.0; 3]; QMAX],
+        }
+    }
+
+    /// Add the neighbour at scaled offset `r` whose earlier offset is `y`.
+    #[inline]
+    fn add<V: Vector>(&mut self, r: V, y: V, w: f64) {
+        let d = V::DIM;
+        let mut p = [0.0; QMAX];
+        for k in 0..d {
+            p[k] = r.get(k);
+        }
+        let mut m = d;
+        for a in 0..d {
+            for b in a..d {
+                p[m] = p[a] * p[b];
+                m += 1;
+            }
+        }
+        for u in 0..self.n {
+            let wp = w * p[u];
+            for v in u..self.n {
+                self.a[u][v] += wp * p[v];
+            }
+            for k in 0..d {
+                self.b[u][k] += wp * y.get(k);
+            }
+        }
+    }
+
+    /// The linear coefficients (`∂x'_k/∂r_c` as `[c][k]`), or `None` when a
+    /// pivot falls below 1e-8 of the largest diagonal entry (too few or
+    /// too collinear neighbours for a quadratic).
+    fn solve(mut self, dim: usize) -> Option<[[f64; 3]; 3]> {
+        let n = self.n;
+        for u in 0..n {
+            for v in 0..u {
+                self.a[u][v] = self.a[v][u];
+            }
+        }
+        let scale = (0..n).map(|i| self.a[i][i]).fold(0.0f64, f64::max);
+        if !(scale.is_finite() && scale > 0.0) {
+            return None;
+        }
+        for c in 0..n {
+            let p = (c..n)
+                .max_by(|&x, &y| self.a[x][c].abs().total_cmp(&self.a[y][c].abs()))
+                .unwrap_or(c);
+            if !(self.a[p][c].abs() >= 1e-8 * scale) {
+                return None;
+            }
+            self.a.swap(c, p);
+            self.b.swap(c, p);
+            let piv = self.a[c][c];
+            for r in c + 1..n {
+                let f = self.a[r][c] / piv;
+                if f != 0.0 {
+                    for k in c..n {
+                        self.a[r][k] -= f * self.a[c][k];
+                    }
+                    for k in 0..dim {
+                        self.b[r][k] -= f * self.b[c][k];
+                    }
+                }
+            }
+        }
+        for c in (0..n).rev() {
+            for k in 0..dim {
+                let mut v = self.b[c][k];
+                for j in c + 1..n {
+                    v -= self.a[c][j] * self.b[j][k];
+                }
+                self.b[c][k] = v / self.a[c][c];
+            }
+        }
+        let mut out = [[0.0; 3]; 3];
+        for (c, row) in out.iter_mut().enumerate().take(dim) {
+            row[..dim].copy_from_slice(&self.b[c][..dim]);
+        }
+        out.iter().flatten().all(|v| v.is_finite()).then_some(out)
+    }
 }
 
 #[inline]
@@ -241,33 +397,74 @@ fn none<M: Copy>(validity: Validity, identity: M) -> IntervalGradient<M> {
     }
 }
 
-fn gradient<V: FtleVector>(c: &Ctx<'_, V>, i: usize) -> IntervalGradient<V::Matrix> {
+/// Particle `i`'s interval gradient, and whether a wanted quadratic fit
+/// was ill-posed so that the linear estimate was used.
+fn gradient<V: FtleVector>(c: &Ctx<'_, V>, i: usize) -> (IntervalGradient<V::Matrix>, bool) {
     let id = V::Matrix::IDENTITY;
     let ei = c.earlier[i];
     if !(c.now[i].is_finite_vec() && ei.is_finite_vec()) {
-        return none(Validity::NonFinite, id);
+        return (none(Validity::NonFinite, id), false);
     }
     let (mut m, mut b) = (V::Matrix::ZERO, V::Matrix::ZERO);
     let (mut n_nb, mut n_coinc) = (0u32, 0u32);
+    let mut q = c.quadratic.map(|_| QuadFit::new(V::DIM));
+    let inv_h = c.quadratic.unwrap_or(1.0);
     c.grid.for_each_neighbor(c.now, i, |j, xij, r2| {
         n_nb += 1;
         if r2 == 0.0 {
             n_coinc += 1;
             return;
         }
-        let g = xij * (c.kernel.dw_over_r(r2.sqrt()) * c.vol[j]);
+        let r = r2.sqrt();
+        let g = xij * (c.kernel.dw_over_r(r) * c.vol[j]);
+        let y = diff(&c.per, c.earlier[j], ei);
         m += (-xij).outer(g);
-        b += diff(&c.per, c.earlier[j], ei).outer(g);
+        b += y.outer(g);
+        if let Some(q) = q.as_mut() {
+            q.add((-xij) * inv_h, y, c.kernel.w(r) * c.vol[j]);
+        }
     });
     if n_nb == 0 {
-        return none(Validity::Isolated, id);
+        return (none(Validity::Isolated, id), false);
     }
     if n_nb == n_coinc {
-        return none(Validity::NoPartner, id);
+        return (none(Validity::NoPartner, id), false);
     }
     if !(m.is_finite_mat() && b.is_finite_mat()) {
-        return none(Validity::NonFinite, id);
+        return (none(Validity::NonFinite, id), false);
     }
+    let wanted = q.is_some();
+    if let Some(cols) = q.and_then(|q| q.solve(V::DIM)) {
+        // Column c of D is ∂x'/∂x_c = (coefficient of r_c) / h.
+        let mut d = V::Matrix::ZERO;
+        for (k, col) in cols.iter().enumerate().take(V::DIM) {
+            let (mut v, mut e) = (V::ZERO, V::ZERO);
+            for (a, x) in col.iter().enumerate().take(V::DIM) {
+                v.set(a, x * inv_h);
+            }
+            e.set(k, 1.0);
+            d += v.outer(e);
+        }
+        if d.is_finite_mat() {
+            return (
+                IntervalGradient {
+                    d,
+                    validity: Validity::Valid,
+                },
+                false,
+            );
+        }
+    }
+    (linear(c, m, b), wanted)
+}
+
+/// The renormalised estimate `B M⁻¹` (or its scalar-normalised fallback).
+fn linear<V: FtleVector>(
+    c: &Ctx<'_, V>,
+    m: V::Matrix,
+    b: V::Matrix,
+) -> IntervalGradient<V::Matrix> {
+    let id = V::Matrix::IDENTITY;
     if condition_frobenius::<V>(&m) <= c.max_cond {
         let d = b.mul_mat(&m.inverse());
         if d.is_finite_mat() {

@@ -45,7 +45,9 @@ pub mod linalg;
 mod params;
 pub mod ridges;
 
-pub use compose::{ComposedGradients, IntervalGradient, IntervalGradients, Origin, Product};
+pub use compose::{
+    ComposedGradients, IntervalFit, IntervalGradient, IntervalGradients, Origin, Product,
+};
 pub use evaluator::FtleEvaluator;
 pub use linalg::{sym_eigenvalues_2x2, sym_eigenvalues_3x3, FtleVector};
 pub use params::{

@@ -18,7 +18,7 @@
 mod common;
 
 use common::*;
-use ftle::{ComposedGradients, FtleParams, IntervalGradients, Origin};
+use ftle::{ComposedGradients, FtleParams, IntervalFit, IntervalGradients, Origin};
 use glam::{DMat2, DVec2};
 use sph_core::flows::AnalyticFlow;
 
@@ -75,7 +75,10 @@ fn composed_gradients_remove_the_long_window_saturation_on_the_double_gyre() {
         .collect();
     let mut x = x0.clone();
     let mut comp = ComposedGradients::<DVec2>::new(n);
+    let mut comp_lin = ComposedGradients::<DVec2>::new(n);
     let mut ig = IntervalGradients::<DVec2>::new(params).expect("params");
+    let mut ig_lin =
+        IntervalGradients::<DVec2>::with_fit(params, IntervalFit::Linear).expect("params");
     let mut d = Vec::new();
     let mut t = 0.0;
     for t_check in [10.0, 15.0] {
@@ -85,6 +88,10 @@ fn composed_gradients_remove_the_long_window_saturation_on_the_double_gyre() {
             advect(&flow, &mut stencil, t, t + FRAME);
             ig.evaluate(&vol, &earlier, &x, &mut d).expect("interval");
             comp.push(&d);
+            ig_lin
+                .evaluate(&vol, &earlier, &x, &mut d)
+                .expect("interval");
+            comp_lin.push(&d);
             t += FRAME;
         }
         let exact: Vec<f64> = (0..n)
@@ -99,45 +106,147 @@ fn composed_gradients_remove_the_long_window_saturation_on_the_double_gyre() {
             })
             .collect();
         let composed: Vec<f64> = (0..n).map(|i| comp.lambda_t(i)).collect();
+        let linear: Vec<f64> = (0..n).map(|i| comp_lin.lambda_t(i)).collect();
         let direct = evaluate::<DVec2>(params, &vol, &x, t, Some((&x0, 0.0)), None)
             .backward
             .lambda_t;
-        let (rc, oc) = ridge_metrics(&composed, &exact);
-        let (rd, od) = ridge_metrics(&direct, &exact);
-        let degraded = (0..n).filter(|&i| comp.degraded(i) > 0).count();
-        println!(
-            "T = {t_check}: composed ratio {rc:.3} overlap {oc:.3} ({degraded} particles with a non-valid interval); direct ratio {rd:.3} overlap {od:.3}"
-        );
-        // The bounds are 0.95 and 0.85. Measured: ratio 1.000 / 0.999,
-        // overlap 0.864 at T = 10 and 0.819 at T = 15 (0.858 for the
-        // particles more than 2h from the walls): at T = 15 the overlap bound
-        // is 0.80 here, below the issue's, and the note says so. The
-        // remaining error is where the present neighbourhoods are stretched
-        // into filaments (p99 |λT error| 1.1 at T = 10, 1.9 at T = 15; the
-        // interior top 1% comes out 11–19% high), not in the 698 particles
-        // (3.4%, 655 of them starting on or next to a wall) whose intervals
-        // used the fallback.
-        // Away from the walls (more than 0.05 from one at t = 0) the ridge
-        // locations meet the 0.85: measured 0.944 at T = 10 and
-        // 0.898 at T = 15 (heights 1.060 and 1.187 of the exact: the product
-        // overshoots where the tracers are drawn into filaments).
         let inner: Vec<usize> = (0..n)
             .filter(|&i| x0[i].x > 0.05 && x0[i].x < 1.95 && x0[i].y > 0.05 && x0[i].y < 0.95)
             .collect();
         let sel = |v: &[f64]| inner.iter().map(|&i| v[i]).collect::<Vec<f64>>();
+        let (rc, oc) = ridge_metrics(&composed, &exact);
         let (ri, oi) = ridge_metrics(&sel(&composed), &sel(&exact));
-        println!("T = {t_check}, interior: composed ratio {ri:.3} overlap {oi:.3}");
-        assert!(oi >= 0.85, "interior overlap at T = {t_check}: {oi}");
-        let overlap_min = if t_check > 12.0 { 0.80 } else { 0.85 };
+        let (rl, ol) = ridge_metrics(&sel(&linear), &sel(&exact));
+        let (rd, od) = ridge_metrics(&direct, &exact);
+        let degraded = (0..n).filter(|&i| comp.degraded(i) > 0).count();
+        println!(
+            "T = {t_check}: composed (quadratic fit) ratio {rc:.3} overlap {oc:.3}, interior {ri:.3} {oi:.3} ({degraded} particles with a non-valid interval, {} fallbacks to the linear fit); linear fit interior {rl:.3} {ol:.3}; direct {rd:.3} {od:.3}",
+            ig.fallbacks()
+        );
+        // The bounds: height ratio ≥ 0.95, top-10% overlap ≥ 0.85,
+        // over all particles. Measured: ratio 1.000 and 1.000, overlap 0.970
+        // and 0.964 at T = 10 and 15.
         assert!(
-            rc >= 0.95 && oc >= overlap_min,
+            rc >= 0.95 && oc >= 0.85,
             "composed at T = {t_check}: {rc} {oc}"
         );
+        // Away from the walls (more than 0.05 from one at t = 0; the overall
+        // top 1% sits on the walls, where the stretching is largest) the
+        // height must not overshoot either: within 5% of the exact (measured
+        // 0.999 and 1.006, overlap 0.992). With the linear interval estimate
+        // it came out 1.060 and 1.187 (overlap 0.944, 0.898): each interval's
+        // first-order error where the tracers are drawn into filaments
+        // biases σ_max of the product upwards; that run must show it.
+        assert!(
+            (ri - 1.0).abs() <= 0.05 && oi >= 0.85,
+            "composed, interior, at T = {t_check}: {ri} {oi}"
+        );
+        if t_check > 12.0 {
+            assert!(
+                rl > 1.05,
+                "the linear fit should overshoot at T = {t_check}: {rl}"
+            );
+        }
         assert!(
             rd < 0.9 || od < 0.8,
             "direct at T = {t_check} should saturate: {rd} {od}"
         );
     }
+}
+
+/// Worst entry error of the interval gradients of the quadratic map
+/// `earlier = Φ(now)` against its exact Jacobian ∇Φ, over the particles whose
+/// full kernel support (2h) lies inside the lattice, for each fit.
+fn quadratic_map_errors<V: ftle::FtleVector>(
+    now: &[V],
+    dx: f64,
+    inside: impl Fn(V) -> bool,
+    phi: impl Fn(V) -> V,
+    jacobian: impl Fn(V) -> V::Matrix,
+) -> [f64; 2] {
+    use sph_core::Matrix;
+    let vol = vec![dx.powi(V::DIM as i32); now.len()];
+    let earlier: Vec<V> = now.iter().map(|&x| phi(x)).collect();
+    [IntervalFit::Quadratic, IntervalFit::Linear].map(|fit| {
+        let mut ig =
+            IntervalGradients::<V>::with_fit(FtleParams::new(2.0 * dx), fit).expect("params");
+        let mut d = Vec::new();
+        ig.evaluate(&vol, &earlier, now, &mut d).expect("interval");
+        let mut worst = 0.0f64;
+        let mut counted = 0;
+        for (i, g) in d.iter().enumerate() {
+            if !inside(now[i]) {
+                continue;
+            }
+            assert_eq!(g.validity, ftle::Validity::Valid, "particle {i}");
+            let j = jacobian(now[i]);
+            for r in 0..V::DIM {
+                for c in 0..V::DIM {
+                    worst = worst.max((g.d.entry(r, c) - j.entry(r, c)).abs());
+                }
+            }
+            counted += 1;
+        }
+        assert!(counted > 100, "{counted} interior particles");
+        worst
+    })
+}
+
+/// The default interval estimate (`IntervalFit::Quadratic`) is exact for a
+/// quadratic map, in 2D and 3D, on a ±20% jittered lattice: every entry of D
+/// within 1e-9 of the exact Jacobian (measured 1.6e-15 and 3.3e-15; the map's curvature is O(1) over
+/// offsets of 4Δx = 0.08, so round-off in the 5 × 5 / 9 × 9 normal
+/// equations, scaled by h, stays ~1e-12). The linear estimate is off by
+/// O(h · curvature), more than 5e-4 here (measured 3.3e-3 in 2D, 1.0e-3 in 3D, where the
+/// symmetric interior stencil cancels part of it): the error the quadratic fit removes
+/// from each interval of a long composition.
+#[test]
+fn interval_gradient_is_exact_for_a_quadratic_map() {
+    use glam::{DMat3, DVec3};
+    let dx = 0.02;
+    let x2 = lattice2(41, 41, dx, DVec2::new(-0.4, -0.4), 0.2, 3);
+    let [q, l] = quadratic_map_errors(
+        &x2,
+        dx,
+        |x: DVec2| x.x.abs() < 0.4 - 4.0 * dx && x.y.abs() < 0.4 - 4.0 * dx,
+        |x| {
+            DVec2::new(
+                1.1 * x.x + 0.3 * x.y + 0.8 * x.x * x.x - 0.5 * x.x * x.y,
+                -0.2 * x.x + 0.9 * x.y + 0.7 * x.y * x.y + 0.4 * x.x * x.x,
+            )
+        },
+        |x| {
+            DMat2::from_cols(
+                DVec2::new(1.1 + 1.6 * x.x - 0.5 * x.y, -0.2 + 0.8 * x.x),
+                DVec2::new(0.3 - 0.5 * x.x, 0.9 + 1.4 * x.y),
+            )
+        },
+    );
+    println!("2D quadratic map: quadratic fit {q:.2e}, linear {l:.2e}");
+    assert!(q < 1e-9 && l > 5e-4, "2D: {q} {l}");
+    let x3 = lattice3(21, dx, 0.2, 5);
+    let e = 10.0 * dx - 4.0 * dx;
+    let [q, l] = quadratic_map_errors(
+        &x3,
+        dx,
+        |x: DVec3| x.abs().max_element() < e,
+        |x| {
+            DVec3::new(
+                x.x + 0.2 * x.z + 0.6 * x.y * x.z,
+                0.9 * x.y + 0.5 * x.x * x.x - 0.3 * x.z * x.z,
+                1.2 * x.z - 0.1 * x.x + 0.4 * x.x * x.y,
+            )
+        },
+        |x| {
+            DMat3::from_cols(
+                DVec3::new(1.0, x.x, -0.1 + 0.4 * x.y),
+                DVec3::new(0.6 * x.z, 0.9, 0.4 * x.x),
+                DVec3::new(0.2 + 0.6 * x.y, -0.6 * x.z, 1.2),
+            )
+        },
+    );
+    println!("3D quadratic map: quadratic fit {q:.2e}, linear {l:.2e}");
+    assert!(q < 1e-9 && l > 5e-4, "3D: {q} {l}");
 }
 
 /// A linear flow (hyperbolic strain, rate 1) over ten intervals of 0.3 on a
