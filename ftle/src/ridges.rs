@@ -16,8 +16,17 @@
 //!    particle is a ridge particle when σ is above the threshold, `μ_n < 0`
 //!    and `|μ_n| ≥ |μ_t|` (curved more across than along), and the maximum
 //!    of σ along `n` in the quadratic model, at `s = −(g·n)/μ_n`, lies
-//!    within half a particle spacing (`|s| ≤ ½ ΔV^{1/2}`). Its ridge point is
-//!    `x_i + s n`, on the ridge rather than on the particle.
+//!    within one particle spacing (`|s| ≤ ΔV^{1/2}`): between the particle
+//!    and its neighbour across the ridge. Its ridge point is `x_i + s n`, on
+//!    the ridge rather than on the particle.
+//! 2b. **One point per crossing.** A ridge that runs between two particle
+//!    columns is seen from both (each places the crest about half a spacing
+//!    away, on the other's side: a crest sharper than the spacing is seen
+//!    further off than it is). Candidates are taken in order of |s| (the
+//!    nearest particle first), and one within half a spacing of a point
+//!    already taken is dropped. With half a spacing as the only allowance,
+//!    such a ridge gave no point at all (the steady double gyre's
+//!    separatrix between columns, `ftle/tests/ridges_double_gyre.rs`).
 //! 3. **Linking.** From the strongest unvisited ridge point, a polyline grows
 //!    both ways along the ridge tangent `t ⊥ n`: the next point is the
 //!    nearest unvisited ridge point within the link radius (`2h`) that lies
@@ -95,6 +104,10 @@ struct RidgePoint {
     p: DVec2,
     t: DVec2,
     value: f64,
+    /// Distance from the particle along `n`, over the particle spacing.
+    s: f64,
+    /// The particle spacing `ΔV^{1/2}`.
+    spacing: f64,
 }
 
 /// The ridges of `value` (NaN: no value, never a ridge) given on particles
@@ -231,16 +244,51 @@ pub fn extract(
             DVec2::Y
         };
         let s = -g[i].dot(nv) / mu_n;
-        let half = 0.5 * volume[i].sqrt();
-        if s.is_finite() && s.abs() <= half {
+        let spacing = volume[i].sqrt();
+        if s.is_finite() && s.abs() <= spacing {
             points.push(RidgePoint {
                 p: pos[i] + nv * s,
                 t: DVec2::new(-nv.y, nv.x),
                 value: raw[i],
+                s: s.abs() / spacing,
+                spacing,
             });
         }
     }
-    Ok(link(points, 2.0 * params.h, params.min_points))
+    Ok(link(
+        one_per_crossing(points),
+        2.0 * params.h,
+        params.min_points,
+    ))
+}
+
+/// Of ridge points closer than half a spacing to each other, the one whose
+/// particle is nearest its crest (smallest `s`; ties by input order).
+fn one_per_crossing(mut points: Vec<RidgePoint>) -> Vec<RidgePoint> {
+    if points.is_empty() {
+        return points;
+    }
+    points.sort_by(|a, b| a.s.total_cmp(&b.s));
+    let radius = points.iter().map(|r| r.spacing).fold(0.0f64, f64::max);
+    let mut grid = NeighborGrid::<DVec2>::new(radius, Periodicity::NONE);
+    let pos: Vec<DVec2> = points.iter().map(|r| r.p).collect();
+    grid.rebuild(&pos);
+    let mut kept = vec![false; points.len()];
+    for i in 0..points.len() {
+        let half = 0.5 * points[i].spacing;
+        let mut near = false;
+        grid.for_each_near(&pos, pos[i], |j, _, r2| {
+            if kept[j] && r2 < half * half {
+                near = true;
+            }
+        });
+        kept[i] = !near;
+    }
+    points
+        .into_iter()
+        .zip(kept)
+        .filter_map(|(p, k)| k.then_some(p))
+        .collect()
 }
 
 /// [`extract`] on frame records: positions padded to 3 components (z is
