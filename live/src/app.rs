@@ -193,7 +193,11 @@ impl App {
                 b.records
                     .iter()
                     .find(|r| r.id as usize == k)
-                    .map(|r| (r.position, r.angle))
+                    .map(|r| sph_scene::DrawnPose {
+                        position: r.position,
+                        angle: r.angle,
+                        orientation: r.orientation,
+                    })
             })),
             _ => None,
         };

@@ -7,7 +7,7 @@
 use crate::colormap::viridis;
 use crate::image::Image;
 use sph_core::frame::flags::FREE_SURFACE;
-use sph_scene::Body;
+use sph_scene::{Body, Cut};
 use sph_wire::frame::FullFrame;
 
 /// Which scalar to colour by.
@@ -336,12 +336,13 @@ pub fn draw(f: &FullFrame, vals: &[f64], o: &RenderOptions) -> Image {
     let dim = f.particles.header.dim;
     let dx = spacing(f);
     let (sel, z0) = selection(f, vals, o, dx);
+    let bodies = on_plane(&o.bodies, dim, o, z0);
     let all: Vec<usize> = (0..p.len()).filter(|&i| p[i].pos[0].is_finite()).collect();
     let (x0, y0, x1, y1) = match o.view {
         Some([a, b, c, d]) if [a, b, c, d].iter().all(|v| v.is_finite()) && c > a && d > b => {
             (a, b, c, d)
         }
-        _ => extent(f, &all, &o.bodies, dx),
+        _ => extent(f, &all, &bodies, dx),
     };
     // A given window clips: what lies more than a spacing outside is not drawn.
     let inside = |i: &usize| {
@@ -380,7 +381,7 @@ pub fn draw(f: &FullFrame, vals: &[f64], o: &RenderOptions) -> Image {
     );
     draw_bodies(
         &mut img,
-        &o.bodies,
+        &bodies,
         (x0, y0),
         (ox, oy),
         scale,
@@ -443,6 +444,18 @@ pub fn draw(f: &FullFrame, vals: &[f64], o: &RenderOptions) -> Image {
         black,
     );
     img
+}
+
+/// The solids as the particles are drawn: a 3D frame's bodies cut by the
+/// slice's plane z = z0, or projected along z with a threshold (the
+/// particles' projection); 2D bodies as they are.
+fn on_plane(bodies: &[Body], dim: u32, o: &RenderOptions, z0: f64) -> Vec<Body> {
+    let cut = if dim == 3 && o.threshold.is_none() {
+        Cut::Section(z0)
+    } else {
+        Cut::Projection
+    };
+    bodies.iter().filter_map(|b| b.on_plane(cut)).collect()
 }
 
 /// Bodies filled grey, container walls and planes as dark lines, clipped to

@@ -24,6 +24,16 @@ fn parse(reader: &RecordingReader, file: &Path, data: &[u8]) -> Result<BodyState
     })
 }
 
+/// Where a recorded pose draws its body ([`sph_scene::bodies_of_scene_at`]):
+/// 2D bodies by the angle, 3D bodies by the orientation quaternion.
+pub fn drawn_pose(p: &sph_wire::BodyPose) -> sph_scene::DrawnPose {
+    sph_scene::DrawnPose {
+        position: p.position,
+        angle: p.angle,
+        orientation: p.orientation,
+    }
+}
+
 /// Every body state recorded on [`BODIES_TOPIC`], in file order (per output,
 /// the bodies in scene order).
 pub fn read_bodies(file: &Path) -> Result<Vec<BodyState>, ReplayError> {

@@ -104,7 +104,7 @@ pub fn draw_frame(
                 states
                     .iter()
                     .find(|s| s.id as usize == k)
-                    .map(|s| (s.pose.position, s.pose.angle))
+                    .map(|s| crate::bodies::drawn_pose(&s.pose))
             });
         }
     }

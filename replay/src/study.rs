@@ -239,7 +239,7 @@ fn evaluate<V: FtleVector>(
                 body_states
                     .iter()
                     .find(|s| s.id as usize == k)
-                    .map(|s| (s.pose.position, s.pose.angle))
+                    .map(|s| crate::bodies::drawn_pose(&s.pose))
             });
         }
         ro.title = Some(format!(

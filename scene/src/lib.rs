@@ -32,7 +32,10 @@ pub mod shipped;
 pub mod splitting;
 pub mod validate;
 
-pub use body::{bodies_of_scene, bodies_of_scene_at, periodicity_of_scene, Body};
+pub use body::{
+    bodies_of_scene, bodies_of_scene_at, body_shapes_of_scene, periodicity_of_scene, Body, Cut,
+    DrawnPose,
+};
 pub use estimate::{BlockSurvey, SizeEstimate};
 pub use ftle::FtleWindows;
 pub use geometry::SolidGeom;
