@@ -12,7 +12,9 @@
 //! each body's [`sph_wire::BodyState`] as JSON on `/bodies` (the time series
 //! for Foxglove's Plot panel, e.g. `/bodies{id==1}.cd`) and all poses as one
 //! `foxglove.PosesInFrame` on `/bodies/poses` (the 3D panel draws them where
-//! the bodies are). Every body message that arrives is forwarded: they are a
+//! the bodies are); with `--scene`, each body's shape at its pose as one
+//! `foxglove.SceneUpdate` on `/bodies/scene` (a cube, a sphere or a 2D
+//! outline per body). Every body message that arrives is forwarded: they are a
 //! few hundred bytes per output, and a plot needs them all.
 //!
 //! Probe samples (a scene with `[[probe]]`, given with `--scene`) go out on
@@ -150,16 +152,34 @@ fn drain_all<R: WireRecord>(
     }
 }
 
-/// The body stream: `/bodies` (one JSON state per body) and `/bodies/poses`.
+/// The body stream: `/bodies` (one JSON state per body), `/bodies/poses`
+/// and, with the scene's shapes, `/bodies/scene`.
 struct BodiesTopic {
     sub: StreamSubscriber<BodyRecord>,
     states: Arc<RawChannel>,
     poses: Arc<RawChannel>,
+    scene: Option<(Arc<RawChannel>, recorder::foxglove::BodyShapes)>,
     sent: u64,
 }
 
 impl BodiesTopic {
-    fn new(node: &WireNode, context: &Arc<Context>) -> Result<Self, BridgeError> {
+    fn new(
+        node: &WireNode,
+        context: &Arc<Context>,
+        shapes: recorder::foxglove::BodyShapes,
+    ) -> Result<Self, BridgeError> {
+        let scene = match shapes.iter().any(Option::is_some) {
+            true => Some((
+                json_channel(
+                    context,
+                    sph_wire::BODY_SCENE_TOPIC,
+                    "foxglove.SceneUpdate",
+                    recorder::foxglove::SCENE_UPDATE_JSON_SCHEMA,
+                )?,
+                shapes,
+            )),
+            false => None,
+        };
         Ok(Self {
             sub: StreamSubscriber::create(node, Stream::Bodies, SubscriberRole::LiveView(2))?,
             states: json_channel(
@@ -174,6 +194,7 @@ impl BodiesTopic {
                 "foxglove.PosesInFrame",
                 recorder::foxglove::POSES_IN_FRAME_JSON_SCHEMA,
             )?,
+            scene,
             sent: 0,
         })
     }
@@ -181,6 +202,7 @@ impl BodiesTopic {
     /// Forward every output that arrived. Returns true when something did.
     fn pump(&mut self) -> Result<bool, BridgeError> {
         let (states_ch, poses_ch, sent) = (&self.states, &self.poses, &mut self.sent);
+        let scene = &self.scene;
         drain_all(&mut self.sub, |h, payload| {
             let states: Vec<BodyState> = payload.iter().map(BodyState::from).collect();
             let t = (h.time.max(0.0) * 1e9).round() as u64;
@@ -195,6 +217,10 @@ impl BodiesTopic {
             if poses_ch.has_sinks() {
                 let json = recorder::foxglove::poses_in_frame_json(h.time, &states);
                 poses_ch.log_with_meta(json.as_bytes(), meta);
+            }
+            if let Some((ch, shapes)) = scene.as_ref().filter(|(ch, _)| ch.has_sinks()) {
+                let json = recorder::foxglove::bodies_scene_update_json(h.time, &states, shapes);
+                ch.log_with_meta(json.as_bytes(), meta);
             }
             *sent += 1;
             Ok(())
@@ -385,11 +411,18 @@ pub fn run(opts: &BridgeOptions) -> Result<(), BridgeError> {
         back = back.with_lines(&context, TOPIC_FTLE_BACKWARD, recorder::ridge_lines)?;
         fwd = fwd.with_lines(&context, TOPIC_FTLE_FORWARD, recorder::ridge_lines)?;
     }
-    let mut bodies = BodiesTopic::new(&node, &context)?;
     let layouts = match &opts.scene {
         Some(p) => sph_scene::Scene::load(p)?.probe_layouts(),
         None => Vec::new(),
     };
+    // The body shapes of the scene (it loaded above, so it reads).
+    let shapes = opts
+        .scene
+        .as_ref()
+        .and_then(|p| std::fs::read_to_string(p).ok())
+        .map(|t| sph_scene::body_shapes_of_scene(&t))
+        .unwrap_or_default();
+    let mut bodies = BodiesTopic::new(&node, &context, shapes)?;
     let mut probes = (!layouts.is_empty())
         .then(|| ProbesTopic::new(&node, &context, layouts))
         .transpose()?;

@@ -372,10 +372,59 @@ pub fn poses_in_frame_json(time: f64, states: &[sph_wire::BodyState]) -> String 
     )
 }
 
-/// JSON schema of the `foxglove.SceneUpdate` messages of the ridge topics
-/// (the subset written: entities with line strips), so Foxglove's 3D panel
-/// draws the LCS ridges over the particles.
-pub const SCENE_UPDATE_JSON_SCHEMA: &str = r#"{"title":"foxglove.SceneUpdate","type":"object","properties":{"deletions":{"type":"array"},"entities":{"type":"array","items":{"type":"object","properties":{"timestamp":{"type":"object","properties":{"sec":{"type":"integer","minimum":0},"nsec":{"type":"integer","minimum":0,"maximum":999999999}}},"frame_id":{"type":"string"},"id":{"type":"string"},"lifetime":{"type":"object","properties":{"sec":{"type":"integer"},"nsec":{"type":"integer"}}},"frame_locked":{"type":"boolean"},"lines":{"type":"array","items":{"type":"object","properties":{"type":{"type":"integer"},"thickness":{"type":"number"},"scale_invariant":{"type":"boolean"},"points":{"type":"array","items":{"type":"object","properties":{"x":{"type":"number"},"y":{"type":"number"},"z":{"type":"number"}}}},"color":{"type":"object","properties":{"r":{"type":"number"},"g":{"type":"number"},"b":{"type":"number"},"a":{"type":"number"}}}}}}}}}}}"#;
+// Pieces of the `foxglove.SceneUpdate` schema (Foxglove's published
+// schema, the fields written here).
+macro_rules! xyz {
+    () => {
+        r#"{"type":"object","properties":{"x":{"type":"number"},"y":{"type":"number"},"z":{"type":"number"}}}"#
+    };
+}
+macro_rules! rgba {
+    () => {
+        r#"{"type":"object","properties":{"r":{"type":"number"},"g":{"type":"number"},"b":{"type":"number"},"a":{"type":"number"}}}"#
+    };
+}
+macro_rules! pose {
+    () => {
+        concat!(
+            r#"{"type":"object","properties":{"position":"#,
+            xyz!(),
+            r#","orientation":{"type":"object","properties":{"x":{"type":"number"},"y":{"type":"number"},"z":{"type":"number"},"w":{"type":"number"}}}}}"#
+        )
+    };
+}
+macro_rules! solid_primitive {
+    () => {
+        concat!(
+            r#"{"type":"array","items":{"type":"object","properties":{"pose":"#,
+            pose!(),
+            r#","size":"#,
+            xyz!(),
+            r#","color":"#,
+            rgba!(),
+            "}}}"
+        )
+    };
+}
+
+/// JSON schema of the `foxglove.SceneUpdate` messages (the subset written):
+/// entities with line strips and loops (the LCS ridges of the ridge
+/// topics, the outlines of 2D bodies on [`sph_wire::BODY_SCENE_TOPIC`]),
+/// cubes and spheres (3D bodies), so Foxglove's 3D panel draws them over
+/// the particles.
+pub const SCENE_UPDATE_JSON_SCHEMA: &str = concat!(
+    r#"{"title":"foxglove.SceneUpdate","type":"object","properties":{"deletions":{"type":"array"},"entities":{"type":"array","items":{"type":"object","properties":{"timestamp":{"type":"object","properties":{"sec":{"type":"integer","minimum":0},"nsec":{"type":"integer","minimum":0,"maximum":999999999}}},"frame_id":{"type":"string"},"id":{"type":"string"},"lifetime":{"type":"object","properties":{"sec":{"type":"integer"},"nsec":{"type":"integer"}}},"frame_locked":{"type":"boolean"},"cubes":"#,
+    solid_primitive!(),
+    r#","spheres":"#,
+    solid_primitive!(),
+    r#","lines":{"type":"array","items":{"type":"object","properties":{"type":{"type":"integer"},"pose":"#,
+    pose!(),
+    r#","thickness":{"type":"number"},"scale_invariant":{"type":"boolean"},"points":{"type":"array","items":"#,
+    xyz!(),
+    r#"},"color":"#,
+    rgba!(),
+    "}}}}}}}}"
+);
 
 /// One `foxglove.SceneUpdate` JSON message: entity `id` in [`FRAME_ID`]
 /// holding each polyline (x, y; z = 0) as a red LINE_STRIP (type 0) 3 px
@@ -409,6 +458,115 @@ pub fn ridges_scene_update_json(time: f64, id: &str, lines: &[Vec<[f64; 2]>]) ->
         "{{\"deletions\":[],\"entities\":[{{\"timestamp\":{stamp},\"frame_id\":\"{FRAME_ID}\",\"id\":\"{id}\",\"lifetime\":{{\"sec\":0,\"nsec\":0}},\"frame_locked\":false,\"metadata\":[],\"arrows\":[],\"cubes\":[],\"spheres\":[],\"cylinders\":[],\"lines\":[{}],\"triangles\":[],\"texts\":[],\"models\":[]}}]}}",
         lines.join(",")
     )
+}
+
+/// The shape of each `[[solid]]` of the run's scene as drawn at t = 0
+/// with its reference point ([`sph_scene::body_shapes_of_scene`]), by
+/// solid index: what [`bodies_scene_update_json`] places at each recorded
+/// pose.
+pub type BodyShapes = Vec<Option<(sph_scene::Body, [f64; 3])>>;
+
+/// Segments of the outline of a round 2D body (circle, ellipse).
+const OUTLINE_POINTS: usize = 64;
+
+/// The `foxglove.SceneUpdate` entity id of body `id` (its solid index).
+pub fn body_entity(id: u32) -> String {
+    format!("body-{id}")
+}
+
+/// One `foxglove.SceneUpdate` JSON message (on
+/// [`sph_wire::BODY_SCENE_TOPIC`]) with one entity per body state whose
+/// solid has a shape in `shapes`, in [`FRAME_ID`], each replacing the
+/// previous output's ([`body_entity`] ids; lifetime 0 = until replaced):
+/// - a 3D box as a `CubePrimitive` at its posed centre turned by its posed
+///   rotation (the state's quaternion), size its full extents;
+/// - a sphere as a `SpherePrimitive` at its posed centre, size its diameter;
+/// - a 2D body as a closed `LinePrimitive` (LINE_LOOP, type 1) at the
+///   state's pose (reference point, quaternion), its points the scene
+///   outline relative to the reference point (circles and ellipses by 64
+///   points).
+pub fn bodies_scene_update_json(
+    time: f64,
+    states: &[sph_wire::BodyState],
+    shapes: &[Option<(sph_scene::Body, [f64; 3])>],
+) -> String {
+    use serde_json::json;
+    use sph_scene::Body;
+    let ns = if time.is_finite() && time > 0.0 {
+        (time * 1e9).round() as u64
+    } else {
+        0
+    };
+    let stamp = json!({"sec": ns / 1_000_000_000, "nsec": ns % 1_000_000_000});
+    let colour = json!({"r": 0.47, "g": 0.47, "b": 0.47, "a": 0.85});
+    let pose = |p: [f64; 3], q: [f64; 4]| {
+        json!({
+            "position": {"x": p[0], "y": p[1], "z": p[2]},
+            "orientation": {"x": q[0], "y": q[1], "z": q[2], "w": q[3]},
+        })
+    };
+    let entities: Vec<serde_json::Value> = states
+        .iter()
+        .filter_map(|s| {
+            let (shape, reference) = shapes.get(s.id as usize)?.as_ref()?;
+            let drawn = sph_scene::DrawnPose {
+                position: s.pose.position,
+                angle: s.pose.angle,
+                orientation: s.pose.orientation,
+            };
+            let (mut cubes, mut spheres, mut lines) = (vec![], vec![], vec![]);
+            match shape.posed(*reference, &drawn) {
+                Body::Cuboid {
+                    center,
+                    half,
+                    rotation,
+                } => cubes.push(json!({
+                    "pose": pose(center, rotation),
+                    "size": {"x": 2.0 * half[0], "y": 2.0 * half[1], "z": 2.0 * half[2]},
+                    "color": colour,
+                })),
+                Body::Sphere { center, radius } => spheres.push(json!({
+                    "pose": pose(center, s.pose.orientation),
+                    "size": {"x": 2.0 * radius, "y": 2.0 * radius, "z": 2.0 * radius},
+                    "color": colour,
+                })),
+                _ => {
+                    let outline = shape.outline(OUTLINE_POINTS)?;
+                    let points: Vec<serde_json::Value> = outline
+                        .iter()
+                        .map(|v| json!({"x": v[0] - reference[0], "y": v[1] - reference[1], "z": 0.0}))
+                        .collect();
+                    lines.push(json!({
+                        "type": 1,
+                        "pose": pose(s.pose.position, s.pose.orientation),
+                        "thickness": 2.0,
+                        "scale_invariant": true,
+                        "points": points,
+                        "color": colour,
+                        "colors": [],
+                        "indices": [],
+                    }));
+                }
+            }
+            Some(json!({
+                "timestamp": stamp,
+                "frame_id": FRAME_ID,
+                "id": body_entity(s.id),
+                "lifetime": {"sec": 0, "nsec": 0},
+                "frame_locked": false,
+                "metadata": [],
+                "arrows": [],
+                "cubes": cubes,
+                "spheres": spheres,
+                "cylinders": [],
+                "lines": lines,
+                "triangles": [],
+                "texts": [],
+                "models": [],
+            }))
+        })
+        .collect();
+    json!({"deletions": [], "entities": entities}).to_string()
 }
 
 #[cfg(test)]

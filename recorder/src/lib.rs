@@ -111,7 +111,8 @@ pub struct RecordOptions {
     /// `foxglove.SceneUpdate` of line strips.
     pub ridges: bool,
     /// Also record the solver's body states ([`sph_wire::BODIES_TOPIC`] and
-    /// [`sph_wire::BODY_POSES_TOPIC`]).
+    /// [`sph_wire::BODY_POSES_TOPIC`]; with `scene`, the body shapes on
+    /// [`sph_wire::BODY_SCENE_TOPIC`]).
     pub bodies: bool,
     /// Also record the solver's probe samples on `/probes/<name>`, named by
     /// these layouts (`sph_scene::Scene::probe_layouts` of the scene that
@@ -397,6 +398,11 @@ pub fn record(opts: &RecordOptions) -> Result<RecordSummary, RecorderError> {
             .map(|n| n.to_string_lossy().into_owned())
             .unwrap_or_else(|| "scene.toml".into());
         sink.attach(&name, "application/toml", &text)?;
+        if opts.bodies {
+            sink.set_body_shapes(sph_scene::body_shapes_of_scene(&String::from_utf8_lossy(
+                &text,
+            )));
+        }
     }
 
     let result = run_loop(

@@ -42,6 +42,7 @@ pub struct McapSink {
     buf: Vec<u8>,
     bytes: u64,
     probe_layouts: Vec<ProbeLayout>,
+    body_shapes: crate::foxglove::BodyShapes,
 }
 
 /// A probe's name and layout (column name, length), as
@@ -89,6 +90,7 @@ impl McapSink {
             buf: Vec::new(),
             bytes: 0,
             probe_layouts: Vec::new(),
+            body_shapes: Vec::new(),
         })
     }
 
@@ -229,7 +231,11 @@ impl McapSink {
     /// series; f64 values round-trip exactly), and all poses as one
     /// `foxglove.PosesInFrame` (JSON encoding) on
     /// [`sph_wire::BODY_POSES_TOPIC`] in the particles' frame
-    /// ([`crate::foxglove::FRAME_ID`]). Log time = simulation time.
+    /// ([`crate::foxglove::FRAME_ID`]); with the scene's body shapes
+    /// ([`McapSink::set_body_shapes`]) also each body's shape at its pose as
+    /// one `foxglove.SceneUpdate` on [`sph_wire::BODY_SCENE_TOPIC`]
+    /// ([`crate::foxglove::bodies_scene_update_json`]). Log time =
+    /// simulation time.
     pub fn write_bodies(
         &mut self,
         h: &FrameHeader,
@@ -271,7 +277,28 @@ impl McapSink {
             self.write_json(ts, s.time, &json)?;
         }
         let json = crate::foxglove::poses_in_frame_json(h.time, &states);
-        self.write_json(poses, h.time, &json)
+        self.write_json(poses, h.time, &json)?;
+        if self.body_shapes.iter().all(Option::is_none) {
+            return Ok(());
+        }
+        let scene = self.channel(
+            sph_wire::BODY_SCENE_TOPIC,
+            Some((
+                "foxglove.SceneUpdate",
+                "jsonschema",
+                crate::foxglove::SCENE_UPDATE_JSON_SCHEMA.as_bytes(),
+            )),
+            "json",
+            BTreeMap::new(),
+        )?;
+        let json = crate::foxglove::bodies_scene_update_json(h.time, &states, &self.body_shapes);
+        self.write_json(scene, h.time, &json)
+    }
+
+    /// The shapes [`McapSink::write_bodies`] draws the bodies with (the
+    /// run's scene, [`sph_scene::body_shapes_of_scene`]).
+    pub fn set_body_shapes(&mut self, shapes: crate::foxglove::BodyShapes) {
+        self.body_shapes = shapes;
     }
 
     /// Write the LCS ridges of one FTLE frame on `topic` (e.g.

@@ -18,6 +18,10 @@ pub const BODIES_TOPIC: &str = "/bodies";
 /// output, one pose per body, in the particles' frame), so Foxglove draws
 /// each body where it is.
 pub const BODY_POSES_TOPIC: &str = "/bodies/poses";
+/// MCAP topic of the body shapes as `foxglove.SceneUpdate` (one message per
+/// output, one entity per body: a cube, a sphere or a 2D outline at the
+/// body's pose), so Foxglove's 3D panel draws each body as it is.
+pub const BODY_SCENE_TOPIC: &str = "/bodies/scene";
 
 /// Pose of a body: where its reference point is and how it is turned.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]

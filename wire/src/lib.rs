@@ -28,7 +28,7 @@ pub mod transport;
 
 pub use bodies::{
     BodyPose, BodyPublisher, BodyRecord, BodyState, BodyStateReadError, BodyVelocity, BODIES_TOPIC,
-    BODY_CSV_HEADER, BODY_POSES_TOPIC, BODY_STATE_LAYOUT,
+    BODY_CSV_HEADER, BODY_POSES_TOPIC, BODY_SCENE_TOPIC, BODY_STATE_LAYOUT,
 };
 pub use counts::{CountsPublisher, CountsRecord, COUNTS_METADATA};
 pub use frame::{particles_from_ftle, Frame, FullFrame};
