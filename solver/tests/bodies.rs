@@ -7,7 +7,7 @@ mod common;
 use glam::DVec2;
 use sph_scene::Motion;
 use sph_solver::bodies::{force_state, mean_coefficients, solid_forces, viscous_coefficient};
-use sph_solver::stages::{interact, BodyTable, InteractCoeffs};
+use sph_solver::stages::BodyTable;
 use sph_solver::{Scene, Simulation};
 use sph_wire::BodyState;
 use std::path::Path;
@@ -166,31 +166,9 @@ fn action_equals_reaction_on_every_body() {
         })
         .collect();
     let forces = solid_forces(&f, &sim.ctx, visc, &centres);
-    let n = f.n_fluid;
-    let acc = |f: &mut sph_solver::fields::Fields<DVec2>, visc: f64| -> Vec<DVec2> {
-        let c = InteractCoeffs {
-            delta_h_c0: 0.0,
-            visc,
-        };
-        interact::<DVec2, false, true>(f, &sim.ctx, c);
-        f.deriv[..n].iter().map(|d| d.acc).collect()
-    };
     for body in [1u32, 2] {
         for (part, v) in [("pressure", 0.0), ("pressure + viscous", visc)] {
-            let mut g = f.clone();
-            let full = acc(&mut g, v);
-            for (k, spec) in g.ghosts.clone().iter().enumerate() {
-                if spec.solid == body {
-                    g.vol[n + k] = 0.0;
-                }
-            }
-            let without = acc(&mut g, v);
-            let (mut on_fluid, mut scale) = (DVec2::ZERO, 0.0);
-            for i in 0..n {
-                let d = (full[i] - without[i]) * f.mass[i];
-                on_fluid += d;
-                scale += d.length();
-            }
+            let (on_fluid, scale) = common::bodies::ghost_force_on_fluid(&f, &sim.ctx, v, body);
             let fo = forces[body as usize];
             let on_body = if v == 0.0 {
                 DVec2::new(fo.pressure[0], fo.pressure[1])
@@ -210,16 +188,7 @@ fn action_equals_reaction_on_every_body() {
 
 /// The states of a run of `sc` (every output).
 fn body_log(sc: Scene) -> Vec<BodyState> {
-    let log: Arc<Mutex<Vec<BodyState>>> = Arc::default();
-    let mut sim = Simulation::<DVec2>::new(sc);
-    let l2 = log.clone();
-    sim.body_sink = Some(Box::new(move |_step, s: &[BodyState]| {
-        l2.lock().unwrap().extend_from_slice(s);
-        Ok(())
-    }));
-    sim.run(&mut [], &mut |_| {}).expect("run finishes");
-    let v = log.lock().unwrap().clone();
-    v
+    common::bodies::run_logged::<DVec2>(sc).1
 }
 
 /// Every force and torque of every output is finite; from `t0` on, the drag

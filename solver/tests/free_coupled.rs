@@ -9,7 +9,6 @@ mod common;
 use glam::DVec2;
 use sph_solver::bodies::{force_state, viscous_coefficient};
 use sph_solver::scene::Integrator;
-use sph_solver::stages::{interact, InteractCoeffs};
 use sph_solver::{Scene, Simulation};
 use sph_wire::BodyState;
 use std::path::Path;
@@ -68,16 +67,7 @@ nu = {nu}
 }
 
 fn run_logged(sc: Scene) -> (Simulation<DVec2>, Vec<BodyState>) {
-    let log: Arc<Mutex<Vec<BodyState>>> = Arc::default();
-    let mut sim = Simulation::<DVec2>::new(sc);
-    let l2 = log.clone();
-    sim.body_sink = Some(Box::new(move |_step, s: &[BodyState]| {
-        l2.lock().unwrap().extend_from_slice(s);
-        Ok(())
-    }));
-    sim.run(&mut [], &mut |_| {}).expect("run finishes");
-    let log = log.lock().unwrap().clone();
-    (sim, log)
+    common::bodies::run_logged(sc)
 }
 
 /// The level of the water around a floating box from the fluid's volume:
@@ -234,7 +224,6 @@ fn action_equals_reaction_on_a_free_body_at_every_output() {
     let sc = floating_box(0.02, 0.5, 0.28, 1.0, 1e-2);
     let mut sim = Simulation::<DVec2>::new(sc.clone());
     let visc = viscous_coefficient(&sc, &sim.ctx);
-    let n = sim.fields.n_fluid;
     for out in 0..6 {
         for _ in 0..15 {
             let dt = sim.next_dt();
@@ -244,28 +233,7 @@ fn action_equals_reaction_on_a_free_body_at_every_output() {
         let table = sim.bodies().expect("a free body").clone();
         let mut f = force_state(&sc, &sim.ctx, &sim.fields, Some(&table), sim.time);
         f.grid.rebuild(&f.pos);
-        let acc = |f: &mut sph_solver::fields::Fields<DVec2>| -> Vec<DVec2> {
-            let c = InteractCoeffs {
-                delta_h_c0: 0.0,
-                visc,
-            };
-            interact::<DVec2, false, true>(f, &sim.ctx, c);
-            f.deriv[..n].iter().map(|d| d.acc).collect()
-        };
-        let full = acc(&mut f);
-        let mut g = f.clone();
-        for (k, spec) in f.ghosts.iter().enumerate() {
-            if spec.solid == 1 {
-                g.vol[n + k] = 0.0;
-            }
-        }
-        let without = acc(&mut g);
-        let (mut on_fluid, mut scale) = (DVec2::ZERO, 0.0);
-        for i in 0..n {
-            let d = (full[i] - without[i]) * f.mass[i];
-            on_fluid += d;
-            scale += d.length();
-        }
+        let (on_fluid, scale) = common::bodies::ghost_force_on_fluid(&f, &sim.ctx, visc, 1);
         let b = recorded
             .iter()
             .find(|s| s.id == 1)

@@ -7,7 +7,6 @@ mod common;
 
 use glam::DVec3;
 use sph_solver::bodies::{force_state, viscous_coefficient};
-use sph_solver::stages::{interact, InteractCoeffs};
 use sph_solver::{Scene, Simulation};
 use sph_wire::BodyState;
 use std::path::Path;
@@ -104,7 +103,6 @@ fn action_equals_reaction_on_a_free_body_in_3d() {
     let sc = floating_box(1.0);
     let mut sim = Simulation::<DVec3>::new(sc.clone());
     let visc = viscous_coefficient(&sc, &sim.ctx);
-    let n = sim.fields.n_fluid;
     for out in 0..3 {
         for _ in 0..10 {
             let dt = sim.next_dt();
@@ -114,28 +112,7 @@ fn action_equals_reaction_on_a_free_body_in_3d() {
         let table = sim.bodies().expect("a free body").clone();
         let mut f = force_state(&sc, &sim.ctx, &sim.fields, Some(&table), sim.time);
         f.grid.rebuild(&f.pos);
-        let acc = |f: &mut sph_solver::fields::Fields<DVec3>| -> Vec<DVec3> {
-            let c = InteractCoeffs {
-                delta_h_c0: 0.0,
-                visc,
-            };
-            interact::<DVec3, false, true>(f, &sim.ctx, c);
-            f.deriv[..n].iter().map(|d| d.acc).collect()
-        };
-        let full = acc(&mut f);
-        let mut g = f.clone();
-        for (k, spec) in f.ghosts.iter().enumerate() {
-            if spec.solid == 1 {
-                g.vol[n + k] = 0.0;
-            }
-        }
-        let without = acc(&mut g);
-        let (mut on_fluid, mut scale) = (DVec3::ZERO, 0.0);
-        for i in 0..n {
-            let d = (full[i] - without[i]) * f.mass[i];
-            on_fluid += d;
-            scale += d.length();
-        }
+        let (on_fluid, scale) = common::bodies::ghost_force_on_fluid(&f, &sim.ctx, visc, 1);
         let b = recorded
             .iter()
             .find(|s| s.id == 1)
@@ -262,18 +239,8 @@ delta = 0.1
 /// The largest distance of body 1's centre from (0.3, 0.3, 0.25) over a run,
 /// in units of `dx`.
 fn max_drift(sc: Scene, dx: f64) -> f64 {
-    let log: Arc<Mutex<Vec<BodyState>>> = Arc::default();
-    let mut sim = Simulation::<DVec3>::new(sc);
-    let l2 = log.clone();
-    sim.body_sink = Some(Box::new(move |_step, s: &[BodyState]| {
-        l2.lock()
-            .unwrap()
-            .extend(s.iter().filter(|b| b.id == 1).cloned());
-        Ok(())
-    }));
-    let mut sinks: Vec<&mut dyn sph_core::FrameSink<DVec3>> = vec![];
-    sim.run(&mut sinks, &mut |_| {}).expect("run finishes");
-    let log = log.lock().unwrap();
+    let (_, log) = common::bodies::run_logged::<DVec3>(sc);
+    let log: Vec<BodyState> = log.into_iter().filter(|b| b.id == 1).collect();
     let mut drift = 0.0f64;
     for s in log.iter() {
         assert!(s.pose.position.iter().all(|x| x.is_finite()));

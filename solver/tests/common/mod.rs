@@ -1,6 +1,8 @@
 //! Shared helpers for the physics tests.
 #![allow(dead_code)]
 
+pub mod bodies;
+
 use sph_core::{FrameSink, FrameView, SinkWriteError, Vector};
 use sph_solver::{Scene, Simulation};
 use std::path::{Path, PathBuf};
