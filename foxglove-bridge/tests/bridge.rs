@@ -292,6 +292,76 @@ fn a_subscribed_client_gets_the_body_poses_of_a_live_output() {
     stop_bridge(bridge);
 }
 
+/// A scene with a 3D free box (`--scene`: the shipped floating box, solid 1,
+/// 0.4 × 0.4 × 0.2, reference point its centre): the client subscribed to
+/// `/bodies/scene` gets a `foxglove.SceneUpdate` whose entity `body-1` is a
+/// cube at the pose the solver published (moving along x, turned by t rad
+/// about (1, 1, 1)/√3) and of the scene box's size. Without the shapes the
+/// topic is not advertised and the helper fails on its read timeout.
+#[test]
+fn a_subscribed_client_gets_the_body_shapes_at_their_live_pose() {
+    let prefix = format!("fgbodyscene_{}_", std::process::id());
+    let dir = std::env::temp_dir().join(format!("fgbodyscene_{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let scene_path = dir.join("floating_box_3d.toml");
+    std::fs::write(&scene_path, sph_scene::shipped::FLOATING_BOX_3D).unwrap();
+    let stop = Arc::new(AtomicBool::new(false));
+    let (p, st) = (prefix.clone(), stop.clone());
+    let q_of = |time: f64| {
+        let (s, c) = (0.5 * time).sin_cos();
+        let s = s / 3f64.sqrt();
+        [s, s, s, c]
+    };
+    let publisher = std::thread::spawn(move || {
+        let mut pb =
+            sph_wire::BodyPublisher::create(&p, 0, 1, 3, 3, Duration::from_secs(5)).unwrap();
+        let t = Instant::now();
+        let mut k = 0u64;
+        while !st.load(Ordering::SeqCst) && t.elapsed() < Duration::from_secs(60) {
+            let time = k as f64 * 0.25;
+            let s = sph_wire::BodyState {
+                id: 1,
+                time,
+                pose: sph_wire::BodyPose::spatial([0.4 + time, 0.4, 0.3], q_of(time)),
+                ..Default::default()
+            };
+            pb.publish(k, 10 * k, &[s]).unwrap();
+            k += 1;
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        pb.end(false).unwrap();
+    });
+    let sp = scene_path.display().to_string();
+    let (bridge, channel, log_time, msg) =
+        bridge_and_first_message(&prefix, "/bodies/scene", &["--scene", &sp]);
+    stop.store(true, Ordering::SeqCst);
+    assert_eq!(channel["schemaName"], "foxglove.SceneUpdate");
+    assert_eq!(channel["encoding"], "json");
+    let v: serde_json::Value = serde_json::from_slice(&msg).expect("JSON");
+    let e = &v["entities"][0];
+    assert_eq!(e["id"], "body-1");
+    assert_eq!(e["frame_id"], recorder::foxglove::FRAME_ID);
+    let cube = &e["cubes"][0];
+    let num = |x: &serde_json::Value| x.as_f64().expect("number");
+    // The time of the output sent is k · 0.25 s; the log time is it in ns.
+    let t = (log_time as f64 * 1e-9 / 0.25).round() * 0.25;
+    let q = q_of(t);
+    for (axis, qk) in ["x", "y", "z", "w"].iter().zip(q) {
+        assert_eq!(num(&cube["pose"]["orientation"][axis]), qk, "{v}");
+    }
+    // The centre is the reference point: the published position (to
+    // round-off of a rotation of the zero offset).
+    for (axis, pk) in ["x", "y", "z"].iter().zip([0.4 + t, 0.4, 0.3]) {
+        assert!((num(&cube["pose"]["position"][axis]) - pk).abs() < 1e-15, "{v}");
+    }
+    for (axis, sk) in ["x", "y", "z"].iter().zip([0.6 - 0.2, 0.6 - 0.2, 0.4 - 0.2]) {
+        assert_eq!(num(&cube["size"][axis]), sk, "{v}");
+    }
+    publisher.join().unwrap();
+    stop_bridge(bridge);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 /// A scene with probes (`--scene`): the client subscribed to
 /// `/probes/sensor` gets the recorder's JSON sample for a live instant, with
 /// the value the solver published (p = 2t at step 10k) and the recorder's
