@@ -6,7 +6,7 @@
 
 use sph_lcs_tests::procs::{fresh_dir, launch_recorded, pipeline_bins};
 use sph_scene::Scene;
-use sph_wire::{BodyState, BODIES_TOPIC, BODY_CSV_HEADER, BODY_POSES_TOPIC};
+use sph_wire::{BodyState, BODIES_TOPIC, BODY_CSV_HEADER, BODY_POSES_TOPIC, BODY_SCENE_TOPIC};
 use std::path::Path;
 use std::process::Command;
 
@@ -207,7 +207,8 @@ fn a_relative_motion_table_resolves_against_the_original_scene() {
 /// is a unit one that has turned about an axis off z (a layout-1 record
 /// wrote the identity for every 3D body); and `replay bodies` exports the
 /// quaternion and the angular velocity vector as the `qx..qw, wx..wz`
-/// columns, bit for bit. That the recorded quaternion is the solver's body
+/// columns, bit for bit; `/bodies/scene` draws the box as a cube at that
+/// pose (before that topic: no message, the test fails there). That the recorded quaternion is the solver's body
 /// state is `solver/tests/free_coupled_3d.rs`'s test.
 #[test]
 fn a_spinning_3d_body_is_recorded_at_its_true_orientation() {
@@ -237,6 +238,26 @@ fn a_spinning_3d_body_is_recorded_at_its_true_orientation() {
         }
         let n: f64 = s.pose.orientation.iter().map(|x| x * x).sum();
         assert!((n - 1.0).abs() < 1e-14, "unit quaternion: {n}");
+    }
+    // `/bodies/scene` (what Foxglove draws the box with): every frame a
+    // cube at the state's pose (the reference point is the box centre:
+    // no c.o.g. offset; 1e-15 for the rotation of the zero offset), its
+    // quaternion bit for bit, the size of the scene's 0.4 × 0.4 × 0.2 box.
+    let scene = messages(&out, BODY_SCENE_TOPIC);
+    assert_eq!(scene.len(), states.len(), "one SceneUpdate per output");
+    for (s, (_, u)) in states.iter().zip(&scene) {
+        let cube = &u["entities"][0]["cubes"][0];
+        assert_eq!(u["entities"][0]["id"], "body-1");
+        for (axis, qk) in ["x", "y", "z", "w"].iter().zip(s.pose.orientation) {
+            assert_eq!(num(&cube["pose"]["orientation"][axis]), qk, "t {}", s.time);
+        }
+        for (axis, xk) in ["x", "y", "z"].iter().zip(s.pose.position) {
+            let c = num(&cube["pose"]["position"][axis]);
+            assert!((c - xk).abs() < 1e-15, "t {}: {c} vs {xk}", s.time);
+        }
+        for (axis, sk) in ["x", "y", "z"].iter().zip([0.6 - 0.2, 0.6 - 0.2, 0.4 - 0.2]) {
+            assert_eq!(num(&cube["size"][axis]), sk, "t {}", s.time);
+        }
     }
     let q = states[2].pose.orientation;
     assert!(
