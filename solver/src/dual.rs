@@ -26,19 +26,20 @@ use crate::fields::{Ctx, Fields};
 use crate::scene::{Scene, WallCondition};
 use crate::sim::RunError;
 use crate::stages::{
-    effective_viscosity, renormalise, InteractCoeffs, Pipeline, Stage, StepCtx, RENORM_COND_MAX,
+    effective_viscosity, renormalise_over, InteractCoeffs, Pipeline, Stage, StepCtx,
+    RENORM_COND_MAX,
 };
 use crate::stepper::{run_stages, Stepper, CHECKS, INTEGRATION};
 use crate::timers::StageTimers;
-use sph_core::{Matrix, Vector};
+use sph_core::{Matrix, NeighborGrid, Vector};
 use std::time::Instant;
 
 /// Advection Courant number: Δt_adv = 0.25 h / max(max|u|, U) (SPHinXsys'
 /// value).
 pub const ADVECTION_CFL: f64 = 0.25;
 
-/// Timer names of the dual scheme's own passes.
-pub const PAIRS: &str = "pair list (W, ∇W)";
+/// Timer of the cell grid and the pair list (x_ij, W'/r) built from it.
+pub const PAIRS: &str = "cell grid + pair list";
 /// Timer of the acoustic momentum pass.
 pub const MOMENTUM: &str = "acoustic momentum";
 /// Timer of the acoustic continuity pass.
@@ -49,8 +50,6 @@ pub const GHOST_WEIGHTS: &str = "ghost MLS weights";
 pub const GHOST_VALUES: &str = "ghost particles";
 /// Timer of the renormalisation.
 pub const RENORM: &str = "renormalisation";
-/// Timer of the neighbour search.
-pub const NEIGHBOURS: &str = "neighbour search";
 /// Timer of the equation of state.
 pub const EOS: &str = "equation of state";
 /// Timer of the free-surface detection.
@@ -58,45 +57,51 @@ pub const FREE_SURFACE: &str = "free-surface detection";
 /// Timer of the shifting displacements.
 pub const SHIFTING: &str = "particle shifting";
 
-/// Rows of compressed data: row `r` is `start[r]..start[r + 1]`.
+/// Rows per chunk of [`Rows`] (a power of two).
+const CHUNK: usize = 256;
+
+/// Rows of compressed data, built in one pass: chunk `c` holds rows
+/// `c·CHUNK..`, row `r` is `data[start[k]..start[k + 1]]` of its chunk with
+/// `k = r mod CHUNK`. Each chunk is filled by one task, in row order, so the
+/// layout does not depend on the thread count.
 #[derive(Debug, Default)]
 struct Rows<T> {
+    chunks: Vec<Chunk<T>>,
+}
+
+#[derive(Debug, Default)]
+struct Chunk<T> {
     start: Vec<u32>,
     data: Vec<T>,
 }
 
-impl<T: Copy + Default + Send + Sync> Rows<T> {
-    /// Rebuild with `count(r)` entries per row, filled by `fill(r, row)`.
-    fn build(
-        &mut self,
-        rows: usize,
-        count: impl Fn(usize) -> u32 + Sync,
-        fill: impl Fn(usize, &mut [T]) + Sync,
-    ) {
-        let mut counts = vec![0u32; rows];
-        par_for_each(&mut counts[..], |r, c| *c = count(r));
-        self.start.clear();
-        self.start.push(0);
-        let mut acc = 0u32;
-        for c in &counts {
-            acc += c;
-            self.start.push(acc);
-        }
-        self.data.clear();
-        self.data.resize(acc as usize, T::default());
-        let mut slices: Vec<&mut [T]> = Vec::with_capacity(rows);
-        let mut rest: &mut [T] = &mut self.data;
-        for c in &counts {
-            let (a, b) = rest.split_at_mut(*c as usize);
-            slices.push(a);
-            rest = b;
-        }
-        par_for_each(&mut slices[..], |r, s| fill(r, s));
+impl<T: Copy + Send + Sync> Rows<T> {
+    /// Rebuild `rows` rows, `fill(r, data)` appending row `r` to `data`
+    /// (it may rewrite what it appended). Allocation-free once grown.
+    fn build(&mut self, rows: usize, fill: impl Fn(usize, &mut Vec<T>) + Sync) {
+        use rayon::prelude::*;
+        let nc = rows.div_ceil(CHUNK);
+        self.chunks.truncate(nc);
+        self.chunks.resize_with(nc, || Chunk {
+            start: Vec::new(),
+            data: Vec::new(),
+        });
+        self.chunks.par_iter_mut().enumerate().for_each(|(c, ch)| {
+            ch.start.clear();
+            ch.data.clear();
+            ch.start.push(0);
+            for r in c * CHUNK..((c + 1) * CHUNK).min(rows) {
+                fill(r, &mut ch.data);
+                ch.start.push(ch.data.len() as u32);
+            }
+        });
     }
 
     #[inline]
     fn row(&self, r: usize) -> &[T] {
-        &self.data[self.start[r] as usize..self.start[r + 1] as usize]
+        let ch = &self.chunks[r / CHUNK];
+        let k = r % CHUNK;
+        &ch.data[ch.start[k] as usize..ch.start[k + 1] as usize]
     }
 }
 
@@ -171,6 +176,8 @@ pub struct DualStepper<V: Vector> {
     shifting: Option<f64>,
     /// This advection step's shift per acoustic sub-step.
     shift: Vec<V>,
+    /// The cell grid of the advection step (radius: the kernel support).
+    cells: NeighborGrid<V>,
     pairs: Rows<Pair<V>>,
     ghost_w: Rows<GhostWeight>,
 }
@@ -190,7 +197,7 @@ impl<V: Vector> DualStepper<V> {
             .as_ref()
             .map(|f| (f.lambda_surface, f.lambda_interior))
             .or(e.shifting.as_ref().map(|_| (0.2, 0.75)));
-        let mut names = vec![NEIGHBOURS, EOS];
+        let mut names = vec![PAIRS, EOS];
         if has_ghosts {
             names.extend([GHOST_WEIGHTS, GHOST_VALUES]);
         }
@@ -201,7 +208,6 @@ impl<V: Vector> DualStepper<V> {
         if fs.is_some() {
             names.push(FREE_SURFACE);
         }
-        names.push(PAIRS);
         if e.shifting.is_some() {
             names.push(SHIFTING);
         }
@@ -231,6 +237,7 @@ impl<V: Vector> DualStepper<V> {
             visc: e.viscosity.is_some() || e.artificial_viscosity.is_some(),
             gravity: e.gravity.is_some(),
             renorm,
+            cells: NeighborGrid::new(ctx.kernel.support(), ctx.periodic),
             pairs: Rows::default(),
             ghost_w: Rows::default(),
         }
@@ -255,29 +262,23 @@ impl<V: Vector> DualStepper<V> {
         dt
     }
 
-    /// The pair list of the fluid particles at the current positions.
+    /// The cell grid over all particles at the current positions (radius:
+    /// the kernel support) and the pair list of the fluid particles from it,
+    /// in one pass.
     fn build_pairs(&mut self, f: &Fields<V>, ctx: &Ctx<V>) {
-        let (pos, grid) = (&f.pos, &f.grid);
+        let pos = &f.pos;
+        self.cells.rebuild(pos);
+        let grid = &self.cells;
         let kernel = &ctx.kernel;
-        self.pairs.build(
-            f.n_fluid,
-            |i| {
-                let mut k = 0;
-                grid.for_each_neighbor(pos, i, |_, _, _| k += 1);
-                k
-            },
-            |i, row| {
-                let mut k = 0;
-                grid.for_each_neighbor(pos, i, |j, xij, r2| {
-                    row[k] = Pair {
-                        j: j as u32,
-                        fw: kernel.dw_over_r(r2.sqrt()),
-                        xij,
-                    };
-                    k += 1;
+        self.pairs.build(f.n_fluid, |i, row| {
+            grid.for_each_neighbor(pos, i, |j, xij, r2| {
+                row.push(Pair {
+                    j: j as u32,
+                    fw: kernel.dw_over_r(r2.sqrt()),
+                    xij,
                 });
-            },
-        );
+            });
+        });
     }
 
     /// The ghosts' MLS weights at their mirror points (the fit of
@@ -290,61 +291,49 @@ impl<V: Vector> DualStepper<V> {
         let kernel = &ctx.interp_kernel;
         let r2max = kernel.support2();
         let ng = ghosts.len();
-        self.ghost_w.build(
-            ng,
-            |g| {
-                let mut k = 0;
-                grid.for_each_near(pos, ghosts[g].mirror, |_, _, r2| {
-                    if r2 < r2max {
-                        k += 1;
-                    }
-                });
-                k
-            },
-            |g, row| {
-                let m = ghosts[g].mirror;
-                let (mut sw, mut sd, mut sdd) = (0.0, V::ZERO, V::Matrix::ZERO);
-                let mut k = 0;
-                grid.for_each_near(pos, m, |j, dmj, r2| {
-                    if r2 >= r2max {
-                        return;
-                    }
-                    let w = kernel.w(r2.sqrt()) * vol[j];
-                    let d = -dmj;
-                    sw += w;
-                    sd += d * w;
-                    sdd += d.outer(d) * w;
-                    row[k] = GhostWeight {
-                        j: j as u32,
-                        alpha: w,
-                    };
-                    k += 1;
-                });
-                if sw <= 0.0 {
+        self.ghost_w.build(ng, |g, data| {
+            let m = ghosts[g].mirror;
+            let (mut sw, mut sd, mut sdd) = (0.0, V::ZERO, V::Matrix::ZERO);
+            let s = data.len();
+            grid.for_each_near(pos, m, |j, dmj, r2| {
+                if r2 >= r2max {
                     return;
                 }
-                let inv = 1.0 / sw;
-                let xb = sd * inv;
-                let cov = sdd * inv - xb.outer(xb);
-                if cov.condition_estimate() < RENORM_COND_MAX {
-                    // value_m = value_b − ∇value · x̄ with the weighted
-                    // least-squares gradient: α_j = w_j/Σw (1 − (d_j − x̄)·C⁻¹x̄).
-                    let cx = cov.inverse().mul_vec(xb);
-                    for e in row.iter_mut() {
-                        let d = pos[e.j as usize] - m;
-                        e.alpha *= inv * (1.0 - (d - xb).dot(cx));
-                    }
-                    // Marks the row as a limited linear fit (see `ghost_values`).
-                    if let Some(e) = row.last_mut() {
-                        e.j |= LINEAR;
-                    }
-                } else {
-                    for e in row.iter_mut() {
-                        e.alpha *= inv;
-                    }
+                let w = kernel.w(r2.sqrt()) * vol[j];
+                let d = -dmj;
+                sw += w;
+                sd += d * w;
+                sdd += d.outer(d) * w;
+                data.push(GhostWeight {
+                    j: j as u32,
+                    alpha: w,
+                });
+            });
+            if sw <= 0.0 {
+                return;
+            }
+            let row = &mut data[s..];
+            let inv = 1.0 / sw;
+            let xb = sd * inv;
+            let cov = sdd * inv - xb.outer(xb);
+            if cov.condition_estimate() < RENORM_COND_MAX {
+                // value_m = value_b − ∇value · x̄ with the weighted
+                // least-squares gradient: α_j = w_j/Σw (1 − (d_j − x̄)·C⁻¹x̄).
+                let cx = cov.inverse().mul_vec(xb);
+                for e in row.iter_mut() {
+                    let d = pos[e.j as usize] - m;
+                    e.alpha *= inv * (1.0 - (d - xb).dot(cx));
                 }
-            },
-        );
+                // Marks the row as a limited linear fit (see `ghost_values`).
+                if let Some(e) = row.last_mut() {
+                    e.j |= LINEAR;
+                }
+            } else {
+                for e in row.iter_mut() {
+                    e.alpha *= inv;
+                }
+            }
+        });
     }
 
     /// Ghost pressure, density, velocity and volume from the cached weights
@@ -507,8 +496,8 @@ impl<V: Vector> DualStepper<V> {
         let n = f.n_fluid;
         let has_ghosts = !f.ghosts.is_empty();
         let t0 = Instant::now();
-        f.grid.update(&f.pos);
-        timers.add(NEIGHBOURS, t0.elapsed());
+        self.build_pairs(f, ctx);
+        timers.add(PAIRS, t0.elapsed());
         let t0 = Instant::now();
         crate::stages::equation_of_state(f, ctx);
         timers.add(EOS, t0.elapsed());
@@ -520,23 +509,25 @@ impl<V: Vector> DualStepper<V> {
             self.ghost_values(f, ctx, true);
             timers.add(GHOST_VALUES, t0.elapsed());
         }
+        let walk = PairWalk {
+            pairs: &self.pairs,
+            periodic: ctx.periodic,
+            radius2: ctx.kernel.support2(),
+        };
         if let Some(fs) = self.renorm {
             let t0 = Instant::now();
             if fs {
-                renormalise::<V, true>(f, ctx);
+                renormalise_over::<V, true, _>(f, &walk, ctx);
             } else {
-                renormalise::<V, false>(f, ctx);
+                renormalise_over::<V, false, _>(f, &walk, ctx);
             }
             timers.add(RENORM, t0.elapsed());
         }
         if let Some((ls, li)) = self.free_surface {
             let t0 = Instant::now();
-            crate::stages::free_surface(f, ctx, ls, li);
+            crate::stages::free_surface_over(f, &walk, ctx, ls, li);
             timers.add(FREE_SURFACE, t0.elapsed());
         }
-        let t0 = Instant::now();
-        self.build_pairs(f, ctx);
-        timers.add(PAIRS, t0.elapsed());
 
         let dt_ac = self.acoustic_dt(f, ctx);
         let k = (cx.dt / dt_ac).ceil().max(1.0) as usize;

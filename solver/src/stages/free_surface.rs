@@ -1,6 +1,6 @@
 //! Free-surface detection (Marrone et al. 2010), once per step.
 
-use super::{Stage, StepCtx};
+use super::{NeighbourWalk, Stage, StepCtx};
 use crate::driver::par_for_each;
 use crate::fields::{Array, Ctx, Fields};
 use sph_core::Vector;
@@ -36,12 +36,45 @@ pub fn free_surface<V: Vector>(
     lambda_surface: f64,
     lambda_interior: f64,
 ) {
-    let n = f.n_fluid;
-    let (pos, lambda, normal, grid) = (&f.pos, &f.lambda, &f.normal, &f.grid);
+    let grid = &f.grid;
+    free_surface_kernel(
+        (&f.pos, &f.lambda, &f.normal),
+        grid,
+        ctx,
+        (lambda_surface, lambda_interior),
+        &mut f.flags[..f.n_fluid],
+    );
+}
+
+/// [`free_surface`] over the neighbours `walk` names (the dual scheme's pair
+/// list).
+pub fn free_surface_over<V: Vector, G: NeighbourWalk<V>>(
+    f: &mut Fields<V>,
+    walk: &G,
+    ctx: &Ctx<V>,
+    lambda_surface: f64,
+    lambda_interior: f64,
+) {
+    free_surface_kernel(
+        (&f.pos, &f.lambda, &f.normal),
+        walk,
+        ctx,
+        (lambda_surface, lambda_interior),
+        &mut f.flags[..f.n_fluid],
+    );
+}
+
+fn free_surface_kernel<V: Vector, G: NeighbourWalk<V>>(
+    (pos, lambda, normal): (&[V], &[f64], &[V]),
+    grid: &G,
+    ctx: &Ctx<V>,
+    (lambda_surface, lambda_interior): (f64, f64),
+    flags: &mut [u32],
+) {
     let h = ctx.kernel.h;
     let sqrt2h2 = 2.0 * h * h;
     let cos45 = std::f64::consts::FRAC_1_SQRT_2;
-    par_for_each(&mut f.flags[..n], |i, fl| {
+    par_for_each(flags, |i, fl| {
         let lam = lambda[i];
         let surface = if lam <= lambda_surface {
             true
@@ -51,7 +84,7 @@ pub fn free_surface<V: Vector>(
             let nrm = normal[i];
             let t = nrm * h;
             let mut blocked = false;
-            grid.for_each_neighbor(pos, i, |_, xij, r2| {
+            grid.walk(pos, i, |_, xij, r2| {
                 if blocked {
                     return;
                 }

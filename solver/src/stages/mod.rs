@@ -35,14 +35,15 @@ mod wall_guard;
 pub use bodies::{BodyTable, MovingGhosts, MovingWallGuard, PlaceBodies};
 pub use eos::{equation_of_state, EquationOfState};
 pub use free_bodies::{BodyContact, FreeBodyForces};
-pub use free_surface::{free_surface, FreeSurfaceDetection};
+pub use free_surface::{free_surface, free_surface_over, FreeSurfaceDetection};
 pub use ghosts::{mirror_ghosts, update_ghosts, Fixed, Ghosts, WallMotion};
 pub use gravity::{gravity, Gravity};
 pub use interact::{effective_viscosity, interact, Interact, InteractCoeffs};
 pub use neighbours::Neighbours;
 pub use open_boundary::{add_open_boundary, Buffers, HoldBuffers, InjectDelete};
 pub use renormalise::{
-    min_sym_eigenvalue, renormalise, Renormalise, NEAR_SURFACE_LAMBDA, RENORM_COND_MAX,
+    min_sym_eigenvalue, renormalise, renormalise_over, Renormalise, NEAR_SURFACE_LAMBDA,
+    RENORM_COND_MAX,
 };
 pub use shifting::{
     shift, shift_vectors, shift_vectors_over, Frozen, NeighbourWalk, NoneFrozen, Shifting,

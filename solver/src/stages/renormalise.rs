@@ -1,7 +1,7 @@
 //! Renormalisation: the kernel-gradient correction matrices, the renormalised
 //! density gradient and, for free-surface detection, λ_min and the normal.
 
-use super::{Stage, StepCtx};
+use super::{NeighbourWalk, Stage, StepCtx};
 use crate::driver::par_for_each;
 use crate::fields::{Array, Ctx, Fields};
 use sph_core::{Matrix, Vector};
@@ -48,19 +48,53 @@ impl<V: Vector, const FREE_SURFACE: bool> Stage<V> for Renormalise<FREE_SURFACE>
 pub fn renormalise<V: Vector, const FREE_SURFACE: bool>(f: &mut Fields<V>, ctx: &Ctx<V>) {
     let n = f.n_fluid;
     let (pos, rho, vol, grid) = (&f.pos, &f.rho, &f.vol, &f.grid);
-    let kernel = &ctx.kernel;
     let lanes = (
         &mut f.renorm[..n],
         &mut f.grad_rho[..n],
         &mut f.lambda[..n],
         &mut f.normal[..n],
     );
+    renormalise_kernel::<V, FREE_SURFACE, _>((pos, rho, vol), grid, ctx, lanes);
+}
+
+/// [`renormalise`] over the neighbours `walk` names (the dual scheme's pair
+/// list).
+pub fn renormalise_over<V: Vector, const FREE_SURFACE: bool, G: NeighbourWalk<V>>(
+    f: &mut Fields<V>,
+    walk: &G,
+    ctx: &Ctx<V>,
+) {
+    let n = f.n_fluid;
+    let (pos, rho, vol) = (&f.pos, &f.rho, &f.vol);
+    let lanes = (
+        &mut f.renorm[..n],
+        &mut f.grad_rho[..n],
+        &mut f.lambda[..n],
+        &mut f.normal[..n],
+    );
+    renormalise_kernel::<V, FREE_SURFACE, _>((pos, rho, vol), walk, ctx, lanes);
+}
+
+type RenormLanes<'a, V> = (
+    &'a mut [<V as Vector>::Matrix],
+    &'a mut [V],
+    &'a mut [f64],
+    &'a mut [V],
+);
+
+fn renormalise_kernel<V: Vector, const FREE_SURFACE: bool, G: NeighbourWalk<V>>(
+    (pos, rho, vol): (&[V], &[f64], &[f64]),
+    grid: &G,
+    ctx: &Ctx<V>,
+    lanes: RenormLanes<'_, V>,
+) {
+    let kernel = &ctx.kernel;
     par_for_each(lanes, |i, (l_out, g_out, lam_out, n_out)| {
         let mut m = V::Matrix::ZERO;
         let mut gr = V::ZERO;
         let mut gc = V::ZERO;
         let rhoi = rho[i];
-        grid.for_each_neighbor(pos, i, |j, xij, r2| {
+        grid.walk(pos, i, |j, xij, r2| {
             let gw = kernel.grad(xij, r2.sqrt()) * vol[j];
             m += (-xij).outer(gw);
             gr += gw * (rho[j] - rhoi);
