@@ -27,7 +27,7 @@ use crate::scene::{Scene, WallCondition};
 use crate::sim::RunError;
 use crate::stages::{
     effective_viscosity, renormalise_over, InteractCoeffs, Pipeline, Stage, StepCtx,
-    RENORM_COND_MAX,
+    NEAR_SURFACE_LAMBDA, RENORM_COND_MAX,
 };
 use crate::stepper::{run_stages, Stepper, CHECKS, INTEGRATION};
 use crate::timers::StageTimers;
@@ -156,6 +156,63 @@ struct GhostWeight {
 /// gets p = 0, u = 0.
 const LINEAR: u32 = 1 << 31;
 
+/// The constants of one advection step's shift vectors.
+#[derive(Clone, Copy, Debug)]
+struct ShiftCx {
+    /// −A h U δt.
+    coeff: f64,
+    kernel: sph_core::WendlandC2,
+    /// W(Δx).
+    wdx: f64,
+    /// The cap on |δr|: 0.1 Δx.
+    cap: f64,
+    periodic: sph_core::Periodicity,
+}
+
+/// The shift vector of fluid particle `i` over its `row` of pairs at the
+/// current positions: the arithmetic of
+/// [`crate::stages::shift_vectors_over`] with the free-surface correction
+/// (tangential only on surface particles and those with
+/// λ < [`NEAR_SURFACE_LAMBDA`]) and the 0.1 Δx cap, bit for bit.
+#[inline]
+fn shift_of<V: Vector>(
+    i: usize,
+    row: &[Pair<V>],
+    (pos, vol, flags, normal, lambda): (&[V], &[f64], &[u32], &[V], &[f64]),
+    sh: &ShiftCx,
+) -> V {
+    let kernel = &sh.kernel;
+    let radius2 = kernel.support2();
+    let periodic = !sh.periodic.is_none();
+    let xi = pos[i];
+    let mut gc = V::ZERO;
+    for e in row {
+        let j = e.j as usize;
+        let xij = if periodic {
+            sh.periodic.diff(xi, pos[j])
+        } else {
+            xi - pos[j]
+        };
+        let r2 = xij.length_squared();
+        if r2 < radius2 {
+            let r = r2.sqrt();
+            let q = kernel.w(r) / sh.wdx;
+            let q2 = q * q;
+            gc += kernel.grad(xij, r) * ((1.0 + 0.2 * q2 * q2) * vol[j]);
+        }
+    }
+    let mut dr = gc * sh.coeff;
+    if flags[i] & sph_core::frame::flags::FREE_SURFACE != 0 || lambda[i] < NEAR_SURFACE_LAMBDA {
+        let nr = normal[i];
+        dr -= nr * dr.dot(nr);
+    }
+    let l = dr.length();
+    if l > sh.cap {
+        dr = dr * (sh.cap / l);
+    }
+    dr
+}
+
 /// The dual-time-stepping stepper.
 #[derive(Debug)]
 pub struct DualStepper<V: Vector> {
@@ -174,8 +231,10 @@ pub struct DualStepper<V: Vector> {
     free_surface: Option<(f64, f64)>,
     /// Shifting coefficient A, when the scene shifts.
     shifting: Option<f64>,
-    /// This advection step's shift per acoustic sub-step.
+    /// The next acoustic sub-step's shift vectors.
     shift: Vec<V>,
+    /// The kicked velocities of the momentum pass.
+    vel_new: Vec<V>,
     /// The cell grid of the advection step (radius: the kernel support).
     cells: NeighborGrid<V>,
     pairs: Rows<Pair<V>>,
@@ -225,6 +284,7 @@ impl<V: Vector> DualStepper<V> {
             free_surface: fs,
             shifting: e.shifting.as_ref().map(|s| s.coefficient),
             shift: Vec::new(),
+            vel_new: Vec::new(),
             pipeline_names: names,
             cfl: scene.time.cfl.unwrap_or(0.5),
             nu_eff,
@@ -402,17 +462,31 @@ impl<V: Vector> DualStepper<V> {
         );
     }
 
-    /// The momentum pass: acceleration and, with `DELTA`, the renormalised
-    /// density gradient with the frozen L.
-    fn momentum<const DELTA: bool, const VISC: bool>(&self, f: &mut Fields<V>, ctx: &Ctx<V>) {
+    /// The momentum pass with the kick and the half drift: acceleration
+    /// and, with `DELTA`, the renormalised density gradient with the frozen
+    /// L; u_new = u + δt a into `vel_new` (swapped in by the caller: the
+    /// viscous term reads the old u of the neighbours), x += ½δt u_new.
+    fn momentum<const DELTA: bool, const VISC: bool>(
+        &mut self,
+        f: &mut Fields<V>,
+        ctx: &Ctx<V>,
+        dt: f64,
+    ) {
         let n = f.n_fluid;
         let (vel, rho, p, vol, renorm) = (&f.vel, &f.rho, &f.pressure, &f.vol, &f.renorm);
         let pairs = &self.pairs;
         let g = if self.gravity { ctx.gravity } else { V::ZERO };
         let visc = self.coeffs.visc;
+        let half = 0.5 * dt;
+        self.vel_new.resize(n, V::ZERO);
         par_for_each(
-            (&mut f.deriv[..n], &mut f.grad_rho[..n]),
-            |i, (d, gr_out)| {
+            (
+                &mut f.deriv[..n],
+                &mut f.grad_rho[..n],
+                &mut self.vel_new[..],
+                &mut f.pos[..n],
+            ),
+            |i, (d, gr_out, u_out, x)| {
                 let (ui, rhoi, pi) = (vel[i], rho[i], p[i]);
                 let (mut fp, mut fv, mut gr) = (V::ZERO, V::ZERO, V::ZERO);
                 for e in pairs.row(i) {
@@ -436,21 +510,36 @@ impl<V: Vector> DualStepper<V> {
                 if DELTA {
                     *gr_out = renorm[i].transpose().mul_vec(gr);
                 }
+                let u = ui + acc * dt;
+                *u_out = u;
+                *x += u * half;
             },
         );
+        f.vel[..n].swap_with_slice(&mut self.vel_new[..]);
     }
 
-    /// The continuity pass with the optional δ-term: dρ/dt into `deriv.drho`.
-    fn continuity<const DELTA: bool>(&self, f: &mut Fields<V>) {
+    /// The continuity pass with the optional δ-term: dρ/dt into
+    /// `deriv.drho`; with `sh`, also the next sub-step's shift vectors over
+    /// the same pairs at the current positions (see [`shift_of`]).
+    fn continuity<const DELTA: bool>(&mut self, f: &mut Fields<V>, sh: Option<&ShiftCx>) {
         let n = f.n_fluid;
         let (vel, rho, vol, grad_rho) = (&f.vel, &f.rho, &f.vol, &f.grad_rho);
         let pairs = &self.pairs;
         let dhc0 = self.coeffs.delta_h_c0;
-        par_for_each(&mut f.deriv[..n], |i, d| {
+        self.shift.resize(n, V::ZERO);
+        let fl = (
+            &f.pos[..],
+            &f.vol[..],
+            &f.flags[..],
+            &f.normal[..],
+            &f.lambda[..],
+        );
+        par_for_each((&mut f.deriv[..n], &mut self.shift[..]), |i, (d, shift)| {
             let (ui, rhoi) = (vel[i], rho[i]);
             let gri = if DELTA { grad_rho[i] } else { V::ZERO };
             let (mut div, mut diff) = (0.0, 0.0);
-            for e in pairs.row(i) {
+            let row = pairs.row(i);
+            for e in row {
                 let j = e.j as usize;
                 let vj = vol[j];
                 div += (ui - vel[j]).dot(e.xij * e.fw) * vj;
@@ -465,23 +554,26 @@ impl<V: Vector> DualStepper<V> {
                 drho += dhc0 * diff;
             }
             d.drho = drho;
+            if let Some(sh) = sh {
+                *shift = shift_of(i, row, fl, sh);
+            }
         });
     }
 
-    fn run_momentum(&self, f: &mut Fields<V>, ctx: &Ctx<V>) {
+    fn run_momentum(&mut self, f: &mut Fields<V>, ctx: &Ctx<V>, dt: f64) {
         match (self.delta, self.visc) {
-            (true, true) => self.momentum::<true, true>(f, ctx),
-            (true, false) => self.momentum::<true, false>(f, ctx),
-            (false, true) => self.momentum::<false, true>(f, ctx),
-            (false, false) => self.momentum::<false, false>(f, ctx),
+            (true, true) => self.momentum::<true, true>(f, ctx, dt),
+            (true, false) => self.momentum::<true, false>(f, ctx, dt),
+            (false, true) => self.momentum::<false, true>(f, ctx, dt),
+            (false, false) => self.momentum::<false, false>(f, ctx, dt),
         }
     }
 
-    fn run_continuity(&self, f: &mut Fields<V>) {
+    fn run_continuity(&mut self, f: &mut Fields<V>, sh: Option<&ShiftCx>) {
         if self.delta {
-            self.continuity::<true>(f)
+            self.continuity::<true>(f, sh)
         } else {
-            self.continuity::<false>(f)
+            self.continuity::<false>(f, sh)
         }
     }
 
@@ -543,73 +635,91 @@ impl<V: Vector> DualStepper<V> {
         // (fronts right, but Taylor–Green's KE(1) error rose from 1.2% to 24%
         // at 1/100); the same vector applied k times is not self-limiting
         // (front 3.81).
-        let shifting = self.shifting.is_some();
-        for _ in 0..k {
-            if let (Some(a), true) = (self.shifting, shifting) {
-                let t0 = Instant::now();
-                let walk = PairWalk {
-                    pairs: &self.pairs,
-                    periodic: ctx.periodic,
-                    radius2: ctx.kernel.support2(),
-                };
-                crate::stages::shift_vectors_over::<V, true, crate::stages::NoneFrozen, _>(
-                    f,
-                    &walk,
-                    ctx,
-                    (a, self.u_ref, dt),
-                    &crate::stages::NoneFrozen,
-                    &mut self.shift,
-                );
-                let sh = &self.shift;
-                par_for_each(&mut f.pos[..n], |i, x| *x += sh[i]);
-                timers.add(SHIFTING, t0.elapsed());
-            }
-            // First half: density, pressure, half drift, kick.
+        //
+        // Five passes per sub-step, each a barrier the next one needs:
+        // (shift, ρ, p, half drift) → ghosts (p, u) → momentum (kick, half
+        // drift) → ghosts (u) → continuity (and the next sub-step's shift
+        // vectors, at the positions that sub-step starts from). The second
+        // half-update of ρ is folded into the next sub-step's first (the
+        // same two additions in the same order), the last one after the loop.
+        let sh = self.shifting.map(|a| ShiftCx {
+            coeff: -a * ctx.kernel.h * self.u_ref * dt,
+            kernel: ctx.kernel,
+            wdx: ctx.kernel.w(ctx.dx),
+            cap: 0.1 * ctx.dx,
+            periodic: ctx.periodic,
+        });
+        if let Some(sh) = &sh {
+            let t0 = Instant::now();
+            let fl = (
+                &f.pos[..],
+                &f.vol[..],
+                &f.flags[..],
+                &f.normal[..],
+                &f.lambda[..],
+            );
+            let pairs = &self.pairs;
+            self.shift.resize(n, V::ZERO);
+            par_for_each(&mut self.shift[..], |i, o| {
+                *o = shift_of(i, pairs.row(i), fl, sh);
+            });
+            timers.add(SHIFTING, t0.elapsed());
+        }
+        let c2 = ctx.c0 * ctx.c0;
+        let rho0 = ctx.rho0;
+        for s in 0..k {
+            // First half: (shift,) density, pressure, volume, half drift.
             let t0 = Instant::now();
             {
-                let (deriv, vel) = (&f.deriv, &f.vel[..n]);
-                par_for_each((&mut f.rho[..n], &mut f.pos[..n]), |i, (r, x)| {
-                    *r += deriv[i].drho * half;
+                let (deriv, vel, mass) = (&f.deriv, &f.vel[..n], &f.mass[..n]);
+                let shv = sh.as_ref().map(|_| &self.shift[..]);
+                let lanes = (
+                    &mut f.rho[..n],
+                    &mut f.pos[..n],
+                    &mut f.pressure[..n],
+                    &mut f.vol[..n],
+                );
+                let pending = s > 0;
+                par_for_each(lanes, |i, (r, x, p, v)| {
+                    if let Some(shv) = shv {
+                        *x += shv[i];
+                    }
+                    let d = deriv[i].drho;
+                    if pending {
+                        *r += d * half;
+                    }
+                    *r += d * half;
                     *x += vel[i] * half;
+                    *p = c2 * (*r - rho0);
+                    *v = mass[i] / *r;
                 });
             }
             timers.add(INTEGRATION, t0.elapsed());
-            let t0 = Instant::now();
-            crate::stages::equation_of_state(f, ctx);
-            timers.add(EOS, t0.elapsed());
             if has_ghosts {
                 let t0 = Instant::now();
                 self.ghost_values(f, ctx, true);
                 timers.add(GHOST_VALUES, t0.elapsed());
             }
+            // Second half: momentum, kick, half drift, continuity.
             let t0 = Instant::now();
-            self.run_momentum(f, ctx);
+            self.run_momentum(f, ctx, dt);
             timers.add(MOMENTUM, t0.elapsed());
-            // Second half: kick, half drift, continuity, density.
-            let t0 = Instant::now();
-            {
-                let deriv = &f.deriv;
-                par_for_each((&mut f.vel[..n], &mut f.pos[..n]), |i, (u, x)| {
-                    *u += deriv[i].acc * dt;
-                    *x += *u * half;
-                });
-            }
-            timers.add(INTEGRATION, t0.elapsed());
             if has_ghosts {
                 let t0 = Instant::now();
                 self.ghost_values(f, ctx, false);
                 timers.add(GHOST_VALUES, t0.elapsed());
             }
             let t0 = Instant::now();
-            self.run_continuity(f);
+            let next = if s + 1 < k { sh.as_ref() } else { None };
+            self.run_continuity(f, next);
             timers.add(CONTINUITY, t0.elapsed());
-            let t0 = Instant::now();
-            {
-                let deriv = &f.deriv;
-                par_for_each(&mut f.rho[..n], |i, r| *r += deriv[i].drho * half);
-            }
-            timers.add(INTEGRATION, t0.elapsed());
         }
+        let t0 = Instant::now();
+        {
+            let deriv = &f.deriv;
+            par_for_each(&mut f.rho[..n], |i, r| *r += deriv[i].drho * half);
+        }
+        timers.add(INTEGRATION, t0.elapsed());
         let t0 = Instant::now();
         f.wrap_fluid(&ctx.periodic);
         timers.add(INTEGRATION, t0.elapsed());
