@@ -19,8 +19,9 @@ pub struct BenchArgs {
     #[arg(long, default_value_t = 20)]
     pub steps: u64,
     /// Instead: time to solution of the SPHinXsys dam break (to t = 20) at
-    /// Δx = 0.025 (both integrators, default and doubled CFL) and 0.0125
-    /// (symplectic; skipped with --quick), with its front positions.
+    /// Δx = 0.025 (RK4 and symplectic at their default and a larger CFL,
+    /// dual at its default 0.5 and at SPHinXsys' acoustic 0.6) and 0.0125
+    /// (dual and symplectic; skipped with --quick), with its front positions.
     #[arg(long)]
     pub sphinxsys: bool,
     /// Instead: how cost and memory grow with the particle count (2D dam
@@ -119,6 +120,7 @@ fn sphinxsys(args: &BenchArgs) -> anyhow::Result<()> {
     let mut last_peer: Option<(f64, f64)> = None;
     for (dx, integ, cfl) in [
         (0.025, Integrator::Dual, None),
+        (0.025, Integrator::Dual, Some(0.6)),
         (0.025, Integrator::Rk4, None),
         (0.025, Integrator::Rk4, Some(1.5)),
         (0.025, Integrator::Symplectic, None),

@@ -24,9 +24,9 @@ fn fronts(integrator: Integrator) -> Vec<f64> {
 }
 
 /// Every front within 0.03 (1.2 Δx; the bound) of SPHinXsys'. The
-/// dual scheme's shifting is applied once per advection step with the
-/// magnitude of one acoustic step; applied with the advection Δt it put the
-/// front at 4.55 at t = 2.05 (0.11 behind), which this test catches.
+/// dual scheme shifts in every acoustic sub-step with its δt; shifting once
+/// per advection step with the advection Δt put the front at 4.55 at
+/// t = 2.05 (0.11 behind), which this test catches.
 #[test]
 fn dam_break_fronts_match_sphinxsys_symplectic_and_dual() {
     let mut bad = Vec::new();
