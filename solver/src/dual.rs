@@ -26,19 +26,20 @@ use crate::fields::{Ctx, Fields};
 use crate::scene::{Scene, WallCondition};
 use crate::sim::RunError;
 use crate::stages::{
-    effective_viscosity, renormalise, InteractCoeffs, Pipeline, Stage, StepCtx, RENORM_COND_MAX,
+    effective_viscosity, renormalise_over, InteractCoeffs, Pipeline, Stage, StepCtx,
+    NEAR_SURFACE_LAMBDA, RENORM_COND_MAX,
 };
 use crate::stepper::{run_stages, Stepper, CHECKS, INTEGRATION};
 use crate::timers::StageTimers;
-use sph_core::{Matrix, Vector};
+use sph_core::{Matrix, NeighborGrid, Vector};
 use std::time::Instant;
 
 /// Advection Courant number: Δt_adv = 0.25 h / max(max|u|, U) (SPHinXsys'
 /// value).
 pub const ADVECTION_CFL: f64 = 0.25;
 
-/// Timer names of the dual scheme's own passes.
-pub const PAIRS: &str = "pair list (W, ∇W)";
+/// Timer of the cell grid and the pair list (x_ij, W'/r) built from it.
+pub const PAIRS: &str = "cell grid + pair list";
 /// Timer of the acoustic momentum pass.
 pub const MOMENTUM: &str = "acoustic momentum";
 /// Timer of the acoustic continuity pass.
@@ -49,8 +50,6 @@ pub const GHOST_WEIGHTS: &str = "ghost MLS weights";
 pub const GHOST_VALUES: &str = "ghost particles";
 /// Timer of the renormalisation.
 pub const RENORM: &str = "renormalisation";
-/// Timer of the neighbour search.
-pub const NEIGHBOURS: &str = "neighbour search";
 /// Timer of the equation of state.
 pub const EOS: &str = "equation of state";
 /// Timer of the free-surface detection.
@@ -58,45 +57,51 @@ pub const FREE_SURFACE: &str = "free-surface detection";
 /// Timer of the shifting displacements.
 pub const SHIFTING: &str = "particle shifting";
 
-/// Rows of compressed data: row `r` is `start[r]..start[r + 1]`.
+/// Rows per chunk of [`Rows`] (a power of two).
+const CHUNK: usize = 256;
+
+/// Rows of compressed data, built in one pass: chunk `c` holds rows
+/// `c·CHUNK..`, row `r` is `data[start[k]..start[k + 1]]` of its chunk with
+/// `k = r mod CHUNK`. Each chunk is filled by one task, in row order, so the
+/// layout does not depend on the thread count.
 #[derive(Debug, Default)]
 struct Rows<T> {
+    chunks: Vec<Chunk<T>>,
+}
+
+#[derive(Debug, Default)]
+struct Chunk<T> {
     start: Vec<u32>,
     data: Vec<T>,
 }
 
-impl<T: Copy + Default + Send + Sync> Rows<T> {
-    /// Rebuild with `count(r)` entries per row, filled by `fill(r, row)`.
-    fn build(
-        &mut self,
-        rows: usize,
-        count: impl Fn(usize) -> u32 + Sync,
-        fill: impl Fn(usize, &mut [T]) + Sync,
-    ) {
-        let mut counts = vec![0u32; rows];
-        par_for_each(&mut counts[..], |r, c| *c = count(r));
-        self.start.clear();
-        self.start.push(0);
-        let mut acc = 0u32;
-        for c in &counts {
-            acc += c;
-            self.start.push(acc);
-        }
-        self.data.clear();
-        self.data.resize(acc as usize, T::default());
-        let mut slices: Vec<&mut [T]> = Vec::with_capacity(rows);
-        let mut rest: &mut [T] = &mut self.data;
-        for c in &counts {
-            let (a, b) = rest.split_at_mut(*c as usize);
-            slices.push(a);
-            rest = b;
-        }
-        par_for_each(&mut slices[..], |r, s| fill(r, s));
+impl<T: Copy + Send + Sync> Rows<T> {
+    /// Rebuild `rows` rows, `fill(r, data)` appending row `r` to `data`
+    /// (it may rewrite what it appended). Allocation-free once grown.
+    fn build(&mut self, rows: usize, fill: impl Fn(usize, &mut Vec<T>) + Sync) {
+        use rayon::prelude::*;
+        let nc = rows.div_ceil(CHUNK);
+        self.chunks.truncate(nc);
+        self.chunks.resize_with(nc, || Chunk {
+            start: Vec::new(),
+            data: Vec::new(),
+        });
+        self.chunks.par_iter_mut().enumerate().for_each(|(c, ch)| {
+            ch.start.clear();
+            ch.data.clear();
+            ch.start.push(0);
+            for r in c * CHUNK..((c + 1) * CHUNK).min(rows) {
+                fill(r, &mut ch.data);
+                ch.start.push(ch.data.len() as u32);
+            }
+        });
     }
 
     #[inline]
     fn row(&self, r: usize) -> &[T] {
-        &self.data[self.start[r] as usize..self.start[r + 1] as usize]
+        let ch = &self.chunks[r / CHUNK];
+        let k = r % CHUNK;
+        &ch.data[ch.start[k] as usize..ch.start[k + 1] as usize]
     }
 }
 
@@ -151,6 +156,63 @@ struct GhostWeight {
 /// gets p = 0, u = 0.
 const LINEAR: u32 = 1 << 31;
 
+/// The constants of one advection step's shift vectors.
+#[derive(Clone, Copy, Debug)]
+struct ShiftCx {
+    /// −A h U δt.
+    coeff: f64,
+    kernel: sph_core::WendlandC2,
+    /// W(Δx).
+    wdx: f64,
+    /// The cap on |δr|: 0.1 Δx.
+    cap: f64,
+    periodic: sph_core::Periodicity,
+}
+
+/// The shift vector of fluid particle `i` over its `row` of pairs at the
+/// current positions: the arithmetic of
+/// [`crate::stages::shift_vectors_over`] with the free-surface correction
+/// (tangential only on surface particles and those with
+/// λ < [`NEAR_SURFACE_LAMBDA`]) and the 0.1 Δx cap, bit for bit.
+#[inline]
+fn shift_of<V: Vector>(
+    i: usize,
+    row: &[Pair<V>],
+    (pos, vol, flags, normal, lambda): (&[V], &[f64], &[u32], &[V], &[f64]),
+    sh: &ShiftCx,
+) -> V {
+    let kernel = &sh.kernel;
+    let radius2 = kernel.support2();
+    let periodic = !sh.periodic.is_none();
+    let xi = pos[i];
+    let mut gc = V::ZERO;
+    for e in row {
+        let j = e.j as usize;
+        let xij = if periodic {
+            sh.periodic.diff(xi, pos[j])
+        } else {
+            xi - pos[j]
+        };
+        let r2 = xij.length_squared();
+        if r2 < radius2 {
+            let r = r2.sqrt();
+            let q = kernel.w(r) / sh.wdx;
+            let q2 = q * q;
+            gc += kernel.grad(xij, r) * ((1.0 + 0.2 * q2 * q2) * vol[j]);
+        }
+    }
+    let mut dr = gc * sh.coeff;
+    if flags[i] & sph_core::frame::flags::FREE_SURFACE != 0 || lambda[i] < NEAR_SURFACE_LAMBDA {
+        let nr = normal[i];
+        dr -= nr * dr.dot(nr);
+    }
+    let l = dr.length();
+    if l > sh.cap {
+        dr = dr * (sh.cap / l);
+    }
+    dr
+}
+
 /// The dual-time-stepping stepper.
 #[derive(Debug)]
 pub struct DualStepper<V: Vector> {
@@ -169,8 +231,12 @@ pub struct DualStepper<V: Vector> {
     free_surface: Option<(f64, f64)>,
     /// Shifting coefficient A, when the scene shifts.
     shifting: Option<f64>,
-    /// This advection step's shift per acoustic sub-step.
+    /// The next acoustic sub-step's shift vectors.
     shift: Vec<V>,
+    /// The kicked velocities of the momentum pass.
+    vel_new: Vec<V>,
+    /// The cell grid of the advection step (radius: the kernel support).
+    cells: NeighborGrid<V>,
     pairs: Rows<Pair<V>>,
     ghost_w: Rows<GhostWeight>,
 }
@@ -190,7 +256,7 @@ impl<V: Vector> DualStepper<V> {
             .as_ref()
             .map(|f| (f.lambda_surface, f.lambda_interior))
             .or(e.shifting.as_ref().map(|_| (0.2, 0.75)));
-        let mut names = vec![NEIGHBOURS, EOS];
+        let mut names = vec![PAIRS, EOS];
         if has_ghosts {
             names.extend([GHOST_WEIGHTS, GHOST_VALUES]);
         }
@@ -201,7 +267,6 @@ impl<V: Vector> DualStepper<V> {
         if fs.is_some() {
             names.push(FREE_SURFACE);
         }
-        names.push(PAIRS);
         if e.shifting.is_some() {
             names.push(SHIFTING);
         }
@@ -219,6 +284,7 @@ impl<V: Vector> DualStepper<V> {
             free_surface: fs,
             shifting: e.shifting.as_ref().map(|s| s.coefficient),
             shift: Vec::new(),
+            vel_new: Vec::new(),
             pipeline_names: names,
             cfl: scene.time.cfl.unwrap_or(0.5),
             nu_eff,
@@ -231,6 +297,7 @@ impl<V: Vector> DualStepper<V> {
             visc: e.viscosity.is_some() || e.artificial_viscosity.is_some(),
             gravity: e.gravity.is_some(),
             renorm,
+            cells: NeighborGrid::new(ctx.kernel.support(), ctx.periodic),
             pairs: Rows::default(),
             ghost_w: Rows::default(),
         }
@@ -255,29 +322,23 @@ impl<V: Vector> DualStepper<V> {
         dt
     }
 
-    /// The pair list of the fluid particles at the current positions.
+    /// The cell grid over all particles at the current positions (radius:
+    /// the kernel support) and the pair list of the fluid particles from it,
+    /// in one pass.
     fn build_pairs(&mut self, f: &Fields<V>, ctx: &Ctx<V>) {
-        let (pos, grid) = (&f.pos, &f.grid);
+        let pos = &f.pos;
+        self.cells.rebuild(pos);
+        let grid = &self.cells;
         let kernel = &ctx.kernel;
-        self.pairs.build(
-            f.n_fluid,
-            |i| {
-                let mut k = 0;
-                grid.for_each_neighbor(pos, i, |_, _, _| k += 1);
-                k
-            },
-            |i, row| {
-                let mut k = 0;
-                grid.for_each_neighbor(pos, i, |j, xij, r2| {
-                    row[k] = Pair {
-                        j: j as u32,
-                        fw: kernel.dw_over_r(r2.sqrt()),
-                        xij,
-                    };
-                    k += 1;
+        self.pairs.build(f.n_fluid, |i, row| {
+            grid.for_each_neighbor(pos, i, |j, xij, r2| {
+                row.push(Pair {
+                    j: j as u32,
+                    fw: kernel.dw_over_r(r2.sqrt()),
+                    xij,
                 });
-            },
-        );
+            });
+        });
     }
 
     /// The ghosts' MLS weights at their mirror points (the fit of
@@ -290,61 +351,49 @@ impl<V: Vector> DualStepper<V> {
         let kernel = &ctx.interp_kernel;
         let r2max = kernel.support2();
         let ng = ghosts.len();
-        self.ghost_w.build(
-            ng,
-            |g| {
-                let mut k = 0;
-                grid.for_each_near(pos, ghosts[g].mirror, |_, _, r2| {
-                    if r2 < r2max {
-                        k += 1;
-                    }
-                });
-                k
-            },
-            |g, row| {
-                let m = ghosts[g].mirror;
-                let (mut sw, mut sd, mut sdd) = (0.0, V::ZERO, V::Matrix::ZERO);
-                let mut k = 0;
-                grid.for_each_near(pos, m, |j, dmj, r2| {
-                    if r2 >= r2max {
-                        return;
-                    }
-                    let w = kernel.w(r2.sqrt()) * vol[j];
-                    let d = -dmj;
-                    sw += w;
-                    sd += d * w;
-                    sdd += d.outer(d) * w;
-                    row[k] = GhostWeight {
-                        j: j as u32,
-                        alpha: w,
-                    };
-                    k += 1;
-                });
-                if sw <= 0.0 {
+        self.ghost_w.build(ng, |g, data| {
+            let m = ghosts[g].mirror;
+            let (mut sw, mut sd, mut sdd) = (0.0, V::ZERO, V::Matrix::ZERO);
+            let s = data.len();
+            grid.for_each_near(pos, m, |j, dmj, r2| {
+                if r2 >= r2max {
                     return;
                 }
-                let inv = 1.0 / sw;
-                let xb = sd * inv;
-                let cov = sdd * inv - xb.outer(xb);
-                if cov.condition_estimate() < RENORM_COND_MAX {
-                    // value_m = value_b − ∇value · x̄ with the weighted
-                    // least-squares gradient: α_j = w_j/Σw (1 − (d_j − x̄)·C⁻¹x̄).
-                    let cx = cov.inverse().mul_vec(xb);
-                    for e in row.iter_mut() {
-                        let d = pos[e.j as usize] - m;
-                        e.alpha *= inv * (1.0 - (d - xb).dot(cx));
-                    }
-                    // Marks the row as a limited linear fit (see `ghost_values`).
-                    if let Some(e) = row.last_mut() {
-                        e.j |= LINEAR;
-                    }
-                } else {
-                    for e in row.iter_mut() {
-                        e.alpha *= inv;
-                    }
+                let w = kernel.w(r2.sqrt()) * vol[j];
+                let d = -dmj;
+                sw += w;
+                sd += d * w;
+                sdd += d.outer(d) * w;
+                data.push(GhostWeight {
+                    j: j as u32,
+                    alpha: w,
+                });
+            });
+            if sw <= 0.0 {
+                return;
+            }
+            let row = &mut data[s..];
+            let inv = 1.0 / sw;
+            let xb = sd * inv;
+            let cov = sdd * inv - xb.outer(xb);
+            if cov.condition_estimate() < RENORM_COND_MAX {
+                // value_m = value_b − ∇value · x̄ with the weighted
+                // least-squares gradient: α_j = w_j/Σw (1 − (d_j − x̄)·C⁻¹x̄).
+                let cx = cov.inverse().mul_vec(xb);
+                for e in row.iter_mut() {
+                    let d = pos[e.j as usize] - m;
+                    e.alpha *= inv * (1.0 - (d - xb).dot(cx));
                 }
-            },
-        );
+                // Marks the row as a limited linear fit (see `ghost_values`).
+                if let Some(e) = row.last_mut() {
+                    e.j |= LINEAR;
+                }
+            } else {
+                for e in row.iter_mut() {
+                    e.alpha *= inv;
+                }
+            }
+        });
     }
 
     /// Ghost pressure, density, velocity and volume from the cached weights
@@ -413,17 +462,31 @@ impl<V: Vector> DualStepper<V> {
         );
     }
 
-    /// The momentum pass: acceleration and, with `DELTA`, the renormalised
-    /// density gradient with the frozen L.
-    fn momentum<const DELTA: bool, const VISC: bool>(&self, f: &mut Fields<V>, ctx: &Ctx<V>) {
+    /// The momentum pass with the kick and the half drift: acceleration
+    /// and, with `DELTA`, the renormalised density gradient with the frozen
+    /// L; u_new = u + δt a into `vel_new` (swapped in by the caller: the
+    /// viscous term reads the old u of the neighbours), x += ½δt u_new.
+    fn momentum<const DELTA: bool, const VISC: bool>(
+        &mut self,
+        f: &mut Fields<V>,
+        ctx: &Ctx<V>,
+        dt: f64,
+    ) {
         let n = f.n_fluid;
         let (vel, rho, p, vol, renorm) = (&f.vel, &f.rho, &f.pressure, &f.vol, &f.renorm);
         let pairs = &self.pairs;
         let g = if self.gravity { ctx.gravity } else { V::ZERO };
         let visc = self.coeffs.visc;
+        let half = 0.5 * dt;
+        self.vel_new.resize(n, V::ZERO);
         par_for_each(
-            (&mut f.deriv[..n], &mut f.grad_rho[..n]),
-            |i, (d, gr_out)| {
+            (
+                &mut f.deriv[..n],
+                &mut f.grad_rho[..n],
+                &mut self.vel_new[..],
+                &mut f.pos[..n],
+            ),
+            |i, (d, gr_out, u_out, x)| {
                 let (ui, rhoi, pi) = (vel[i], rho[i], p[i]);
                 let (mut fp, mut fv, mut gr) = (V::ZERO, V::ZERO, V::ZERO);
                 for e in pairs.row(i) {
@@ -447,21 +510,36 @@ impl<V: Vector> DualStepper<V> {
                 if DELTA {
                     *gr_out = renorm[i].transpose().mul_vec(gr);
                 }
+                let u = ui + acc * dt;
+                *u_out = u;
+                *x += u * half;
             },
         );
+        f.vel[..n].swap_with_slice(&mut self.vel_new[..]);
     }
 
-    /// The continuity pass with the optional δ-term: dρ/dt into `deriv.drho`.
-    fn continuity<const DELTA: bool>(&self, f: &mut Fields<V>) {
+    /// The continuity pass with the optional δ-term: dρ/dt into
+    /// `deriv.drho`; with `sh`, also the next sub-step's shift vectors over
+    /// the same pairs at the current positions (see [`shift_of`]).
+    fn continuity<const DELTA: bool>(&mut self, f: &mut Fields<V>, sh: Option<&ShiftCx>) {
         let n = f.n_fluid;
         let (vel, rho, vol, grad_rho) = (&f.vel, &f.rho, &f.vol, &f.grad_rho);
         let pairs = &self.pairs;
         let dhc0 = self.coeffs.delta_h_c0;
-        par_for_each(&mut f.deriv[..n], |i, d| {
+        self.shift.resize(n, V::ZERO);
+        let fl = (
+            &f.pos[..],
+            &f.vol[..],
+            &f.flags[..],
+            &f.normal[..],
+            &f.lambda[..],
+        );
+        par_for_each((&mut f.deriv[..n], &mut self.shift[..]), |i, (d, shift)| {
             let (ui, rhoi) = (vel[i], rho[i]);
             let gri = if DELTA { grad_rho[i] } else { V::ZERO };
             let (mut div, mut diff) = (0.0, 0.0);
-            for e in pairs.row(i) {
+            let row = pairs.row(i);
+            for e in row {
                 let j = e.j as usize;
                 let vj = vol[j];
                 div += (ui - vel[j]).dot(e.xij * e.fw) * vj;
@@ -476,23 +554,26 @@ impl<V: Vector> DualStepper<V> {
                 drho += dhc0 * diff;
             }
             d.drho = drho;
+            if let Some(sh) = sh {
+                *shift = shift_of(i, row, fl, sh);
+            }
         });
     }
 
-    fn run_momentum(&self, f: &mut Fields<V>, ctx: &Ctx<V>) {
+    fn run_momentum(&mut self, f: &mut Fields<V>, ctx: &Ctx<V>, dt: f64) {
         match (self.delta, self.visc) {
-            (true, true) => self.momentum::<true, true>(f, ctx),
-            (true, false) => self.momentum::<true, false>(f, ctx),
-            (false, true) => self.momentum::<false, true>(f, ctx),
-            (false, false) => self.momentum::<false, false>(f, ctx),
+            (true, true) => self.momentum::<true, true>(f, ctx, dt),
+            (true, false) => self.momentum::<true, false>(f, ctx, dt),
+            (false, true) => self.momentum::<false, true>(f, ctx, dt),
+            (false, false) => self.momentum::<false, false>(f, ctx, dt),
         }
     }
 
-    fn run_continuity(&self, f: &mut Fields<V>) {
+    fn run_continuity(&mut self, f: &mut Fields<V>, sh: Option<&ShiftCx>) {
         if self.delta {
-            self.continuity::<true>(f)
+            self.continuity::<true>(f, sh)
         } else {
-            self.continuity::<false>(f)
+            self.continuity::<false>(f, sh)
         }
     }
 
@@ -507,8 +588,8 @@ impl<V: Vector> DualStepper<V> {
         let n = f.n_fluid;
         let has_ghosts = !f.ghosts.is_empty();
         let t0 = Instant::now();
-        f.grid.update(&f.pos);
-        timers.add(NEIGHBOURS, t0.elapsed());
+        self.build_pairs(f, ctx);
+        timers.add(PAIRS, t0.elapsed());
         let t0 = Instant::now();
         crate::stages::equation_of_state(f, ctx);
         timers.add(EOS, t0.elapsed());
@@ -520,23 +601,25 @@ impl<V: Vector> DualStepper<V> {
             self.ghost_values(f, ctx, true);
             timers.add(GHOST_VALUES, t0.elapsed());
         }
+        let walk = PairWalk {
+            pairs: &self.pairs,
+            periodic: ctx.periodic,
+            radius2: ctx.kernel.support2(),
+        };
         if let Some(fs) = self.renorm {
             let t0 = Instant::now();
             if fs {
-                renormalise::<V, true>(f, ctx);
+                renormalise_over::<V, true, _>(f, &walk, ctx);
             } else {
-                renormalise::<V, false>(f, ctx);
+                renormalise_over::<V, false, _>(f, &walk, ctx);
             }
             timers.add(RENORM, t0.elapsed());
         }
         if let Some((ls, li)) = self.free_surface {
             let t0 = Instant::now();
-            crate::stages::free_surface(f, ctx, ls, li);
+            crate::stages::free_surface_over(f, &walk, ctx, ls, li);
             timers.add(FREE_SURFACE, t0.elapsed());
         }
-        let t0 = Instant::now();
-        self.build_pairs(f, ctx);
-        timers.add(PAIRS, t0.elapsed());
 
         let dt_ac = self.acoustic_dt(f, ctx);
         let k = (cx.dt / dt_ac).ceil().max(1.0) as usize;
@@ -552,73 +635,91 @@ impl<V: Vector> DualStepper<V> {
         // (fronts right, but Taylor–Green's KE(1) error rose from 1.2% to 24%
         // at 1/100); the same vector applied k times is not self-limiting
         // (front 3.81).
-        let shifting = self.shifting.is_some();
-        for _ in 0..k {
-            if let (Some(a), true) = (self.shifting, shifting) {
-                let t0 = Instant::now();
-                let walk = PairWalk {
-                    pairs: &self.pairs,
-                    periodic: ctx.periodic,
-                    radius2: ctx.kernel.support2(),
-                };
-                crate::stages::shift_vectors_over::<V, true, crate::stages::NoneFrozen, _>(
-                    f,
-                    &walk,
-                    ctx,
-                    (a, self.u_ref, dt),
-                    &crate::stages::NoneFrozen,
-                    &mut self.shift,
-                );
-                let sh = &self.shift;
-                par_for_each(&mut f.pos[..n], |i, x| *x += sh[i]);
-                timers.add(SHIFTING, t0.elapsed());
-            }
-            // First half: density, pressure, half drift, kick.
+        //
+        // Five passes per sub-step, each a barrier the next one needs:
+        // (shift, ρ, p, half drift) → ghosts (p, u) → momentum (kick, half
+        // drift) → ghosts (u) → continuity (and the next sub-step's shift
+        // vectors, at the positions that sub-step starts from). The second
+        // half-update of ρ is folded into the next sub-step's first (the
+        // same two additions in the same order), the last one after the loop.
+        let sh = self.shifting.map(|a| ShiftCx {
+            coeff: -a * ctx.kernel.h * self.u_ref * dt,
+            kernel: ctx.kernel,
+            wdx: ctx.kernel.w(ctx.dx),
+            cap: 0.1 * ctx.dx,
+            periodic: ctx.periodic,
+        });
+        if let Some(sh) = &sh {
+            let t0 = Instant::now();
+            let fl = (
+                &f.pos[..],
+                &f.vol[..],
+                &f.flags[..],
+                &f.normal[..],
+                &f.lambda[..],
+            );
+            let pairs = &self.pairs;
+            self.shift.resize(n, V::ZERO);
+            par_for_each(&mut self.shift[..], |i, o| {
+                *o = shift_of(i, pairs.row(i), fl, sh);
+            });
+            timers.add(SHIFTING, t0.elapsed());
+        }
+        let c2 = ctx.c0 * ctx.c0;
+        let rho0 = ctx.rho0;
+        for s in 0..k {
+            // First half: (shift,) density, pressure, volume, half drift.
             let t0 = Instant::now();
             {
-                let (deriv, vel) = (&f.deriv, &f.vel[..n]);
-                par_for_each((&mut f.rho[..n], &mut f.pos[..n]), |i, (r, x)| {
-                    *r += deriv[i].drho * half;
+                let (deriv, vel, mass) = (&f.deriv, &f.vel[..n], &f.mass[..n]);
+                let shv = sh.as_ref().map(|_| &self.shift[..]);
+                let lanes = (
+                    &mut f.rho[..n],
+                    &mut f.pos[..n],
+                    &mut f.pressure[..n],
+                    &mut f.vol[..n],
+                );
+                let pending = s > 0;
+                par_for_each(lanes, |i, (r, x, p, v)| {
+                    if let Some(shv) = shv {
+                        *x += shv[i];
+                    }
+                    let d = deriv[i].drho;
+                    if pending {
+                        *r += d * half;
+                    }
+                    *r += d * half;
                     *x += vel[i] * half;
+                    *p = c2 * (*r - rho0);
+                    *v = mass[i] / *r;
                 });
             }
             timers.add(INTEGRATION, t0.elapsed());
-            let t0 = Instant::now();
-            crate::stages::equation_of_state(f, ctx);
-            timers.add(EOS, t0.elapsed());
             if has_ghosts {
                 let t0 = Instant::now();
                 self.ghost_values(f, ctx, true);
                 timers.add(GHOST_VALUES, t0.elapsed());
             }
+            // Second half: momentum, kick, half drift, continuity.
             let t0 = Instant::now();
-            self.run_momentum(f, ctx);
+            self.run_momentum(f, ctx, dt);
             timers.add(MOMENTUM, t0.elapsed());
-            // Second half: kick, half drift, continuity, density.
-            let t0 = Instant::now();
-            {
-                let deriv = &f.deriv;
-                par_for_each((&mut f.vel[..n], &mut f.pos[..n]), |i, (u, x)| {
-                    *u += deriv[i].acc * dt;
-                    *x += *u * half;
-                });
-            }
-            timers.add(INTEGRATION, t0.elapsed());
             if has_ghosts {
                 let t0 = Instant::now();
                 self.ghost_values(f, ctx, false);
                 timers.add(GHOST_VALUES, t0.elapsed());
             }
             let t0 = Instant::now();
-            self.run_continuity(f);
+            let next = if s + 1 < k { sh.as_ref() } else { None };
+            self.run_continuity(f, next);
             timers.add(CONTINUITY, t0.elapsed());
-            let t0 = Instant::now();
-            {
-                let deriv = &f.deriv;
-                par_for_each(&mut f.rho[..n], |i, r| *r += deriv[i].drho * half);
-            }
-            timers.add(INTEGRATION, t0.elapsed());
         }
+        let t0 = Instant::now();
+        {
+            let deriv = &f.deriv;
+            par_for_each(&mut f.rho[..n], |i, r| *r += deriv[i].drho * half);
+        }
+        timers.add(INTEGRATION, t0.elapsed());
         let t0 = Instant::now();
         f.wrap_fluid(&ctx.periodic);
         timers.add(INTEGRATION, t0.elapsed());
