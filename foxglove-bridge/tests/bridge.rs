@@ -352,9 +352,15 @@ fn a_subscribed_client_gets_the_body_shapes_at_their_live_pose() {
     // The centre is the reference point: the published position (to
     // round-off of a rotation of the zero offset).
     for (axis, pk) in ["x", "y", "z"].iter().zip([0.4 + t, 0.4, 0.3]) {
-        assert!((num(&cube["pose"]["position"][axis]) - pk).abs() < 1e-15, "{v}");
+        assert!(
+            (num(&cube["pose"]["position"][axis]) - pk).abs() < 1e-15,
+            "{v}"
+        );
     }
-    for (axis, sk) in ["x", "y", "z"].iter().zip([0.6 - 0.2, 0.6 - 0.2, 0.4 - 0.2]) {
+    for (axis, sk) in ["x", "y", "z"]
+        .iter()
+        .zip([0.6 - 0.2, 0.6 - 0.2, 0.4 - 0.2])
+    {
         assert_eq!(num(&cube["size"][axis]), sk, "{v}");
     }
     publisher.join().unwrap();

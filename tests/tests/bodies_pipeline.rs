@@ -255,7 +255,10 @@ fn a_spinning_3d_body_is_recorded_at_its_true_orientation() {
             let c = num(&cube["pose"]["position"][axis]);
             assert!((c - xk).abs() < 1e-15, "t {}: {c} vs {xk}", s.time);
         }
-        for (axis, sk) in ["x", "y", "z"].iter().zip([0.6 - 0.2, 0.6 - 0.2, 0.4 - 0.2]) {
+        for (axis, sk) in ["x", "y", "z"]
+            .iter()
+            .zip([0.6 - 0.2, 0.6 - 0.2, 0.4 - 0.2])
+        {
             assert_eq!(num(&cube["size"][axis]), sk, "t {}", s.time);
         }
     }
