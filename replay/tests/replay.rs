@@ -311,11 +311,12 @@ fn png_and_the_window_study_write_pictures_and_a_table() {
     }
     let t = std::fs::read_to_string(md).expect("table");
     assert!(t.matches("| ").count() > 20, "{t}");
-    // The composed evaluation: over one interval it is the direct one (the
-    // same renormalised estimate with the kernel at the present frame, eq.
-    // 18), to round-off; over 2–4 intervals of this smooth flow, where
-    // neighbours stay within the support, the two agree to discretisation
-    // error (measured: see the print).
+    // The composed evaluation (its interval gradients from the quadratic
+    // least-squares fit, `ftle::IntervalFit::Quadratic`): over 1–4 intervals
+    // of this smooth flow, where neighbours stay within the support, it
+    // agrees with the direct one (eq. 18, the renormalised linear estimate)
+    // to discretisation error (measured: see the print; over one interval
+    // mean λT 0.34% apart, max 2.2%, where the two estimates differ most).
     let cdir = dir.join("composed");
     let oc = sph_replay::StudyOptions {
         method: ftle_daemon::composed::BackwardMethod::Composed,
@@ -328,10 +329,9 @@ fn png_and_the_window_study_write_pictures_and_a_table() {
             d.frames, d.mean, d.max, c.mean, c.max
         );
         assert_eq!(d.matched, c.matched);
-        // Measured: mean λT within 0.5% for W = 2–4 (max within 4%, where
-        // the estimates differ most); 2% leaves room for platform round-off
-        // in the recording, and a wrong product (a factor lost or doubled)
-        // is off by 25% or more at W = 4.
+        // Measured: mean λT within 0.5% for W = 1–4; 2% leaves room for
+        // platform round-off in the recording, and a wrong product (a
+        // factor lost or doubled) is off by 25% or more at W = 4.
         assert!(
             (c.mean - d.mean).abs() <= 0.02 * d.mean,
             "W = {}: {} vs {}",
@@ -340,13 +340,6 @@ fn png_and_the_window_study_write_pictures_and_a_table() {
             d.mean
         );
     }
-    assert!(
-        (crows[0].mean - rows[0].mean).abs() <= 1e-9 * rows[0].mean.max(1e-12)
-            && (crows[0].max - rows[0].max).abs() <= 1e-9 * rows[0].max.max(1e-12),
-        "one interval: {:?} vs {:?}",
-        crows[0],
-        rows[0]
-    );
 }
 
 /// Every prefix of a real file reads without panicking: each is either the
