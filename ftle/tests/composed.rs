@@ -22,15 +22,7 @@ use ftle::{ComposedGradients, FtleParams, IntervalFit, IntervalGradients, Origin
 use glam::{DMat2, DVec2};
 use sph_core::flows::AnalyticFlow;
 
-const DT: f64 = 0.01;
 const FRAME: f64 = 0.5;
-
-fn advect(flow: &AnalyticFlow, p: &mut [DVec2], t0: f64, t1: f64) {
-    let steps = ((t1 - t0) / DT).round() as usize;
-    for k in 0..steps {
-        flow.advect_all(p, t0 + k as f64 * DT, DT);
-    }
-}
 
 fn top_share(v: &[f64], share: f64) -> Vec<usize> {
     let mut idx: Vec<usize> = (0..v.len()).collect();

@@ -8,20 +8,11 @@ use ftle::FtleParams;
 use glam::DVec2;
 use sph_core::flows::AnalyticFlow;
 
-const DT: f64 = 0.01;
-
 fn gyre(epsilon: f64) -> AnalyticFlow {
     AnalyticFlow::DoubleGyre {
         a: 0.1,
         epsilon,
         omega: std::f64::consts::PI / 5.0,
-    }
-}
-
-fn advect(flow: &AnalyticFlow, p: &mut [DVec2], t0: f64, t1: f64) {
-    let steps = ((t1 - t0) / DT).round() as usize;
-    for k in 0..steps {
-        flow.advect_all(p, t0 + k as f64 * DT, DT);
     }
 }
 

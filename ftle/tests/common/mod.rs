@@ -4,7 +4,7 @@
 
 use ftle::{Configuration, FtleEvaluator, FtleInput, FtleOutput, FtleParams, FtleVector};
 use glam::{DVec2, DVec3};
-use sph_core::flows::expm3;
+use sph_core::flows::{expm3, AnalyticFlow};
 
 /// splitmix64: a tiny deterministic generator, so tests need no `rand`.
 pub struct Rng(pub u64);
@@ -111,4 +111,16 @@ pub fn evaluate<V: FtleVector>(
 /// Largest |λ − want| over all particles of a field.
 pub fn max_err(lambda: &[f64], want: f64) -> f64 {
     lambda.iter().map(|l| (l - want).abs()).fold(0.0, f64::max)
+}
+
+/// Time step of [`advect`]: RK4 at 0.01 s, as the double-gyre scene.
+pub const ADVECT_DT: f64 = 0.01;
+
+/// Advect tracers `p` through `flow` from `t0` to `t1` by RK4 steps of
+/// [`ADVECT_DT`].
+pub fn advect(flow: &AnalyticFlow, p: &mut [DVec2], t0: f64, t1: f64) {
+    let steps = ((t1 - t0) / ADVECT_DT).round() as usize;
+    for k in 0..steps {
+        flow.advect_all(p, t0 + k as f64 * ADVECT_DT, ADVECT_DT);
+    }
 }
