@@ -392,6 +392,20 @@ fn parse(op: u8, body: &[u8]) -> Result<Record<'_>, String> {
     if op == op::ATTACHMENT {
         attachment_ok(body)?;
     }
+    // Records of fixed size: the `mcap` parser reads their fields and ignores
+    // what follows, so a chunk whose opcode was flipped to the footer's
+    // (0x06 ^ 0x04 = 0x02) would otherwise parse as a footer and end the walk.
+    let fixed = match op {
+        op::FOOTER => Some(20),
+        op::DATA_END => Some(4),
+        _ => None,
+    };
+    if let Some(n) = fixed.filter(|&n| n != body.len()) {
+        return Err(format!(
+            "a record of opcode {op:#04x} must be {n} bytes long, this one is {} (a damaged opcode or length?)",
+            body.len()
+        ));
+    }
     mcap::parse_record(op, body).map_err(|e| e.to_string())
 }
 
@@ -586,6 +600,23 @@ impl<'a> Scan<'a> {
         };
         match rec {
             Record::Footer(_) => {
+                // The footer is the last record: only the magic may follow.
+                let rest = &self.buf[end..];
+                if rest.len() > MAGIC.len() || !MAGIC.starts_with(rest) {
+                    return Ok(Err(format!(
+                        "a footer with {} bytes after it that are not the closing magic",
+                        rest.len()
+                    )));
+                }
+                if rest.len() < MAGIC.len() {
+                    self.drop(
+                        end,
+                        rest.len(),
+                        DropReason::TornTail,
+                        0,
+                        "closing magic cut off by the end of the file".into(),
+                    );
+                }
                 self.report.finished = true;
                 return Ok(Ok(true));
             }

@@ -17,7 +17,7 @@
 //! Every reader streams ([`read::RecordingReader`]): memory is bounded by the
 //! window and lag, never by the file size. Damaged input is an error naming the
 //! file and byte offset; a file whose writer was killed is read up to its last
-//! complete message.
+//! closed chunk, each chunk checked against its CRC before any of it is used.
 #![warn(missing_docs)]
 
 pub mod assemble;

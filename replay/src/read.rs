@@ -209,8 +209,15 @@ fn torn_record(file: &mut File) -> std::io::Result<Option<u64>> {
 impl<R: Read> RecordingReader<R> {
     /// Read from any byte source; `path` names it in errors.
     pub fn new(path: &Path, source: R) -> Self {
+        // Prevalidate: a chunk is decompressed whole and its CRC checked
+        // before any message in it is returned. Validation at the chunk's end
+        // (`with_validate_chunk_crcs`) yields its messages first, so a chunk
+        // cut off by the end of the file gave its messages unchecked — a
+        // flipped bit in one came back as a genuine frame. A chunk that is
+        // open or cut off is skipped whole here; `recorder recover` salvages
+        // its messages and marks them unverified.
         let opts = LinearReaderOptions::default()
-            .with_validate_chunk_crcs(true)
+            .with_prevalidate_chunk_crcs(true)
             .with_record_length_limit(RECORD_LIMIT);
         Self {
             path: path.to_path_buf(),
@@ -248,8 +255,10 @@ impl<R: Read> RecordingReader<R> {
     }
 
     /// After the last event: `Some(bytes)` when the file ended without its
-    /// footer (a writer killed with -9): every complete message before that
-    /// point was returned.
+    /// footer (a writer killed with -9): every message of every chunk that
+    /// closed, and passed its CRC, before that point was returned. The chunk
+    /// left open is not read (it has no CRC yet); `recorder recover` keeps
+    /// its complete messages, marked unverified.
     pub fn truncated_at(&self) -> Option<u64> {
         self.truncated_at
     }

@@ -392,3 +392,45 @@ fn info_tells_a_recovered_file_with_dropped_data_from_a_clean_one() {
     }
     assert!(found, "some flip in the middle of the file drops a chunk");
 }
+
+/// CI found this one (stop 26): the finished file cut short, one bit flipped
+/// in a chunk's opcode (0x06 → 0x02, the footer's). The chunk parsed as a
+/// footer, the walk ended there, and `recover` gave 7 of the 8 frames with a
+/// clean report.
+#[test]
+fn a_chunk_whose_opcode_was_flipped_to_the_footer_is_reported_not_taken_as_the_end() {
+    let (dir, finished) = synthetic();
+    let mut b = finished[..finished.len() - 95_243 % (finished.len() / 4 + 1)].to_vec();
+    let i = 10_431 % b.len();
+    assert_eq!(b[i], 0x06, "the flipped byte is a chunk opcode");
+    b[i] ^= 1 << 2;
+    let input = dir.join("one-flip.mcap");
+    std::fs::write(&input, &b).expect("write");
+    let out = dir.join("one-flip.recovered.mcap");
+    let _ = std::fs::remove_file(&out);
+    let r = recorder::recover(&input, &out, &Default::default()).expect("recover");
+    assert!(r.damaged(), "{:?}", r.lines());
+    assert!(
+        r.dropped.iter().any(|d| d.offset == i as u64),
+        "the fake footer is reported: {:?}",
+        r.lines()
+    );
+    recover_checked(&b, "one-flip").expect("checked");
+}
+
+/// CI-length fuzzing found this one: the first chunk's length flipped past
+/// the end of the file, and a bit flipped in its compressed data. The reader
+/// streamed the chunk's messages before reaching its CRC (which the end of
+/// the file never let it check) and returned frame 0 with one byte changed.
+#[test]
+fn a_chunk_cut_off_by_the_end_of_the_file_gives_no_unchecked_frames() {
+    let (_, bytes) = synthetic();
+    let mut b = bytes[..5210].to_vec();
+    assert_eq!(b[178], 0x06, "a chunk starts at 178");
+    b[181] ^= 1; // its length + 65 536: past the end of the cut file
+    b[966] ^= 1 << 1; // inside its compressed data
+    match frames_checked(Path::new("fuzz.mcap"), std::io::Cursor::new(&b)) {
+        Ok((_, wrong)) => assert_eq!(wrong, 0, "an altered frame without an error"),
+        Err(e) => assert!(e.contains("fuzz.mcap"), "{e}"),
+    }
+}
