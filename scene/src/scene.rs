@@ -411,6 +411,25 @@ pub struct Shifting {
     /// gradients are steep (an impact).
     #[serde(default)]
     pub taylor_correction: bool,
+    /// What the shift does within one kernel support (2h) of a solid wall
+    /// or body: `"full"` (the default, as in the bulk), `"tangential"` (the
+    /// component along the wall's normal is removed, as at the free
+    /// surface) or `"none"` (no shift).
+    #[serde(default)]
+    pub near_walls: NearWalls,
+}
+
+/// [`Shifting::near_walls`].
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum NearWalls {
+    /// Shift as in the bulk.
+    #[default]
+    Full,
+    /// Shift only along the wall.
+    Tangential,
+    /// Do not shift.
+    None,
 }
 
 impl Default for Shifting {
@@ -418,6 +437,7 @@ impl Default for Shifting {
         Self {
             coefficient: default_shift_a(),
             taylor_correction: false,
+            near_walls: NearWalls::Full,
         }
     }
 }

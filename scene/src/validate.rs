@@ -159,6 +159,13 @@ impl Scene {
                 .is_some_and(|s| s.taylor_correction)
             {
                 Some("[effects.shifting] taylor_correction")
+            } else if self
+                .effects
+                .shifting
+                .as_ref()
+                .is_some_and(|s| s.near_walls != crate::scene::NearWalls::Full)
+            {
+                Some("[effects.shifting] near_walls other than \"full\"")
             } else {
                 None
             };

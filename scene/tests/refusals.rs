@@ -286,4 +286,22 @@ fn dual_time_stepping_with_an_unsupported_effect_is_an_error() {
     assert!(m.contains("taylor_correction"), "{m}");
     let text = format!("{dual}\n[effects.shifting]\ntaylor_correction = false\n");
     Scene::parse(&text, Path::new("s.toml")).expect("dual with plain shifting");
+    // ... and without the wall-layer treatment.
+    let text = format!("{dual}\n[effects.shifting]\nnear_walls = \"tangential\"\n");
+    let (key, m) = refused(&text, false);
+    assert_eq!(key, "time.integrator", "{m}");
+    assert!(m.contains("near_walls"), "{m}");
+    let text = format!("{dual}\n[effects.shifting]\nnear_walls = \"full\"\n");
+    Scene::parse(&text, Path::new("s.toml")).expect("dual with full shifting at walls");
+}
+
+#[test]
+fn an_unknown_near_walls_mode_names_the_key() {
+    let text = with(
+        "integrator = \"rk4\"",
+        "integrator = \"rk4\"\n[effects.shifting]\nnear_walls = \"normal\"",
+    );
+    let err = Scene::parse(&text, Path::new("s.toml")).expect_err("unknown mode");
+    let m = err.to_string();
+    assert!(m.contains("near_walls") && m.contains("normal"), "{m}");
 }

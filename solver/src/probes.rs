@@ -71,7 +71,14 @@ impl ProbeSampler {
             .iter()
             .any(|&k| matches!(self.probes[k].kind, ProbeKind::Point | ProbeKind::Line));
         // Ghost values at t: a copy, the run's store is not touched.
-        let state = needs_state.then(|| crate::bodies::force_state(scene, ctx, f, table, t));
+        let state = needs_state.then(|| {
+            let boxes: Vec<([f64; 3], [f64; 3])> = self
+                .due
+                .iter()
+                .filter_map(|&k| point_box(&self.probes[k]))
+                .collect();
+            local_state(scene, ctx, f, table, t, &boxes)
+        });
         let grid = state.as_ref().map(|s| {
             let mut g = NeighborGrid::<V>::new(ctx.kernel.support(), ctx.periodic);
             g.rebuild(&s.pos);
@@ -124,6 +131,75 @@ impl ProbeSampler {
         }
         out
     }
+}
+
+/// The box spanned by a point or line probe's sample points.
+fn point_box(p: &Probe) -> Option<([f64; 3], [f64; 3])> {
+    let pts = p.sample_points();
+    let first = *pts.first()?;
+    Some(pts.iter().fold((first, first), |(lo, hi), x| {
+        (
+            [0, 1, 2].map(|k| lo[k].min(x[k])),
+            [0, 1, 2].map(|k| hi[k].max(x[k])),
+        )
+    }))
+}
+
+/// The store a probe reads at time `t`: the equation of state and the ghost
+/// update applied ([`crate::bodies::force_state`]), but only over what the
+/// probes' sample points (inside `boxes`) can see: the ghosts within one
+/// kernel support of a box, and the fluid within reach of those ghosts'
+/// mirror-point interpolation or of the points themselves. Every value an
+/// interpolation at the points uses is then what the whole store gives, up
+/// to the order of the sums (round-off); the cost is that of the probes'
+/// neighbourhood, not of the run. Moving bodies (whose ghost table is indexed
+/// over all ghosts) and periodic domains (whose reach wraps) use the whole
+/// store.
+fn local_state<V: Vector>(
+    scene: &Scene,
+    ctx: &Ctx<V>,
+    f: &Fields<V>,
+    table: Option<&BodyTable<V>>,
+    t: f64,
+    boxes: &[([f64; 3], [f64; 3])],
+) -> Fields<V> {
+    if table.is_some() || !ctx.periodic.is_none() {
+        return crate::bodies::force_state(scene, ctx, f, table, t);
+    }
+    let n = f.n_fluid;
+    let near = |x: V, margin: f64| {
+        let x = x.to_xyz();
+        boxes
+            .iter()
+            .any(|(lo, hi)| (0..V::DIM).all(|k| x[k] >= lo[k] - margin && x[k] <= hi[k] + margin))
+    };
+    let support = ctx.kernel.support();
+    let ghosts: Vec<usize> = (0..f.ghosts.len())
+        .filter(|&g| near(f.pos[n + g], support))
+        .collect();
+    let reach = ghosts
+        .iter()
+        .map(|&g| (f.ghosts[g].mirror - f.ghosts[g].pos).length())
+        .fold(0.0f64, f64::max);
+    let margin = support + reach + ctx.interp_kernel.support();
+    let fluid: Vec<usize> = (0..n).filter(|&i| near(f.pos[i], margin)).collect();
+    let all = || fluid.iter().copied().chain(ghosts.iter().map(|&g| n + g));
+    let sub = Fields::new(
+        fluid.len(),
+        (
+            all().map(|i| f.pos[i]).collect(),
+            all().map(|i| f.vel[i]).collect(),
+            all().map(|i| f.rho[i]).collect(),
+        ),
+        fluid.iter().map(|&i| f.mass[i]).collect(),
+        ghosts.iter().map(|&g| f.ghosts[g]).collect(),
+        ctx.ghost_vol,
+        (
+            sph_core::VerletList::new(support, 0.2 * support, ctx.periodic),
+            NeighborGrid::new(ctx.interp_kernel.support(), ctx.periodic),
+        ),
+    );
+    crate::bodies::force_state(scene, ctx, &sub, None, t)
 }
 
 /// A point or line probe's values in slot order (field-major: every point of
@@ -231,4 +307,87 @@ fn global<V: Vector>(f: &Fields<V>, ctx: &Ctx<V>) -> Vec<f64> {
         mass += m;
     }
     vec![ke, pe, mass, n as f64]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::Simulation;
+    use glam::DVec2;
+
+    /// The probes' local store gives what the whole store gives, at a
+    /// state where that is not trivial: the Buchner dam break at Δx = H/20
+    /// just after the impact on the right wall (t* = 2.6), where the wall
+    /// pressure is far from linear (a first-order MLS of a linear field would
+    /// hide a missing neighbour). Probes: the sensor on the wall, the bottom
+    /// corner, a point inside the impact jet, a line across the tank's floor.
+    /// Bound: 1e-10 relative to the largest value: the values differ only by
+    /// the order of the sums. A margin of one kernel support (without the
+    /// reach of the ghosts' mirror-point interpolation) misses fluid that
+    /// the wall's ghosts read, and fails it (4.8e-7 of 5.6 at the sensor,
+    /// checked by hand).
+    #[test]
+    fn the_local_store_reads_what_the_whole_store_reads() {
+        let text = include_str!("../../scene/scenes/buchner_wall_pressure_2d.toml")
+            .replace("dx = 0.025", "dx = 0.05")
+            .replace("end = 7.5", "end = 2.6");
+        let extra = r#"
+[[probe]]
+name = "corner"
+kind = "point"
+at = [5.366, 0.0]
+fields = ["pressure", "density", "velocity"]
+interval = 0.5
+[[probe]]
+name = "jet"
+kind = "point"
+at = [5.25, 0.35]
+fields = ["pressure", "velocity"]
+interval = 0.5
+[[probe]]
+name = "floor"
+kind = "line"
+from = [3.0, 0.02]
+to = [5.366, 0.02]
+points = 25
+interval = 0.5
+"#;
+        let scene = Scene::parse(&(text + extra), std::path::Path::new("b.toml")).expect("probes");
+        let mut sim = Simulation::<DVec2>::new(scene);
+        sim.run(&mut [], &mut |_| {}).expect("run");
+        let (scene, ctx, f) = (&sim.scene, &sim.ctx, &sim.fields);
+        let whole = crate::bodies::force_state(scene, ctx, f, None, sim.time);
+        let mut whole_grid = NeighborGrid::<DVec2>::new(ctx.kernel.support(), ctx.periodic);
+        whole_grid.rebuild(&whole.pos);
+        let mut peak = 0.0f64;
+        for p in &scene.probes {
+            let Some(b) = point_box(p) else { continue };
+            let local = local_state(scene, ctx, f, None, sim.time, &[b]);
+            let mut grid = NeighborGrid::<DVec2>::new(ctx.kernel.support(), ctx.periodic);
+            grid.rebuild(&local.pos);
+            let (a, w) = (
+                interpolate(p, &local, &grid, ctx),
+                interpolate(p, &whole, &whole_grid, ctx),
+            );
+            assert_eq!(a.len(), w.len());
+            let scale = w.iter().fold(1.0f64, |m, v| m.max(v.abs()));
+            let worst = a
+                .iter()
+                .zip(&w)
+                .map(|(x, y)| (x - y).abs())
+                .fold(0.0, f64::max);
+            assert!(worst <= 1e-10 * scale, "{}: {worst} of {scale}", p.name);
+            if p.name == "sensor" {
+                peak = w[0];
+                // The point probes read a small part of the store.
+                assert!(
+                    3 * local.len() < whole.len(),
+                    "{} of {}",
+                    local.len(),
+                    whole.len()
+                );
+            }
+        }
+        assert!(peak > 0.5, "the sensor is loaded at t* = 2.6: p = {peak}");
+    }
 }

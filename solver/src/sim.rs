@@ -157,7 +157,7 @@ pub struct Simulation<V: Vector> {
     pub ctx: Ctx<V>,
     /// Particle data.
     pub fields: Fields<V>,
-    solids: Vec<SolidGeom<V>>,
+    pub(crate) solids: Vec<SolidGeom<V>>,
     /// The prescribed laws of moving solids (`None`: every solid fixed).
     bodies: Option<std::sync::Arc<stages::BodyTable<V>>>,
     stepper: Box<dyn Stepper<V>>,

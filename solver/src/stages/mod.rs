@@ -212,6 +212,7 @@ impl<V: Vector> Pipeline<V> {
                 fs.is_some(),
                 open.clone(),
                 s.taylor_correction,
+                s.near_walls,
             ));
         }
         if let (true, Some(b)) = (has_ghosts, &bodies) {

@@ -16,7 +16,9 @@
 use super::{Buffers, Stage, StepCtx, NEAR_SURFACE_LAMBDA, RENORM_COND_MAX};
 use crate::driver::par_for_each;
 use crate::fields::{Array, Ctx, Fields};
+use crate::geometry::SolidGeom;
 use sph_core::{Matrix, Vector};
+use sph_scene::NearWalls;
 use std::sync::Arc;
 
 /// Which particles shifting leaves where they are, by position.
@@ -45,6 +47,54 @@ impl<V: Vector> Frozen<V> for Arc<Buffers<V>> {
     }
 }
 
+/// What shifting does next to solid walls and bodies.
+pub trait WallLayer<V: Vector>: Sync {
+    /// The shift `dr` of the particle at `x`, adjusted for the walls near it.
+    fn adjust(&self, x: V, dr: V) -> V;
+}
+
+/// Walls do not change the shift (`near_walls = "full"`, the default; the
+/// call compiles away, so such a scene runs exactly as before).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct BulkAtWalls;
+
+impl<V: Vector> WallLayer<V> for BulkAtWalls {
+    #[inline(always)]
+    fn adjust(&self, _x: V, dr: V) -> V {
+        dr
+    }
+}
+
+/// Within `range` of a solid's surface the shift is tangential (`near_walls
+/// = "tangential"`: its component along each near wall's normal is removed)
+/// or zero (`"none"`). The solids are where they are at this step.
+#[derive(Clone, Copy, Debug)]
+pub struct WallNeighbourhood<'a, V: Vector> {
+    /// The scene's solids at their current pose.
+    pub solids: &'a [SolidGeom<V>],
+    /// The layer's thickness (the kernel support, 2h).
+    pub range: f64,
+    /// No shift in the layer (else: tangential only).
+    pub none: bool,
+}
+
+impl<V: Vector> WallLayer<V> for WallNeighbourhood<'_, V> {
+    #[inline]
+    fn adjust(&self, x: V, mut dr: V) -> V {
+        for s in self.solids {
+            if let Some((d, n)) = s.wall_distance(x) {
+                if d < self.range {
+                    if self.none {
+                        return V::ZERO;
+                    }
+                    dr -= n * dr.dot(n);
+                }
+            }
+        }
+        dr
+    }
+}
+
 /// The shifting stage; `SURFACE` removes the normal shift near the free
 /// surface; `M` says which particles are not shifted.
 #[derive(Clone, Copy, Debug)]
@@ -57,6 +107,8 @@ pub struct Shifting<const SURFACE: bool, M = NoneFrozen> {
     pub frozen: M,
     /// Carry ρ and u to the shifted position to first order ([`correct`]).
     pub taylor_correction: bool,
+    /// The shift within one kernel support of a wall ([`WallLayer`]).
+    pub near_walls: NearWalls,
 }
 
 impl Shifting<false> {
@@ -68,6 +120,7 @@ impl Shifting<false> {
         surface: bool,
         buffers: Option<Arc<Buffers<V>>>,
         taylor_correction: bool,
+        near_walls: NearWalls,
     ) -> Box<dyn Stage<V>> {
         match (surface, buffers) {
             (true, None) => Box::new(Shifting::<true> {
@@ -75,24 +128,28 @@ impl Shifting<false> {
                 u_ref,
                 frozen: NoneFrozen,
                 taylor_correction,
+                near_walls,
             }),
             (false, None) => Box::new(Shifting::<false> {
                 coefficient,
                 u_ref,
                 frozen: NoneFrozen,
                 taylor_correction,
+                near_walls,
             }),
             (true, Some(b)) => Box::new(Shifting::<true, _> {
                 coefficient,
                 u_ref,
                 frozen: b,
                 taylor_correction,
+                near_walls,
             }),
             (false, Some(b)) => Box::new(Shifting::<false, _> {
                 coefficient,
                 u_ref,
                 frozen: b,
                 taylor_correction,
+                near_walls,
             }),
         }
     }
@@ -118,23 +175,41 @@ impl<V: Vector, const SURFACE: bool, M: Frozen<V>> Stage<V> for Shifting<SURFACE
     }
     fn run(&self, f: &mut Fields<V>, cx: &StepCtx<'_, V>) {
         f.grid.update(&f.pos);
-        if self.taylor_correction {
-            let n = f.n_fluid;
-            let mut out = Vec::new();
-            let coeffs = (self.coefficient, self.u_ref, cx.dt);
-            shift_vectors::<V, SURFACE, M>(f, cx.consts, coeffs, &self.frozen, &mut out);
-            correct(f, cx.consts, &out);
-            par_for_each((&mut f.pos[..n], &mut out[..]), |_, (x, d)| *x += *d);
-        } else {
-            shift::<V, SURFACE, M>(
+        let n = f.n_fluid;
+        let mut out = Vec::new();
+        let coeffs = (self.coefficient, self.u_ref, cx.dt);
+        // One dispatch per step on the wall treatment, none per particle.
+        match self.near_walls {
+            NearWalls::Full => shift_vectors_over::<V, SURFACE, M, _, _>(
                 f,
+                &f.grid,
                 cx.consts,
-                self.coefficient,
-                self.u_ref,
-                cx.dt,
+                coeffs,
                 &self.frozen,
-            );
+                &BulkAtWalls,
+                &mut out,
+            ),
+            mode => {
+                let layer = WallNeighbourhood {
+                    solids: cx.solids,
+                    range: cx.consts.kernel.support(),
+                    none: mode == NearWalls::None,
+                };
+                shift_vectors_over::<V, SURFACE, M, _, _>(
+                    f,
+                    &f.grid,
+                    cx.consts,
+                    coeffs,
+                    &self.frozen,
+                    &layer,
+                    &mut out,
+                )
+            }
         }
+        if self.taylor_correction {
+            correct(f, cx.consts, &out);
+        }
+        par_for_each((&mut f.pos[..n], &mut out[..]), |_, (x, d)| *x += *d);
         f.wrap_fluid(&cx.consts.periodic);
     }
 }
@@ -225,7 +300,7 @@ pub fn shift_vectors<V: Vector, const SURFACE: bool, M: Frozen<V>>(
     frozen: &M,
     out: &mut Vec<V>,
 ) {
-    shift_vectors_over::<V, SURFACE, M, _>(f, &f.grid, ctx, coeffs, frozen, out);
+    shift_vectors_over::<V, SURFACE, M, _, _>(f, &f.grid, ctx, coeffs, frozen, &BulkAtWalls, out);
 }
 
 /// Who a particle's neighbours are, for [`shift_vectors_over`]: the Verlet
@@ -244,12 +319,19 @@ impl<V: Vector> NeighbourWalk<V> for sph_core::VerletList<V> {
 }
 
 /// [`shift_vectors`] over the neighbours `walk` names.
-pub fn shift_vectors_over<V: Vector, const SURFACE: bool, M: Frozen<V>, G: NeighbourWalk<V>>(
+pub fn shift_vectors_over<
+    V: Vector,
+    const SURFACE: bool,
+    M: Frozen<V>,
+    G: NeighbourWalk<V>,
+    W: WallLayer<V>,
+>(
     f: &Fields<V>,
     grid: &G,
     ctx: &Ctx<V>,
     (a, u_ref, dt): (f64, f64, f64),
     frozen: &M,
+    walls: &W,
     out: &mut Vec<V>,
 ) {
     let n = f.n_fluid;
@@ -282,6 +364,7 @@ pub fn shift_vectors_over<V: Vector, const SURFACE: bool, M: Frozen<V>, G: Neigh
             let nr = normal[i];
             dr -= nr * dr.dot(nr);
         }
+        let mut dr = walls.adjust(pos[i], dr);
         let l = dr.length();
         if l > cap {
             dr = dr * (cap / l);
@@ -372,5 +455,125 @@ taylor_correction = true
     fn equation_of_state_volumes(s: &mut Simulation<DVec2>) {
         let ctx = s.ctx.clone();
         crate::stages::equation_of_state(&mut s.fields, &ctx);
+    }
+
+    /// `near_walls`: in a walled box with a jittered fluid, the shift of a
+    /// particle within one kernel support of a wall has no component along
+    /// that wall's normal (`"tangential"`) or is zero (`"none"`); beyond it,
+    /// and everywhere with `"full"`, it is the bulk shift bit for bit. The
+    /// jitter gives the wall particles a shift into or out of the wall
+    /// (asserted, so the test would fail if the layer did nothing).
+    #[test]
+    fn near_walls_removes_the_normal_shift_in_the_wall_layer() {
+        let text = r#"name = "walled"
+dim = 2
+[domain]
+min = [0.0, 0.0]
+max = [1.0, 1.0]
+[resolution]
+dx = 0.05
+[time]
+end = 0.1
+output_interval = 0.05
+[fluid]
+rho0 = 1000.0
+c0 = 10.0
+[[fluid-block]]
+min = [0.0, 0.0]
+max = [1.0, 1.0]
+[[solid]]
+shape = { type = "container", min = [0.0, 0.0], max = [1.0, 1.0] }
+[effects.shifting]
+"#;
+        let scene = Scene::parse(text, std::path::Path::new("walled.toml")).expect("scene");
+        let mut s = Simulation::<DVec2>::new(scene);
+        let n = s.fields.n_fluid;
+        for i in 0..n {
+            let k = i as f64;
+            s.fields.pos[i] += DVec2::new((1.3 * k).sin(), (0.7 * k).cos()) * 0.01;
+        }
+        s.fields.grid.rebuild(&s.fields.pos);
+        equation_of_state_volumes(&mut s);
+        let (f, ctx) = (&s.fields, &s.ctx);
+        let solids = s.solids.clone();
+        let coeffs = (4.0, 1.0, 1e-3);
+        let run = |w: &dyn Fn(&mut Vec<DVec2>)| {
+            let mut out = Vec::new();
+            w(&mut out);
+            out
+        };
+        let bulk = run(&|o| {
+            shift_vectors_over::<DVec2, false, NoneFrozen, _, _>(
+                f,
+                &f.grid,
+                ctx,
+                coeffs,
+                &NoneFrozen,
+                &BulkAtWalls,
+                o,
+            )
+        });
+        let layer = |none| WallNeighbourhood {
+            solids: &solids,
+            range: ctx.kernel.support(),
+            none,
+        };
+        let (lt, ln) = (layer(false), layer(true));
+        let tangential = run(&|o| {
+            shift_vectors_over::<DVec2, false, NoneFrozen, _, _>(
+                f,
+                &f.grid,
+                ctx,
+                coeffs,
+                &NoneFrozen,
+                &lt,
+                o,
+            )
+        });
+        let none = run(&|o| {
+            shift_vectors_over::<DVec2, false, NoneFrozen, _, _>(
+                f,
+                &f.grid,
+                ctx,
+                coeffs,
+                &NoneFrozen,
+                &ln,
+                o,
+            )
+        });
+        let support = ctx.kernel.support();
+        let (mut in_layer, mut normal_bulk) = (0, 0.0f64);
+        for i in 0..n {
+            let x = f.pos[i];
+            let near: Vec<DVec2> = solids
+                .iter()
+                .filter_map(|g| g.wall_distance(x))
+                .filter(|(d, _)| *d < support)
+                .map(|(_, nrm)| nrm)
+                .collect();
+            if near.is_empty() {
+                assert_eq!(tangential[i], bulk[i], "particle {i} away from the walls");
+                assert_eq!(none[i], bulk[i], "particle {i} away from the walls");
+                continue;
+            }
+            in_layer += 1;
+            assert_eq!(none[i], DVec2::ZERO, "particle {i}");
+            for nrm in near {
+                normal_bulk = normal_bulk.max(bulk[i].dot(nrm).abs());
+                assert!(
+                    tangential[i].dot(nrm).abs() < 1e-18,
+                    "particle {i}: {}",
+                    tangential[i]
+                );
+            }
+        }
+        assert!(
+            in_layer > 50 && in_layer < n,
+            "{in_layer} of {n} in the layer"
+        );
+        assert!(
+            normal_bulk > 1e-6,
+            "the bulk shift has a normal part: {normal_bulk}"
+        );
     }
 }
