@@ -20,7 +20,11 @@
 //! it falls back to the operator's own renormalised estimate
 //! ([`IntervalFit::Linear`]: `D = B M⁻¹`, `M = Σ (x_j − x_i) ⊗ ∇_i W_ij ΔV_j`
 //! at the present frame, `B = Σ (x'_j − x'_i) ⊗ ∇_i W_ij ΔV_j` with x' the
-//! earlier frame), exact for linear maps. The linear estimate alone makes
+//! earlier frame), exact for linear maps; where `M` itself is singular (the
+//! neighbours lie on a line or a plane: a tracer on a wall whose neighbours
+//! have been drawn away) `D` is `B M⁺` on the directions the neighbours
+//! span and is completed across the others by volume preservation
+//! (flagged `IllConditioned`). The linear estimate alone makes
 //! each interval's error first order in h times the map's curvature, which
 //! is largest where the tracers are drawn into filaments, and the product's
 //! σ_max is biased upwards by it: on the unsteady double gyre at Δx = 0.01
@@ -32,6 +36,16 @@
 //! ids); a reset reference (eq. 19 recycling) starts a new product with
 //! [`ComposedGradients::reset`], and a split daughter inherits its mother's
 //! product with [`ComposedGradients::copy_from`].
+//!
+//! FTLE⁽⁺⁾ composes forward: `F(t_k → t_{k+L}) = F_{k+L−1} ⋯ F_k` with
+//! `F_j = ∂x_{j+1}/∂x_j`, `λ⁺ T = ln σ_max(F)`. Each `F_j` is the inverse of
+//! the backward gradient of the same interval at the same particle
+//! ([`forward_factor`], guarded), so one neighbour pass per frame serves
+//! both directions; [`ComposedGradients::push_left`] multiplies the factors
+//! on the left. (Fitting `F_j` directly, with the kernel at the earlier frame,
+//! is [`IntervalGradients::evaluate`] with the two frames swapped; on the
+//! double gyre both meet the bounds alike, `ftle/tests/composed.rs`,
+//! and it costs a second neighbour pass per frame.)
 
 use crate::linalg::{condition_frobenius, FtleVector};
 use crate::params::{EvaluatorCreateError, FtleEvaluateError, FtleParams, Validity};
@@ -458,14 +472,23 @@ fn gradient<V: FtleVector>(c: &Ctx<'_, V>, i: usize) -> (IntervalGradient<V::Mat
     (linear(c, m, b), wanted)
 }
 
-/// The renormalised estimate `B M⁻¹` (or its scalar-normalised fallback).
+/// The renormalised estimate `B M⁻¹` (or, for an ill-conditioned `M`, its
+/// volume completion, else the scalar-normalised fallback).
 fn linear<V: FtleVector>(
     c: &Ctx<'_, V>,
     m: V::Matrix,
     b: V::Matrix,
 ) -> IntervalGradient<V::Matrix> {
     let id = V::Matrix::IDENTITY;
-    if condition_frobenius::<V>(&m) <= c.max_cond {
+    let spectrum = SymSpectrum::<V>::of(&m);
+    // The Frobenius estimate through the adjugate misses a 3D `M` of rank
+    // one (a line of neighbours: adjugate and determinant are both round-off,
+    // their ratio arbitrary); the spectrum of M (symmetric for a radial
+    // kernel) sees it.
+    let full_rank = spectrum
+        .as_ref()
+        .is_some_and(|s| s.ev[V::DIM - 1] >= s.ev[0] / c.max_cond);
+    if full_rank && condition_frobenius::<V>(&m) <= c.max_cond {
         let d = b.mul_mat(&m.inverse());
         if d.is_finite_mat() {
             return IntervalGradient {
@@ -473,6 +496,12 @@ fn linear<V: FtleVector>(
                 validity: Validity::Valid,
             };
         }
+    }
+    if let Some(d) = spectrum.and_then(|s| completed::<V>(&s, &m, &b, c.max_cond)) {
+        return IntervalGradient {
+            d,
+            validity: Validity::IllConditioned,
+        };
     }
     let ln_norm_m = V::ln_sigma_max(&m);
     if !ln_norm_m.is_finite() {
@@ -482,6 +511,142 @@ fn linear<V: FtleVector>(
         d: b * (-ln_norm_m).exp(),
         validity: Validity::IllConditioned,
     }
+}
+
+/// Unit eigenvector of the symmetric `dim × dim` matrix `s` for its
+/// eigenvalue `l` (simple): the largest cross product of two rows of
+/// `s − l I` in 3D, the larger row normal in 2D.
+fn eigenvector(s: &[[f64; 3]; 3], l: f64, dim: usize) -> Option<[f64; 3]> {
+    let mut r = *s;
+    for (k, row) in r.iter_mut().enumerate().take(dim) {
+        row[k] -= l;
+    }
+    let v = if dim == 2 {
+        let (a, b) = ([-r[0][1], r[0][0], 0.0], [r[1][1], -r[1][0], 0.0]);
+        let n = |v: &[f64; 3]| v[0] * v[0] + v[1] * v[1];
+        if n(&a) >= n(&b) {
+            a
+        } else {
+            b
+        }
+    } else {
+        let cross = |a: &[f64; 3], b: &[f64; 3]| {
+            [
+                a[1] * b[2] - a[2] * b[1],
+                a[2] * b[0] - a[0] * b[2],
+                a[0] * b[1] - a[1] * b[0],
+            ]
+        };
+        let n = |v: &[f64; 3]| v.iter().map(|x| x * x).sum::<f64>();
+        [
+            cross(&r[0], &r[1]),
+            cross(&r[0], &r[2]),
+            cross(&r[1], &r[2]),
+        ]
+        .into_iter()
+        .max_by(|a, b| n(a).total_cmp(&n(b)))?
+    };
+    let len = v.iter().map(|x| x * x).sum::<f64>().sqrt();
+    (len.is_finite() && len > 0.0).then(|| v.map(|x| x / len))
+}
+
+/// The symmetric part of a moment matrix `M`, scaled by its largest
+/// absolute entry, and its eigenvalues (descending).
+struct SymSpectrum<V> {
+    s: [[f64; 3]; 3],
+    ev: [f64; 3],
+    scale: f64,
+    _v: std::marker::PhantomData<V>,
+}
+
+impl<V: FtleVector> SymSpectrum<V> {
+    fn of(m: &V::Matrix) -> Option<Self> {
+        let dim = V::DIM;
+        let scale = V::max_abs(m);
+        if !(scale.is_finite() && scale > 0.0) {
+            return None;
+        }
+        let mut s = [[0.0; 3]; 3];
+        for (r, row) in s.iter_mut().enumerate().take(dim) {
+            for (col, x) in row.iter_mut().enumerate().take(dim) {
+                *x = 0.5 * (m.entry(r, col) + m.entry(col, r)) / scale;
+            }
+        }
+        let ev = if dim == 2 {
+            let [a, b] = crate::linalg::sym_eigenvalues_2x2(s[0][0], s[0][1], s[1][1]);
+            [a, b, b]
+        } else {
+            crate::linalg::sym_eigenvalues_3x3(s)
+        };
+        Some(Self {
+            s,
+            ev,
+            scale,
+            _v: std::marker::PhantomData,
+        })
+    }
+}
+
+/// `u uᵀ` of a unit vector given by components.
+fn projector<V: Vector>(u: &[f64; 3]) -> V::Matrix {
+    let mut v = V::ZERO;
+    for (k, x) in u.iter().enumerate().take(V::DIM) {
+        v.set(k, *x);
+    }
+    v.outer(v)
+}
+
+/// The interval gradient of a neighbourhood that has collapsed onto a line
+/// or a plane (`M` ill-conditioned: a tracer on a wall whose neighbours have
+/// been drawn away from it, or squeezed into a filament). Along the resolved
+/// eigendirections of `M` (eigenvalues ≥ `λ_max / max_cond`) the map is seen
+/// and `D = B M⁺` there, `M⁺` the inverse on that subspace (exact for a
+/// linear map: `B = D M`). The `k` unresolved directions cannot be seen by
+/// any neighbour; they are completed as `α P_n` (`P_n` the projector on
+/// them) with `α^k det(B M⁺ + P_n) = 1`: the interval preserves volume
+/// (incompressible tracers; SPH's density varies by about 1%). In a
+/// collapsing region this is what carries the stretching across the
+/// filament: the forward FTLE⁽⁺⁾ of a tracer whose neighbours have all
+/// left it lies in exactly that direction. `None` when no direction is
+/// resolved or the completion is not finite and positive.
+fn completed<V: FtleVector>(
+    spectrum: &SymSpectrum<V>,
+    m: &V::Matrix,
+    b: &V::Matrix,
+    max_cond: f64,
+) -> Option<V::Matrix> {
+    let dim = V::DIM;
+    let SymSpectrum {
+        s, ev, scale: sc, ..
+    } = *spectrum;
+    let floor = ev[0] / max_cond;
+    if !(ev[0] > 0.0) {
+        return None;
+    }
+    let resolved = ev.iter().take(dim).filter(|&&l| l >= floor).count();
+    let k = dim - resolved;
+    if k == 0 {
+        return None;
+    }
+    // P_n from the simple eigenvalue at either end of the spectrum.
+    let p_n = if k == 1 {
+        projector::<V>(&eigenvector(&s, ev[dim - 1], dim)?)
+    } else if resolved == 1 {
+        V::Matrix::IDENTITY - projector::<V>(&eigenvector(&s, ev[0], dim)?)
+    } else {
+        return None;
+    };
+    let p_r = V::Matrix::IDENTITY - p_n;
+    let mn = *m * (1.0 / sc);
+    let m_plus = p_r.mul_mat(&(mn + p_n * ev[0]).inverse()).mul_mat(&p_r) * (1.0 / sc);
+    let a = b.mul_mat(&m_plus);
+    let det = (a + p_n).determinant();
+    if !(det.is_finite() && det > 0.0) {
+        return None;
+    }
+    let alpha = det.powf(-1.0 / k as f64);
+    let d = a + p_n * alpha;
+    d.is_finite_mat().then_some(d)
 }
 
 /// One particle's composed gradient `G = ∂X/∂x`, stored as `(G / s, ln s)`
@@ -524,19 +689,42 @@ pub fn identity<V: FtleVector>() -> Product<V::Matrix> {
     }
 }
 
+/// The worse of two validities (the higher code).
+fn worse(a: Validity, b: Validity) -> Validity {
+    if b.code() > a.code() {
+        b
+    } else {
+        a
+    }
+}
+
 /// `G · D`. A singular or non-finite product has lost its reference and
 /// starts again at `I` (counted as degraded).
 pub fn times<V: FtleVector>(
     p: &Product<V::Matrix>,
     d: &IntervalGradient<V::Matrix>,
 ) -> Product<V::Matrix> {
+    rescaled::<V>(p.g.mul_mat(&d.d), p, d)
+}
+
+/// `D · G`: the forward composition `F(t_a → t_{k+1}) = F_k · F(t_a → t_k)`,
+/// each factor a [`forward_factor`]. As [`times`] otherwise.
+pub fn left_times<V: FtleVector>(
+    d: &IntervalGradient<V::Matrix>,
+    p: &Product<V::Matrix>,
+) -> Product<V::Matrix> {
+    rescaled::<V>(d.d.mul_mat(&p.g), p, d)
+}
+
+/// The product `q` (of `p`'s scaled matrix and `d`) in scaled form.
+#[inline]
+fn rescaled<V: FtleVector>(
+    q: V::Matrix,
+    p: &Product<V::Matrix>,
+    d: &IntervalGradient<V::Matrix>,
+) -> Product<V::Matrix> {
     let degraded = p.degraded + u32::from(d.validity != Validity::Valid);
-    let worst = if d.validity.code() > p.worst.code() {
-        d.validity
-    } else {
-        p.worst
-    };
-    let q = p.g.mul_mat(&d.d);
+    let worst = worse(p.worst, d.validity);
     let s = V::max_abs(&q);
     if s.is_finite() && s > 0.0 {
         Product {
@@ -554,7 +742,95 @@ pub fn times<V: FtleVector>(
     }
 }
 
-/// `λ⁻ |T| = max(0, ln σ_max(G))`.
+/// The forward factor of an interval, `F = ∂x_now/∂x_earlier = D⁻¹`, from
+/// its backward gradient `D = ∂x_earlier/∂x_now` ([`IntervalGradients`]),
+/// for FTLE⁽⁺⁾ by composition: `F(t_k → t_{k+L}) = F_{k+L−1} ⋯ F_k`, each
+/// `F_j` the inverse of the gradient of the interval after frame `j`, taken
+/// at the same particle. The inverse is exact for a linear map, as `D` is.
+/// Guarded: a `D` whose Frobenius condition exceeds `max_condition`
+/// ([`FtleParams::max_condition`], 1e3 by default: a stretch of ~30 within
+/// one output interval, where no interval estimate is trustworthy), or whose
+/// inverse is not finite, gives the identity marked
+/// [`Validity::IllConditioned`] (so the product counts it as degraded,
+/// rather than taking a near-singular `D` to a huge stretch); a `D` that
+/// carried no information (identity, not `Valid`) stays so with its flag;
+/// an ill-conditioned but invertible `D` is inverted and keeps its flag.
+pub fn forward_factor<V: FtleVector>(
+    d: &IntervalGradient<V::Matrix>,
+    max_condition: f64,
+) -> IntervalGradient<V::Matrix> {
+    let id = V::Matrix::IDENTITY;
+    if matches!(
+        d.validity,
+        Validity::Isolated | Validity::NoPartner | Validity::NonFinite
+    ) {
+        return none(d.validity, id);
+    }
+    if condition_frobenius::<V>(&d.d) <= max_condition {
+        let f = d.d.inverse();
+        if f.is_finite_mat() {
+            return IntervalGradient {
+                d: f,
+                validity: d.validity,
+            };
+        }
+    }
+    none(Validity::IllConditioned, id)
+}
+
+/// [`forward_factor`] of every interval gradient of a frame.
+pub fn forward_factors<V: FtleVector>(
+    d: &[IntervalGradient<V::Matrix>],
+    max_condition: f64,
+) -> Vec<IntervalGradient<V::Matrix>> {
+    d.par_iter()
+        .map(|d| forward_factor::<V>(d, max_condition))
+        .collect()
+}
+
+/// The mean of the products `ps` (equal weights), `None` when empty: the
+/// gradient of the centre of equal masses is the mean of their gradients,
+/// so a mother's forward gradient across a split into `2^D` equal daughters
+/// is the mean of theirs (the daemon's FTLE⁽⁺⁾ across a split). One product
+/// is returned unchanged. Degraded counts and the worst validity are the
+/// worst of the members; a mean that cancels to zero or overflows is a
+/// degraded identity marked `NonFinite`.
+pub fn mean<V: FtleVector>(ps: &[Product<V::Matrix>]) -> Option<Product<V::Matrix>> {
+    match ps {
+        [] => return None,
+        [p] => return Some(*p),
+        _ => {}
+    }
+    let top = ps
+        .iter()
+        .map(|p| p.ln_scale)
+        .fold(f64::NEG_INFINITY, f64::max);
+    let degraded = ps.iter().map(|p| p.degraded).max().unwrap_or(0);
+    let worst = ps.iter().fold(Validity::Valid, |w, p| worse(w, p.worst));
+    let mut g = V::Matrix::ZERO;
+    for p in ps {
+        g += p.g * (p.ln_scale - top).exp();
+    }
+    let g = g * (1.0 / ps.len() as f64);
+    let s = V::max_abs(&g);
+    Some(if top.is_finite() && s.is_finite() && s > 0.0 {
+        Product {
+            g: g * (1.0 / s),
+            ln_scale: top + s.ln(),
+            degraded,
+            worst,
+        }
+    } else {
+        Product {
+            degraded: degraded + 1,
+            worst: Validity::NonFinite,
+            ..identity::<V>()
+        }
+    })
+}
+
+/// `λ⁻ |T| = max(0, ln σ_max(G))`; for a forward product `F` ([`left_times`])
+/// the same, `λ⁺ T = max(0, ln σ_max(F))`.
 pub fn lambda_t<V: FtleVector>(p: &Product<V::Matrix>) -> f64 {
     (p.ln_scale + V::ln_sigma_max(&p.g)).max(0.0)
 }
@@ -590,6 +866,19 @@ impl<V: FtleVector> ComposedGradients<V> {
             .par_iter_mut()
             .zip(d.par_iter())
             .for_each(|(p, d)| *p = times::<V>(p, d));
+    }
+
+    /// `G_i ← F_i · G_i` for every particle (`f` in the same order): the
+    /// forward composition, with `f` the [`forward_factors`] of the newest
+    /// interval, so that after frames `1..=L` each product is `F(t_0 → t_L)`
+    /// of the particles of frame 0 and [`ComposedGradients::lambda_t`] is
+    /// `λ⁺ T`.
+    pub fn push_left(&mut self, f: &[IntervalGradient<V::Matrix>]) {
+        assert_eq!(f.len(), self.p.len(), "one interval factor per particle");
+        self.p
+            .par_iter_mut()
+            .zip(f.par_iter())
+            .for_each(|(p, f)| *p = left_times::<V>(f, p));
     }
 
     /// The products of the next frame, whose particle set may differ:

@@ -46,7 +46,8 @@ mod params;
 pub mod ridges;
 
 pub use compose::{
-    ComposedGradients, IntervalFit, IntervalGradient, IntervalGradients, Origin, Product,
+    forward_factor, forward_factors, ComposedGradients, IntervalFit, IntervalGradient,
+    IntervalGradients, Origin, Product,
 };
 pub use evaluator::FtleEvaluator;
 pub use linalg::{sym_eigenvalues_2x2, sym_eigenvalues_3x3, FtleVector};
