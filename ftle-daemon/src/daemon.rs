@@ -7,7 +7,9 @@
 //!   earlier, matched by particle id (the first frame while fewer than `W` have
 //!   arrived; the header's `horizon` says which window was used).
 //! - **FTLE⁽⁺⁾** for frame `k` once frame `k + L` has arrived (`L` = forward lag
-//!   in frames, so `T_f = t_{k+L} − t_k`), matched by id.
+//!   in frames, so `T_f = t_{k+L} − t_k`), matched by id; with
+//!   [`BackwardMethod::Composed`] both directions are products of
+//!   frame-to-frame gradients ([`crate::composed`]).
 //! - Particles without a partner at the other instant (left, newly created,
 //!   or whose reference was reset, `flags::REF_RESET`, after the older of the
 //!   two frames up to the newer: recycled through an open boundary, so a new
@@ -80,7 +82,7 @@ pub struct DaemonOptions {
     pub threads: usize,
     /// Periodic axes of the scene's domain (offsets use the minimum image).
     pub periodicity: sph_core::Periodicity,
-    /// FTLE⁽⁻⁾ by the direct evaluation or by composition.
+    /// FTLE⁽⁻⁾ and FTLE⁽⁺⁾ by the direct evaluation or by composition.
     pub backward_method: BackwardMethod,
 }
 
@@ -296,7 +298,7 @@ pub struct BookkeepingOptions {
     /// Smoothing length of the operator as a multiple of the frames' `h`
     /// (1 live; the kernel support is 2·h_factor·h).
     pub h_factor: f64,
-    /// FTLE⁽⁻⁾ by the direct evaluation or by composition
+    /// FTLE⁽⁻⁾ and FTLE⁽⁺⁾ by the direct evaluation or by composition
     /// ([`crate::composed`]); composition always places the kernel at the
     /// present frame, so `kernel` applies to the direct evaluation only.
     pub backward_method: BackwardMethod,
@@ -432,7 +434,9 @@ impl<V: FtleVector> FtleBookkeeper<V> {
         };
         let composer = match opts.backward_method {
             BackwardMethod::Direct => None,
-            BackwardMethod::Composed => Some(Composer::new(params, opts.backward_window)?),
+            BackwardMethod::Composed => Some(
+                Composer::new(params, opts.backward_window)?.with_forward_lag(opts.forward_lag),
+            ),
         };
         Ok(Self {
             composer,
@@ -498,8 +502,12 @@ impl<V: FtleVector> FtleBookkeeper<V> {
         self.counts.unmatched += b.unmatched as u64;
         let lag = self.opts.forward_lag;
         if let (true, Some(old), Some(newest)) = (lag > 0, self.ring.back(lag), self.ring.back(0)) {
-            let ev = self.ev_forward.as_mut().unwrap_or(&mut self.ev);
-            let f = evaluate_direction(ev, &mut self.out, old, Partner::Frame(newest), false)?;
+            let f = if let Some(c) = self.composer.as_ref() {
+                c.forward(old.len(), newest.time() - old.time(), lag)
+            } else {
+                let ev = self.ev_forward.as_mut().unwrap_or(&mut self.ev);
+                evaluate_direction(ev, &mut self.out, old, Partner::Frame(newest), false)?
+            };
             emit(FtleMessage {
                 frame: old,
                 result: &f,
@@ -682,8 +690,9 @@ pub struct Cli {
     /// A periodic axis of the domain, `AXIS=LO:HI` with AXIS x, y or z (repeatable).
     #[arg(long = "periodic", value_parser = parse_periodic)]
     pub periodic: Vec<(usize, f64, f64)>,
-    /// FTLE⁽⁻⁾ method: `direct` (the paper's eqs. 16–18) or `composed` (the
-    /// product of frame-to-frame gradients: no saturation at long windows).
+    /// FTLE method of both directions: `direct` (the paper's eqs. 16–18) or
+    /// `composed` (the product of frame-to-frame gradients: no saturation at
+    /// long windows).
     #[arg(long, default_value = "direct")]
     pub backward_method: BackwardMethod,
 }

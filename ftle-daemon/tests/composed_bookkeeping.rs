@@ -6,6 +6,9 @@
 //! `lineage::daughter_id`, the mother's reference position extended to
 //! first order, a quarter of her volume) and the particle order reverses.
 //!
+//! The composed FTLE⁺ is also checked against the library's forward product
+//! on a nonlinear flow, and through a reset of a stripe (eq. 19 recycling).
+//!
 //! Tolerance 1e-9 1/s: positions are exact to round-off (~1e-16 m over
 //! offsets of Δx = 0.02 m, products of ten factors), so errors are ~1e-13.
 
@@ -65,6 +68,18 @@ fn particles() -> (Vec<(u64, DVec2, f64)>, Vec<(u64, DVec2, f64)>, usize) {
 }
 
 fn frames() -> (Vec<(FrameHeader, Vec<ParticleRecord>)>, usize) {
+    frames_with_reset(None)
+}
+
+/// Particles in the stripe of the reset (mapped x > 0.4 at the reset frame).
+fn in_reset_stripe(xi: DVec2, t: f64) -> bool {
+    map(xi, t).x > 0.4
+}
+
+/// The sequence of [`frames`]; with `Some(k)` the particles of the stripe
+/// [`in_reset_stripe`] are recycled at frame k (`flags::REF_RESET`, their
+/// reference reset to where they are): new material points from there on.
+fn frames_with_reset(reset_at: Option<u64>) -> (Vec<(FrameHeader, Vec<ParticleRecord>)>, usize) {
     let (before, after, mothers) = particles();
     let frames = (0..=10u64)
         .map(|k| {
@@ -74,12 +89,23 @@ fn frames() -> (Vec<(FrameHeader, Vec<ParticleRecord>)>, usize) {
                 .iter()
                 .map(|&(id, xi, volume)| {
                     let x = map(xi, t);
+                    let (mut flags, mut r) = (0, xi);
+                    if let Some(kr) = reset_at.filter(|&kr| k >= kr) {
+                        let tr = kr as f64 * FRAME;
+                        if in_reset_stripe(xi, tr) {
+                            r = map(xi, tr);
+                            if k == kr {
+                                flags = sph_core::frame::flags::REF_RESET;
+                            }
+                        }
+                    }
                     ParticleRecord {
                         pos: [x.x, x.y, 0.0],
-                        ref_pos: [xi.x, xi.y, 0.0],
+                        ref_pos: [r.x, r.y, 0.0],
                         volume,
                         rho: 1.0,
                         id,
+                        flags,
                         ..ParticleRecord::default()
                     }
                 })
@@ -103,10 +129,13 @@ fn frames() -> (Vec<(FrameHeader, Vec<ParticleRecord>)>, usize) {
 type Emitted = Vec<(u32, u64, Vec<u64>, Vec<f64>, Vec<u32>)>;
 
 fn run(opts: BookkeepingOptions) -> Emitted {
-    let (frames, _) = frames();
+    run_frames(opts, &frames().0)
+}
+
+fn run_frames(opts: BookkeepingOptions, frames: &[(FrameHeader, Vec<ParticleRecord>)]) -> Emitted {
     let mut book = FtleBookkeeper::<DVec2>::new(&opts, frames[0].0.h).expect("book");
     let mut out = Vec::new();
-    for (h, recs) in &frames {
+    for (h, recs) in frames {
         book.on_frame(*h, recs, |m| -> Result<(), DaemonError> {
             out.push((
                 m.kind,
@@ -205,4 +234,178 @@ fn direct_sliding_window_leaves_daughters_unmatched() {
         4 * mothers * 3,
         "frames 5–7 reach back across the split"
     );
+}
+
+/// Composed FTLE⁺ through a split (frame 5) and a reset of a stripe
+/// (frame 7), lag 4, against the exact λ⁺ = s and against the direct
+/// evaluation's matching: the same values are unmatched (a stripe particle
+/// of frames 3–6, whose partner four frames on lies after its reset),
+/// every other value is exact, a mother's included (the mean of her
+/// daughters' products across the split). Without the daughters' mean every
+/// mother of frames 1–4 would be unmatched; without the reset rule the
+/// stripe of frames 3–6 would be matched.
+#[test]
+fn composed_ftle_plus_is_exact_through_a_split_and_a_reset() {
+    let (frames, mothers) = frames_with_reset(Some(7));
+    let composed = run_frames(
+        BookkeepingOptions {
+            backward_method: BackwardMethod::Composed,
+            ..BookkeepingOptions::new(4)
+        },
+        &frames,
+    );
+    let direct = run_frames(BookkeepingOptions::new(4), &frames);
+    let (worst, valid, _, unmatched) = check(&composed, kind::FTLE_FORWARD, 0);
+    let (dworst, dvalid, _, dunmatched) = check(&direct, kind::FTLE_FORWARD, 0);
+    println!(
+        "composed FTLE+: worst {worst:e}, {valid} valid, {unmatched} unmatched; direct: worst {dworst:e}, {dvalid} valid, {dunmatched} unmatched"
+    );
+    assert!(worst < 1e-9, "λ⁺ off by {worst}");
+    let stripe = |k: u64| {
+        frames[k as usize]
+            .1
+            .iter()
+            .filter(|r| in_reset_stripe(DVec2::new(r.ref_pos[0], r.ref_pos[1]), 7.0 * FRAME))
+            .count()
+    };
+    // The stripe is in frames 3–6 as the same particles (ids) each frame.
+    let want: usize = (3..=6).map(stripe).sum();
+    assert!(want >= 4 * 100, "{want} stripe values");
+    assert_eq!(unmatched, want, "exactly the stripe of frames 3–6");
+    // Same matching as the direct evaluation, value by value.
+    let key = |out: &Emitted| {
+        let mut v: Vec<(u64, u64, bool)> = out
+            .iter()
+            .filter(|m| m.0 == kind::FTLE_FORWARD)
+            .flat_map(|(_, idx, ids, _, fl)| {
+                ids.iter()
+                    .zip(fl)
+                    .map(move |(id, f)| (*idx, *id, f & ftle_flags::UNMATCHED != 0))
+            })
+            .collect();
+        v.sort_unstable();
+        v
+    };
+    assert_eq!(key(&composed), key(&direct));
+    // Mothers of frames 1–4 are matched (frame 0's lag-4 partner is frame 4,
+    // before the split).
+    let mother_values: usize = composed
+        .iter()
+        .filter(|m| m.0 == kind::FTLE_FORWARD && (1..5).contains(&m.1))
+        .map(|(_, _, ids, _, fl)| {
+            ids.iter()
+                .zip(fl)
+                .filter(|(id, f)| {
+                    **f == 0
+                        && frames[5]
+                            .1
+                            .iter()
+                            .any(|r| lineage::mother_of(r.id) == Some(**id))
+                })
+                .count()
+        })
+        .sum();
+    assert_eq!(mother_values, 4 * mothers, "every mother of frames 1–4");
+}
+
+/// The daemon's composed FTLE⁺ equals the library's forward product on a
+/// nonlinear flow (the unsteady double gyre on a coarse lattice, frames
+/// every 0.5 s, lag 4): for every frame k and particle,
+/// `λ⁺ = ln σ_max(F_{k+3} ⋯ F_k)/T` with `F_j` the `forward_factors` of
+/// `IntervalGradients` over frames j → j+1 and `push_left`. The daemon
+/// multiplies the same factors from the newest frame back, so they agree to
+/// round-off (1e-12 1/s on λ ~ 0.1–1 over products of four factors).
+#[test]
+fn composed_ftle_plus_equals_the_library_product_on_a_nonlinear_flow() {
+    use ftle::{forward_factors, ComposedGradients, FtleParams, IntervalGradients};
+    use sph_core::flows::AnalyticFlow;
+    let flow = AnalyticFlow::DoubleGyre {
+        a: 0.1,
+        epsilon: 0.25,
+        omega: std::f64::consts::PI / 5.0,
+    };
+    let dx = 0.04;
+    let mut x: Vec<DVec2> = (0..26 * 51)
+        .map(|k| DVec2::new((k % 51) as f64 * dx, (k / 51) as f64 * dx))
+        .collect();
+    let n = x.len();
+    let (lag, frame_dt, count) = (4usize, 0.5, 9usize);
+    let mut pos = vec![x.clone()];
+    for k in 0..count - 1 {
+        for s in 0..50 {
+            flow.advect_all(&mut x, k as f64 * frame_dt + s as f64 * 0.01, 0.01);
+        }
+        pos.push(x.clone());
+    }
+    let h = 2.0 * dx;
+    let frames: Vec<(FrameHeader, Vec<ParticleRecord>)> = pos
+        .iter()
+        .enumerate()
+        .map(|(k, p)| {
+            let recs = p
+                .iter()
+                .enumerate()
+                .map(|(i, x)| ParticleRecord {
+                    pos: [x.x, x.y, 0.0],
+                    ref_pos: [pos[0][i].x, pos[0][i].y, 0.0],
+                    volume: dx * dx,
+                    rho: 1.0,
+                    id: i as u64,
+                    ..ParticleRecord::default()
+                })
+                .collect::<Vec<_>>();
+            let header = FrameHeader {
+                index: k as u64,
+                time: k as f64 * frame_dt,
+                h,
+                count: n as u64,
+                dim: 2,
+                kind: kind::PARTICLES,
+                ..FrameHeader::default()
+            };
+            (header, recs)
+        })
+        .collect();
+    let out = run_frames(
+        BookkeepingOptions {
+            backward_method: BackwardMethod::Composed,
+            ..BookkeepingOptions::new(lag)
+        },
+        &frames,
+    );
+    let params = FtleParams::new(h);
+    let mut ig = IntervalGradients::<DVec2>::new(params).expect("params");
+    let vol = vec![dx * dx; n];
+    let factors: Vec<_> = (1..count)
+        .map(|j| {
+            let mut d = Vec::new();
+            ig.evaluate(&vol, &pos[j - 1], &pos[j], &mut d)
+                .expect("interval");
+            forward_factors::<DVec2>(&d, params.max_condition)
+        })
+        .collect();
+    let (mut worst, mut checked, mut stretched) = (0.0f64, 0, 0);
+    for (kd, idx, ids, l, fl) in &out {
+        if *kd != kind::FTLE_FORWARD {
+            continue;
+        }
+        let k = *idx as usize;
+        let mut f = ComposedGradients::<DVec2>::new(n);
+        for fj in &factors[k..k + lag] {
+            f.push_left(fj);
+        }
+        let t = lag as f64 * frame_dt;
+        for (i, id) in ids.iter().enumerate() {
+            assert_eq!(*id, i as u64);
+            assert_eq!(fl[i] & ftle_flags::UNMATCHED, 0, "frame {k} particle {i}");
+            let want = f.lambda_t(i) / t;
+            worst = worst.max((l[i] - want).abs());
+            checked += 1;
+            stretched += usize::from(want > 0.3);
+        }
+    }
+    println!("{checked} values, {stretched} with λ⁺ > 0.3, worst |daemon − library| {worst:e}");
+    assert_eq!(checked, (count - lag) * n);
+    assert!(stretched > 100, "a nonlinear, stretching flow");
+    assert!(worst < 1e-12, "daemon vs library: {worst}");
 }
