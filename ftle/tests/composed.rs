@@ -211,6 +211,19 @@ impl Check {
     fn sel(&self, v: &[f64]) -> Vec<f64> {
         self.inner.iter().map(|&i| v[i]).collect()
     }
+
+    /// "all / interior" means of the top 1% of each field, for the README.
+    fn tops(&self, fields: &[Vec<f64>]) -> String {
+        let top = |v: &[f64]| {
+            let idx = top_share(v, 0.01);
+            idx.iter().map(|&i| v[i]).sum::<f64>() / idx.len() as f64
+        };
+        fields
+            .iter()
+            .map(|f| format!("{:.2} / {:.2}", top(f), top(&self.sel(f))))
+            .collect::<Vec<_>>()
+            .join(", ")
+    }
 }
 
 #[test]
@@ -225,6 +238,10 @@ fn composed_gradients_remove_the_long_window_saturation_on_the_double_gyre() {
         println!(
             "FTLE- T = {t_check}: composed (quadratic fit) ratio {rc:.3} overlap {oc:.3}, interior {ri:.3} {oi:.3} ({} particles with a non-valid interval, {} fallbacks to the linear fit); linear fit interior {rl:.3} {ol:.3}; direct {rd:.3} {od:.3}",
             c.degraded[0], c.fallbacks
+        );
+        println!(
+            "FTLE- T = {t_check}: top-1% λT exact, composed, linear fit, direct: {}",
+            c.tops(&c.minus)
         );
         // The bounds: height ratio ≥ 0.95, top-10% overlap ≥ 0.85,
         // over all particles. Measured: ratio 1.000 and 1.000, overlap 0.970
@@ -286,6 +303,10 @@ fn composed_ftle_plus_of_frame_0_removes_the_long_window_saturation() {
             top(exact),
             top(&c.sel(exact)),
             c.degraded[1]
+        );
+        println!(
+            "FTLE+ T = {t_check}: top-1% λT exact, composed, swapped fits, direct: {}",
+            c.tops(&c.plus)
         );
         // The bounds over all particles. Measured: ratio 1.001 and
         // 1.000, overlap 0.946 and 0.956 at T = 10 and 15 (the swapped fits:
