@@ -128,8 +128,9 @@ pub struct LaunchOptions {
     /// (overrides the scene's `ftle.backward_horizon`).
     #[arg(long, value_name = "SECONDS")]
     pub backward_horizon: Option<f64>,
-    /// FTLE⁽⁻⁾ method: `direct` (the paper's eqs. 16–18) or `composed`
-    /// (product of frame-to-frame gradients: no saturation at long windows).
+    /// FTLE method of both directions (FTLE⁽⁻⁾ and the lagged FTLE⁽⁺⁾):
+    /// `direct` (the paper's eqs. 16–18) or `composed` (product of
+    /// frame-to-frame gradients: no saturation at long windows).
     /// Default: the scene's `ftle.method`, else direct.
     #[arg(long, value_name = "METHOD")]
     pub ftle_method: Option<sph_scene::ftle::FtleMethod>,

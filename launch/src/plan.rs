@@ -280,7 +280,7 @@ pub struct FtleWindows {
     pub backward_window: Option<usize>,
     /// The scene's output interval (s): T = frames × interval.
     pub output_interval: f64,
-    /// FTLE⁽⁻⁾ method: `--ftle-method`, else the scene's.
+    /// FTLE method (both directions): `--ftle-method`, else the scene's.
     pub method: sph_scene::ftle::FtleMethod,
 }
 

@@ -63,9 +63,9 @@ pub enum Command {
         /// Operator smoothing length as a multiple of the recorded h.
         #[arg(long, default_value_t = 1.0)]
         h_factor: f64,
-        /// FTLE⁽⁻⁾ method: `direct` (eqs. 16–18) or `composed` (product of
-        /// frame-to-frame gradients, no long-window saturation); default: the
-        /// live run's.
+        /// FTLE method of both directions (FTLE⁽⁻⁾ and the lagged FTLE⁽⁺⁾):
+        /// `direct` (eqs. 16–18) or `composed` (product of frame-to-frame
+        /// gradients, no long-window saturation); default: the live run's.
         #[arg(long)]
         method: Option<ftle_daemon::composed::BackwardMethod>,
         /// Write only the FTLE channels (no copy of /particles).
