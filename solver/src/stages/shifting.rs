@@ -383,6 +383,12 @@ mod tests {
     /// A 1 × 1 box of 20 × 20 particles with free edges (no walls, not
     /// periodic), jittered by up to 0.2 Δx.
     fn sim() -> Simulation<DVec2> {
+        jittered("[effects.shifting]\ntaylor_correction = true\n")
+    }
+
+    /// The 1 × 1 box of [`sim`] with the scene lines `extra` appended,
+    /// jittered by up to 0.2 Δx.
+    fn jittered(extra: &str) -> Simulation<DVec2> {
         let text = r#"name = "box"
 dim = 2
 [domain]
@@ -399,10 +405,10 @@ c0 = 10.0
 [[fluid-block]]
 min = [0.0, 0.0]
 max = [1.0, 1.0]
-[effects.shifting]
-taylor_correction = true
-"#;
-        let scene = Scene::parse(text, std::path::Path::new("box.toml")).expect("scene");
+"#
+        .to_string()
+            + extra;
+        let scene = Scene::parse(&text, std::path::Path::new("box.toml")).expect("scene");
         let mut s = Simulation::<DVec2>::new(scene);
         let n = s.fields.n_fluid;
         for i in 0..n {
@@ -465,34 +471,10 @@ taylor_correction = true
     /// (asserted, so the test would fail if the layer did nothing).
     #[test]
     fn near_walls_removes_the_normal_shift_in_the_wall_layer() {
-        let text = r#"name = "walled"
-dim = 2
-[domain]
-min = [0.0, 0.0]
-max = [1.0, 1.0]
-[resolution]
-dx = 0.05
-[time]
-end = 0.1
-output_interval = 0.05
-[fluid]
-rho0 = 1000.0
-c0 = 10.0
-[[fluid-block]]
-min = [0.0, 0.0]
-max = [1.0, 1.0]
-[[solid]]
-shape = { type = "container", min = [0.0, 0.0], max = [1.0, 1.0] }
-[effects.shifting]
-"#;
-        let scene = Scene::parse(text, std::path::Path::new("walled.toml")).expect("scene");
-        let mut s = Simulation::<DVec2>::new(scene);
+        let mut s = jittered(
+            "[[solid]]\nshape = { type = \"container\", min = [0.0, 0.0], max = [1.0, 1.0] }\n[effects.shifting]\n",
+        );
         let n = s.fields.n_fluid;
-        for i in 0..n {
-            let k = i as f64;
-            s.fields.pos[i] += DVec2::new((1.3 * k).sin(), (0.7 * k).cos()) * 0.01;
-        }
-        s.fields.grid.rebuild(&s.fields.pos);
         equation_of_state_volumes(&mut s);
         let (f, ctx) = (&s.fields, &s.ctx);
         let solids = s.solids.clone();
