@@ -223,7 +223,16 @@ pub fn condition_frobenius<V: FtleVector>(k: &V::Matrix) -> f64 {
     if det == 0.0 || !det.is_finite() {
         return f64::INFINITY;
     }
-    let c = g.frobenius() * V::adjugate(&g).frobenius() / det.abs();
+    // Rank ≤ D − 2 (in 3D: every neighbour on one line): the adjugate's
+    // entries, the 2 × 2 minors, are round-off like the determinant, and
+    // their ratio below is arbitrary (about 230 for a skew line). With
+    // max |g| = 1, ‖adj g‖ ≥ σ1σ2 ≥ σ2/√D, so ‖adj g‖ < 1e-12 means σ2 below
+    // 2e-12: the condition is beyond any usable bound.
+    let adj = V::adjugate(&g).frobenius();
+    if V::DIM == 3 && adj < 1e-12 {
+        return f64::INFINITY;
+    }
+    let c = g.frobenius() * adj / det.abs();
     if c.is_finite() {
         c
     } else {

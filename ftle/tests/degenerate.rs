@@ -425,3 +425,43 @@ fn reference_kernel_with_collapsed_present_configuration_falls_back() {
         }
     }
 }
+
+/// 3D: a filament whose particles lie on one line that is not an axis
+/// (rotated, so round-off makes M's minor entries nonzero). M = Σ r⊗r w is
+/// rank one, so no gradient exists: every filament particle must be flagged
+/// IllConditioned with a finite fallback that never exceeds the true stretch
+/// (the strain diag(a, 0, −a); 1e-9 as in the 2D filament above). Found by the
+/// composed-FTLE⁺ work: the Frobenius condition estimate of such an M came
+/// out near 230 from round-off (its adjugate and determinant are both
+/// round-off), so the garbage gradient was taken as Valid.
+#[test]
+fn a_3d_filament_on_a_skew_line_is_ill_conditioned_not_valid() {
+    let a: f64 = 0.8;
+    let t: f64 = 1.0;
+    let map = |p: &DVec3| DVec3::new(p.x * (a * t).exp(), p.y, p.z * (-a * t).exp());
+    let d = DVec3::new(1.0, 0.7, 0.3).normalize();
+    let x: Vec<DVec3> = (0..12)
+        .map(|k| DVec3::new(0.1, -0.2, 0.3) + d * (0.03 * k as f64))
+        .collect();
+    let vol = vec![DX * DX * DX; x.len()];
+    let xf: Vec<DVec3> = x.iter().map(map).collect();
+    let out = evaluate(
+        FtleParams::new(2.0 * DX),
+        &vol,
+        &x,
+        0.0,
+        None,
+        Some((&xf, t)),
+    );
+    let f = &out.forward;
+    assert!(f.lambda.iter().chain(&f.lambda_t).all(|v| v.is_finite()));
+    for i in 0..x.len() {
+        assert_eq!(
+            f.validity[i],
+            Validity::IllConditioned,
+            "particle {i}: λ {}",
+            f.lambda[i]
+        );
+        assert!(f.lambda[i] <= a + 1e-9, "particle {i}: {}", f.lambda[i]);
+    }
+}
