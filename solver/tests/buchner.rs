@@ -6,7 +6,7 @@
 //! CI runs the scene at H/20. The issue's criterion, the plateau mean within
 //! 10% of 0.546 at two resolutions, is the long test at H/60 and H/80:
 //! `BUCHNER_LONG=1 cargo test --release -p sph-solver --test buchner -- --nocapture`
-//! (about 5 min on the 2-core machine alone). It also prints the onset and the
+//! (717 s on the 2-core machine beside a CI run). It also prints the onset and the
 //! noise, which the issue's other two criteria bound; neither is met (the
 //! README's Buchner section and the issue note say why), so neither is
 //! asserted here.
@@ -95,7 +95,7 @@ fn the_sensor_on_the_wall_reads_the_impact_and_the_plateau() {
 #[test]
 fn the_plateau_is_within_ten_percent_of_buchner_at_two_resolutions() {
     if std::env::var_os("BUCHNER_LONG").is_none() {
-        eprintln!("skipped: set BUCHNER_LONG=1 (H/60 and H/80, about 5 min)");
+        eprintln!("skipped: set BUCHNER_LONG=1 (H/60 and H/80, about 12 min here)");
         return;
     }
     for n in [60, 80] {
