@@ -151,6 +151,63 @@ fn replay_with_the_live_parameters_reproduces_the_live_ftle_channels_bit_for_bit
     assert!(b.metadata.contains_key("replay"));
 }
 
+/// Composed FTLE in both directions (issue 17) end to end: a live run with
+/// `--ftle-method composed` is replayed with its own parameters (the method
+/// comes from the run metadata) bit for bit, FTLE⁺ included; replayed with
+/// `direct` instead, its FTLE⁺ differs (so the live FTLE⁺ really was
+/// composed: over this short lag the two agree only to discretisation
+/// error).
+#[test]
+fn a_composed_live_run_replays_bit_for_bit_in_both_directions() {
+    let dir = tmpdir("composed");
+    let rec = dir.join("tg-composed.mcap");
+    let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scene/scenes/taylor_green_2d.toml");
+    launch(
+        &scene,
+        &[
+            "--end",
+            "0.3",
+            "--forward-lag",
+            "2",
+            "--backward-window",
+            "3",
+            "--ftle-method",
+            "composed",
+        ],
+        &rec,
+    );
+    let live = ftle_messages(&rec);
+    let out = dir.join("re.mcap");
+    sph_replay::replay_ftle(&rec, &out, &ReplayOptions::default()).expect("replay");
+    let n = assert_bitwise_equal(&live, &ftle_messages(&out));
+    assert!(n > 1000, "compared {n} values");
+    let forward = |m: &Ftle| -> Vec<f64> {
+        m.iter()
+            .filter(|((t, _), _)| t.contains("forward"))
+            .flat_map(|(_, (_, _, r))| r.iter().map(|x| x.ftle))
+            .collect()
+    };
+    assert!(!forward(&live).is_empty(), "live FTLE⁺ frames");
+    let direct_out = dir.join("direct.mcap");
+    let direct = ReplayOptions {
+        method: Some(ftle_daemon::composed::BackwardMethod::Direct),
+        ..ReplayOptions::default()
+    };
+    sph_replay::replay_ftle(&rec, &direct_out, &direct).expect("direct replay");
+    let (c, d) = (forward(&live), forward(&ftle_messages(&direct_out)));
+    assert_eq!(c.len(), d.len());
+    let differ = c
+        .iter()
+        .zip(&d)
+        .filter(|(a, b)| a.to_bits() != b.to_bits())
+        .count();
+    assert!(
+        differ > c.len() / 2,
+        "{differ} of {} FTLE⁺ values differ from direct",
+        c.len()
+    );
+}
+
 #[test]
 fn other_parameters_change_the_field_and_a_long_lag_gives_forward_ftle_offline() {
     let rec = recording();
