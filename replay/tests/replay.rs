@@ -22,24 +22,24 @@ fn tmpdir(name: &str) -> PathBuf {
 fn recording() -> &'static Path {
     static P: OnceLock<PathBuf> = OnceLock::new();
     P.get_or_init(|| {
-        let dir = tmpdir("rec");
-        let out = dir.join("tg.mcap");
-        let scene =
-            Path::new(env!("CARGO_MANIFEST_DIR")).join("../scene/scenes/taylor_green_2d.toml");
-        launch(
-            &scene,
-            &[
-                "--end",
-                "0.3",
-                "--forward-lag",
-                "2",
-                "--backward-window",
-                "3",
-            ],
-            &out,
-        );
+        let out = tmpdir("rec").join("tg.mcap");
+        launch_taylor_green(&[], &out);
         out
     })
+}
+
+/// [`recording`]'s run with `extra` launch arguments, to `out`.
+fn launch_taylor_green(extra: &[&str], out: &Path) {
+    let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scene/scenes/taylor_green_2d.toml");
+    let args = [
+        "--end",
+        "0.3",
+        "--forward-lag",
+        "2",
+        "--backward-window",
+        "3",
+    ];
+    launch(&scene, &[&args[..], extra].concat(), out);
 }
 
 /// Run `launch SCENE ARGS -o OUT` to completion; panics with its stderr on failure.
@@ -161,21 +161,7 @@ fn replay_with_the_live_parameters_reproduces_the_live_ftle_channels_bit_for_bit
 fn a_composed_live_run_replays_bit_for_bit_in_both_directions() {
     let dir = tmpdir("composed");
     let rec = dir.join("tg-composed.mcap");
-    let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scene/scenes/taylor_green_2d.toml");
-    launch(
-        &scene,
-        &[
-            "--end",
-            "0.3",
-            "--forward-lag",
-            "2",
-            "--backward-window",
-            "3",
-            "--ftle-method",
-            "composed",
-        ],
-        &rec,
-    );
+    launch_taylor_green(&["--ftle-method", "composed"], &rec);
     let live = ftle_messages(&rec);
     let out = dir.join("re.mcap");
     sph_replay::replay_ftle(&rec, &out, &ReplayOptions::default()).expect("replay");
