@@ -46,7 +46,8 @@ pub use renormalise::{
     RENORM_COND_MAX,
 };
 pub use shifting::{
-    shift, shift_vectors, shift_vectors_over, Frozen, NeighbourWalk, NoneFrozen, Shifting,
+    shift_vectors_over, BulkAtWalls, Frozen, NeighbourWalk, NoneFrozen, Shifting, WallLayer,
+    WallNeighbourhood,
 };
 pub use splitting::Split;
 pub use wall_friction::{wall_friction, WallFriction, WallLaw};

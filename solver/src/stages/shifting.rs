@@ -214,28 +214,6 @@ impl<V: Vector, const SURFACE: bool, M: Frozen<V>> Stage<V> for Shifting<SURFACE
     }
 }
 
-/// Particle shifting (Lind et al. 2012, in the δ⁺-SPH scaling of Sun et al.
-/// 2017): δr_i = −A h U Δt ∇C_i with the reference velocity U (not the local
-/// |u_i|, which vanishes at stagnation points where disorder starts), with
-/// ∇C_i = Σ_j [1 + 0.2 (W_ij / W(Δx))⁴] ∇_i W_ij ΔV_j; on free-surface particles
-/// the normal component is removed, δr = (I − n⊗n) δr, on free-surface
-/// particles and on particles with λ < [`NEAR_SURFACE_LAMBDA`]. |δr| is capped
-/// at 0.1 Δx. Particles that `frozen` names are not shifted (they still
-/// count as neighbours of the others).
-pub fn shift<V: Vector, const SURFACE: bool, M: Frozen<V>>(
-    f: &mut Fields<V>,
-    ctx: &Ctx<V>,
-    a: f64,
-    u_ref: f64,
-    dt: f64,
-    frozen: &M,
-) {
-    let n = f.n_fluid;
-    let mut out = Vec::new();
-    shift_vectors::<V, SURFACE, M>(f, ctx, (a, u_ref, dt), frozen, &mut out);
-    par_for_each((&mut f.pos[..n], &mut out[..]), |_, (x, d)| *x += *d);
-}
-
 /// The first-order Taylor correction of a shift by `dr` (one per fluid
 /// particle, not yet applied): ρ_i ← ρ_i + δr_i · ∇ρ_i and u_i ← u_i +
 /// (∇u_i) δr_i, with the renormalised gradients ∇φ_i = L_iᵀ Σ_j (φ_j − φ_i)
@@ -290,19 +268,6 @@ pub fn correct<V: Vector>(f: &mut Fields<V>, ctx: &Ctx<V>, dr: &[V]) {
     });
 }
 
-/// The displacements δr_i of [`shift`] for a step of `dt` (coefficients
-/// `(A, U, Δt)`), into `out` (one per fluid particle), without moving any
-/// particle: the dual scheme applies them once per acoustic sub-step.
-pub fn shift_vectors<V: Vector, const SURFACE: bool, M: Frozen<V>>(
-    f: &Fields<V>,
-    ctx: &Ctx<V>,
-    coeffs: (f64, f64, f64),
-    frozen: &M,
-    out: &mut Vec<V>,
-) {
-    shift_vectors_over::<V, SURFACE, M, _, _>(f, &f.grid, ctx, coeffs, frozen, &BulkAtWalls, out);
-}
-
 /// Who a particle's neighbours are, for [`shift_vectors_over`]: the Verlet
 /// list, or the dual scheme's pair list of the advection step.
 pub trait NeighbourWalk<V: Vector>: Sync {
@@ -318,7 +283,20 @@ impl<V: Vector> NeighbourWalk<V> for sph_core::VerletList<V> {
     }
 }
 
-/// [`shift_vectors`] over the neighbours `walk` names.
+/// Particle shifting (Lind et al. 2012, in the δ⁺-SPH scaling of Sun et al.
+/// 2017): δr_i = −A h U Δt ∇C_i with the reference velocity U (not the local
+/// |u_i|, which vanishes at stagnation points where disorder starts), with
+/// ∇C_i = Σ_j [1 + 0.2 (W_ij / W(Δx))⁴] ∇_i W_ij ΔV_j; on free-surface particles
+/// the normal component is removed, δr = (I − n⊗n) δr, on free-surface
+/// particles and on particles with λ < [`NEAR_SURFACE_LAMBDA`]. |δr| is capped
+/// at 0.1 Δx. Particles that `frozen` names are not shifted (they still
+/// count as neighbours of the others).
+///
+/// The displacements for a step of `dt` (coefficients `(A, U, Δt)`) go into
+/// `out` (one per fluid particle) without moving any particle: the stage
+/// adds them, the dual scheme applies them once per acoustic sub-step.
+/// `grid` names the neighbours (the Verlet list, or the dual scheme's pair
+/// list); `walls` adjusts the shift next to solids ([`WallLayer`]).
 pub fn shift_vectors_over<
     V: Vector,
     const SURFACE: bool,
@@ -364,7 +342,7 @@ pub fn shift_vectors_over<
             let nr = normal[i];
             dr -= nr * dr.dot(nr);
         }
-        let mut dr = walls.adjust(pos[i], dr);
+        dr = walls.adjust(pos[i], dr);
         let l = dr.length();
         if l > cap {
             dr = dr * (cap / l);
