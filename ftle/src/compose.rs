@@ -724,12 +724,24 @@ fn rescaled<V: FtleVector>(
     d: &IntervalGradient<V::Matrix>,
 ) -> Product<V::Matrix> {
     let degraded = p.degraded + u32::from(d.validity != Validity::Valid);
-    let worst = worse(p.worst, d.validity);
+    scaled::<V>(q, p.ln_scale, degraded, worse(p.worst, d.validity))
+}
+
+/// `e^ln_base · q` in scaled form (`q` divided by its largest entry, whose
+/// log joins `ln_base`); a `q` that is zero or not finite, or a base that is
+/// not finite, gives a degraded identity marked `NonFinite`.
+#[inline]
+fn scaled<V: FtleVector>(
+    q: V::Matrix,
+    ln_base: f64,
+    degraded: u32,
+    worst: Validity,
+) -> Product<V::Matrix> {
     let s = V::max_abs(&q);
-    if s.is_finite() && s > 0.0 {
+    if ln_base.is_finite() && s.is_finite() && s > 0.0 {
         Product {
             g: q * (1.0 / s),
-            ln_scale: p.ln_scale + s.ln(),
+            ln_scale: ln_base + s.ln(),
             degraded,
             worst,
         }
@@ -812,21 +824,7 @@ pub fn mean<V: FtleVector>(ps: &[Product<V::Matrix>]) -> Option<Product<V::Matri
         g += p.g * (p.ln_scale - top).exp();
     }
     let g = g * (1.0 / ps.len() as f64);
-    let s = V::max_abs(&g);
-    Some(if top.is_finite() && s.is_finite() && s > 0.0 {
-        Product {
-            g: g * (1.0 / s),
-            ln_scale: top + s.ln(),
-            degraded,
-            worst,
-        }
-    } else {
-        Product {
-            degraded: degraded + 1,
-            worst: Validity::NonFinite,
-            ..identity::<V>()
-        }
-    })
+    Some(scaled::<V>(g, top, degraded, worst))
 }
 
 /// `λ⁻ |T| = max(0, ln σ_max(G))`; for a forward product `F` ([`left_times`])
