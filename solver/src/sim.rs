@@ -287,7 +287,12 @@ impl<V: Vector> Simulation<V> {
             consts: &self.ctx,
             solids: &self.solids,
         };
-        self.stepper.step(&mut self.fields, &cx, &mut self.timers)?;
+        // The whole step runs on one of rayon's workers: its many short
+        // parallel passes then fork from inside the pool instead of each
+        // waking the pool from this thread and sleeping on the result (a
+        // futex round trip per pass, 18% of a 1-thread dual run).
+        let (stepper, fields, timers) = (&mut self.stepper, &mut self.fields, &mut self.timers);
+        rayon::scope(|_| stepper.step(fields, &cx, timers))?;
         self.time += dt;
         self.step += 1;
         if self.stepper.reorders() && self.reorder_every > 0 && self.step % self.reorder_every == 0
