@@ -75,6 +75,23 @@ impl WendlandC2 {
         -5.0 * self.alpha * self.inv_h * self.inv_h * t * t * t
     }
 
+    /// `(W(r), W'(r) / r)` together, sharing `q`, `1 − q/2` and the support
+    /// check (each
+    /// bit for bit as [`WendlandC2::w`] and [`WendlandC2::dw_over_r`]).
+    #[inline]
+    pub fn w_and_dw_over_r(&self, r: f64) -> (f64, f64) {
+        let q = r * self.inv_h;
+        if q >= 2.0 {
+            return (0.0, 0.0);
+        }
+        let t = 1.0 - 0.5 * q;
+        let t2 = t * t;
+        (
+            self.alpha * t2 * t2 * (2.0 * q + 1.0),
+            -5.0 * self.alpha * self.inv_h * self.inv_h * t * t * t,
+        )
+    }
+
     /// `∇_i W(|x_i − x_j|)` given `xij = x_i − x_j` and `r = |xij|`.
     #[inline]
     pub fn grad<V: Vector>(&self, xij: V, r: f64) -> V {
@@ -126,6 +143,9 @@ mod tests {
                 (fd - an).abs() < 1e-6 * an.abs().max(1.0),
                 "r={r}: {fd} vs {an}"
             );
+        }
+        for &r in &[0.0, 0.01, 0.1, 0.3, 0.45, 0.59, 0.6, 0.7] {
+            assert_eq!(k.w_and_dw_over_r(r), (k.w(r), k.dw_over_r(r)), "r={r}");
         }
         assert_eq!(k.w(0.6), 0.0);
         assert_eq!(k.dw_over_r(0.6), 0.0);

@@ -130,6 +130,12 @@ pub fn main_with(cli: Cli) -> anyhow::Result<()> {
         injected: summary.counts.injected,
         deleted: summary.counts.deleted,
     });
+    if let Some(k) = summary.sub_steps {
+        eprintln!(
+            "{k} acoustic sub-steps, {:.2} per step",
+            k as f64 / summary.steps.max(1) as f64
+        );
+    }
     if let Some(line) = summary.count_line() {
         eprintln!("{line}");
     }

@@ -162,18 +162,21 @@ struct ShiftCx {
     /// −A h U δt.
     coeff: f64,
     kernel: sph_core::WendlandC2,
-    /// W(Δx).
-    wdx: f64,
+    /// 1 / W(Δx).
+    inv_wdx: f64,
     /// The cap on |δr|: 0.1 Δx.
     cap: f64,
     periodic: sph_core::Periodicity,
 }
 
 /// The shift vector of fluid particle `i` over its `row` of pairs at the
-/// current positions: the arithmetic of
+/// current positions: the formula of
 /// [`crate::stages::shift_vectors_over`] with the free-surface correction
 /// (tangential only on surface particles and those with
-/// λ < [`NEAR_SURFACE_LAMBDA`]) and the 0.1 Δx cap, bit for bit.
+/// λ < [`NEAR_SURFACE_LAMBDA`]) and the 0.1 Δx cap. It is this scheme's
+/// hottest loop (30% of a 2-thread run), so it shares W and W'/r, multiplies
+/// by 1/W(Δx) and scales x_ij once: the same sum to round-off, not bit for
+/// bit.
 #[inline]
 fn shift_of<V: Vector>(
     i: usize,
@@ -195,10 +198,10 @@ fn shift_of<V: Vector>(
         };
         let r2 = xij.length_squared();
         if r2 < radius2 {
-            let r = r2.sqrt();
-            let q = kernel.w(r) / sh.wdx;
+            let (w, fw) = kernel.w_and_dw_over_r(r2.sqrt());
+            let q = w * sh.inv_wdx;
             let q2 = q * q;
-            gc += kernel.grad(xij, r) * ((1.0 + 0.2 * q2 * q2) * vol[j]);
+            gc += xij * (fw * (1.0 + 0.2 * q2 * q2) * vol[j]);
         }
     }
     let mut dr = gc * sh.coeff;
@@ -239,6 +242,8 @@ pub struct DualStepper<V: Vector> {
     cells: NeighborGrid<V>,
     pairs: Rows<Pair<V>>,
     ghost_w: Rows<GhostWeight>,
+    /// Acoustic sub-steps taken so far.
+    sub_steps: u64,
 }
 
 impl<V: Vector> DualStepper<V> {
@@ -300,6 +305,7 @@ impl<V: Vector> DualStepper<V> {
             cells: NeighborGrid::new(ctx.kernel.support(), ctx.periodic),
             pairs: Rows::default(),
             ghost_w: Rows::default(),
+            sub_steps: 0,
         }
     }
 
@@ -623,6 +629,7 @@ impl<V: Vector> DualStepper<V> {
 
         let dt_ac = self.acoustic_dt(f, ctx);
         let k = (cx.dt / dt_ac).ceil().max(1.0) as usize;
+        self.sub_steps += k as u64;
         let dt = cx.dt / k as f64;
         let half = 0.5 * dt;
         // Shifting in every sub-step, δr = −A h U δt ∇C capped at 0.1 Δx per
@@ -645,7 +652,7 @@ impl<V: Vector> DualStepper<V> {
         let sh = self.shifting.map(|a| ShiftCx {
             coeff: -a * ctx.kernel.h * self.u_ref * dt,
             kernel: ctx.kernel,
-            wdx: ctx.kernel.w(ctx.dx),
+            inv_wdx: 1.0 / ctx.kernel.w(ctx.dx),
             cap: 0.1 * ctx.dx,
             periodic: ctx.periodic,
         });
@@ -753,6 +760,9 @@ impl<V: Vector> Stepper<V> for DualStepper<V> {
             f64::INFINITY
         };
         adv.max(self.acoustic_dt(f, ctx))
+    }
+    fn sub_steps(&self) -> Option<u64> {
+        Some(self.sub_steps)
     }
     fn step(
         &mut self,

@@ -120,6 +120,8 @@ pub struct RunSummary {
     pub counts: stages::ParticleCounts,
     /// Per-stage wall times.
     pub timers: StageTimers,
+    /// Acoustic sub-steps, for a scheme that sub-steps (dual time stepping).
+    pub sub_steps: Option<u64>,
 }
 
 impl RunSummary {
@@ -452,6 +454,7 @@ impl<V: Vector> Simulation<V> {
             dim: V::DIM,
             counts: self.particle_counts(),
             timers: self.timers.clone(),
+            sub_steps: self.stepper.sub_steps(),
         })
     }
 }

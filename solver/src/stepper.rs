@@ -47,6 +47,10 @@ pub trait Stepper<V: Vector>: Send {
     fn timer_names(&self) -> Vec<&'static str>;
     /// The time step for the next step (s).
     fn next_dt(&self, f: &Fields<V>, ctx: &Ctx<V>) -> f64;
+    /// Acoustic sub-steps taken so far, for a scheme that sub-steps.
+    fn sub_steps(&self) -> Option<u64> {
+        None
+    }
     /// Advance the store by one step of `cx.dt` from `cx.time`.
     fn step(
         &mut self,
