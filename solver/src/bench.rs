@@ -27,15 +27,17 @@ pub struct BenchArgs {
     /// Instead: how cost and memory grow with the particle count (2D dam
     /// break at ≈20k–1.3M, 3D at ≈30k–1M fluid particles, each case in its
     /// own process for a clean peak RSS), the log-log slope, and 1 → 2
-    /// threads at 2D ≈320k. With --quick the largest sizes are skipped.
+    /// threads at 2D ≈320k, for RK4 (the shipped scenes' default) and dual
+    /// time stepping (`--integrator` picks one). With --quick the largest
+    /// sizes are skipped.
     #[arg(long)]
     pub scaling: bool,
-    /// One scaling case (`2d:DX` or `3d:DX`), run by `--scaling` in a child
+    /// One scaling case (`2d:DX` or `3d:DX`, optionally `:dual` etc.), run by `--scaling` in a child
     /// process; prints one `scaling-case` line.
     #[arg(long, hide = true)]
     pub scaling_case: Option<String>,
-    /// With --sphinxsys: only the cases of this integrator (`rk4`,
-    /// `symplectic` or `dual`).
+    /// With --sphinxsys or --scaling: only the cases of this integrator
+    /// (`rk4`, `symplectic` or `dual`).
     #[arg(long)]
     pub integrator: Option<String>,
     /// With --sphinxsys: the SPHinXsys peer script (`run.sh DX`, prints
@@ -229,12 +231,27 @@ pub(crate) const DAM_2D: &str = sph_scene::shipped::DAM_BREAK_2D;
 pub(crate) const DAM_3D: &str = sph_scene::shipped::DAM_BREAK_3D;
 
 fn case<V: Vector>(scene: Scene, steps: u64) -> (usize, f64, String) {
-    let (n, rate, top, _) = case_timed::<V>(scene, steps);
-    (n, rate, top)
+    let t = case_timed::<V>(scene, steps);
+    (t.fluid, t.rate, t.top)
 }
 
-/// [`case`], also returning the build time (s).
-pub(crate) fn case_timed<V: Vector>(scene: Scene, steps: u64) -> (usize, f64, String, f64) {
+/// What [`case_timed`] measured.
+pub(crate) struct CaseTiming {
+    /// Fluid particles.
+    pub fluid: usize,
+    /// Fluid particle-steps per wall second.
+    pub rate: f64,
+    /// The three largest stage shares.
+    pub top: String,
+    /// Set-up time (s).
+    pub build: f64,
+    /// Fluid particles × simulated seconds per wall second: the time-to-
+    /// solution rate, comparable between schemes whose steps differ.
+    pub sim_rate: f64,
+}
+
+/// [`case`], also returning the build time and the simulated time rate.
+pub(crate) fn case_timed<V: Vector>(scene: Scene, steps: u64) -> CaseTiming {
     let t_build = std::time::Instant::now();
     let mut sim = Simulation::<V>::new(scene);
     let build = t_build.elapsed().as_secs_f64();
@@ -246,6 +263,7 @@ pub(crate) fn case_timed<V: Vector>(scene: Scene, steps: u64) -> (usize, f64, St
     }
     sim.timers = crate::timers::StageTimers::default();
     let t0 = std::time::Instant::now();
+    let sim_t0 = sim.time;
     let mut done = 0u64;
     for _ in 0..steps {
         let dt = sim.next_dt();
@@ -266,7 +284,13 @@ pub(crate) fn case_timed<V: Vector>(scene: Scene, steps: u64) -> (usize, f64, St
         .map(|(n, t)| format!("{n} {:.0}%", 100.0 * t / total))
         .collect();
     let n = sim.fields.n_fluid;
-    (n, n as f64 * steps as f64 / wall, top.join(", "), build)
+    CaseTiming {
+        fluid: n,
+        rate: n as f64 * steps as f64 / wall,
+        top: top.join(", "),
+        build,
+        sim_rate: n as f64 * (sim.time - sim_t0) / wall,
+    }
 }
 
 /// Run the benchmark table.
@@ -278,7 +302,7 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
         return crate::scaling::run_case(spec, args.steps);
     }
     if args.scaling {
-        return crate::scaling::run(args.quick, args.steps);
+        return crate::scaling::run(args.quick, args.steps, args.integrator.as_deref());
     }
     let p = Path::new("dam_break_2d.toml");
     let base2 = Scene::parse(DAM_2D, p)?;

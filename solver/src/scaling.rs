@@ -10,7 +10,7 @@
 //! machine is shared.
 
 use crate::bench::{case_timed, DAM_2D, DAM_3D};
-use crate::scene::Scene;
+use crate::scene::{Integrator, Scene};
 use anyhow::Context;
 use glam::{DVec2, DVec3};
 use std::path::Path;
@@ -23,11 +23,16 @@ struct CaseResult {
     rate: f64,
     build_s: f64,
     peak_rss: u64,
+    /// Fluid particles × simulated seconds per wall second.
+    sim_rate: f64,
 }
 
 /// The 2D column is 1 × 2 m (N = 2/Δx²), the 3D block 1 × 2 × 1 m (N = 2/Δx³).
 const SIZES_2D: [f64; 4] = [0.01, 0.005, 0.0025, 0.00125];
 const SIZES_3D: [f64; 3] = [0.0405, 0.02, 0.0126];
+
+/// The schemes compared: the shipped scenes' default and dual time stepping.
+const SCHEMES: [Integrator; 2] = [Integrator::Rk4, Integrator::Dual];
 
 fn peak_rss() -> Option<u64> {
     let s = std::fs::read_to_string("/proc/self/status").ok()?;
@@ -36,13 +41,33 @@ fn peak_rss() -> Option<u64> {
     Some(kb * 1024)
 }
 
-/// Run one case in this process: `2d:DX` or `3d:DX`; prints its line.
+/// The integrator a case spec or `--integrator` names.
+fn integrator(name: &str) -> Option<Integrator> {
+    [Integrator::Rk4, Integrator::Symplectic, Integrator::Dual]
+        .into_iter()
+        .find(|i| format!("{i:?}").eq_ignore_ascii_case(name))
+}
+
+/// Run one case in this process: `2d:DX`, `3d:DX`, optionally `:rk4`,
+/// `:symplectic` or `:dual` (default: the scene's RK4); prints its line.
 pub fn run_case(spec: &str, steps: u64) -> anyhow::Result<()> {
-    let (dim, dx) = spec
-        .split_once(':')
-        .and_then(|(d, x)| Some((d, x.parse::<f64>().ok()?)))
-        .filter(|(d, x)| (*d == "2d" || *d == "3d") && x.is_finite() && *x > 0.0)
-        .with_context(|| format!("--scaling-case {spec:?}: expected 2d:DX or 3d:DX"))?;
+    let mut parts = spec.split(':');
+    let parsed = (|| {
+        let dim = parts.next().filter(|d| *d == "2d" || *d == "3d")?;
+        let dx = parts
+            .next()?
+            .parse::<f64>()
+            .ok()
+            .filter(|x| x.is_finite() && *x > 0.0)?;
+        let integ = match parts.next() {
+            Some(name) => Some(integrator(name)?),
+            None => None,
+        };
+        parts.next().is_none().then_some((dim, dx, integ))
+    })();
+    let (dim, dx, integ) = parsed.with_context(|| {
+        format!("--scaling-case {spec:?}: expected 2d:DX or 3d:DX, optionally :rk4, :symplectic or :dual")
+    })?;
     let (text, name) = if dim == "2d" {
         (DAM_2D, "dam_break_2d.toml")
     } else {
@@ -51,14 +76,21 @@ pub fn run_case(spec: &str, steps: u64) -> anyhow::Result<()> {
     let mut scene = Scene::parse(text, Path::new(name))?;
     scene.resolution.dx = dx;
     scene.time.cfl = None;
-    let (n, rate, _, build) = if dim == "2d" {
+    if let Some(i) = integ {
+        scene.time.integrator = i;
+    }
+    let t = if dim == "2d" {
         case_timed::<DVec2>(scene, steps)
     } else {
         case_timed::<DVec3>(scene, steps)
     };
     println!(
-        "scaling-case fluid={n} rate={rate:e} build={build:e} peak_rss={}",
-        peak_rss().unwrap_or(0)
+        "scaling-case fluid={} rate={:e} build={:e} peak_rss={} sim_rate={:e}",
+        t.fluid,
+        t.rate,
+        t.build,
+        peak_rss().unwrap_or(0),
+        t.sim_rate
     );
     Ok(())
 }
@@ -74,6 +106,7 @@ fn parse_line(out: &str) -> Option<CaseResult> {
         rate: get("rate")?.parse().ok()?,
         build_s: get("build")?.parse().ok()?,
         peak_rss: get("peak_rss")?.parse().ok()?,
+        sim_rate: get("sim_rate")?.parse().ok()?,
     })
 }
 
@@ -122,60 +155,76 @@ fn loglog_slope(pts: &[(f64, f64)]) -> Option<f64> {
     (sxx > 0.0).then(|| sxy / sxx)
 }
 
-/// The whole scaling benchmark.
-pub fn run(quick: bool, steps: u64) -> anyhow::Result<()> {
+/// The whole scaling benchmark, for the shipped default (RK4) and dual time
+/// stepping, or only the scheme `only` names.
+pub fn run(quick: bool, steps: u64, only: Option<&str>) -> anyhow::Result<()> {
+    let schemes: Vec<Integrator> = match only {
+        Some(name) => vec![integrator(name)
+            .with_context(|| format!("--integrator {name:?}: expected rk4, symplectic or dual"))?],
+        None => SCHEMES.to_vec(),
+    };
     let (s2, s3): (&[f64], &[f64]) = if quick {
         (&SIZES_2D[..2], &SIZES_3D[..2])
     } else {
         (&SIZES_2D, &SIZES_3D)
     };
-    println!("| case | Δx | fluid particles | particle-steps/s | s per step | build s | peak RSS | bytes per fluid particle |");
-    println!("|---|---|---|---|---|---|---|---|");
+    println!("| case | integrator | Δx | fluid particles | particle-steps/s | particle·(simulated s)/s | s per step | build s | peak RSS | bytes per fluid particle |");
+    println!("|---|---|---|---|---|---|---|---|---|---|");
+    let mut slopes = Vec::new();
     for (dim, sizes, steps) in [("2d", s2, steps), ("3d", s3, steps.min(5))] {
-        let mut pts = Vec::new();
-        for &dx in sizes {
-            let r = child(&format!("{dim}:{dx}"), steps, None)?;
-            let per_step = r.fluid as f64 / r.rate;
-            println!(
-                "| dam break {dim} (shipped, h/Δx 1.3, RK4) | {dx} | {} | {:.3e} | {per_step:.3} | {:.2} | {:.0} MB | {:.0} |",
-                r.fluid,
-                r.rate,
-                r.build_s,
-                r.peak_rss as f64 / 1e6,
-                r.peak_rss as f64 / r.fluid as f64
-            );
-            pts.push((r.fluid as f64, per_step));
+        for &integ in &schemes {
+            let mut pts = Vec::new();
+            for &dx in sizes {
+                let r = child(&format!("{dim}:{dx}:{integ:?}"), steps, None)?;
+                let per_step = r.fluid as f64 / r.rate;
+                println!(
+                    "| dam break {dim} (shipped, h/Δx 1.3) | {integ:?} | {dx} | {} | {:.3e} | {:.3e} | {per_step:.3} | {:.2} | {:.0} MB | {:.0} |",
+                    r.fluid,
+                    r.rate,
+                    r.sim_rate,
+                    r.build_s,
+                    r.peak_rss as f64 / 1e6,
+                    r.peak_rss as f64 / r.fluid as f64
+                );
+                pts.push((r.fluid as f64, per_step));
+            }
+            slopes.push(match loglog_slope(&pts) {
+                Some(k) => format!(
+                    "{dim} {integ:?}: log-log slope of s per step vs fluid particles = {k:.3} (1 = linear)"
+                ),
+                None => format!("{dim} {integ:?}: the slope needs two sizes"),
+            });
         }
-        match loglog_slope(&pts) {
-            Some(k) => println!(
-                "\n{dim}: log-log slope of s per step vs fluid particles = {k:.3} (1 = linear)\n"
-            ),
-            None => println!("\n{dim}: slope needs two sizes\n"),
-        }
+    }
+    println!();
+    for line in &slopes {
+        println!("{line}");
     }
     let dx = if quick { SIZES_2D[1] } else { SIZES_2D[2] };
-    let spec = format!("2d:{dx}");
-    let mut rates = [Vec::new(), Vec::new()];
-    for _round in 0..2 {
-        for (k, t) in [1usize, 2].into_iter().enumerate() {
-            rates[k].push(child(&spec, steps, Some(t))?.rate);
+    for &integ in &schemes {
+        let spec = format!("2d:{dx}:{integ:?}");
+        let mut rates = [Vec::new(), Vec::new()];
+        for _round in 0..2 {
+            for (k, t) in [1usize, 2].into_iter().enumerate() {
+                rates[k].push(child(&spec, steps, Some(t))?.rate);
+            }
         }
+        let ratios: Vec<String> = rates[1]
+            .iter()
+            .zip(&rates[0])
+            .map(|(two, one)| format!("{:.2}", two / one))
+            .collect();
+        println!(
+            "threads 1 → 2, {integ:?}, 2D dam break at Δx = {dx}: particle-steps/s {:.3e}, {:.3e} (1 thread) and {:.3e}, {:.3e} (2 threads), interleaved; speed-up {}",
+            rates[0][0],
+            rates[0][1],
+            rates[1][0],
+            rates[1][1],
+            ratios.join(", ")
+        );
     }
-    let ratios: Vec<String> = rates[1]
-        .iter()
-        .zip(&rates[0])
-        .map(|(two, one)| format!("{:.2}", two / one))
-        .collect();
     println!(
-        "threads 1 → 2 on the 2D dam break at Δx = {dx}: particle-steps/s {:.3e}, {:.3e} (1 thread) and {:.3e}, {:.3e} (2 threads), interleaved; speed-up {}",
-        rates[0][0],
-        rates[0][1],
-        rates[1][0],
-        rates[1][1],
-        ratios.join(", ")
-    );
-    println!(
-        "\n{steps} steps per 2D case ({} in 3D) after 3 warm-up steps; peak RSS is the child process's VmHWM (ghosts, neighbour lists and the Verlet list included).",
+        "\n{steps} steps per 2D case ({} in 3D) after 3 warm-up steps; a dual step is one advection step with its acoustic sub-steps, so compare the schemes by particle·(simulated s)/s (fluid particles × simulated time / wall time). Peak RSS is the child process's VmHWM (ghosts and neighbour or pair lists included).",
         steps.min(5)
     );
     Ok(())
@@ -197,16 +246,18 @@ mod tests {
 
     #[test]
     fn the_child_line_round_trips() {
-        let r =
-            parse_line("noise\nscaling-case fluid=20000 rate=5e5 build=1.5e-1 peak_rss=123456\n")
-                .unwrap();
+        let r = parse_line(
+            "noise\nscaling-case fluid=20000 rate=5e5 build=1.5e-1 peak_rss=123456 sim_rate=2e3\n",
+        )
+        .unwrap();
         assert_eq!(
             r,
             CaseResult {
                 fluid: 20000,
                 rate: 5e5,
                 build_s: 0.15,
-                peak_rss: 123456
+                peak_rss: 123456,
+                sim_rate: 2e3,
             }
         );
         assert_eq!(parse_line("scaling-case fluid=x"), None);
