@@ -185,23 +185,38 @@ fn shift_of<V: Vector>(
     sh: &ShiftCx,
 ) -> V {
     let kernel = &sh.kernel;
-    let radius2 = kernel.support2();
     let periodic = !sh.periodic.is_none();
     let xi = pos[i];
     let mut gc = V::ZERO;
-    for e in row {
-        let j = e.j as usize;
-        let xij = if periodic {
-            sh.periodic.diff(xi, pos[j])
-        } else {
-            xi - pos[j]
-        };
-        let r2 = xij.length_squared();
-        if r2 < radius2 {
-            let (w, fw) = kernel.w_and_dw_over_r(r2.sqrt());
+    // In blocks of pairs: gather x_ij, r² and V_j; the factors
+    // W'/r (1 + 0.2 q⁴) V_j over plain arrays without a branch (pairs that
+    // moved out of the support get W = W' = 0), which vectorises; then the
+    // sum in pair order.
+    const BLOCK: usize = 64;
+    let mut xij = [V::ZERO; BLOCK];
+    let mut r2 = [0.0f64; BLOCK];
+    let mut fac = [0.0f64; BLOCK];
+    for block in row.chunks(BLOCK) {
+        let m = block.len();
+        for (k, e) in block.iter().enumerate() {
+            let j = e.j as usize;
+            let d = if periodic {
+                sh.periodic.diff(xi, pos[j])
+            } else {
+                xi - pos[j]
+            };
+            xij[k] = d;
+            r2[k] = d.length_squared();
+            fac[k] = vol[j];
+        }
+        for (f, &r2) in fac[..m].iter_mut().zip(&r2[..m]) {
+            let (w, fw) = kernel.w_and_dw_over_r_sq(r2);
             let q = w * sh.inv_wdx;
             let q2 = q * q;
-            gc += xij * (fw * (1.0 + 0.2 * q2 * q2) * vol[j]);
+            *f *= fw * (1.0 + 0.2 * q2 * q2);
+        }
+        for (d, &f) in xij[..m].iter().zip(&fac[..m]) {
+            gc += *d * f;
         }
     }
     let mut dr = gc * sh.coeff;
