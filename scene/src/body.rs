@@ -349,8 +349,8 @@ impl Body {
     /// The drawn form of a scene shape: x–y of its points, except a 3D box
     /// (`rectangle` with three coordinates) and a sphere (`circle` with a
     /// 3D centre), which stay 3D ([`Body::Cuboid`], [`Body::Sphere`]).
-    /// `None` for a shape with fewer than two coordinates or a polygon with
-    /// fewer than three vertices.
+    /// `None` for a shape with fewer than two coordinates, a polygon with
+    /// fewer than three vertices, a mesh or a hull.
     pub fn from_shape(s: &Shape) -> Option<Body> {
         let xy = |a: &[f64]| -> Option<[f64; 2]> { Some([*a.first()?, *a.get(1)?]) };
         match s {
@@ -393,6 +393,8 @@ impl Body {
             Shape::Polygon { vertices } => (vertices.len() >= 3).then(|| Body::Polygon {
                 vertices: vertices.clone(),
             }),
+            // Not drawn yet: a picture shows their ghost particles.
+            Shape::Mesh { .. } | Shape::Hull { .. } => None,
         }
     }
 }

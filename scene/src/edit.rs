@@ -52,7 +52,8 @@ pub fn without_ftle_windows(text: &str, path: &Path) -> Result<String, SceneLoad
 }
 
 /// `text` with every relative motion-table path (`[solid.motion] type =
-/// "table"`, `file`) made absolute against the directory of `path`, the
+/// "table"`, `file`) and mesh path (`shape = { type = "mesh", file }`) made
+/// absolute against the directory of `path`, the
 /// scene file it was read from (made absolute against the current directory
 /// when it is relative). `launch` hands its processes a copy of the scene in
 /// a private directory; this keeps the copy's tables where the original's
@@ -71,19 +72,22 @@ pub fn with_absolute_paths(text: &str, path: &Path) -> std::io::Result<String> {
     let mut changed = false;
     let solids = v.get_mut("solid").and_then(|s| s.as_array_mut());
     for solid in solids.into_iter().flatten() {
-        let Some(m) = solid.get_mut("motion").and_then(|m| m.as_table_mut()) else {
-            continue;
-        };
-        if m.get("type").and_then(|t| t.as_str()) != Some("table") {
-            continue;
-        }
-        let Some(file) = m.get("file").and_then(|f| f.as_str()) else {
-            continue;
-        };
-        if Path::new(file).is_relative() {
-            let abs = dir.join(file).display().to_string();
-            m.insert("file".into(), toml::Value::String(abs));
-            changed = true;
+        // A motion table's CSV and a mesh shape's STL.
+        for (table, kind) in [("motion", "table"), ("shape", "mesh")] {
+            let Some(m) = solid.get_mut(table).and_then(|m| m.as_table_mut()) else {
+                continue;
+            };
+            if m.get("type").and_then(|t| t.as_str()) != Some(kind) {
+                continue;
+            }
+            let Some(file) = m.get("file").and_then(|f| f.as_str()) else {
+                continue;
+            };
+            if Path::new(file).is_relative() {
+                let abs = dir.join(file).display().to_string();
+                m.insert("file".into(), toml::Value::String(abs));
+                changed = true;
+            }
         }
     }
     if !changed {

@@ -66,6 +66,40 @@ pub enum SolidGeom<V: Vector> {
         /// Rotation R from the scene axes to the box's.
         rotation: glam::DQuat,
     },
+    /// A closed triangle mesh (3D): the points `origin + R m` with `m`
+    /// inside the mesh. `None` only for a shape whose file was never read
+    /// (a scene not loaded by [`crate::Scene::parse`]): it then holds no
+    /// point.
+    Mesh {
+        /// The checked mesh.
+        mesh: Option<std::sync::Arc<crate::mesh::TriangleMesh>>,
+        /// Where the mesh's origin is (m).
+        origin: [f64; 3],
+        /// Rotation R of the mesh's axes into the scene's.
+        rotation: glam::DQuat,
+    },
+    /// The simplified hull ([`crate::hull::Hull`], 3D): the points `origin +
+    /// R h` with `h` inside the hull in its own frame.
+    Hull {
+        /// Dimensions.
+        hull: crate::hull::Hull,
+        /// Where the hull frame's origin (keel, transom, centre plane) is (m).
+        origin: [f64; 3],
+        /// Rotation R of the hull's axes into the scene's.
+        rotation: glam::DQuat,
+    },
+}
+
+/// `p` in a frame placed at `origin`, turned by `rotation`.
+fn to_frame<V: Vector>(p: V, origin: [f64; 3], rotation: glam::DQuat) -> [f64; 3] {
+    let d = glam::DVec3::from_array(p.to_xyz()) - glam::DVec3::from_array(origin);
+    rotation.inverse().mul_vec3(d).to_array()
+}
+
+/// A point of that frame in the scene.
+fn from_frame<V: Vector>(q: [f64; 3], origin: [f64; 3], rotation: glam::DQuat) -> V {
+    let p = glam::DVec3::from_array(origin) + rotation.mul_vec3(glam::DVec3::from_array(q));
+    V::from_xyz(p.to_array())
 }
 
 impl<V: Vector> SolidGeom<V> {
@@ -129,6 +163,27 @@ impl<V: Vector> SolidGeom<V> {
             Shape::Polygon { vertices } => SolidGeom::Polygon {
                 vertices: vertices.iter().map(|p| (p[0], p[1])).collect(),
             },
+            Shape::Mesh { offset, mesh, .. } => SolidGeom::Mesh {
+                mesh: mesh.clone(),
+                origin: *offset,
+                rotation: glam::DQuat::IDENTITY,
+            },
+            Shape::Hull {
+                length,
+                beam,
+                height,
+                bow_length,
+                origin,
+            } => SolidGeom::Hull {
+                hull: crate::hull::Hull {
+                    length: *length,
+                    beam: *beam,
+                    height: *height,
+                    bow_length: *bow_length,
+                },
+                origin: *origin,
+                rotation: glam::DQuat::IDENTITY,
+            },
         }
     }
 
@@ -154,6 +209,18 @@ impl<V: Vector> SolidGeom<V> {
                 let b = self.box_local(p).unwrap_or_default().to_array();
                 (0..3).all(|k| b[k].abs() < half[k])
             }
+            SolidGeom::Mesh {
+                mesh,
+                origin,
+                rotation,
+            } => mesh
+                .as_ref()
+                .is_some_and(|m| m.contains(to_frame(p, *origin, *rotation))),
+            SolidGeom::Hull {
+                hull,
+                origin,
+                rotation,
+            } => hull.contains(to_frame(p, *origin, *rotation)),
         }
     }
 
@@ -245,6 +312,27 @@ impl<V: Vector> SolidGeom<V> {
                     + rotation.mul_vec3(glam::DVec3::from_array(b));
                 V::from_xyz(q.to_array())
             }
+            SolidGeom::Mesh {
+                mesh,
+                origin,
+                rotation,
+            } => match mesh {
+                Some(m) => from_frame(
+                    m.closest_surface_point(to_frame(p, *origin, *rotation)),
+                    *origin,
+                    *rotation,
+                ),
+                None => p,
+            },
+            SolidGeom::Hull {
+                hull,
+                origin,
+                rotation,
+            } => from_frame(
+                hull.closest_surface_point(to_frame(p, *origin, *rotation)),
+                *origin,
+                *rotation,
+            ),
         }
     }
 }
@@ -303,13 +391,17 @@ impl<V: Vector> SolidGeom<V> {
                 vertices: vertices.iter().map(|p| place2(*p)).collect(),
             },
             SolidGeom::OrientedBox { .. } => self.turned(c, k, glam::DQuat::IDENTITY),
+            SolidGeom::Mesh { .. } | SolidGeom::Hull { .. } => {
+                self.turned(c, k, glam::DQuat::from_rotation_z(k.angle))
+            }
         }
     }
 }
 
 impl<V: Vector> SolidGeom<V> {
     /// [`SolidGeom::moved`] for a pose with a 3D rotation `rot`: a sphere
-    /// moves its centre, a box becomes an [`SolidGeom::OrientedBox`]; 2D
+    /// moves its centre, a box becomes an [`SolidGeom::OrientedBox`], a mesh
+    /// or a hull moves and turns its frame; 2D
     /// shapes (never given a 3D rotation) and walls are returned unchanged.
     fn turned(&self, c: [f64; 3], k: &crate::Kinematics, rot: glam::DQuat) -> SolidGeom<V> {
         match self {
@@ -333,6 +425,24 @@ impl<V: Vector> SolidGeom<V> {
             } => SolidGeom::OrientedBox {
                 center: k.place(c, *center),
                 half: *half,
+                rotation: rot * *rotation,
+            },
+            SolidGeom::Mesh {
+                mesh,
+                origin,
+                rotation,
+            } => SolidGeom::Mesh {
+                mesh: mesh.clone(),
+                origin: k.place(c, *origin),
+                rotation: rot * *rotation,
+            },
+            SolidGeom::Hull {
+                hull,
+                origin,
+                rotation,
+            } => SolidGeom::Hull {
+                hull: *hull,
+                origin: k.place(c, *origin),
                 rotation: rot * *rotation,
             },
             _ => self.clone(),

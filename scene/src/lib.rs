@@ -22,6 +22,8 @@ pub mod edit;
 pub mod estimate;
 pub mod ftle;
 pub mod geometry;
+pub mod hull;
+pub mod mesh;
 pub mod motion;
 pub mod open_boundary;
 pub mod preflight;

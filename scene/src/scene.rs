@@ -288,6 +288,59 @@ pub enum Shape {
         /// Vertices (m).
         vertices: Vec<[f64; 2]>,
     },
+    /// 3D body bounded by a closed triangle mesh read from an STL file
+    /// (ASCII or binary; [`crate::mesh`] checks that it is closed,
+    /// consistently and outward oriented and non-degenerate).
+    Mesh {
+        /// The STL file: absolute, or relative to the scene file's directory.
+        file: PathBuf,
+        /// Translation added to the mesh's coordinates (m); default none.
+        #[serde(default)]
+        offset: [f64; 3],
+        /// The checked mesh, read by [`Scene::parse`] (not a scene key).
+        #[serde(skip)]
+        mesh: Option<std::sync::Arc<crate::mesh::TriangleMesh>>,
+    },
+    /// 3D simplified ship hull ([`crate::hull`], the paper's Fig. 11): a
+    /// prism with a wedge bow and a sharp bilge, its transom at `origin`'s x,
+    /// its keel at `origin`'s z, its centre plane at `origin`'s y, its stem
+    /// at x = origin + length.
+    Hull {
+        /// Length L, transom to stem (m).
+        length: f64,
+        /// Beam B (m).
+        beam: f64,
+        /// Keel to deck (m).
+        height: f64,
+        /// Length of the wedge bow (m).
+        bow_length: f64,
+        /// The keel point of the transom on the centre plane (m).
+        origin: [f64; 3],
+    },
+}
+
+impl Shape {
+    /// The analytic hull of a [`Shape::Hull`] and its origin.
+    pub fn hull(&self) -> Option<(crate::hull::Hull, [f64; 3])> {
+        match self {
+            Shape::Hull {
+                length,
+                beam,
+                height,
+                bow_length,
+                origin,
+            } => Some((
+                crate::hull::Hull {
+                    length: *length,
+                    beam: *beam,
+                    height: *height,
+                    bow_length: *bow_length,
+                },
+                *origin,
+            )),
+            _ => None,
+        }
+    }
 }
 
 /// Velocity condition at a wall.
@@ -505,6 +558,17 @@ pub enum SceneLoadError {
         /// What it is instead.
         kind: &'static str,
     },
+    /// A mesh body's STL file could not be read or is not a closed,
+    /// consistently oriented surface.
+    #[error("{path}: `{key}`: {source}")]
+    Mesh {
+        /// The scene file.
+        path: PathBuf,
+        /// The key naming the mesh file (`solid[i].shape.file`).
+        key: String,
+        /// What is wrong with the mesh (it names the mesh file).
+        source: Box<crate::mesh::MeshLoadError>,
+    },
     /// The file is larger than the scene-file limit.
     #[error(
         "{path}: the scene file is larger than {limit} bytes; a scene is a few kilobytes of TOML"
@@ -534,7 +598,9 @@ impl SceneLoadError {
     /// The key the error names, if it names one.
     pub fn key(&self) -> Option<&str> {
         match self {
-            SceneLoadError::Invalid { key, .. } | SceneLoadError::TooLarge { key, .. } => Some(key),
+            SceneLoadError::Invalid { key, .. }
+            | SceneLoadError::TooLarge { key, .. }
+            | SceneLoadError::Mesh { key, .. } => Some(key),
             _ => None,
         }
     }
@@ -610,6 +676,7 @@ impl Scene {
         })?;
         scene.check(path)?;
         scene.read_motion_tables(path)?;
+        scene.read_meshes(path)?;
         Ok(scene)
     }
 
@@ -632,6 +699,30 @@ impl Scene {
                         message,
                     }
                 })?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Read and check every `type = "mesh"` shape's STL file (relative
+    /// paths against the directory of `path`, the scene file).
+    fn read_meshes(&mut self, path: &Path) -> Result<(), SceneLoadError> {
+        let dir = path.parent().unwrap_or(Path::new(""));
+        for (i, s) in self.solids.iter_mut().enumerate() {
+            if let Shape::Mesh { file, mesh, .. } = &mut s.shape {
+                let resolved = if file.is_absolute() {
+                    file.clone()
+                } else {
+                    dir.join(&*file)
+                };
+                let m = crate::mesh::TriangleMesh::read_stl(&resolved).map_err(|source| {
+                    SceneLoadError::Mesh {
+                        path: path.to_owned(),
+                        key: format!("solid[{i}].shape.file"),
+                        source: Box::new(source),
+                    }
+                })?;
+                *mesh = Some(std::sync::Arc::new(m));
             }
         }
         Ok(())
@@ -717,6 +808,7 @@ impl Solid {
                 c[0] = vertices.iter().map(|p| p[0]).sum::<f64>() / n;
                 c[1] = vertices.iter().map(|p| p[1]).sum::<f64>() / n;
             }
+            Shape::Mesh { .. } | Shape::Hull { .. } => c = self.shape.centroid(),
         }
         c
     }
@@ -762,6 +854,16 @@ impl Shape {
                     c[k] = *x;
                 }
             }
+            Shape::Mesh { offset, mesh, .. } => {
+                let g = mesh.as_ref().map_or([0.0; 3], |m| m.centroid());
+                c = std::array::from_fn(|k| g[k] + offset[k]);
+            }
+            Shape::Hull { .. } => {
+                if let Some((h, o)) = self.hull() {
+                    let g = h.centroid();
+                    c = std::array::from_fn(|k| g[k] + o[k]);
+                }
+            }
         }
         c
     }
@@ -775,6 +877,8 @@ impl Shape {
             Shape::Rectangle { .. } => "rectangle",
             Shape::Ellipse { .. } => "ellipse",
             Shape::Polygon { .. } => "polygon",
+            Shape::Mesh { .. } => "mesh",
+            Shape::Hull { .. } => "hull",
         }
     }
 }

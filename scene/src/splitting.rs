@@ -104,6 +104,13 @@ impl Splitting {
                     "expected either a box (min, max) or a shape, not both".into(),
                 ));
             }
+            if matches!(shape, crate::Shape::Mesh { .. }) {
+                return Err((
+                    "splitting.shape".into(),
+                    "a mesh cannot bound the splitting region; expected a box or an analytic shape"
+                        .into(),
+                ));
+            }
             return crate::validate::validate_shape(dim, "splitting.shape", shape);
         }
         for (k, v) in [("min", &self.min), ("max", &self.max)] {

@@ -641,6 +641,34 @@ pub(crate) fn validate_shape(d: usize, k: &str, shape: &Shape) -> Check {
                 return err(format!("{k}.angle_deg"), "expected a finite angle");
             }
         }
+        Shape::Mesh { file, offset, .. } => {
+            if d != 3 {
+                return err(
+                    k,
+                    format!("a mesh body is 3D only; this scene has dim = {d} (expected dim = 3)"),
+                );
+            }
+            if file.as_os_str().is_empty() {
+                return err(format!("{k}.file"), "expected the path of an STL file");
+            }
+            if offset.iter().any(|x| !x.is_finite()) {
+                return err(format!("{k}.offset"), "expected finite numbers (m)");
+            }
+        }
+        Shape::Hull { origin, .. } => {
+            if d != 3 {
+                return err(
+                    k,
+                    format!("a hull is 3D only; this scene has dim = {d} (expected dim = 3)"),
+                );
+            }
+            if let Some((h, _)) = shape.hull() {
+                h.validate().map_err(|(key, m)| (format!("{k}.{key}"), m))?;
+            }
+            if origin.iter().any(|x| !x.is_finite()) {
+                return err(format!("{k}.origin"), "expected finite numbers (m)");
+            }
+        }
         Shape::Polygon { vertices } => {
             if d != 2 {
                 return err(k, "polygon is 2D only");

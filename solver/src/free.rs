@@ -68,7 +68,10 @@ pub fn parry_shape(shape: &Shape) -> Option<(SharedShape, [f64; 2])> {
         ]
     };
     match shape {
-        Shape::Container { .. } | Shape::Plane { .. } => None,
+        // 3D only (the 2D scene refuses them); no free motion yet.
+        Shape::Container { .. } | Shape::Plane { .. } | Shape::Mesh { .. } | Shape::Hull { .. } => {
+            None
+        }
         Shape::Circle { center, radius } => Some((SharedShape::ball(*radius), xy(center))),
         Shape::Rectangle { min, max } => {
             let (lo, hi) = (xy(min), xy(max));
