@@ -183,6 +183,7 @@ fn an_open_or_misoriented_mesh_is_refused() {
     let e = Scene::parse(&scene_text(3, "open.stl", [0.0; 3]), &d.join("s.toml"))
         .expect_err("open mesh");
     let msg = e.to_string();
+    eprintln!("{msg}");
     assert!(
         msg.contains("open.stl") && msg.contains("not closed"),
         "{msg}"
