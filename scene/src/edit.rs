@@ -101,6 +101,30 @@ mod tests {
     use super::*;
     use crate::shipped;
 
+    /// A relative mesh path and a relative motion table become absolute
+    /// against the scene's directory; an absolute one is kept. Without the
+    /// mesh arm `launch`'s copy of the scene would look for the STL in its
+    /// run directory.
+    #[test]
+    fn relative_mesh_and_table_paths_become_absolute() {
+        let text = r#"
+[[solid]]
+shape = { type = "mesh", file = "meshes/hull.stl" }
+[solid.motion]
+type = "table"
+file = "pose.csv"
+[[solid]]
+shape = { type = "mesh", file = "/abs/other.stl" }
+"#;
+        let out = with_absolute_paths(text, Path::new("/scenes/ship.toml")).expect("edit");
+        let v: toml::Table = toml::from_str(&out).expect("toml");
+        let solids = v["solid"].as_array().expect("solids");
+        let file = |i: usize, t: &str| solids[i][t]["file"].as_str().map(str::to_string);
+        assert_eq!(file(0, "shape").as_deref(), Some("/scenes/meshes/hull.stl"));
+        assert_eq!(file(0, "motion").as_deref(), Some("/scenes/pose.csv"));
+        assert_eq!(file(1, "shape").as_deref(), Some("/abs/other.stl"));
+    }
+
     /// The interval changes and nothing else does.
     #[test]
     fn only_the_output_interval_changes() {
