@@ -272,7 +272,7 @@ impl TriangleMesh {
                 c[k] += v6 / 6.0 * (a[k] + b[k] + cc[k]) / 4.0;
             }
         }
-        if !(vol > 0.0) {
+        if vol.is_nan() || vol <= 0.0 {
             return Err(MeshLoadError::Inverted {
                 path: p(),
                 volume: vol,
