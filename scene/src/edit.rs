@@ -52,7 +52,8 @@ pub fn without_ftle_windows(text: &str, path: &Path) -> Result<String, SceneLoad
 }
 
 /// `text` with every relative motion-table path (`[solid.motion] type =
-/// "table"`, `file`) made absolute against the directory of `path`, the
+/// "table"`, `file`) and mesh path (`shape = { type = "mesh", file }`) made
+/// absolute against the directory of `path`, the
 /// scene file it was read from (made absolute against the current directory
 /// when it is relative). `launch` hands its processes a copy of the scene in
 /// a private directory; this keeps the copy's tables where the original's
@@ -71,19 +72,22 @@ pub fn with_absolute_paths(text: &str, path: &Path) -> std::io::Result<String> {
     let mut changed = false;
     let solids = v.get_mut("solid").and_then(|s| s.as_array_mut());
     for solid in solids.into_iter().flatten() {
-        let Some(m) = solid.get_mut("motion").and_then(|m| m.as_table_mut()) else {
-            continue;
-        };
-        if m.get("type").and_then(|t| t.as_str()) != Some("table") {
-            continue;
-        }
-        let Some(file) = m.get("file").and_then(|f| f.as_str()) else {
-            continue;
-        };
-        if Path::new(file).is_relative() {
-            let abs = dir.join(file).display().to_string();
-            m.insert("file".into(), toml::Value::String(abs));
-            changed = true;
+        // A motion table's CSV and a mesh shape's STL.
+        for (table, kind) in [("motion", "table"), ("shape", "mesh")] {
+            let Some(m) = solid.get_mut(table).and_then(|m| m.as_table_mut()) else {
+                continue;
+            };
+            if m.get("type").and_then(|t| t.as_str()) != Some(kind) {
+                continue;
+            }
+            let Some(file) = m.get("file").and_then(|f| f.as_str()) else {
+                continue;
+            };
+            if Path::new(file).is_relative() {
+                let abs = dir.join(file).display().to_string();
+                m.insert("file".into(), toml::Value::String(abs));
+                changed = true;
+            }
         }
     }
     if !changed {
@@ -96,6 +100,30 @@ pub fn with_absolute_paths(text: &str, path: &Path) -> std::io::Result<String> {
 mod tests {
     use super::*;
     use crate::shipped;
+
+    /// A relative mesh path and a relative motion table become absolute
+    /// against the scene's directory; an absolute one is kept. Without the
+    /// mesh arm `launch`'s copy of the scene would look for the STL in its
+    /// run directory.
+    #[test]
+    fn relative_mesh_and_table_paths_become_absolute() {
+        let text = r#"
+[[solid]]
+shape = { type = "mesh", file = "meshes/hull.stl" }
+[solid.motion]
+type = "table"
+file = "pose.csv"
+[[solid]]
+shape = { type = "mesh", file = "/abs/other.stl" }
+"#;
+        let out = with_absolute_paths(text, Path::new("/scenes/ship.toml")).expect("edit");
+        let v: toml::Table = toml::from_str(&out).expect("toml");
+        let solids = v["solid"].as_array().expect("solids");
+        let file = |i: usize, t: &str| solids[i][t]["file"].as_str().map(str::to_string);
+        assert_eq!(file(0, "shape").as_deref(), Some("/scenes/meshes/hull.stl"));
+        assert_eq!(file(0, "motion").as_deref(), Some("/scenes/pose.csv"));
+        assert_eq!(file(1, "shape").as_deref(), Some("/abs/other.stl"));
+    }
 
     /// The interval changes and nothing else does.
     #[test]
