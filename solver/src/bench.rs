@@ -64,20 +64,48 @@ fn peer_script(arg: &Option<std::path::PathBuf>) -> Option<std::path::PathBuf> {
     p.exists().then_some(p)
 }
 
-/// One run of the peer at `dx`: its own wall time (s), or why not.
+/// The wall time SPHinXsys itself prints ("Total wall time for computation:
+/// S seconds") in its log, if any.
+fn peer_log_wall(log: &str) -> Option<f64> {
+    let rest = log.split("Total wall time for computation:").nth(1)?;
+    rest.split_whitespace().next()?.parse().ok()
+}
+
+/// One run of the peer at `dx`: its own wall time (s), or why not. The
+/// script runs in a fresh work directory (its second argument): when it
+/// fails after the computation (SPHinXsys' own regression check, whose
+/// stored reference is for Δx = 0.025, rejects the 0.0125 run), the wall
+/// time it printed is still read from `sphinxsys.out` there, and the failure
+/// is said on stderr.
 fn run_peer(script: &Path, dx: f64) -> Result<f64, String> {
+    let work = std::env::temp_dir().join(format!("sph-bench-peer-{}-{dx}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&work);
     let out = std::process::Command::new(script)
         .arg(format!("{dx}"))
+        .arg(&work)
         .output()
         .map_err(|e| format!("{}: {e}", script.display()))?;
     let text = String::from_utf8_lossy(&out.stdout);
+    let logged = std::fs::read_to_string(work.join("sphinxsys.out"))
+        .ok()
+        .and_then(|l| peer_log_wall(&l));
+    let _ = std::fs::remove_dir_all(&work);
     if !out.status.success() {
-        return Err(format!(
+        let why = format!(
             "{} {dx}: {} {}",
             script.display(),
             out.status,
             String::from_utf8_lossy(&out.stderr).trim()
-        ));
+        );
+        return match logged {
+            Some(w) => {
+                eprintln!(
+                    "peer: {why} (after its computation: its logged wall time {w} s is used)"
+                );
+                Ok(w)
+            }
+            None => Err(why),
+        };
     }
     text.split_whitespace()
         .find_map(|w| w.strip_prefix("wall_s="))
@@ -347,4 +375,17 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
         rayon::current_num_threads()
     );
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_peer_wall_time_is_read_from_its_log() {
+        let log = "...\ninterval_updating_configuration = 201.5\nTotal wall time for computation: 276.89 seconds.\n Error: please check the time step change\n";
+        assert_eq!(peer_log_wall(log), Some(276.89));
+        assert_eq!(peer_log_wall("no time here"), None);
+        assert_eq!(peer_log_wall("Total wall time for computation: x"), None);
+    }
 }
