@@ -75,27 +75,11 @@ impl WendlandC2 {
         -5.0 * self.alpha * self.inv_h * self.inv_h * t * t * t
     }
 
-    /// `(W(r), W'(r) / r)` together, sharing `q`, `1 − q/2` and the support
-    /// check (each
-    /// bit for bit as [`WendlandC2::w`] and [`WendlandC2::dw_over_r`]).
-    #[inline]
-    pub fn w_and_dw_over_r(&self, r: f64) -> (f64, f64) {
-        let q = r * self.inv_h;
-        if q >= 2.0 {
-            return (0.0, 0.0);
-        }
-        let t = 1.0 - 0.5 * q;
-        let t2 = t * t;
-        (
-            self.alpha * t2 * t2 * (2.0 * q + 1.0),
-            -5.0 * self.alpha * self.inv_h * self.inv_h * t * t * t,
-        )
-    }
-
     /// `(W(r), W'(r) / r)` from `r²`, without a branch: `1 − q/2` is
-    /// clamped at 0, so both are 0 at and beyond the support. Inside it, the
-    /// arithmetic of [`WendlandC2::w_and_dw_over_r`]. A loop over pairs
-    /// written with it vectorises (one `sqrtpd` for two pairs).
+    /// clamped at 0, so both are 0 at and beyond the support. Inside it, bit
+    /// for bit [`WendlandC2::w`] and [`WendlandC2::dw_over_r`] of `√r²`,
+    /// sharing `q` and `1 − q/2`. A loop over pairs written with it
+    /// vectorises (one `sqrtpd` for two pairs).
     #[inline(always)]
     pub fn w_and_dw_over_r_sq(&self, r2: f64) -> (f64, f64) {
         let q = r2.sqrt() * self.inv_h;
@@ -160,11 +144,13 @@ mod tests {
                 "r={r}: {fd} vs {an}"
             );
         }
-        for &r in &[0.0, 0.01, 0.1, 0.3, 0.45, 0.59, 0.6, 0.7] {
-            assert_eq!(k.w_and_dw_over_r(r), (k.w(r), k.dw_over_r(r)), "r={r}");
-            let (w, dw) = k.w_and_dw_over_r_sq(r * r);
-            let (w1, dw1) = k.w_and_dw_over_r((r * r).sqrt());
-            assert_eq!((w, dw), (w1, dw1), "r={r}");
+        for &r in &[0.0f64, 0.01, 0.1, 0.3, 0.45, 0.59, 0.6, 0.7] {
+            let s = (r * r).sqrt();
+            assert_eq!(
+                k.w_and_dw_over_r_sq(r * r),
+                (k.w(s), k.dw_over_r(s)),
+                "r={r}"
+            );
         }
         assert_eq!(k.w(0.6), 0.0);
         assert_eq!(k.dw_over_r(0.6), 0.0);

@@ -174,9 +174,9 @@ struct ShiftCx {
 /// [`crate::stages::shift_vectors_over`] with the free-surface correction
 /// (tangential only on surface particles and those with
 /// λ < [`NEAR_SURFACE_LAMBDA`]) and the 0.1 Δx cap. It is this scheme's
-/// hottest loop (30% of a 2-thread run), so it shares W and W'/r, multiplies
-/// by 1/W(Δx) and scales x_ij once: the same sum to round-off, not bit for
-/// bit.
+/// hottest loop (30–35% of a run), so it works in blocks of pairs, shares W
+/// and W'/r, multiplies by 1/W(Δx) and scales x_ij once: the same sum to
+/// round-off, not bit for bit.
 #[inline]
 fn shift_of<V: Vector>(
     i: usize,
