@@ -168,21 +168,13 @@ impl<V: Vector> SolidGeom<V> {
                 origin: *offset,
                 rotation: glam::DQuat::IDENTITY,
             },
-            Shape::Hull {
-                length,
-                beam,
-                height,
-                bow_length,
-                origin,
-            } => SolidGeom::Hull {
-                hull: crate::hull::Hull {
-                    length: *length,
-                    beam: *beam,
-                    height: *height,
-                    bow_length: *bow_length,
+            Shape::Hull { .. } => match s.hull() {
+                Some((hull, origin)) => SolidGeom::Hull {
+                    hull,
+                    origin,
+                    rotation: glam::DQuat::IDENTITY,
                 },
-                origin: *origin,
-                rotation: glam::DQuat::IDENTITY,
+                None => unreachable!("Shape::hull is Some for a Shape::Hull"),
             },
         }
     }
