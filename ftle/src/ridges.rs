@@ -31,7 +31,8 @@
 //!    both ways along the ridge tangent `t ⊥ n`: the next point is the
 //!    nearest unvisited ridge point within the link radius (`2h`) that lies
 //!    ahead (`(p − q)·t > 0`) within 45° of the tangent. Polylines with fewer
-//!    than `min_points` points are dropped.
+//!    than `min_points` points are dropped. A flat field (values within
+//!    1e-9 of each other, relative) has no ridges.
 //!
 //! Cost: one neighbour grid and two neighbour passes, O(N); linking visits
 //! each ridge point's neighbourhood a bounded number of times.
@@ -147,6 +148,13 @@ pub fn extract(
     finite.sort_by(f64::total_cmp);
     let k = ((params.quantile * (finite.len() - 1) as f64).round() as usize).min(finite.len() - 1);
     let threshold = finite[k];
+    // A flat field has no ridge: its curvature is round-off, whose sign is
+    // chance (the FTLE of a linear flow is uniform to ~1e-15; without this,
+    // `ftle/tests/ridges_saddle.rs` found 370 ridge points on one).
+    let (lo, hi) = (finite[0], finite[finite.len() - 1]);
+    if hi - lo <= FLAT * lo.abs().max(hi.abs()) {
+        return Ok(Vec::new());
+    }
 
     let kernel = WendlandC2::for_dim::<DVec2>(params.h);
     let mut grid = NeighborGrid::<DVec2>::new(2.0 * params.h, Periodicity::NONE);
@@ -261,6 +269,10 @@ pub fn extract(
         params.min_points,
     ))
 }
+
+/// A field whose values span at most this fraction of their magnitude is
+/// flat: no ridges.
+const FLAT: f64 = 1e-9;
 
 /// Of ridge points closer than half a spacing to each other, the one whose
 /// particle is nearest its crest (smallest `s`; ties by input order).
