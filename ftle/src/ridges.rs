@@ -1,5 +1,5 @@
-//! LCS ridges as curves (2D): the height ridges of an FTLE field given on
-//! particles, linked into polylines.
+//! LCS ridges: the height ridges of an FTLE field given on particles, as
+//! polylines in 2D and as surface points with normals in 3D.
 //!
 //! 0. **Smoothing.** `smoothing` passes of the Shepard kernel average over
 //!    2h (default one): particle FTLE is noisy at the particle scale and the
@@ -34,11 +34,19 @@
 //!    than `min_points` points are dropped. A flat field (values within
 //!    1e-9 of each other, relative) has no ridges.
 //!
+//! 4. **In 3D** ([`extract_surface`]) a ridge is a surface: the same test
+//!    with `μ_n` the most negative of three eigenvalues, curved more across
+//!    than along either tangent (`|μ_n| ≥ |μ_t1|, |μ_t2|`), the crest point
+//!    `x_i + s n` within one spacing (`ΔV^{1/3}`), one per crossing as in 2b.
+//!    The result is a point set with the surface's normal `n` at each point
+//!    (no linking, no triangles): what ParaView draws as oriented points or
+//!    meshes with its surface-reconstruction filters.
+//!
 //! Cost: one neighbour grid and two neighbour passes, O(N); linking visits
 //! each ridge point's neighbourhood a bounded number of times.
 
-use crate::linalg::condition_frobenius;
-use glam::{DMat2, DVec2};
+use crate::linalg::{condition_frobenius, FtleVector};
+use glam::{DMat3, DVec2, DVec3};
 use sph_core::{Matrix, NeighborGrid, Periodicity, Vector, WendlandC2};
 
 /// Settings of [`extract`].
@@ -120,111 +128,20 @@ pub fn extract(
     params: &RidgeParams,
 ) -> Result<Vec<Polyline>, RidgeError> {
     let n = pos.len();
-    for (what, len) in [("values", value.len()), ("volumes", volume.len())] {
-        if len != n {
-            return Err(RidgeError::LengthMismatch {
-                what,
-                expected: n,
-                found: len,
-            });
-        }
-    }
-    if !(params.h.is_finite() && params.h > 0.0) {
-        return Err(RidgeError::Params(format!(
-            "the smoothing length {} is not a positive length",
-            params.h
-        )));
-    }
-    if !(0.0..=1.0).contains(&params.quantile) {
-        return Err(RidgeError::Params(format!(
-            "the quantile {} is not between 0 and 1",
-            params.quantile
-        )));
-    }
-    let mut finite: Vec<f64> = value.iter().copied().filter(|v| v.is_finite()).collect();
-    if finite.is_empty() {
+    let Some(threshold) = threshold(n, value, volume, params)? else {
         return Ok(Vec::new());
-    }
-    finite.sort_by(f64::total_cmp);
-    let k = ((params.quantile * (finite.len() - 1) as f64).round() as usize).min(finite.len() - 1);
-    let threshold = finite[k];
-    // A flat field has no ridge: its curvature is round-off, whose sign is
-    // chance (the FTLE of a linear flow is uniform to ~1e-15; without this,
-    // `ftle/tests/ridges_saddle.rs` found 370 ridge points on one).
-    let (lo, hi) = (finite[0], finite[finite.len() - 1]);
-    if hi - lo <= FLAT * lo.abs().max(hi.abs()) {
-        return Ok(Vec::new());
-    }
-
-    let kernel = WendlandC2::for_dim::<DVec2>(params.h);
-    let mut grid = NeighborGrid::<DVec2>::new(2.0 * params.h, Periodicity::NONE);
-    grid.rebuild(pos);
-    let ok = |j: usize| value[j].is_finite() && pos[j].is_finite_vec() && volume[j] > 0.0;
-    let mut smooth = value.to_vec();
-    for _ in 0..params.smoothing {
-        let prev = smooth.clone();
-        for i in (0..n).filter(|&i| ok(i)) {
-            let (mut sw, mut sv) = (
-                kernel.w(0.0) * volume[i],
-                kernel.w(0.0) * volume[i] * prev[i],
-            );
-            grid.for_each_neighbor(pos, i, |j, _, r2| {
-                if r2 == 0.0 || !ok(j) {
-                    return;
-                }
-                let w = kernel.w(r2.sqrt()) * volume[j];
-                sw += w;
-                sv += w * prev[j];
-            });
-            smooth[i] = sv / sw;
-        }
-    }
+    };
+    let d = Derivatives::new(pos, value, volume, params);
     let raw = value;
-    let value = &smooth[..];
-    // Renormalisation matrices and gradients.
-    let mut l = vec![None::<DMat2>; n];
-    let mut g = vec![DVec2::NAN; n];
-    for i in (0..n).filter(|&i| ok(i)) {
-        let (mut m, mut b) = (DMat2::ZERO, DVec2::ZERO);
-        grid.for_each_neighbor(pos, i, |j, xij, r2| {
-            if r2 == 0.0 || !ok(j) {
-                return;
-            }
-            let gw = xij * (kernel.dw_over_r(r2.sqrt()) * volume[j]);
-            m += (-xij).outer(gw);
-            b += gw * (value[j] - value[i]);
-        });
-        if m.is_finite_mat() && m.determinant() != 0.0 && condition_frobenius::<DVec2>(&m) < 1e6 {
-            let li = m.inverse();
-            l[i] = Some(li);
-            // g = (Σ Δσ ∇W ΔV)ᵀ M⁻¹, i.e. g_c = Σ_r b_r (M⁻¹)_{rc}.
-            g[i] = li.transpose() * b;
-        }
-    }
     let mut points = Vec::new();
     for i in 0..n {
-        let Some(li) = l[i] else { continue };
-        if raw[i] < threshold || !g[i].is_finite() {
+        if raw[i] < threshold {
             continue;
         }
-        let mut b = DMat2::ZERO;
-        let mut complete = true;
-        grid.for_each_neighbor(pos, i, |j, xij, r2| {
-            if r2 == 0.0 || !ok(j) {
-                return;
-            }
-            if !g[j].is_finite() {
-                complete = false;
-                return;
-            }
-            let gw = xij * (kernel.dw_over_r(r2.sqrt()) * volume[j]);
-            b += (g[j] - g[i]).outer(gw);
-        });
-        if !complete {
+        let Some(hm) = d.hessian(pos, i) else {
             continue;
-        }
-        // Row r of H: ∂g_r/∂x = (row r of B) M⁻¹; symmetrised.
-        let hm = b * li;
+        };
+        let g = &d.g;
         let (a, c) = (hm.x_axis.x, hm.y_axis.y);
         let off = 0.5 * (hm.y_axis.x + hm.x_axis.y);
         let [mu_n, mu_t] = crate::linalg::sym_eigenvalues_2x2(a, off, c);
@@ -264,30 +181,256 @@ pub fn extract(
         }
     }
     Ok(link(
-        one_per_crossing(points),
+        one_per_crossing(points, |r: &RidgePoint| (r.p, r.s, r.spacing)),
         2.0 * params.h,
         params.min_points,
     ))
+}
+
+/// One point of a ridge surface (3D): on the crest, with the surface's unit
+/// normal (the direction across the ridge; its sign is arbitrary).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SurfacePoint {
+    /// The point on the crest.
+    pub p: DVec3,
+    /// The unit normal of the ridge surface at `p`.
+    pub normal: DVec3,
+    /// The field's value (of the particle the point came from).
+    pub value: f64,
+}
+
+/// The ridge surfaces of `value` in 3D (NaN: no value, never a ridge) as
+/// points with normals, one per particle crossing (module doc, step 4).
+pub fn extract_surface(
+    pos: &[DVec3],
+    value: &[f64],
+    volume: &[f64],
+    params: &RidgeParams,
+) -> Result<Vec<SurfacePoint>, RidgeError> {
+    let n = pos.len();
+    let Some(threshold) = threshold(n, value, volume, params)? else {
+        return Ok(Vec::new());
+    };
+    let d = Derivatives::new(pos, value, volume, params);
+    let mut points: Vec<(SurfacePoint, f64, f64)> = Vec::new();
+    for i in 0..n {
+        if value[i] < threshold {
+            continue;
+        }
+        let Some(hm) = d.hessian(pos, i) else {
+            continue;
+        };
+        let m = [0, 1, 2].map(|r| [0, 1, 2].map(|c| sph_core::Matrix::entry(&hm, r, c)));
+        let [mu_a, mu_b, mu_n] = crate::linalg::sym_eigenvalues_3x3(m);
+        // Curved down across, more than along either tangent.
+        if !(mu_n < 0.0 && mu_n.abs() >= mu_a.abs().max(mu_b.abs())) {
+            continue;
+        }
+        let Some(nv) = eigenvector_3x3(&hm, mu_n) else {
+            continue;
+        };
+        let s = -d.g[i].dot(nv) / mu_n;
+        let spacing = volume[i].cbrt();
+        if s.is_finite() && s.abs() <= spacing {
+            points.push((
+                SurfacePoint {
+                    p: pos[i] + nv * s,
+                    normal: nv,
+                    value: value[i],
+                },
+                s.abs() / spacing,
+                spacing,
+            ));
+        }
+    }
+    let kept = one_per_crossing(points, |(q, s, spacing)| (q.p, *s, *spacing));
+    Ok(kept.into_iter().map(|(q, _, _)| q).collect())
+}
+
+/// Unit eigenvector of the symmetric `h` for its eigenvalue `mu`: the
+/// longest cross product of two rows of `h − mu I`; `None` when all are
+/// zero (a repeated eigenvalue: no single direction across).
+fn eigenvector_3x3(h: &DMat3, mu: f64) -> Option<DVec3> {
+    let r = |k: usize| {
+        let mut v = h.row(k);
+        v[k] -= mu;
+        v
+    };
+    let (r0, r1, r2) = (r(0), r(1), r(2));
+    let v = [r0.cross(r1), r0.cross(r2), r1.cross(r2)]
+        .into_iter()
+        .max_by(|a, b| a.length_squared().total_cmp(&b.length_squared()))?;
+    let scale = h.to_cols_array().iter().fold(0.0f64, |m, x| m.max(x.abs()));
+    (v.length_squared() > (1e-12 * scale * scale).powi(2)).then(|| v.normalize())
+}
+
+/// Check the inputs of an extraction and give the value threshold (the
+/// `quantile` of the finite values); `None` when there is nothing to
+/// extract: no finite value, or a flat field.
+fn threshold(
+    n: usize,
+    value: &[f64],
+    volume: &[f64],
+    params: &RidgeParams,
+) -> Result<Option<f64>, RidgeError> {
+    for (what, len) in [("values", value.len()), ("volumes", volume.len())] {
+        if len != n {
+            return Err(RidgeError::LengthMismatch {
+                what,
+                expected: n,
+                found: len,
+            });
+        }
+    }
+    if !(params.h.is_finite() && params.h > 0.0) {
+        return Err(RidgeError::Params(format!(
+            "the smoothing length {} is not a positive length",
+            params.h
+        )));
+    }
+    if !(0.0..=1.0).contains(&params.quantile) {
+        return Err(RidgeError::Params(format!(
+            "the quantile {} is not between 0 and 1",
+            params.quantile
+        )));
+    }
+    let mut finite: Vec<f64> = value.iter().copied().filter(|v| v.is_finite()).collect();
+    if finite.is_empty() {
+        return Ok(None);
+    }
+    finite.sort_by(f64::total_cmp);
+    let k = ((params.quantile * (finite.len() - 1) as f64).round() as usize).min(finite.len() - 1);
+    let threshold = finite[k];
+    // A flat field has no ridge: its curvature is round-off, whose sign is
+    // chance (the FTLE of a linear flow is uniform to ~1e-15; without this,
+    // `ftle/tests/ridges_saddle.rs` found 370 ridge points on one).
+    let (lo, hi) = (finite[0], finite[finite.len() - 1]);
+    if hi - lo <= FLAT * lo.abs().max(hi.abs()) {
+        return Ok(None);
+    }
+    Ok(Some(threshold))
 }
 
 /// A field whose values span at most this fraction of their magnitude is
 /// flat: no ridges.
 const FLAT: f64 = 1e-9;
 
+/// The smoothed field and its renormalised gradient on the particles, the
+/// first half of [`extract`] and [`extract_surface`] (module doc, steps 0
+/// and 1).
+struct Derivatives<'a, V: FtleVector> {
+    grid: NeighborGrid<V>,
+    kernel: WendlandC2,
+    value: &'a [f64],
+    volume: &'a [f64],
+    /// `L_i = M_i⁻¹`, `None` where `M_i` is singular or ill-conditioned.
+    l: Vec<Option<V::Matrix>>,
+    /// `g_i`, NaN where `L_i` is `None`.
+    g: Vec<V>,
+}
+
+impl<'a, V: FtleVector> Derivatives<'a, V> {
+    fn new(pos: &[V], value: &'a [f64], volume: &'a [f64], params: &RidgeParams) -> Self {
+        let n = pos.len();
+        let kernel = WendlandC2::for_dim::<V>(params.h);
+        let mut grid = NeighborGrid::<V>::new(2.0 * params.h, Periodicity::NONE);
+        grid.rebuild(pos);
+        let ok = |j: usize| value[j].is_finite() && pos[j].is_finite_vec() && volume[j] > 0.0;
+        let mut smooth = value.to_vec();
+        for _ in 0..params.smoothing {
+            let prev = smooth.clone();
+            for i in (0..n).filter(|&i| ok(i)) {
+                let (mut sw, mut sv) = (
+                    kernel.w(0.0) * volume[i],
+                    kernel.w(0.0) * volume[i] * prev[i],
+                );
+                grid.for_each_neighbor(pos, i, |j, _, r2| {
+                    if r2 == 0.0 || !ok(j) {
+                        return;
+                    }
+                    let w = kernel.w(r2.sqrt()) * volume[j];
+                    sw += w;
+                    sv += w * prev[j];
+                });
+                smooth[i] = sv / sw;
+            }
+        }
+        let mut l = vec![None::<V::Matrix>; n];
+        let mut g = vec![V::splat(f64::NAN); n];
+        for i in (0..n).filter(|&i| ok(i)) {
+            let (mut m, mut b) = (V::Matrix::ZERO, V::ZERO);
+            grid.for_each_neighbor(pos, i, |j, xij, r2| {
+                if r2 == 0.0 || !ok(j) {
+                    return;
+                }
+                let gw = xij * (kernel.dw_over_r(r2.sqrt()) * volume[j]);
+                m += (-xij).outer(gw);
+                b += gw * (smooth[j] - smooth[i]);
+            });
+            if m.is_finite_mat() && m.determinant() != 0.0 && condition_frobenius::<V>(&m) < 1e6 {
+                let li = m.inverse();
+                l[i] = Some(li);
+                // g = (Σ Δσ ∇W ΔV)ᵀ M⁻¹, i.e. g_c = Σ_r b_r (M⁻¹)_{rc}.
+                g[i] = li.transpose().mul_vec(b);
+            }
+        }
+        Self {
+            grid,
+            kernel,
+            value,
+            volume,
+            l,
+            g,
+        }
+    }
+
+    /// The symmetrised Hessian `H_i` (the operator applied to `g`), `None`
+    /// when `L_i` or a neighbour's gradient is missing.
+    fn hessian(&self, pos: &[V], i: usize) -> Option<V::Matrix> {
+        let li = self.l[i]?;
+        let gi = self.g[i];
+        if !gi.is_finite_vec() {
+            return None;
+        }
+        let (value, volume) = (self.value, self.volume);
+        let ok = |j: usize| value[j].is_finite() && pos[j].is_finite_vec() && volume[j] > 0.0;
+        let mut b = V::Matrix::ZERO;
+        let mut complete = true;
+        self.grid.for_each_neighbor(pos, i, |j, xij, r2| {
+            if r2 == 0.0 || !ok(j) {
+                return;
+            }
+            if !self.g[j].is_finite_vec() {
+                complete = false;
+                return;
+            }
+            let gw = xij * (self.kernel.dw_over_r(r2.sqrt()) * volume[j]);
+            b += (self.g[j] - gi).outer(gw);
+        });
+        if !complete {
+            return None;
+        }
+        // Row r of H: ∂g_r/∂x = (row r of B) M⁻¹; symmetrised.
+        let hm = b.mul_mat(&li);
+        Some((hm + hm.transpose()) * 0.5)
+    }
+}
+
 /// Of ridge points closer than half a spacing to each other, the one whose
 /// particle is nearest its crest (smallest `s`; ties by input order).
-fn one_per_crossing(mut points: Vec<RidgePoint>) -> Vec<RidgePoint> {
+/// `key(point)` is its position, `s` and spacing.
+fn one_per_crossing<V: Vector, P>(mut points: Vec<P>, key: impl Fn(&P) -> (V, f64, f64)) -> Vec<P> {
     if points.is_empty() {
         return points;
     }
-    points.sort_by(|a, b| a.s.total_cmp(&b.s));
-    let radius = points.iter().map(|r| r.spacing).fold(0.0f64, f64::max);
-    let mut grid = NeighborGrid::<DVec2>::new(radius, Periodicity::NONE);
-    let pos: Vec<DVec2> = points.iter().map(|r| r.p).collect();
+    points.sort_by(|a, b| key(a).1.total_cmp(&key(b).1));
+    let radius = points.iter().map(|r| key(r).2).fold(0.0f64, f64::max);
+    let mut grid = NeighborGrid::<V>::new(radius, Periodicity::NONE);
+    let pos: Vec<V> = points.iter().map(|r| key(r).0).collect();
     grid.rebuild(&pos);
     let mut kept = vec![false; points.len()];
     for i in 0..points.len() {
-        let half = 0.5 * points[i].spacing;
+        let half = 0.5 * key(&points[i]).2;
         let mut near = false;
         grid.for_each_near(&pos, pos[i], |j, _, r2| {
             if kept[j] && r2 < half * half {

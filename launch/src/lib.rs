@@ -107,9 +107,11 @@ pub struct LaunchOptions {
     /// Run without the FTLE daemon.
     #[arg(long)]
     pub no_ftle: bool,
-    /// 2D: also record the LCS ridges of every FTLE frame as curves
-    /// (`/ftle/backward/ridges`, `/ftle/forward/ridges`: `foxglove.SceneUpdate`
-    /// line strips that Foxglove's 3D panel draws over the particles).
+    /// Also record the LCS ridges of every FTLE frame
+    /// (`/ftle/backward/ridges`, `/ftle/forward/ridges`): in 2D as curves
+    /// (`foxglove.SceneUpdate` line strips that Foxglove's 3D panel draws
+    /// over the particles), in 3D as the ridge surface's points with normals
+    /// (`foxglove.PointCloud`, fields x, y, z, nx, ny, nz, ftle).
     #[arg(long, conflicts_with = "no_ftle")]
     pub ridges: bool,
     /// FTLE⁽⁺⁾ lag in output frames (default: the scene's

@@ -31,9 +31,10 @@ pub enum Command {
         /// Also record the FTLE⁽⁻⁾ and FTLE⁽⁺⁾ streams.
         #[arg(long)]
         ftle: bool,
-        /// With --ftle: also the LCS ridges of each 2D FTLE frame on
+        /// With --ftle: also the LCS ridges of each FTLE frame on
         /// `/ftle/backward/ridges` and `/ftle/forward/ridges`
-        /// (`foxglove.SceneUpdate` line strips).
+        /// (2D: `foxglove.SceneUpdate` line strips; 3D: the ridge surface's
+        /// points with normals as a `foxglove.PointCloud`).
         #[arg(long, requires = "ftle")]
         ridges: bool,
         /// Also record the solver's body states (`/bodies`, `/bodies/poses`).

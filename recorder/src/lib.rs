@@ -106,9 +106,10 @@ pub struct RecordOptions {
     pub output: PathBuf,
     /// Also record both FTLE streams.
     pub ftle: bool,
-    /// With `ftle`: also the LCS ridges of each 2D FTLE frame
-    /// ([`ftle::ridges`], quantile 0.9) on `<FTLE topic>/ridges` as a
-    /// `foxglove.SceneUpdate` of line strips.
+    /// With `ftle`: also the LCS ridges of each FTLE frame
+    /// ([`ftle::ridges`], quantile 0.9) on `<FTLE topic>/ridges`: in 2D a
+    /// `foxglove.SceneUpdate` of line strips, in 3D the ridge surface's
+    /// points with normals as a `foxglove.PointCloud` ([`ridge_surface`]).
     pub ridges: bool,
     /// Also record the solver's body states ([`sph_wire::BODIES_TOPIC`] and
     /// [`sph_wire::BODY_POSES_TOPIC`]; with `scene`, the body shapes on
@@ -178,10 +179,51 @@ fn write_ftle_and_ridges(
     records: &[FtleRecord],
 ) -> Result<(), RecorderError> {
     sink.write_frame::<FtleRecord>(topic, h, FtleRecord::as_bytes(records))?;
+    if let Some(points) = ridge_surface(h, records) {
+        let bytes = sph_wire::RidgeSurfaceRecord::as_bytes(&points);
+        return sink.write_cloud::<sph_wire::RidgeSurfaceRecord>(
+            &format!("{topic}/ridges"),
+            h,
+            bytes,
+        );
+    }
     let Some(lines) = ridge_lines(h, records) else {
         return Ok(());
     };
     sink.write_ridges(&format!("{topic}/ridges"), ridge_entity(topic), h, &lines)
+}
+
+/// The LCS ridge surface of one 3D FTLE frame as points with normals
+/// ([`ftle::ridges::extract_surface`] with its defaults, each particle's
+/// volume Δx³: FTLE records carry none), `None` for a 2D frame or one
+/// without a valid h. The recorder writes them as a `foxglove.PointCloud`
+/// (fields x, y, z, nx, ny, nz, ftle) on `<FTLE topic>/ridges`.
+pub fn ridge_surface(
+    h: &FrameHeader,
+    records: &[FtleRecord],
+) -> Option<Vec<sph_wire::RidgeSurfaceRecord>> {
+    if h.dim != 3 || !(h.h.is_finite() && h.h > 0.0) {
+        return None;
+    }
+    let dx = if h.dx > 0.0 { h.dx } else { 0.5 * h.h };
+    let pos: Vec<glam::DVec3> = records
+        .iter()
+        .map(|r| glam::DVec3::from_array(r.pos))
+        .collect();
+    let vals: Vec<f64> = records.iter().map(|r| r.ftle).collect();
+    let vol = vec![dx * dx * dx; records.len()];
+    let params = ftle::ridges::RidgeParams::new(h.h);
+    Some(
+        ftle::ridges::extract_surface(&pos, &vals, &vol, &params)
+            .unwrap_or_default()
+            .iter()
+            .map(|q| sph_wire::RidgeSurfaceRecord {
+                pos: q.p.to_array(),
+                normal: q.normal.to_array(),
+                ftle: q.value,
+            })
+            .collect(),
+    )
 }
 
 /// The LCS ridges (x, y polylines) of one 2D FTLE frame ([`ftle::ridges`]

@@ -114,7 +114,7 @@ pub enum Command {
         #[arg(long, value_parser = parse_view)]
         view: Option<View>,
     },
-    /// LCS ridges of one frame's FTLE as curves (2D): VTK polylines, CSV, PNG.
+    /// LCS ridges of one frame's FTLE: curves in 2D (VTK polylines, CSV, PNG), surface points with normals in 3D (VTK, CSV).
     Ridges {
         /// The recording.
         file: PathBuf,
@@ -133,7 +133,7 @@ pub enum Command {
         /// VTK PolyData output (.vtp, ParaView).
         #[arg(long)]
         vtk: Option<PathBuf>,
-        /// CSV output (line,k,x,y,value).
+        /// CSV output (2D: line,k,x,y,value; 3D: x,y,z,nx,ny,nz,value).
         #[arg(long)]
         csv: Option<PathBuf>,
         /// PNG of the frame with the ridges over it.
@@ -418,15 +418,23 @@ pub fn run(cli: Cli) -> Result<(), ReplayError> {
                 width: width.clamp(200, 8000),
                 view: None,
             };
-            let (k, lines) = crate::export_ridges(&file, &o)?;
-            let points: usize = lines.iter().map(|l| l.points.len()).sum();
+            let (k, set) = crate::export_ridge_set(&file, &o)?;
+            let what = match &set {
+                crate::RidgeSet::Curves(lines) => format!(
+                    "{} ridges, {} points",
+                    lines.len(),
+                    lines.iter().map(|l| l.points.len()).sum::<usize>()
+                ),
+                crate::RidgeSet::Surface(pts) => {
+                    format!("ridge surface of {} points with normals", pts.len())
+                }
+            };
             let mut to: Vec<String> = Vec::new();
             for p in [&vtk, &csv, &png].into_iter().flatten() {
                 to.push(p.display().to_string());
             }
             eprintln!(
-                "replay: frame {k}: {} ridges, {points} points{}",
-                lines.len(),
+                "replay: frame {k}: {what}{}",
                 if to.is_empty() {
                     String::new()
                 } else {

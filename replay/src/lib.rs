@@ -41,7 +41,7 @@ pub use probe::{probe, ProbeField, ProbeSeries};
 pub use read::{Event, Frame, RecordingReadError, RecordingReader};
 pub use render::{find_frame, render_png, Field, RenderOptions};
 pub use replay::{replay_ftle, ReplayOptions, ReplaySummary, WindowSpec};
-pub use ridges::{export_ridges, RidgeOptions};
+pub use ridges::{export_ridge_set, export_ridges, RidgeOptions, RidgeSet};
 pub use study::{study_windows, StudyOptions, WindowRow};
 pub use vtk::{export_vtk, ExportSummary};
 

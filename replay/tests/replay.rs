@@ -742,6 +742,135 @@ fn ridges_are_written_as_vtk_polylines_csv_and_a_picture() {
     assert!(e.to_string().contains("ftle-backward"), "{e}");
 }
 
+/// `replay ridges` on a 3D frame writes the FTLE⁻ ridge surface as points
+/// with normals. The recording is written with the recorder's own sink: one
+/// particle frame of a 21³ lattice (Δx = 0.05, h = 2Δx) and its FTLE⁻ frame
+/// holding a Gaussian ridge on the sphere of radius 0.3 (6Δx; `ftle`'s
+/// `ridge_surfaces.rs` tests the operator itself). Asserted: a surface (not
+/// curves), the VTK file's point and vertex counts and one CSV row per
+/// point, every point within Δx of the sphere (the operator's accuracy is
+/// `ridge_surfaces.rs`'; on a sphere of only 6Δx the kernel's inward bias,
+/// about 2σ²/R = 0.36Δx, adds to the scatter: worst 0.53Δx here) with a unit
+/// normal within 5° of the radius, and `--png` refused for a 3D frame with
+/// the reason.
+#[test]
+fn ridges_of_a_3d_frame_are_written_as_surface_points_with_normals() {
+    use sph_wire::{kind, FrameHeader, FtleRecord, ParticleRecord, WireRecord};
+    let dir = tmpdir("ridges3d");
+    let path = dir.join("s3.mcap");
+    let (dx, r0) = (0.05, 0.3);
+    let recs: Vec<ParticleRecord> = (0..21 * 21 * 21)
+        .map(|i| {
+            let c = [i % 21, (i / 21) % 21, i / 441].map(|k| k as f64 * dx - 0.5);
+            ParticleRecord {
+                pos: c,
+                ref_pos: c,
+                volume: dx * dx * dx,
+                rho: 1000.0,
+                id: i as u64,
+                ..Default::default()
+            }
+        })
+        .collect();
+    let ftle: Vec<FtleRecord> = recs
+        .iter()
+        .map(|r| {
+            let d = glam::DVec3::from_array(r.pos).length() - r0;
+            FtleRecord {
+                pos: r.pos,
+                ftle: (-(d / 0.1).powi(2)).exp(),
+                id: r.id,
+                ..Default::default()
+            }
+        })
+        .collect();
+    let mut sink =
+        recorder::McapSink::create(&path, &recorder::WriterOptions::default()).expect("sink");
+    // As launch writes it: the run had FTLE, so a frame waits for its FTLE⁻.
+    let meta = std::collections::BTreeMap::from([("ftle".to_string(), "true".to_string())]);
+    sink.write_metadata("run", meta).expect("metadata");
+    let h = FrameHeader {
+        index: 0,
+        time: 1.0,
+        h: 2.0 * dx,
+        dx,
+        count: recs.len() as u64,
+        dim: 3,
+        kind: kind::PARTICLES,
+        ..Default::default()
+    };
+    sink.write_frame::<ParticleRecord>(
+        recorder::TOPIC_PARTICLES,
+        &h,
+        ParticleRecord::as_bytes(&recs),
+    )
+    .expect("frame");
+    let hb = FrameHeader {
+        kind: kind::FTLE_BACKWARD,
+        horizon: 1.0,
+        ..h
+    };
+    sink.write_frame::<FtleRecord>(
+        recorder::TOPIC_FTLE_BACKWARD,
+        &hb,
+        FtleRecord::as_bytes(&ftle),
+    )
+    .expect("ftle frame");
+    sink.finish().expect("finish");
+    let o = sph_replay::RidgeOptions {
+        frame: None,
+        field: sph_replay::Field::FtleBackward,
+        quantile: 0.9,
+        min_points: 5,
+        vtk: Some(dir.join("s.vtp")),
+        csv: Some(dir.join("s.csv")),
+        png: None,
+        width: 500,
+        view: None,
+    };
+    let (k, set) = sph_replay::export_ridge_set(&path, &o).expect("ridges");
+    let sph_replay::RidgeSet::Surface(pts) = set else {
+        panic!("a 3D frame gave curves");
+    };
+    let n = pts.len();
+    println!("frame {k}: {n} surface points");
+    assert!(n > 100, "{n} points");
+    let vtp = std::fs::read_to_string(dir.join("s.vtp")).expect("vtp");
+    assert!(
+        vtp.contains(&format!("NumberOfPoints=\"{n}\" NumberOfVerts=\"{n}\"")),
+        "{vtp}"
+    );
+    assert!(vtp.contains("Name=\"Normals\""));
+    let rows = std::fs::read_to_string(dir.join("s.csv")).expect("csv");
+    assert_eq!(rows.lines().count(), n + 1);
+    for q in &pts {
+        assert!(
+            (q.p.length() - r0).abs() <= dx,
+            "point {:?} off the sphere",
+            q.p
+        );
+        assert!((q.normal.length() - 1.0).abs() < 1e-12);
+        let cos = q.normal.dot(q.p.normalize()).abs();
+        assert!(
+            cos >= 5f64.to_radians().cos(),
+            "normal {:?} at {:?}",
+            q.normal,
+            q.p
+        );
+    }
+    let e = sph_replay::export_ridge_set(
+        &path,
+        &sph_replay::RidgeOptions {
+            png: Some(dir.join("s.png")),
+            ..o.clone()
+        },
+    )
+    .expect_err("a 3D ridge surface is not drawn");
+    assert!(e.to_string().contains("3D"), "{e}");
+    assert!(!dir.join("s.png").exists());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 /// Vorticity and Q of a recorded Taylor–Green frame against the exact field:
 /// u = −U cos kx sin ky, v = U sin kx cos ky, decaying as e^{−8π² t/Re}, so
 /// ω = 2Uk cos kx cos ky and Q = (Uk)² (cos²kx cos²ky − sin²kx sin²ky), times

@@ -115,3 +115,77 @@ fn launch_ridges_records_the_ridges_of_every_ftle_frame() {
     assert!(topic(&plain, "/ftle/backward/ridges").0.is_empty());
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// 3D: `launch --ridges` on a kinematic ABC flow (A = 1, B = √(2/3),
+/// C = √(1/3), 16³ tracers in [0, 2π]³, to t = 3 s, a frame every 0.5 s)
+/// records, beside every FTLE frame, its ridge surface as a
+/// `foxglove.PointCloud` of points with normals on `<FTLE topic>/ridges`,
+/// and they are the points `ftle::ridges::extract_surface` gives for that
+/// recorded frame (volume Δx³, h = 2Δx), bit for bit; some frame has points.
+#[test]
+fn launch_ridges_records_the_ridge_surface_of_every_3d_ftle_frame() {
+    let dir = fresh_dir("ridges3d");
+    let dx = 2.0 * std::f64::consts::PI / 16.0;
+    let scene = format!(
+        "name = \"abc-3d\"\nkind = \"kinematic\"\ndim = 3\n\n[domain]\nmin = [0.0, 0.0, 0.0]\nmax = [{l}, {l}, {l}]\n\n[resolution]\ndx = {dx}\nh_over_dx = 2.0\n\n[time]\nend = 3.0\noutput_interval = 0.5\ndt = 0.01\n\n[flow]\ntype = \"abc\"\na = 1.0\nb = 0.816496580927726\nc = 0.5773502691896257\n\n[[fluid-block]]\nmin = [0.0, 0.0, 0.0]\nmax = [{l}, {l}, {l}]\n\n[ftle]\nforward_horizon = 1.0\n",
+        l = 2.0 * std::f64::consts::PI
+    );
+    let scene_path = dir.join("abc.toml");
+    std::fs::write(&scene_path, scene).expect("scene");
+    let out = dir.join("abc.mcap");
+    let args = [
+        scene_path.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "--ridges",
+    ];
+    let mut l = Launched::start(&pipeline_bins().join("launch"), &args, &dir, &[], false);
+    let st = l.wait(std::time::Duration::from_secs(240));
+    assert!(st.success(), "launch failed: {st:?}\n{}", l.err());
+    let buf = std::fs::read(&out).expect("recording");
+    let mut points = 0;
+    for ftle_topic in ["/ftle/backward", "/ftle/forward"] {
+        let (frames, _) = topic(&buf, ftle_topic);
+        let (ridges, schema) = topic(&buf, &format!("{ftle_topic}/ridges"));
+        assert!(frames.len() >= 4, "{ftle_topic}: {} frames", frames.len());
+        assert_eq!(schema.as_deref(), Some("foxglove.PointCloud"));
+        assert_eq!(
+            ridges.keys().collect::<Vec<_>>(),
+            frames.keys().collect::<Vec<_>>(),
+            "{ftle_topic}: one ridge message per FTLE frame, at its time"
+        );
+        for (t, msg) in &ridges {
+            let (stride, data) = recorder::foxglove::parse_point_cloud(msg).expect("a PointCloud");
+            assert_eq!(
+                stride as usize,
+                std::mem::size_of::<sph_wire::RidgeSurfaceRecord>()
+            );
+            let got = sph_wire::RidgeSurfaceRecord::from_bytes(data).expect("records");
+            let (_, fdata) =
+                recorder::foxglove::parse_point_cloud(&frames[t]).expect("a PointCloud");
+            let recs = FtleRecord::from_bytes(fdata).expect("records");
+            let pos: Vec<glam::DVec3> = recs
+                .iter()
+                .map(|r| glam::DVec3::from_array(r.pos))
+                .collect();
+            let vals: Vec<f64> = recs.iter().map(|r| r.ftle).collect();
+            let want = ftle::ridges::extract_surface(
+                &pos,
+                &vals,
+                &vec![dx * dx * dx; recs.len()],
+                &ftle::ridges::RidgeParams::new(2.0 * dx),
+            )
+            .expect("ridge surface");
+            assert_eq!(got.len(), want.len(), "{ftle_topic} at t = {t} ns");
+            for (g, w) in got.iter().zip(&want) {
+                assert_eq!(g.pos, w.p.to_array());
+                assert_eq!(g.normal, w.normal.to_array());
+                assert_eq!(g.ftle.to_bits(), w.value.to_bits());
+            }
+            points += got.len();
+        }
+    }
+    println!("{points} ridge-surface points over both directions");
+    assert!(points > 0, "no ridge surface in any frame");
+    let _ = std::fs::remove_dir_all(&dir);
+}

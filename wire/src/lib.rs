@@ -34,8 +34,8 @@ pub use counts::{CountsPublisher, CountsRecord, COUNTS_METADATA};
 pub use frame::{particles_from_ftle, Frame, FullFrame};
 pub use probes::{ProbePublisher, ProbeRecord, PROBES_TOPIC_PREFIX};
 pub use records::{
-    ftle_flags, kind, FieldType, FrameHeader, FtleRecord, PackedField, ParticleRecord, WireRecord,
-    HEADER_ABORTED, HEADER_END,
+    ftle_flags, kind, FieldType, FrameHeader, FtleRecord, PackedField, ParticleRecord,
+    RidgeSurfaceRecord, WireRecord, HEADER_ABORTED, HEADER_END,
 };
 pub use series::SeriesPublisher;
 pub use transport::{

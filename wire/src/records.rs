@@ -123,6 +123,23 @@ pub struct FtleRecord {
     pub reserved: u32,
 }
 
+/// One point of a 3D FTLE ridge surface (`ftle::ridges::extract_surface`)
+/// as the recorder writes it on `<FTLE topic>/ridges`: the crest point, the
+/// surface's unit normal and the FTLE value there. 56 bytes. Not sent over
+/// iceoryx2 (the recorder derives it), but laid out like the records that
+/// are, so the same `foxglove.PointCloud` description serves.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("sph_lcs::RidgeSurfaceRecord/1")]
+#[repr(C)]
+pub struct RidgeSurfaceRecord {
+    /// The point on the crest (m).
+    pub pos: [f64; 3],
+    /// The unit normal of the ridge surface (sign arbitrary).
+    pub normal: [f64; 3],
+    /// FTLE value (1/s) of the particle the point came from.
+    pub ftle: f64,
+}
+
 /// The numeric type of a packed field, as `foxglove.PackedElementField.NumericType`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 #[repr(u32)]
@@ -214,6 +231,31 @@ impl WireRecord for FtleRecord {
     ];
 }
 
+impl WireRecord for RidgeSurfaceRecord {
+    const STRIDE: usize = size_of::<RidgeSurfaceRecord>();
+    const FIELDS: &'static [PackedField] = &[
+        f("x", offset_of!(RidgeSurfaceRecord, pos), FieldType::F64),
+        f("y", offset_of!(RidgeSurfaceRecord, pos) + 8, FieldType::F64),
+        f(
+            "z",
+            offset_of!(RidgeSurfaceRecord, pos) + 16,
+            FieldType::F64,
+        ),
+        f("nx", offset_of!(RidgeSurfaceRecord, normal), FieldType::F64),
+        f(
+            "ny",
+            offset_of!(RidgeSurfaceRecord, normal) + 8,
+            FieldType::F64,
+        ),
+        f(
+            "nz",
+            offset_of!(RidgeSurfaceRecord, normal) + 16,
+            FieldType::F64,
+        ),
+        f("ftle", offset_of!(RidgeSurfaceRecord, ftle), FieldType::F64),
+    ];
+}
+
 impl ParticleRecord {
     /// Particle `i` of a frame view (vectors padded to three components).
     #[inline]
@@ -239,6 +281,13 @@ impl ParticleRecord {
 }
 
 impl FtleRecord {
+    /// Decode a record slice from raw bytes; `None` on a length mismatch.
+    pub fn from_bytes(bytes: &[u8]) -> Option<Vec<Self>> {
+        decode(bytes)
+    }
+}
+
+impl RidgeSurfaceRecord {
     /// Decode a record slice from raw bytes; `None` on a length mismatch.
     pub fn from_bytes(bytes: &[u8]) -> Option<Vec<Self>> {
         decode(bytes)
