@@ -79,6 +79,11 @@ pub struct RunArgs {
 pub enum Command {
     /// Benchmark particle-steps per second on the standard cases.
     Bench(crate::bench::BenchArgs),
+    /// Measure, from a run's own frames, the halo a distributed solver would
+    /// exchange (slabs and space-filling-curve chunks over 2–64 ranks), the
+    /// particles that change rank, and the communication-to-computation
+    /// ratio per step over a 10 and a 100 Gb/s link (docs/scale-out.md).
+    Halo(crate::decompose::HaloArgs),
 }
 
 /// Entry point of the `solver` binary.
@@ -88,8 +93,13 @@ pub fn main_with(cli: Cli) -> anyhow::Result<()> {
             .num_threads(t)
             .build_global()?;
     }
-    if let Some(Command::Bench(b)) = &cli.command {
-        return crate::bench::run(b);
+    match &cli.command {
+        Some(Command::Bench(b)) => return crate::bench::run(b),
+        Some(Command::Halo(a)) => {
+            print!("{}", crate::decompose::report(a)?);
+            return Ok(());
+        }
+        None => {}
     }
     let Some(path) = cli.scene.as_deref() else {
         anyhow::bail!("no scene file given; try `solver scene/scenes/dam_break_2d.toml`");

@@ -17,6 +17,7 @@ pub mod bodies;
 pub mod cli;
 pub mod coupled;
 pub mod coupled3;
+pub mod decompose;
 pub mod driver;
 pub mod dual;
 pub mod fields;
