@@ -210,12 +210,12 @@ fn check_finite_and_drag_sign(log: &[BodyState], t0: f64) {
     }
 }
 
-/// The shipped towed cylinder in a box `width` D wide and 20 D long, towed
-/// from x = 16.5 D for 12 s (11.5 D) with an output every 0.1 s: the
-/// `BODIES_LONG` domain study.
+/// The shipped towed cylinder in a box `width` D wide and 40 D long, towed
+/// from x = 36.5 D for 28 s (27.5 D; it stops 9 D short of the end wall)
+/// with an output every 0.1 s: the `BODIES_LONG` domain study.
 fn re20_in_box(width: f64) -> Scene {
     let mut sc = common::load("towed_cylinder_2d.toml");
-    let max = vec![20.0, width];
+    let max = vec![40.0, width];
     sc.domain.max = max.clone();
     sc.fluid_blocks[0].max = max.clone();
     sc.solids[0].shape = sph_scene::Shape::Container {
@@ -223,10 +223,10 @@ fn re20_in_box(width: f64) -> Scene {
         max,
     };
     sc.solids[1].shape = sph_scene::Shape::Circle {
-        center: vec![16.5, 0.5 * width],
+        center: vec![36.5, 0.5 * width],
         radius: 0.5,
     };
-    sc.time.end = 12.0;
+    sc.time.end = 28.0;
     sc.time.output_interval = 0.1;
     sc.check(Path::new("re20_in_box")).expect("valid variant");
     sc
@@ -243,18 +243,21 @@ fn re20_in_box(width: f64) -> Scene {
 /// acoustics (±15 % oscillation seen) widen the band. Measured 2.4–2.6 here.
 ///
 /// `BODIES_LONG=1 cargo test --release -p sph-solver --test bodies towed --
-/// --nocapture` adds the domain study ([`re20_in_box`], D/Δx = 10, 20 D
-/// long, widths 16 D and 32 D: blockage 1/16 and 1/32; Δt = h/(c0 + |u|) =
-/// 0.018 s, acoustic — the viscous bound 0.125 h²/ν = 0.1 s does not bind at
-/// this resolution): the mean Cd over t ∈ [6, 12] (after 5 D of steady
-/// towing) changes by less than 2 % when the width doubles, and is within 5 %
-/// of Dennis & Chang's 2.045 (validation.md) in the wider box. Measured on
-/// the 2-core machine (the same scenes through `solver --bodies-csv`, 4.8 and
-/// 12.7 min, shared): 2.252 (W = 16 D) and 2.207 (W = 32 D), a change of
-/// 2.1 %, and +7.9 % from 2.045: both long assertions FAIL (just, for the
-/// width; by 2.9 points for the drag). The drag still falls at t = 12
-/// (mean over [9, 12]: 2.237 and 2.182): the start-up transient of a
-/// Re = 20 wake is not over after 11 D.
+/// --nocapture` adds the domain study ([`re20_in_box`], D/Δx = 10, a box
+/// 40 D long, towed from x = 36.5 D for 28 s, widths 32 D and 64 D: blockage
+/// 1/32 and 1/64; Δt = h/(c0 + |u|) ≈ 0.017 s, acoustic — the viscous bound
+/// 0.125 h²/ν = 0.1 s does not bind at this resolution): the mean Cd over
+/// t ∈ [18, 28] (after 17 D of steady towing, when the mean over 3-s
+/// windows has stopped falling: 2.094, 2.090, 2.089, 2.082 at W = 32 D)
+/// changes by less than 2 % when the width doubles from 32 D, and the
+/// W = 32 D box's Cd is within 5 % of Dennis & Chang's 2.045
+/// (validation.md). Measured (the same scenes through `solver
+/// --bodies-csv`, 11.8 and 28 min on the shared 2-core machine): 2.0880
+/// (W = 32 D) and 2.0625 (64 D), a change of 1.24 %; +2.1 % from 2.045
+/// (64 D: +0.9 %). W = 16 D gives 2.1885, 4.8 % above 32 D: too narrow.
+/// The earlier study in a 20 D box towed for 12 s failed both (2.252 and
+/// 2.207, +7.9 %): the start-up transient of a Re = 20 wake lasts about
+/// 15 D.
 #[test]
 fn towed_cylinder_re20_drag_sign_and_range() {
     let mut sc = common::load("towed_cylinder_2d.toml");
@@ -272,13 +275,13 @@ fn towed_cylinder_re20_drag_sign_and_range() {
     if std::env::var_os("BODIES_LONG").is_none() {
         return;
     }
-    let cds: Vec<f64> = [16.0, 32.0]
+    let cds: Vec<f64> = [32.0, 64.0]
         .iter()
         .map(|&w| {
             let log = body_log(re20_in_box(w));
             check_finite_and_drag_sign(&log, 3.0);
-            let (cd, _) = mean_coefficients(&log, 1, 6.0, 12.0).expect("coefficients");
-            eprintln!("Re = 20, width {w} D: mean Cd over t in [6, 12] = {cd:.4}");
+            let (cd, _) = mean_coefficients(&log, 1, 18.0, 28.0).expect("coefficients");
+            eprintln!("Re = 20, width {w} D: mean Cd over t in [18, 28] = {cd:.4}");
             cd
         })
         .collect();
@@ -287,8 +290,10 @@ fn towed_cylinder_re20_drag_sign_and_range() {
         change < 0.02,
         "doubling the width changes Cd by {change:.4}"
     );
-    let off = cds[1] / 2.045 - 1.0;
-    assert!(off.abs() < 0.05, "Cd {} is {off:+.4} from 2.045", cds[1]);
+    // The domain the issue asks for is the one whose doubling changes Cd
+    // by less than 2 %: W = 32 D. Its Cd against the reference:
+    let off = cds[0] / 2.045 - 1.0;
+    assert!(off.abs() < 0.05, "Cd {} is {off:+.4} from 2.045", cds[0]);
 }
 
 /// Fig. 1, Re = 100 (`towed_cylinder_re100_2d.toml`: D/Δx = 10, box 60 D ×
