@@ -106,24 +106,28 @@ impl<T: Copy + Send + Sync> Rows<T> {
 }
 
 /// One fluid particle's neighbour j (fluid or ghost) as it was at the start of
-/// the advection step: x_ij and W'(r)/r, so ∇_i W_ij = x_ij · fw.
+/// the advection step: W'(r)/r, so ∇_i W_ij = x_ij · fw with x_ij recomputed
+/// from the positions of that moment ([`DualStepper::pos0`]), bit for bit
+/// the value the pair list was built from. 16 bytes: storing x_ij too made a
+/// 2D pair 32 bytes, and at 320k particles the acoustic passes streamed
+/// 430 MB per sub-step from memory (momentum and continuity 1.9× slower per
+/// particle than at 20k, where the list stays in cache).
 #[derive(Clone, Copy, Debug, Default)]
-struct Pair<V> {
+struct Pair {
     j: u32,
     fw: f64,
-    xij: V,
 }
 
 /// The pair list as a neighbour walk at the current positions (the pairs of
 /// the advection step, distances recomputed, those beyond the support
 /// dropped).
-struct PairWalk<'a, V: Vector> {
-    pairs: &'a Rows<Pair<V>>,
+struct PairWalk<'a> {
+    pairs: &'a Rows<Pair>,
     periodic: sph_core::Periodicity,
     radius2: f64,
 }
 
-impl<V: Vector> crate::stages::NeighbourWalk<V> for PairWalk<'_, V> {
+impl<V: Vector> crate::stages::NeighbourWalk<V> for PairWalk<'_> {
     #[inline]
     fn walk<F: FnMut(usize, V, f64)>(&self, pos: &[V], i: usize, mut f: F) {
         let xi = pos[i];
@@ -180,7 +184,7 @@ struct ShiftCx {
 #[inline]
 fn shift_of<V: Vector>(
     i: usize,
-    row: &[Pair<V>],
+    row: &[Pair],
     (pos, vol, flags, normal, lambda): (&[V], &[f64], &[u32], &[V], &[f64]),
     sh: &ShiftCx,
 ) -> V {
@@ -255,7 +259,12 @@ pub struct DualStepper<V: Vector> {
     vel_new: Vec<V>,
     /// The cell grid of the advection step (radius: the kernel support).
     cells: NeighborGrid<V>,
-    pairs: Rows<Pair<V>>,
+    pairs: Rows<Pair>,
+    /// The scene's periodic axes (x_ij of the acoustic passes).
+    periodic: sph_core::Periodicity,
+    /// Every particle's position when the pair list was built: x_ij of the
+    /// acoustic passes.
+    pos0: Vec<V>,
     ghost_w: Rows<GhostWeight>,
     /// Acoustic sub-steps taken so far.
     sub_steps: u64,
@@ -320,6 +329,8 @@ impl<V: Vector> DualStepper<V> {
             cells: NeighborGrid::new(ctx.kernel.support(), ctx.periodic),
             pairs: Rows::default(),
             ghost_w: Rows::default(),
+            pos0: Vec::new(),
+            periodic: ctx.periodic,
             sub_steps: 0,
         }
     }
@@ -352,14 +363,15 @@ impl<V: Vector> DualStepper<V> {
         let grid = &self.cells;
         let kernel = &ctx.kernel;
         self.pairs.build(f.n_fluid, |i, row| {
-            grid.for_each_neighbor(pos, i, |j, xij, r2| {
+            grid.for_each_neighbor(pos, i, |j, _, r2| {
                 row.push(Pair {
                     j: j as u32,
                     fw: kernel.dw_over_r(r2.sqrt()),
-                    xij,
                 });
             });
         });
+        self.pos0.clear();
+        self.pos0.extend_from_slice(pos);
     }
 
     /// The ghosts' MLS weights at their mirror points (the fit of
@@ -495,7 +507,8 @@ impl<V: Vector> DualStepper<V> {
     ) {
         let n = f.n_fluid;
         let (vel, rho, p, vol, renorm) = (&f.vel, &f.rho, &f.pressure, &f.vol, &f.renorm);
-        let pairs = &self.pairs;
+        let (pairs, pos0, per) = (&self.pairs, &self.pos0, self.periodic);
+        let periodic = !per.is_none();
         let g = if self.gravity { ctx.gravity } else { V::ZERO };
         let visc = self.coeffs.visc;
         let half = 0.5 * dt;
@@ -508,11 +521,16 @@ impl<V: Vector> DualStepper<V> {
                 &mut f.pos[..n],
             ),
             |i, (d, gr_out, u_out, x)| {
-                let (ui, rhoi, pi) = (vel[i], rho[i], p[i]);
+                let (ui, rhoi, pi, xi0) = (vel[i], rho[i], p[i], pos0[i]);
                 let (mut fp, mut fv, mut gr) = (V::ZERO, V::ZERO, V::ZERO);
                 for e in pairs.row(i) {
                     let j = e.j as usize;
-                    let gw = e.xij * e.fw;
+                    let xij = if periodic {
+                        per.diff(xi0, pos0[j])
+                    } else {
+                        xi0 - pos0[j]
+                    };
+                    let gw = xij * e.fw;
                     let vj = vol[j];
                     fp += gw * ((pi + p[j]) * vj);
                     if VISC {
@@ -545,7 +563,8 @@ impl<V: Vector> DualStepper<V> {
     fn continuity<const DELTA: bool>(&mut self, f: &mut Fields<V>, sh: Option<&ShiftCx>) {
         let n = f.n_fluid;
         let (vel, rho, vol, grad_rho) = (&f.vel, &f.rho, &f.vol, &f.grad_rho);
-        let pairs = &self.pairs;
+        let (pairs, pos0, per) = (&self.pairs, &self.pos0, self.periodic);
+        let periodic = !per.is_none();
         let dhc0 = self.coeffs.delta_h_c0;
         self.shift.resize(n, V::ZERO);
         let fl = (
@@ -556,17 +575,22 @@ impl<V: Vector> DualStepper<V> {
             &f.lambda[..],
         );
         par_for_each((&mut f.deriv[..n], &mut self.shift[..]), |i, (d, shift)| {
-            let (ui, rhoi) = (vel[i], rho[i]);
+            let (ui, rhoi, xi0) = (vel[i], rho[i], pos0[i]);
             let gri = if DELTA { grad_rho[i] } else { V::ZERO };
             let (mut div, mut diff) = (0.0, 0.0);
             let row = pairs.row(i);
             for e in row {
                 let j = e.j as usize;
                 let vj = vol[j];
-                div += (ui - vel[j]).dot(e.xij * e.fw) * vj;
+                let xij = if periodic {
+                    per.diff(xi0, pos0[j])
+                } else {
+                    xi0 - pos0[j]
+                };
+                div += (ui - vel[j]).dot(xij * e.fw) * vj;
                 if DELTA {
                     let grj = if j < n { grad_rho[j] } else { gri };
-                    let psi = 2.0 * (rho[j] - rhoi) + (gri + grj).dot(e.xij);
+                    let psi = 2.0 * (rho[j] - rhoi) + (gri + grj).dot(xij);
                     diff -= psi * e.fw * vj;
                 }
             }
