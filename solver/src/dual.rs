@@ -108,11 +108,14 @@ impl<T: Copy + Send + Sync> Rows<T> {
 /// One fluid particle's neighbour j (fluid or ghost) as it was at the start of
 /// the advection step: W'(r)/r, so ∇_i W_ij = x_ij · fw with x_ij recomputed
 /// from the positions of that moment ([`DualStepper::pos0`]), bit for bit
-/// the value the pair list was built from. 16 bytes: storing x_ij too made a
-/// 2D pair 32 bytes, and at 320k particles the acoustic passes streamed
-/// 430 MB per sub-step from memory (momentum and continuity 1.9× slower per
-/// particle than at 20k, where the list stays in cache).
+/// the value the pair list was built from. 12 bytes (packed to 4-byte
+/// alignment; fields are read by value): storing x_ij too made a 2D pair 32
+/// bytes, and at 320k particles the acoustic passes streamed 430 MB per
+/// sub-step from memory (momentum and continuity 1.9× slower per particle
+/// than at 20k, where the list stays in cache). 32 → 16 → 12 bytes took the
+/// 2D log-log slope of cost against N from 1.15 to 1.10 to 1.03.
 #[derive(Clone, Copy, Debug, Default)]
+#[repr(C, packed(4))]
 struct Pair {
     j: u32,
     fw: f64,
