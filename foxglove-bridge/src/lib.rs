@@ -93,10 +93,11 @@ pub struct BridgeOptions {
     /// `/probes/<name>` (without it the probe stream is not forwarded).
     #[arg(long)]
     pub scene: Option<PathBuf>,
-    /// Also the LCS ridges of each 2D FTLE frame sent, on
-    /// `/ftle/backward/ridges` and `/ftle/forward/ridges` as
-    /// `foxglove.SceneUpdate` (the recorder's `--ridges` topics), computed
-    /// only while a client listens to them.
+    /// Also the LCS ridges of each FTLE frame sent, on
+    /// `/ftle/backward/ridges` and `/ftle/forward/ridges` (the recorder's
+    /// `--ridges` topics), computed only while a client listens to them: as
+    /// `foxglove.SceneUpdate` line strips, or, when `--scene` is 3D, as the
+    /// ridge surface's points with normals (`foxglove.PointCloud`).
     #[arg(long)]
     pub ridges: bool,
 }
@@ -297,6 +298,17 @@ impl ProbesTopic {
 /// frame has none to draw (3D).
 type LinesOf<R> = fn(&FrameHeader, &[R]) -> Option<Vec<Vec<[f64; 2]>>>;
 
+/// A 3D frame's ridge surface from its records, `None` for a 2D frame.
+type SurfaceOf<R> = fn(&FrameHeader, &[R]) -> Option<Vec<sph_wire::RidgeSurfaceRecord>>;
+
+/// What a stream's second channel carries.
+enum Ridges<R> {
+    /// Line strips (2D) as one SceneUpdate: entity id, how.
+    Lines(&'static str, LinesOf<R>),
+    /// Surface points with normals (3D) as a PointCloud.
+    Surface(SurfaceOf<R>),
+}
+
 /// One stream: subscriber, channel, message buffer; optionally a second
 /// channel of lines derived from each frame sent (entity id, channel, how).
 struct Topic<R: WireRecord> {
@@ -304,7 +316,7 @@ struct Topic<R: WireRecord> {
     channel: Arc<RawChannel>,
     buf: Vec<u8>,
     sent: u64,
-    lines: Option<(&'static str, Arc<RawChannel>, LinesOf<R>)>,
+    lines: Option<(Arc<RawChannel>, Ridges<R>)>,
 }
 
 impl<R: WireRecord> Topic<R> {
@@ -336,7 +348,19 @@ impl<R: WireRecord> Topic<R> {
             "foxglove.SceneUpdate",
             recorder::foxglove::SCENE_UPDATE_JSON_SCHEMA,
         )?;
-        self.lines = Some((recorder::ridge_entity(topic), ch, how));
+        self.lines = Some((ch, Ridges::Lines(recorder::ridge_entity(topic), how)));
+        Ok(self)
+    }
+
+    /// Also publish `how(frame)` on `<topic>/ridges` as a PointCloud (3D).
+    fn with_surface(
+        mut self,
+        context: &Arc<Context>,
+        topic: &str,
+        how: SurfaceOf<R>,
+    ) -> Result<Self, BridgeError> {
+        let ch = channel(context, &format!("{topic}/ridges"))?;
+        self.lines = Some((ch, Ridges::Surface(how)));
         Ok(self)
     }
 
@@ -355,15 +379,28 @@ impl<R: WireRecord> Topic<R> {
                 Received::Idle | Received::PublisherLost => break,
             }
         }
-        let lines_wanted = self.lines.as_ref().is_some_and(|l| l.1.has_sinks());
+        let lines_wanted = self.lines.as_ref().is_some_and(|l| l.0.has_sinks());
         if let Some(s) = newest.filter(|_| self.channel.has_sinks() || lines_wanted) {
             let h = *s.user_header();
             let t = (h.time.max(0.0) * 1e9).round() as u64;
-            if let Some((id, ch, how)) = self.lines.as_ref().filter(|_| lines_wanted) {
-                if let Some(l) = how(&h, s.payload()) {
-                    let json = recorder::foxglove::ridges_scene_update_json(h.time, id, &l);
-                    ch.log_with_meta(json.as_bytes(), PartialMetadata { log_time: Some(t) });
+            match self.lines.as_ref().filter(|_| lines_wanted) {
+                Some((ch, Ridges::Lines(id, how))) => {
+                    if let Some(l) = how(&h, s.payload()) {
+                        let json = recorder::foxglove::ridges_scene_update_json(h.time, id, &l);
+                        ch.log_with_meta(json.as_bytes(), PartialMetadata { log_time: Some(t) });
+                    }
                 }
+                Some((ch, Ridges::Surface(how))) => {
+                    if let Some(pts) = how(&h, s.payload()) {
+                        use sph_wire::RidgeSurfaceRecord as Rs;
+                        let bytes = Rs::as_bytes(&pts);
+                        let mut msg =
+                            point_cloud_prefix(h.time, Rs::STRIDE, Rs::FIELDS, bytes.len());
+                        msg.extend_from_slice(bytes);
+                        ch.log_with_meta(&msg, PartialMetadata { log_time: Some(t) });
+                    }
+                }
+                None => {}
             }
             if !self.channel.has_sinks() {
                 return Ok(got);
@@ -407,14 +444,26 @@ pub fn run(opts: &BridgeOptions) -> Result<(), BridgeError> {
         Topic::<FtleRecord>::new(&node, &context, Stream::FtleBackward, TOPIC_FTLE_BACKWARD)?;
     let mut fwd =
         Topic::<FtleRecord>::new(&node, &context, Stream::FtleForward, TOPIC_FTLE_FORWARD)?;
+    let scene = opts
+        .scene
+        .as_deref()
+        .map(sph_scene::Scene::load)
+        .transpose()?;
     if opts.ridges {
-        back = back.with_lines(&context, TOPIC_FTLE_BACKWARD, recorder::ridge_lines)?;
-        fwd = fwd.with_lines(&context, TOPIC_FTLE_FORWARD, recorder::ridge_lines)?;
+        // The channels exist before the server starts (see above), so the
+        // dimension comes from the scene: without one, 2D line strips.
+        if scene.as_ref().is_some_and(|s| s.dim == 3) {
+            back = back.with_surface(&context, TOPIC_FTLE_BACKWARD, recorder::ridge_surface)?;
+            fwd = fwd.with_surface(&context, TOPIC_FTLE_FORWARD, recorder::ridge_surface)?;
+        } else {
+            back = back.with_lines(&context, TOPIC_FTLE_BACKWARD, recorder::ridge_lines)?;
+            fwd = fwd.with_lines(&context, TOPIC_FTLE_FORWARD, recorder::ridge_lines)?;
+        }
     }
-    let layouts = match &opts.scene {
-        Some(p) => sph_scene::Scene::load(p)?.probe_layouts(),
-        None => Vec::new(),
-    };
+    let layouts = scene
+        .as_ref()
+        .map(|s| s.probe_layouts())
+        .unwrap_or_default();
     // The body shapes of the scene (it loaded above, so it reads).
     let shapes = opts
         .scene

@@ -510,3 +510,89 @@ fn a_subscribed_client_gets_the_ridges_of_a_live_ftle_frame() {
     publisher.join().unwrap();
     stop_bridge(bridge);
 }
+
+/// `--ridges` with a 3D `--scene`: `/ftle/backward/ridges` is advertised as
+/// a `foxglove.PointCloud` of the ridge surface's points with normals
+/// (x, y, z, nx, ny, nz, ftle: `sph_wire::RidgeSurfaceRecord`), the
+/// recorder's 3D layout. The frames are a Gaussian ridge on the sphere of
+/// radius 0.3 on a 21³ lattice (Δx = 0.05, h = 2Δx): every point lies
+/// within Δx of the sphere (the operator's accuracy is `ftle`'s
+/// `ridge_surfaces.rs`) with a unit normal, and there are more than 100.
+#[test]
+fn a_subscribed_client_gets_the_ridge_surface_of_a_live_3d_ftle_frame() {
+    let prefix = format!("fgsurf_{}_", std::process::id());
+    let dir = std::env::temp_dir().join(format!("fgsurf-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let scene = dir.join("abc.toml");
+    std::fs::write(
+        &scene,
+        "name = \"abc\"\nkind = \"kinematic\"\ndim = 3\n\n[domain]\nmin = [0.0, 0.0, 0.0]\nmax = [1.0, 1.0, 1.0]\n\n[resolution]\ndx = 0.05\nh_over_dx = 2.0\n\n[time]\nend = 1.0\noutput_interval = 0.1\ndt = 0.01\n\n[flow]\ntype = \"abc\"\na = 1.0\nb = 1.0\nc = 1.0\n\n[[fluid-block]]\nmin = [0.0, 0.0, 0.0]\nmax = [1.0, 1.0, 1.0]\n",
+    )
+    .unwrap();
+    let stop = Arc::new(AtomicBool::new(false));
+    let (p, st) = (prefix.clone(), stop.clone());
+    let (n, dx, r0) = (21usize, 0.05, 0.3);
+    let publisher = std::thread::spawn(move || {
+        let node = WireNode::create(&p, "publisher").unwrap();
+        let mut pb = StreamPublisher::<FtleRecord>::create(
+            &node,
+            Stream::FtleBackward,
+            0,
+            n * n * n,
+            Duration::from_secs(5),
+        )
+        .unwrap();
+        let recs: Vec<FtleRecord> = (0..n * n * n)
+            .map(|k| {
+                let c = [k % n, (k / n) % n, k / (n * n)].map(|i| i as f64 * dx - 0.5);
+                let d = (c[0] * c[0] + c[1] * c[1] + c[2] * c[2]).sqrt() - r0;
+                FtleRecord {
+                    pos: c,
+                    ftle: (-(d / 0.1).powi(2)).exp(),
+                    id: k as u64,
+                    ..Default::default()
+                }
+            })
+            .collect();
+        let t = Instant::now();
+        let mut k = 0;
+        while !st.load(Ordering::SeqCst) && t.elapsed() < Duration::from_secs(60) {
+            let h = FrameHeader {
+                index: k,
+                time: k as f64 * 0.5,
+                dim: 3,
+                h: 2.0 * dx,
+                dx,
+                ..Default::default()
+            };
+            pb.send_with(h, recs.len(), |i| recs[i]).unwrap();
+            k += 1;
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        pb.send_end(FrameHeader::default()).unwrap();
+    });
+    let scene_arg = scene.to_str().unwrap().to_string();
+    let (bridge, channel, _, msg) = bridge_and_first_message(
+        &prefix,
+        "/ftle/backward/ridges",
+        &["--ridges", "--scene", &scene_arg],
+    );
+    stop.store(true, Ordering::SeqCst);
+    assert_eq!(channel["schemaName"], "foxglove.PointCloud");
+    let (stride, data) = parse_point_cloud(&msg).expect("a PointCloud");
+    assert_eq!(
+        stride as usize,
+        std::mem::size_of::<sph_wire::RidgeSurfaceRecord>()
+    );
+    let pts = sph_wire::RidgeSurfaceRecord::from_bytes(data).expect("records");
+    assert!(pts.len() > 100, "{} surface points", pts.len());
+    for q in &pts {
+        let r = (q.pos[0].powi(2) + q.pos[1].powi(2) + q.pos[2].powi(2)).sqrt();
+        assert!((r - r0).abs() <= dx, "point {:?} off the sphere", q.pos);
+        let l = (q.normal[0].powi(2) + q.normal[1].powi(2) + q.normal[2].powi(2)).sqrt();
+        assert!((l - 1.0).abs() < 1e-12);
+    }
+    publisher.join().unwrap();
+    stop_bridge(bridge);
+    let _ = std::fs::remove_dir_all(&dir);
+}
