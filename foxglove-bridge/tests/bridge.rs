@@ -448,46 +448,19 @@ fn a_subscribed_client_gets_the_ridges_of_a_live_ftle_frame() {
     const Y0: f64 = 20.5 / 40.0;
     let prefix = format!("fgridges_{}_", std::process::id());
     let stop = Arc::new(AtomicBool::new(false));
-    let (p, st) = (prefix.clone(), stop.clone());
     let (n, dx) = (40usize, 1.0 / 40.0);
-    let publisher = std::thread::spawn(move || {
-        let node = WireNode::create(&p, "publisher").unwrap();
-        let mut pb = StreamPublisher::<FtleRecord>::create(
-            &node,
-            Stream::FtleBackward,
-            0,
-            n * n,
-            Duration::from_secs(5),
-        )
-        .unwrap();
-        let recs: Vec<FtleRecord> = (0..n * n)
-            .map(|k| {
-                let (x, y) = (((k % n) as f64 + 0.5) * dx, ((k / n) as f64 + 0.5) * dx);
-                FtleRecord {
-                    pos: [x, y, 0.0],
-                    ftle: (-((y - Y0) / 0.1).powi(2)).exp(),
-                    id: k as u64,
-                    ..Default::default()
-                }
-            })
-            .collect();
-        let t = Instant::now();
-        let mut k = 0;
-        while !st.load(Ordering::SeqCst) && t.elapsed() < Duration::from_secs(60) {
-            let h = FrameHeader {
-                index: k,
-                time: k as f64 * 0.5,
-                dim: 2,
-                h: 2.0 * dx,
-                dx,
+    let recs: Vec<FtleRecord> = (0..n * n)
+        .map(|k| {
+            let (x, y) = (((k % n) as f64 + 0.5) * dx, ((k / n) as f64 + 0.5) * dx);
+            FtleRecord {
+                pos: [x, y, 0.0],
+                ftle: (-((y - Y0) / 0.1).powi(2)).exp(),
+                id: k as u64,
                 ..Default::default()
-            };
-            pb.send_with(h, recs.len(), |i| recs[i]).unwrap();
-            k += 1;
-            std::thread::sleep(Duration::from_millis(50));
-        }
-        pb.send_end(FrameHeader::default()).unwrap();
-    });
+            }
+        })
+        .collect();
+    let publisher = publish_ftle_backward(&prefix, &stop, recs, 2, dx);
     let (bridge, channel, _, msg) =
         bridge_and_first_message(&prefix, "/ftle/backward/ridges", &["--ridges"]);
     stop.store(true, Ordering::SeqCst);
@@ -530,47 +503,20 @@ fn a_subscribed_client_gets_the_ridge_surface_of_a_live_3d_ftle_frame() {
     )
     .unwrap();
     let stop = Arc::new(AtomicBool::new(false));
-    let (p, st) = (prefix.clone(), stop.clone());
     let (n, dx, r0) = (21usize, 0.05, 0.3);
-    let publisher = std::thread::spawn(move || {
-        let node = WireNode::create(&p, "publisher").unwrap();
-        let mut pb = StreamPublisher::<FtleRecord>::create(
-            &node,
-            Stream::FtleBackward,
-            0,
-            n * n * n,
-            Duration::from_secs(5),
-        )
-        .unwrap();
-        let recs: Vec<FtleRecord> = (0..n * n * n)
-            .map(|k| {
-                let c = [k % n, (k / n) % n, k / (n * n)].map(|i| i as f64 * dx - 0.5);
-                let d = (c[0] * c[0] + c[1] * c[1] + c[2] * c[2]).sqrt() - r0;
-                FtleRecord {
-                    pos: c,
-                    ftle: (-(d / 0.1).powi(2)).exp(),
-                    id: k as u64,
-                    ..Default::default()
-                }
-            })
-            .collect();
-        let t = Instant::now();
-        let mut k = 0;
-        while !st.load(Ordering::SeqCst) && t.elapsed() < Duration::from_secs(60) {
-            let h = FrameHeader {
-                index: k,
-                time: k as f64 * 0.5,
-                dim: 3,
-                h: 2.0 * dx,
-                dx,
+    let recs: Vec<FtleRecord> = (0..n * n * n)
+        .map(|k| {
+            let c = [k % n, (k / n) % n, k / (n * n)].map(|i| i as f64 * dx - 0.5);
+            let d = (c[0] * c[0] + c[1] * c[1] + c[2] * c[2]).sqrt() - r0;
+            FtleRecord {
+                pos: c,
+                ftle: (-(d / 0.1).powi(2)).exp(),
+                id: k as u64,
                 ..Default::default()
-            };
-            pb.send_with(h, recs.len(), |i| recs[i]).unwrap();
-            k += 1;
-            std::thread::sleep(Duration::from_millis(50));
-        }
-        pb.send_end(FrameHeader::default()).unwrap();
-    });
+            }
+        })
+        .collect();
+    let publisher = publish_ftle_backward(&prefix, &stop, recs, 3, dx);
     let scene_arg = scene.to_str().unwrap().to_string();
     let (bridge, channel, _, msg) = bridge_and_first_message(
         &prefix,
@@ -595,4 +541,43 @@ fn a_subscribed_client_gets_the_ridge_surface_of_a_live_3d_ftle_frame() {
     publisher.join().unwrap();
     stop_bridge(bridge);
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A thread publishing `recs` as FTLE⁻ frames of dimension `dim` (h = 2Δx)
+/// on `prefix` every 50 ms until `stop` (at most 60 s), then the end marker.
+fn publish_ftle_backward(
+    prefix: &str,
+    stop: &Arc<AtomicBool>,
+    recs: Vec<FtleRecord>,
+    dim: u32,
+    dx: f64,
+) -> std::thread::JoinHandle<()> {
+    let (p, st) = (prefix.to_string(), stop.clone());
+    std::thread::spawn(move || {
+        let node = WireNode::create(&p, "publisher").unwrap();
+        let mut pb = StreamPublisher::<FtleRecord>::create(
+            &node,
+            Stream::FtleBackward,
+            0,
+            recs.len(),
+            Duration::from_secs(5),
+        )
+        .unwrap();
+        let t = Instant::now();
+        let mut k = 0;
+        while !st.load(Ordering::SeqCst) && t.elapsed() < Duration::from_secs(60) {
+            let h = FrameHeader {
+                index: k,
+                time: k as f64 * 0.5,
+                dim,
+                h: 2.0 * dx,
+                dx,
+                ..Default::default()
+            };
+            pb.send_with(h, recs.len(), |i| recs[i]).unwrap();
+            k += 1;
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        pb.send_end(FrameHeader::default()).unwrap();
+    })
 }
