@@ -132,18 +132,16 @@ pub fn extract(
         return Ok(Vec::new());
     };
     let d = Derivatives::new(pos, value, volume, params);
-    let raw = value;
     let mut points = Vec::new();
     for i in 0..n {
-        if raw[i] < threshold {
+        if value[i] < threshold {
             continue;
         }
+        // Symmetric already (`Derivatives::hessian`).
         let Some(hm) = d.hessian(pos, i) else {
             continue;
         };
-        let g = &d.g;
-        let (a, c) = (hm.x_axis.x, hm.y_axis.y);
-        let off = 0.5 * (hm.y_axis.x + hm.x_axis.y);
+        let (a, c, off) = (hm.x_axis.x, hm.y_axis.y, hm.y_axis.x);
         let [mu_n, mu_t] = crate::linalg::sym_eigenvalues_2x2(a, off, c);
         let (mu_n, mu_t) = if mu_n <= mu_t {
             (mu_n, mu_t)
@@ -168,13 +166,13 @@ pub fn extract(
         } else {
             DVec2::Y
         };
-        let s = -g[i].dot(nv) / mu_n;
+        let s = -d.g[i].dot(nv) / mu_n;
         let spacing = volume[i].sqrt();
         if s.is_finite() && s.abs() <= spacing {
             points.push(RidgePoint {
                 p: pos[i] + nv * s,
                 t: DVec2::new(-nv.y, nv.x),
-                value: raw[i],
+                value: value[i],
                 s: s.abs() / spacing,
                 spacing,
             });
@@ -321,8 +319,10 @@ const FLAT: f64 = 1e-9;
 struct Derivatives<'a, V: FtleVector> {
     grid: NeighborGrid<V>,
     kernel: WendlandC2,
-    value: &'a [f64],
     volume: &'a [f64],
+    /// Particles with a finite value and position and a positive volume:
+    /// the only ones that enter a sum.
+    usable: Vec<bool>,
     /// `L_i = M_i⁻¹`, `None` where `M_i` is singular or ill-conditioned.
     l: Vec<Option<V::Matrix>>,
     /// `g_i`, NaN where `L_i` is `None`.
@@ -330,12 +330,15 @@ struct Derivatives<'a, V: FtleVector> {
 }
 
 impl<'a, V: FtleVector> Derivatives<'a, V> {
-    fn new(pos: &[V], value: &'a [f64], volume: &'a [f64], params: &RidgeParams) -> Self {
+    fn new(pos: &[V], value: &[f64], volume: &'a [f64], params: &RidgeParams) -> Self {
         let n = pos.len();
         let kernel = WendlandC2::for_dim::<V>(params.h);
         let mut grid = NeighborGrid::<V>::new(2.0 * params.h, Periodicity::NONE);
         grid.rebuild(pos);
-        let ok = |j: usize| value[j].is_finite() && pos[j].is_finite_vec() && volume[j] > 0.0;
+        let usable: Vec<bool> = (0..n)
+            .map(|j| value[j].is_finite() && pos[j].is_finite_vec() && volume[j] > 0.0)
+            .collect();
+        let ok = |j: usize| usable[j];
         let mut smooth = value.to_vec();
         for _ in 0..params.smoothing {
             let prev = smooth.clone();
@@ -377,8 +380,8 @@ impl<'a, V: FtleVector> Derivatives<'a, V> {
         Self {
             grid,
             kernel,
-            value,
             volume,
+            usable,
             l,
             g,
         }
@@ -392,12 +395,11 @@ impl<'a, V: FtleVector> Derivatives<'a, V> {
         if !gi.is_finite_vec() {
             return None;
         }
-        let (value, volume) = (self.value, self.volume);
-        let ok = |j: usize| value[j].is_finite() && pos[j].is_finite_vec() && volume[j] > 0.0;
+        let (usable, volume) = (&self.usable, self.volume);
         let mut b = V::Matrix::ZERO;
         let mut complete = true;
         self.grid.for_each_neighbor(pos, i, |j, xij, r2| {
-            if r2 == 0.0 || !ok(j) {
+            if r2 == 0.0 || !usable[j] {
                 return;
             }
             if !self.g[j].is_finite_vec() {

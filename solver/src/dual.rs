@@ -121,6 +121,18 @@ struct Pair {
     fw: f64,
 }
 
+/// x_a − x_b, through the periodic images when `periodic` (hoisted out of the
+/// pair loops: `per.is_none()` once per particle, not per pair), the same
+/// arithmetic as the cell grid that built the pairs.
+#[inline]
+fn offset<V: Vector>(per: &sph_core::Periodicity, periodic: bool, a: V, b: V) -> V {
+    if periodic {
+        per.diff(a, b)
+    } else {
+        a - b
+    }
+}
+
 /// The pair list as a neighbour walk at the current positions (the pairs of
 /// the advection step, distances recomputed, those beyond the support
 /// dropped).
@@ -137,11 +149,7 @@ impl<V: Vector> crate::stages::NeighbourWalk<V> for PairWalk<'_> {
         let periodic = !self.periodic.is_none();
         for e in self.pairs.row(i) {
             let j = e.j as usize;
-            let d = if periodic {
-                self.periodic.diff(xi, pos[j])
-            } else {
-                xi - pos[j]
-            };
+            let d = offset(&self.periodic, periodic, xi, pos[j]);
             let r2 = d.length_squared();
             if r2 < self.radius2 {
                 f(j, d, r2);
@@ -207,11 +215,7 @@ fn shift_of<V: Vector>(
         let m = block.len();
         for (k, e) in block.iter().enumerate() {
             let j = e.j as usize;
-            let d = if periodic {
-                sh.periodic.diff(xi, pos[j])
-            } else {
-                xi - pos[j]
-            };
+            let d = offset(&sh.periodic, periodic, xi, pos[j]);
             xij[k] = d;
             r2[k] = d.length_squared();
             fac[k] = vol[j];
@@ -528,11 +532,7 @@ impl<V: Vector> DualStepper<V> {
                 let (mut fp, mut fv, mut gr) = (V::ZERO, V::ZERO, V::ZERO);
                 for e in pairs.row(i) {
                     let j = e.j as usize;
-                    let xij = if periodic {
-                        per.diff(xi0, pos0[j])
-                    } else {
-                        xi0 - pos0[j]
-                    };
+                    let xij = offset(&per, periodic, xi0, pos0[j]);
                     let gw = xij * e.fw;
                     let vj = vol[j];
                     fp += gw * ((pi + p[j]) * vj);
@@ -585,11 +585,7 @@ impl<V: Vector> DualStepper<V> {
             for e in row {
                 let j = e.j as usize;
                 let vj = vol[j];
-                let xij = if periodic {
-                    per.diff(xi0, pos0[j])
-                } else {
-                    xi0 - pos0[j]
-                };
+                let xij = offset(&per, periodic, xi0, pos0[j]);
                 div += (ui - vel[j]).dot(xij * e.fw) * vj;
                 if DELTA {
                     let grj = if j < n { grad_rho[j] } else { gri };
