@@ -219,6 +219,96 @@ impl AnalyticFlow {
         });
     }
 
+    /// The velocity gradient `∂u_r/∂x_c` (1/time) at `x` and `t`, row-major,
+    /// in closed form (2D flows: zero third row and column).
+    pub fn velocity_gradient(&self, x: [f64; 3], t: f64) -> [[f64; 3]; 3] {
+        match *self {
+            AnalyticFlow::DoubleGyre { a, epsilon, omega } => {
+                let s = epsilon * (omega * t).sin();
+                let f = s * x[0] * x[0] + (1.0 - 2.0 * s) * x[0];
+                let fx = 2.0 * s * x[0] + 1.0 - 2.0 * s;
+                let (sf, cf) = (PI * f).sin_cos();
+                let (sy, cy) = (PI * x[1]).sin_cos();
+                let k = PI * PI * a;
+                [
+                    [-k * cf * fx * cy, k * sf * sy, 0.0],
+                    [
+                        PI * a * sy * (-PI * sf * fx * fx + 2.0 * s * cf),
+                        k * cf * cy * fx,
+                        0.0,
+                    ],
+                    [0.0; 3],
+                ]
+            }
+            AnalyticFlow::Linear { a } => a,
+            AnalyticFlow::Abc { a, b, c } => {
+                let (sx, cx) = x[0].sin_cos();
+                let (sy, cy) = x[1].sin_cos();
+                let (sz, cz) = x[2].sin_cos();
+                [
+                    [0.0, -c * sy, a * cz],
+                    [b * cx, 0.0, -a * sz],
+                    [-b * sx, c * cy, 0.0],
+                ]
+            }
+            AnalyticFlow::Uniform { .. } => [[0.0; 3]; 3],
+        }
+    }
+
+    /// One RK4 step of a tracer and of its flow-map gradient `F = ∂x/∂X`
+    /// (row-major) in the first `dim` components: `dx/dt = u`,
+    /// `dF/dt = ∇u F`, stage by stage as [`AnalyticFlow::advect_all`] moves
+    /// the tracer, so `F` is the exact derivative of the discrete RK4 map
+    /// the tracers follow (no finite-difference offset; the FTLE reference
+    /// of the study and the composed-FTLE tests).
+    pub fn tangent_rk4_step(
+        &self,
+        x: [f64; 3],
+        f: [[f64; 3]; 3],
+        t: f64,
+        dt: f64,
+        dim: usize,
+    ) -> ([f64; 3], [[f64; 3]; 3]) {
+        let dim = dim.min(3);
+        type M = [[f64; 3]; 3];
+        let rhs = |x: [f64; 3], f: &M, t: f64| {
+            let u = self.velocity(x, t);
+            let g = self.velocity_gradient(x, t);
+            let mut l = [[0.0; 3]; 3];
+            for r in 0..dim {
+                for c in 0..dim {
+                    l[r][c] = (0..dim).map(|k| g[r][k] * f[k][c]).sum();
+                }
+            }
+            (u, l)
+        };
+        let axpy = |x: [f64; 3], f: &M, k: [f64; 3], l: &M, s: f64| {
+            let (mut y, mut g) = (x, *f);
+            for r in 0..dim {
+                y[r] += s * k[r];
+                for c in 0..dim {
+                    g[r][c] += s * l[r][c];
+                }
+            }
+            (y, g)
+        };
+        let (k1, l1) = rhs(x, &f, t);
+        let (x2, f2) = axpy(x, &f, k1, &l1, 0.5 * dt);
+        let (k2, l2) = rhs(x2, &f2, t + 0.5 * dt);
+        let (x3, f3) = axpy(x, &f, k2, &l2, 0.5 * dt);
+        let (k3, l3) = rhs(x3, &f3, t + 0.5 * dt);
+        let (x4, f4) = axpy(x, &f, k3, &l3, dt);
+        let (k4, l4) = rhs(x4, &f4, t + dt);
+        let (mut y, mut g) = (x, f);
+        for r in 0..dim {
+            y[r] += dt / 6.0 * (k1[r] + 2.0 * k2[r] + 2.0 * k3[r] + k4[r]);
+            for c in 0..dim {
+                g[r][c] += dt / 6.0 * (l1[r][c] + 2.0 * l2[r][c] + 2.0 * l3[r][c] + l4[r][c]);
+            }
+        }
+        (y, g)
+    }
+
     /// Integrate one position from `t0` to `t1` with `steps` equal RK4 steps in
     /// the first `dim` components (2 or 3; `steps = 0` returns `x`).
     pub fn integrate(&self, x: [f64; 3], t0: f64, t1: f64, steps: usize, dim: usize) -> [f64; 3] {
@@ -314,6 +404,115 @@ mod tests {
             assert!((u[0] + dpdy).abs() < 1e-8, "u at ({x},{y},{t})");
             assert!((u[1] - dpdx).abs() < 1e-8, "v at ({x},{y},{t})");
             assert_eq!(u[2], 0.0);
+        }
+    }
+
+    /// The closed-form gradient of every flow against central differences
+    /// of its velocity (offset 1e-6: truncation ~1e-12, round-off ~1e-10).
+    #[test]
+    fn velocity_gradient_matches_central_differences() {
+        let flows = [
+            (
+                AnalyticFlow::DoubleGyre {
+                    a: 0.1,
+                    epsilon: 0.25,
+                    omega: PI / 5.0,
+                },
+                2,
+            ),
+            (
+                AnalyticFlow::Linear {
+                    a: [[0.3, 1.0, -0.2], [-0.5, -0.3, 0.2], [0.1, 0.4, 0.0]],
+                },
+                3,
+            ),
+            (
+                AnalyticFlow::Abc {
+                    a: 3f64.sqrt(),
+                    b: 2f64.sqrt(),
+                    c: 1.0,
+                },
+                3,
+            ),
+            (
+                AnalyticFlow::Uniform {
+                    value: [1.0, 2.0, 3.0],
+                },
+                3,
+            ),
+        ];
+        let d = 1e-6;
+        for (flow, dim) in flows {
+            for &(x, t) in &[
+                ([0.3, 0.2, 0.4], 0.0),
+                ([1.2, 0.7, 2.0], 2.5),
+                ([1.9, 0.9, 5.0], 7.1),
+            ] {
+                let g = flow.velocity_gradient(x, t);
+                for c in 0..dim {
+                    let (mut xp, mut xm) = (x, x);
+                    xp[c] += d;
+                    xm[c] -= d;
+                    let (up, um) = (flow.velocity(xp, t), flow.velocity(xm, t));
+                    for r in 0..3 {
+                        let fd = (up[r] - um[r]) / (2.0 * d);
+                        assert!(
+                            (g[r][c] - fd).abs() < 1e-8,
+                            "{} d u{r}/d x{c} at {x:?}, t = {t}: {} against {fd}",
+                            flow.type_name(),
+                            g[r][c]
+                        );
+                    }
+                }
+            }
+        }
+    }
+
+    /// The tangent step's F is the derivative of the RK4 map: central
+    /// differences of 50 RK4 steps of the double gyre and the ABC flow agree
+    /// to 1e-7, and the tracer moves exactly as `advect_all` moves it.
+    #[test]
+    fn tangent_rk4_step_is_the_derivative_of_the_rk4_map() {
+        let gyre = AnalyticFlow::DoubleGyre {
+            a: 0.1,
+            epsilon: 0.25,
+            omega: PI / 5.0,
+        };
+        let abc = AnalyticFlow::Abc {
+            a: 3f64.sqrt(),
+            b: 2f64.sqrt(),
+            c: 1.0,
+        };
+        let eye = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
+        for (flow, dim, x0) in [(gyre, 2, [0.7, 0.4, 0.0]), (abc, 3, [1.0, 2.0, 0.5])] {
+            let (dt, steps) = (0.02, 50);
+            let (mut x, mut f) = (x0, eye);
+            for s in 0..steps {
+                (x, f) = flow.tangent_rk4_step(x, f, s as f64 * dt, dt, dim);
+            }
+            let plain = flow.integrate(x0, 0.0, dt * steps as f64, steps, dim);
+            assert_eq!(x, plain, "{}: the tracer", flow.type_name());
+            let d = 1e-6;
+            for c in 0..dim {
+                let (mut xp, mut xm) = (x0, x0);
+                xp[c] += d;
+                xm[c] -= d;
+                let yp = flow.integrate(xp, 0.0, dt * steps as f64, steps, dim);
+                let ym = flow.integrate(xm, 0.0, dt * steps as f64, steps, dim);
+                for r in 0..3 {
+                    let fd = if r < dim {
+                        (yp[r] - ym[r]) / (2.0 * d)
+                    } else {
+                        f[r][c]
+                    };
+                    assert!(
+                        (f[r][c] - fd).abs() < 1e-7,
+                        "{} F[{r}][{c}]: {} against {fd}",
+                        flow.type_name(),
+                        f[r][c]
+                    );
+                }
+            }
         }
     }
 

@@ -81,42 +81,20 @@ const GYRE_A: f64 = 0.1;
 const GYRE_EPSILON: f64 = 0.25;
 const GYRE_OMEGA: f64 = std::f64::consts::PI / 5.0;
 
-/// Velocity and velocity gradient (`∂u_r/∂x_c` as column c) of the double
-/// gyre (A, ε, ω) of `sph_core::flows`, in closed form.
-fn gyre_velocity(x: DVec2, t: f64) -> (DVec2, DMat2) {
-    use std::f64::consts::PI;
-    let (a, eps, om) = (GYRE_A, GYRE_EPSILON, GYRE_OMEGA);
-    let s = eps * (om * t).sin();
-    let f = s * x.x * x.x + (1.0 - 2.0 * s) * x.x;
-    let fx = 2.0 * s * x.x + 1.0 - 2.0 * s;
-    let (sf, cf) = (PI * f).sin_cos();
-    let (sy, cy) = (PI * x.y).sin_cos();
-    let u = DVec2::new(-PI * a * sf * cy, PI * a * cf * sy * fx);
-    let dudx = -PI * PI * a * cf * fx * cy;
-    let dudy = PI * PI * a * sf * sy;
-    let dvdx = PI * a * sy * (-PI * sf * fx * fx + cf * 2.0 * s);
-    let dvdy = PI * PI * a * cf * cy * fx;
-    (
-        u,
-        DMat2::from_cols(DVec2::new(dudx, dvdx), DVec2::new(dudy, dvdy)),
-    )
-}
-
 /// One RK4 step of the tracer and of its flow-map gradient,
 /// `dx/dt = u`, `dF/dt = ∇u F`: the tangent of the RK4 map (the derivative
-/// of the discrete map the tracers follow, with no finite-difference step).
-fn tangent_step(x: DVec2, f: DMat2, t: f64, dt: f64) -> (DVec2, DMat2) {
-    let k = |x: DVec2, f: DMat2, t: f64| {
-        let (u, g) = gyre_velocity(x, t);
-        (u, g * f)
-    };
-    let (k1, l1) = k(x, f, t);
-    let (k2, l2) = k(x + k1 * (0.5 * dt), f + l1 * (0.5 * dt), t + 0.5 * dt);
-    let (k3, l3) = k(x + k2 * (0.5 * dt), f + l2 * (0.5 * dt), t + 0.5 * dt);
-    let (k4, l4) = k(x + k3 * dt, f + l3 * dt, t + dt);
+/// of the discrete map the tracers follow, with no finite-difference step;
+/// [`AnalyticFlow::tangent_rk4_step`]).
+fn tangent_step(flow: &AnalyticFlow, x: DVec2, f: DMat2, t: f64, dt: f64) -> (DVec2, DMat2) {
+    let m = [
+        [f.x_axis.x, f.y_axis.x, 0.0],
+        [f.x_axis.y, f.y_axis.y, 0.0],
+        [0.0; 3],
+    ];
+    let (y, g) = flow.tangent_rk4_step([x.x, x.y, 0.0], m, t, dt, 2);
     (
-        x + (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (dt / 6.0),
-        f + (l1 + l2 * 2.0 + l3 * 2.0 + l4) * (dt / 6.0),
+        DVec2::new(y[0], y[1]),
+        DMat2::from_cols(DVec2::new(g[0][0], g[1][0]), DVec2::new(g[0][1], g[1][1])),
     )
 }
 
@@ -157,7 +135,7 @@ fn gyre_run() -> &'static [Check] {
                 let steps = (FRAME / ADVECT_DT).round() as usize;
                 tan.par_iter_mut().for_each(|(p, f)| {
                     for k in 0..steps {
-                        (*p, *f) = tangent_step(*p, *f, t + k as f64 * ADVECT_DT, ADVECT_DT);
+                        (*p, *f) = tangent_step(&flow, *p, *f, t + k as f64 * ADVECT_DT, ADVECT_DT);
                     }
                 });
                 ig.evaluate(&vol, &earlier, &x, &mut d).expect("interval");

@@ -24,6 +24,7 @@
 mod ftle_sweep;
 mod interval;
 mod precision;
+mod window;
 
 use anyhow::Context;
 use clap::Args;
@@ -74,6 +75,10 @@ pub struct StudyArgs {
     /// Output folder for study.md, study.csv and study.png.
     #[arg(short = 'o', long = "out", default_value = "study")]
     pub out: PathBuf,
+    /// Run only these sweeps (comma-separated): tgv, dam-break, ftle,
+    /// ftle-window, ftle-interval, launch, f32. Default: all.
+    #[arg(long, value_delimiter = ',')]
+    pub only: Vec<String>,
 }
 
 /// One measured setting.
@@ -421,7 +426,7 @@ pub struct Bench {
 }
 
 /// Benchmarks in table/plot order.
-pub const BENCHES: [Bench; 9] = [
+pub const BENCHES: [Bench; 10] = [
     Bench {
         name: "tgv",
         knob: "dx",
@@ -463,6 +468,14 @@ pub const BENCHES: [Bench; 9] = [
         rule: KneeRule::Resolution {
             exclude: Some("back"),
         },
+    },
+    Bench {
+        name: "ftle-window",
+        knob: "T",
+        x_is_knob: true,
+        xlabel: "FTLE window T (s)",
+        ylabel: "ridge lambda error (rel.)",
+        rule: KneeRule::None,
     },
     Bench {
         name: "ftle-interval",
@@ -656,21 +669,38 @@ fn fmt_setting(bench: &str, v: f64) -> String {
 /// Run the whole study, write `study.md`, `study.csv` and `study.png` into
 /// `out` and return the report.
 pub fn run_study(quick: bool, out: &Path) -> anyhow::Result<StudyReport> {
+    run_sweeps(quick, out, &[])
+}
+
+/// [`run_study`] with only the sweeps named in `only` (all when empty); an
+/// unknown name is an error that lists the sweeps.
+pub fn run_sweeps(quick: bool, out: &Path, only: &[String]) -> anyhow::Result<StudyReport> {
     let t0 = Instant::now();
     let mut rep = StudyReport::default();
-    std::fs::create_dir_all(out)
-        .with_context(|| format!("{}: cannot create folder", out.display()))?;
     let mut stage_walls = Vec::new();
     type Sweep = fn(bool, &mut StudyReport) -> anyhow::Result<()>;
-    let sweeps: [(&str, Sweep); 6] = [
+    let sweeps: [(&str, Sweep); 7] = [
         ("tgv", tgv_sweep),
         ("dam-break", dam_sweep),
         ("ftle", ftle_sweep::ftle_sweep),
+        ("ftle-window", window::window_sweep),
         ("ftle-interval", interval::ridge_sweep),
         ("launch", interval::launch_sweep),
         ("f32", precision::precision_sweep),
     ];
+    let names: Vec<&str> = sweeps.iter().map(|(n, _)| *n).collect();
+    if let Some(bad) = only.iter().find(|o| !names.contains(&o.as_str())) {
+        anyhow::bail!(
+            "--only {bad}: no such sweep; the sweeps are {}",
+            names.join(", ")
+        );
+    }
+    std::fs::create_dir_all(out)
+        .with_context(|| format!("{}: cannot create folder", out.display()))?;
     for (name, f) in sweeps {
+        if !only.is_empty() && !only.iter().any(|o| o == name) {
+            continue;
+        }
         let t = Instant::now();
         eprintln!(
             "study: {name} sweep ({:.0} s so far)",
@@ -737,7 +767,7 @@ fn write_outputs(rep: &StudyReport, quick: bool, out: &Path) -> anyhow::Result<(
     }
     let _ = writeln!(
         md,
-        "\n## Knee rule\n\n- resolution sweeps (tgv, dam-break, dam-break-self, ftle-shear, ftle-nonlinear 'both'): a family (integrator × h/Δx, or kernel radius) is *converging* when its |error| falls at every halving of Δx and its signed error keeps its sign; the knee is the cheapest setting of a converging family within 2x of the best converging error (errors below {ERROR_FLOOR:e} count as exact). A benchmark with no converging family has no knee: 'not determined'.\n- ftle-interval: the longest output interval whose ridge error (linear in time) is at most {INTERVAL_TOL}.\n- launch, f32-*: no knee (they show a cost, not a trade-off).\n- '*' = on the Pareto front (no other setting both faster and more accurate).\n"
+        "\n## Knee rule\n\n- resolution sweeps (tgv, dam-break, dam-break-self, ftle-shear, ftle-nonlinear 'both'): a family (integrator × h/Δx, or kernel radius) is *converging* when its |error| falls at every halving of Δx and its signed error keeps its sign; the knee is the cheapest setting of a converging family within 2x of the best converging error (errors below {ERROR_FLOOR:e} count as exact). A benchmark with no converging family has no knee: 'not determined'.\n- ftle-interval: the longest output interval whose ridge error (linear in time) is at most {INTERVAL_TOL}.\n- launch, f32-*: no knee (they show a cost, not a trade-off); ftle-window: no knee (it compares two methods over the window T, with the cost per frame in the wall column).\n- '*' = on the Pareto front (no other setting both faster and more accurate).\n"
     );
     let _ = writeln!(
         md,
@@ -945,7 +975,7 @@ fn rate_panel(rep: &StudyReport, b: &Bench) -> Option<Panel> {
 
 /// `study`: run, print the Markdown table and the recommendation.
 pub fn run(args: &StudyArgs) -> anyhow::Result<()> {
-    run_study(args.quick, &args.out)?;
+    run_sweeps(args.quick, &args.out, &args.only)?;
     let md_path = args.out.join("study.md");
     let md = std::fs::read_to_string(&md_path)
         .with_context(|| format!("{}: cannot read back", md_path.display()))?;

@@ -1,7 +1,8 @@
 //! `study --quick` through the library: errors fall with resolution
 //! where the method converges (Taylor–Green with RK4, the dam-break front
 //! against the finest run, the FTLE on the nonlinear map x = 1.5X, y = X² + Y,
-//! the double-gyre ridge as the output interval shrinks), f64 positions stay
+//! the double-gyre ridge as the output interval shrinks), composed FTLE
+//! stays on the exact ridge where the direct evaluation saturates, f64 positions stay
 //! exact where f32 overflows, every knee lies in a converging family, and the
 //! Markdown, CSV and PNG outputs are written. Plus the knee rule on made-up
 //! points (no timing assertions anywhere).
@@ -72,6 +73,34 @@ fn quick_study_errors_fall_with_resolution_and_files_are_written() {
         "ftle-interval linear",
         3,
     );
+    // Direct against composed F over the window (ftle-window): the direct
+    // evaluation saturates as T grows (its ridge error rises at every longer
+    // window), the composed one stays within 2% of the exact tangent at every
+    // window (measured 0.4-0.9% at Δx = 0.02, T = 2.5-10; 2% is the bound
+    // the composed tests take for the ridge height, ftle/tests/composed.rs)
+    // and below the direct one.
+    for dir in ["FTLE-", "FTLE+"] {
+        let mut direct = series(&rep, "ftle-window", &format!("direct {dir}"));
+        let composed = series(&rep, "ftle-window", &format!("composed {dir}"));
+        assert_eq!(direct.len(), 3, "ftle-window direct {dir}: three windows");
+        assert_eq!(composed.len(), direct.len(), "ftle-window composed {dir}");
+        direct.reverse(); // shortest window first
+        let e: Vec<f64> = direct.iter().map(|p| p.error).collect();
+        assert!(
+            e.windows(2).all(|w| w[1] > w[0]),
+            "direct {dir} saturates: its ridge error must rise with T: {e:?}"
+        );
+        for (c, d) in composed.iter().zip(direct.iter().rev()) {
+            assert_eq!(c.setting, d.setting);
+            assert!(
+                c.error < 0.02 && c.error < d.error,
+                "composed {dir} at T = {}: {} (direct {})",
+                c.setting,
+                c.error,
+                d.error
+            );
+        }
+    }
     // f64 is exact on the hyperbolic oracle up to λT = 700; f32 positions lose
     // it past e^88.7 (overflow) and are within 1e-4 below.
     for p in series(&rep, "f32-linear", "f64") {
