@@ -68,14 +68,6 @@ struct Check {
     fallbacks: u64,
 }
 
-/// `0.5 ln Λ_max(FᵀF)` of a 2×2 matrix.
-fn ln_sigma(f: DMat2) -> f64 {
-    let c = f.transpose() * f;
-    let (tr, det) = (c.x_axis.x + c.y_axis.y, c.determinant());
-    let lmax = 0.5 * (tr + (tr * tr - 4.0 * det).max(0.0).sqrt());
-    0.5 * lmax.ln()
-}
-
 /// The double gyre of `double_gyre_2d.toml`.
 const GYRE_A: f64 = 0.1;
 const GYRE_EPSILON: f64 = 0.25;

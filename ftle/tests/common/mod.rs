@@ -124,3 +124,11 @@ pub fn advect(flow: &AnalyticFlow, p: &mut [DVec2], t0: f64, t1: f64) {
         flow.advect_all(p, t0 + k as f64 * ADVECT_DT, ADVECT_DT);
     }
 }
+
+/// `0.5 ln Λ_max(FᵀF)` = ln σ_max of a 2×2 matrix.
+pub fn ln_sigma(f: glam::DMat2) -> f64 {
+    let c = f.transpose() * f;
+    let (tr, det) = (c.x_axis.x + c.y_axis.y, c.determinant());
+    let lmax = 0.5 * (tr + (tr * tr - 4.0 * det).max(0.0).sqrt());
+    0.5 * lmax.ln()
+}
