@@ -138,12 +138,16 @@ impl Scene {
             }
         }
         if t.integrator == crate::Integrator::Dual {
-            // The acoustic sub-steps run only density, pressure, ghosts,
-            // momentum and gravity over frozen pairs: a stage that moves
-            // ghosts, makes or removes particles or adds a force would be
-            // skipped there.
-            let unsupported = if self.has_bodies() {
-                Some("a body (a solid other than a container or a plane)")
+            // The acoustic sub-steps run only density, pressure, ghosts
+            // (placed with a prescribed motion), momentum and gravity over
+            // frozen pairs: a stage that makes or removes particles or adds a
+            // force would be skipped there.
+            let unsupported = if self
+                .solids
+                .iter()
+                .any(|s| s.motion.as_ref().is_some_and(|m| m.is_free()))
+            {
+                Some("a free body ([solid.motion] type = \"free\")")
             } else if self.open_boundary.is_some() {
                 Some("[open-boundary]")
             } else if self.splitting.is_some() {

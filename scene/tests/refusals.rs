@@ -295,6 +295,22 @@ fn dual_time_stepping_with_an_unsupported_effect_is_an_error() {
     Scene::parse(&text, Path::new("s.toml")).expect("dual with full shifting at walls");
 }
 
+/// Dual time stepping places a prescribed-motion body's ghosts at every
+/// half sub-step, so the shipped towed cylinder runs with it; a free body
+/// (whose fluid load and contact the acoustic sub-steps would skip) is
+/// refused naming the free body.
+#[test]
+fn dual_time_stepping_takes_prescribed_bodies_and_refuses_free_ones() {
+    let towed = shipped::TOWED_CYLINDER_2D.replace("integrator = \"rk4\"", "integrator = \"dual\"");
+    assert!(towed.contains("integrator = \"dual\""));
+    Scene::parse(&towed, Path::new("s.toml")).expect("dual towed cylinder");
+    let dual = shipped::SINKING_BOX_2D.replace("integrator = \"rk4\"", "integrator = \"dual\"");
+    assert!(dual.contains("integrator = \"dual\""));
+    let (key, m) = refused(&dual, false);
+    assert_eq!(key, "time.integrator", "{m}");
+    assert!(m.contains("free body"), "{m}");
+}
+
 #[test]
 fn an_unknown_near_walls_mode_names_the_key() {
     let text = with(

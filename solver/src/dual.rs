@@ -26,12 +26,13 @@ use crate::fields::{Ctx, Fields};
 use crate::scene::{Scene, WallCondition};
 use crate::sim::RunError;
 use crate::stages::{
-    effective_viscosity, renormalise_over, InteractCoeffs, Pipeline, Stage, StepCtx,
-    NEAR_SURFACE_LAMBDA, RENORM_COND_MAX,
+    effective_viscosity, renormalise_over, BodyTable, Fixed, InteractCoeffs, Pipeline, Stage,
+    StepCtx, WallMotion, NEAR_SURFACE_LAMBDA, RENORM_COND_MAX,
 };
 use crate::stepper::{run_stages, Stepper, CHECKS, INTEGRATION};
 use crate::timers::StageTimers;
 use sph_core::{Matrix, NeighborGrid, Vector};
+use std::sync::Arc;
 use std::time::Instant;
 
 /// Advection Courant number: Δt_adv = 0.25 h / max(max|u|, U) (SPHinXsys'
@@ -56,6 +57,8 @@ pub const EOS: &str = "equation of state";
 pub const FREE_SURFACE: &str = "free-surface detection";
 /// Timer of the shifting displacements.
 pub const SHIFTING: &str = "particle shifting";
+/// Timer of placing the moving bodies' ghosts at the sub-step times.
+pub const PLACE_BODIES: &str = "place moving bodies";
 
 /// Rows per chunk of [`Rows`] (a power of two).
 const CHUNK: usize = 256;
@@ -273,15 +276,23 @@ pub struct DualStepper<V: Vector> {
     /// acoustic passes.
     pos0: Vec<V>,
     ghost_w: Rows<GhostWeight>,
+    /// The solids with a prescribed motion (`None`: every solid fixed).
+    bodies: Option<Arc<BodyTable<V>>>,
     /// Acoustic sub-steps taken so far.
     sub_steps: u64,
 }
 
 impl<V: Vector> DualStepper<V> {
     /// The stepper of a scene that names `integrator = "dual"` (validated:
-    /// no bodies, open boundaries, splitting or wall friction).
+    /// no free bodies, open boundaries, splitting or wall friction). Solids
+    /// with a prescribed motion have their ghosts placed at every half
+    /// sub-step, the pose, velocity and acceleration at that time in the
+    /// ghost values; their MLS weights stay those of the advection step,
+    /// as the fluid's pairs do (the body moves at most 0.25 h relative to
+    /// the frame of the pairs when U bounds its speed).
     pub fn new(scene: &Scene, ctx: &Ctx<V>, has_ghosts: bool) -> Self {
         let pipeline = Pipeline::assemble(scene, ctx, has_ghosts);
+        let bodies = pipeline.bodies.clone();
         let e = &scene.effects;
         let (h, c0) = (scene.h(), scene.c0());
         let nu_eff = effective_viscosity(scene, V::DIM, h, c0);
@@ -293,6 +304,9 @@ impl<V: Vector> DualStepper<V> {
             .map(|f| (f.lambda_surface, f.lambda_interior))
             .or(e.shifting.as_ref().map(|_| (0.2, 0.75)));
         let mut names = vec![PAIRS, EOS];
+        if bodies.is_some() {
+            names.push(PLACE_BODIES);
+        }
         if has_ghosts {
             names.extend([GHOST_WEIGHTS, GHOST_VALUES]);
         }
@@ -338,6 +352,7 @@ impl<V: Vector> DualStepper<V> {
             ghost_w: Rows::default(),
             pos0: Vec::new(),
             periodic: ctx.periodic,
+            bodies,
             sub_steps: 0,
         }
     }
@@ -437,8 +452,26 @@ impl<V: Vector> DualStepper<V> {
     }
 
     /// Ghost pressure, density, velocity and volume from the cached weights
-    /// (with `pressure`; else the velocity only).
-    fn ghost_values(&self, f: &mut Fields<V>, ctx: &Ctx<V>, pressure: bool) {
+    /// (with `pressure`; else the velocity only), at time `t` for the moving
+    /// bodies (their ghosts placed at `t` first).
+    fn ghost_values(&self, f: &mut Fields<V>, ctx: &Ctx<V>, pressure: bool, t: f64) {
+        match &self.bodies {
+            Some(b) => self.ghost_values_with(f, ctx, pressure, &b.at_time(t)),
+            None => self.ghost_values_with(f, ctx, pressure, &Fixed),
+        }
+    }
+
+    /// [`Self::ghost_values`] with the walls' motion: with `W::MOVING` the
+    /// formulas of [`crate::stages::mirror_ghosts`] for moving walls (the
+    /// fluid's velocity relative to the body reflected, the body's
+    /// acceleration in the pressure).
+    fn ghost_values_with<W: WallMotion<V>>(
+        &self,
+        f: &mut Fields<V>,
+        ctx: &Ctx<V>,
+        pressure: bool,
+        motion: &W,
+    ) {
         let n = f.n_fluid;
         if f.ghosts.is_empty() {
             return;
@@ -457,13 +490,18 @@ impl<V: Vector> DualStepper<V> {
             |k, (p_out, rho_out, u_out, vol_out)| {
                 let row = w.row(k);
                 let spec = &ghosts[k];
+                let (ub_g, ub_m, ab_m) = if W::MOVING {
+                    motion.wall(spec)
+                } else {
+                    (V::ZERO, V::ZERO, V::ZERO)
+                };
                 let Some(last) = row.last() else {
                     if pressure {
                         *p_out = 0.0;
                         *rho_out = ctx.rho0;
                         *vol_out = ctx.ghost_vol;
                     }
-                    *u_out = V::ZERO;
+                    *u_out = ub_g;
                     return;
                 };
                 let linear = last.j & LINEAR != 0;
@@ -489,14 +527,28 @@ impl<V: Vector> DualStepper<V> {
                     }
                 }
                 if pressure {
-                    let pg = pm + ctx.rho0 * g.dot(spec.pos - spec.mirror);
+                    let pg = if W::MOVING {
+                        pm + ctx.rho0 * (g - ab_m).dot(spec.pos - spec.mirror)
+                    } else {
+                        pm + ctx.rho0 * g.dot(spec.pos - spec.mirror)
+                    };
                     *p_out = pg;
                     *rho_out = ctx.rho0 + pg / c2;
                     *vol_out = ctx.ghost_vol;
                 }
-                *u_out = match spec.wall {
-                    WallCondition::FreeSlip => um - spec.normal * (2.0 * um.dot(spec.normal)),
-                    WallCondition::NoSlip => -um,
+                *u_out = if W::MOVING {
+                    let rel = um - ub_m;
+                    match spec.wall {
+                        WallCondition::FreeSlip => {
+                            ub_g + rel - spec.normal * (2.0 * rel.dot(spec.normal))
+                        }
+                        WallCondition::NoSlip => ub_g - rel,
+                    }
+                } else {
+                    match spec.wall {
+                        WallCondition::FreeSlip => um - spec.normal * (2.0 * um.dot(spec.normal)),
+                        WallCondition::NoSlip => -um,
+                    }
                 };
             },
         );
@@ -604,6 +656,16 @@ impl<V: Vector> DualStepper<V> {
         });
     }
 
+    /// Place the moving bodies' ghosts at time `t` (nothing when every
+    /// solid is fixed).
+    fn place_bodies(&self, f: &mut Fields<V>, t: f64, timers: &mut StageTimers) {
+        if let Some(b) = &self.bodies {
+            let t0 = Instant::now();
+            b.place(f, t);
+            timers.add(PLACE_BODIES, t0.elapsed());
+        }
+    }
+
     fn run_momentum(&mut self, f: &mut Fields<V>, ctx: &Ctx<V>, dt: f64) {
         match (self.delta, self.visc) {
             (true, true) => self.momentum::<true, true>(f, ctx, dt),
@@ -631,6 +693,7 @@ impl<V: Vector> DualStepper<V> {
         let ctx = cx.consts;
         let n = f.n_fluid;
         let has_ghosts = !f.ghosts.is_empty();
+        self.place_bodies(f, cx.time, timers);
         let t0 = Instant::now();
         self.build_pairs(f, ctx);
         timers.add(PAIRS, t0.elapsed());
@@ -642,7 +705,7 @@ impl<V: Vector> DualStepper<V> {
             self.build_ghost_weights(f, ctx);
             timers.add(GHOST_WEIGHTS, t0.elapsed());
             let t0 = Instant::now();
-            self.ghost_values(f, ctx, true);
+            self.ghost_values(f, ctx, true, cx.time);
             timers.add(GHOST_VALUES, t0.elapsed());
         }
         let walk = PairWalk {
@@ -740,9 +803,12 @@ impl<V: Vector> DualStepper<V> {
                 });
             }
             timers.add(INTEGRATION, t0.elapsed());
+            // The fluid is at the sub-step's midpoint: so are the bodies.
+            let ts = cx.time + s as f64 * dt;
             if has_ghosts {
+                self.place_bodies(f, ts + half, timers);
                 let t0 = Instant::now();
-                self.ghost_values(f, ctx, true);
+                self.ghost_values(f, ctx, true, ts + half);
                 timers.add(GHOST_VALUES, t0.elapsed());
             }
             // Second half: momentum, kick, half drift, continuity.
@@ -750,8 +816,11 @@ impl<V: Vector> DualStepper<V> {
             self.run_momentum(f, ctx, dt);
             timers.add(MOMENTUM, t0.elapsed());
             if has_ghosts {
+                // The fluid is at the sub-step's end, with its new velocity.
+                let te = if s + 1 == k { cx.time + cx.dt } else { ts + dt };
+                self.place_bodies(f, te, timers);
                 let t0 = Instant::now();
-                self.ghost_values(f, ctx, false);
+                self.ghost_values(f, ctx, false, te);
                 timers.add(GHOST_VALUES, t0.elapsed());
             }
             let t0 = Instant::now();
@@ -801,6 +870,9 @@ impl<V: Vector> Stepper<V> for DualStepper<V> {
     }
     fn sub_steps(&self) -> Option<u64> {
         Some(self.sub_steps)
+    }
+    fn bodies(&self) -> Option<Arc<BodyTable<V>>> {
+        self.bodies.clone()
     }
     fn step(
         &mut self,

@@ -65,11 +65,18 @@ fn law(s: &Scene, id: usize) -> &Motion {
 /// The recorded pose of every body at every output is its law evaluated at
 /// the output time, bit for bit (the solver places ghosts with the same
 /// closed form), and the ghosts at the end sit where the law puts their t = 0
-/// positions (bitwise: the same function of the same inputs). Before moving
-/// bodies existed the scene could not be parsed and no ghost moved.
+/// positions (bitwise: the same function of the same inputs), with RK4 and
+/// with dual time stepping (which places them at every half sub-step).
+/// Before moving bodies existed the scene could not be parsed and no ghost
+/// moved; before dual time stepping took bodies it refused the scene.
 #[test]
 fn prescribed_pose_equals_the_law_at_every_output() {
-    let sc = scene(TWO_BODIES);
+    check_pose_equals_law(scene(TWO_BODIES));
+    let dual = TWO_BODIES.replace("[time]\n", "[time]\nintegrator = \"dual\"\n");
+    check_pose_equals_law(scene(&dual));
+}
+
+fn check_pose_equals_law(sc: Scene) {
     let rest = Simulation::<DVec2>::new(sc.clone()).fields.ghosts.clone();
     let log: Arc<Mutex<Vec<BodyState>>> = Arc::default();
     let mut sim = Simulation::<DVec2>::new(sc.clone());
@@ -258,18 +265,27 @@ fn re20_in_box(width: f64) -> Scene {
 /// The earlier study in a 20 D box towed for 12 s failed both (2.252 and
 /// 2.207, +7.9 %): the start-up transient of a Re = 20 wake lasts about
 /// 15 D.
+/// The shipped towed cylinder (Re = 20) to t = 5 with its RK4 (shared by
+/// the tests of this file).
+fn towed_re20_rk4() -> &'static [BodyState] {
+    static LOG: std::sync::OnceLock<Vec<BodyState>> = std::sync::OnceLock::new();
+    LOG.get_or_init(|| {
+        let mut sc = common::load("towed_cylinder_2d.toml");
+        sc.time.end = 5.0;
+        body_log(sc)
+    })
+}
+
 #[test]
 fn towed_cylinder_re20_drag_sign_and_range() {
-    let mut sc = common::load("towed_cylinder_2d.toml");
-    sc.time.end = 5.0;
-    let log = body_log(sc);
+    let log = towed_re20_rk4();
     let late: Vec<&BodyState> = log.iter().filter(|s| s.time >= 3.0).collect();
     assert!(late.len() >= 8, "{} late outputs", late.len());
-    check_finite_and_drag_sign(&log, 3.0);
+    check_finite_and_drag_sign(log, 3.0);
     for s in &late {
         assert!(s.cl.unwrap().abs() < 1e-3, "lift {:?} at {}", s.cl, s.time);
     }
-    let (cd, _) = mean_coefficients(&log, 1, 3.0, 5.0).expect("coefficients");
+    let (cd, _) = mean_coefficients(log, 1, 3.0, 5.0).expect("coefficients");
     eprintln!("towed cylinder Re = 20: mean Cd over t in [3, 5] = {cd:.3}");
     assert!((1.8..=3.2).contains(&cd), "mean Cd {cd}");
     if std::env::var_os("BODIES_LONG").is_none() {
@@ -294,6 +310,38 @@ fn towed_cylinder_re20_drag_sign_and_range() {
     // by less than 2 %: W = 32 D. Its Cd against the reference:
     let off = cds[0] / 2.045 - 1.0;
     assert!(off.abs() < 0.05, "Cd {} is {off:+.4} from 2.045", cds[0]);
+}
+
+/// Dual time stepping with a prescribed body: the shipped towed cylinder at
+/// Re = 20 to t = 5 with `integrator = "dual"` (the ghosts placed at every
+/// half sub-step, the body's velocity and acceleration in their values, MLS
+/// weights frozen over the advection step as the pairs are) gives the drag
+/// of the RK4 run: mean Cd over t ∈ [3, 5] within 1% of RK4's (measured
+/// 2.535 against 2.530, 0.2%; the two share the space discretisation, and
+/// 1% is a fifth of the 5% the Re = 20 reference is asked to), the drag's
+/// sign at every output, zero lift. The dual run was 3.7× quicker here
+/// (2.9 s against 10.6 s, `solver --bodies-csv`). With the ghosts given
+/// fixed-wall values instead (the moving body seen at rest) the mean Cd
+/// came out 4.32 (+71%); before this change the scene was refused.
+#[test]
+fn dual_time_stepping_tows_the_cylinder_with_the_drag_of_rk4() {
+    let mut sc = common::load("towed_cylinder_2d.toml");
+    sc.time.end = 5.0;
+    sc.time.integrator = sph_scene::Integrator::Dual;
+    sc.check(Path::new("towed_dual"))
+        .expect("dual takes a prescribed body");
+    let log = body_log(sc);
+    check_finite_and_drag_sign(&log, 3.0);
+    for s in log.iter().filter(|s| s.time >= 3.0) {
+        assert!(s.cl.unwrap().abs() < 1e-3, "lift {:?} at {}", s.cl, s.time);
+    }
+    let (cd, _) = mean_coefficients(&log, 1, 3.0, 5.0).expect("coefficients");
+    let (cd_rk4, _) = mean_coefficients(towed_re20_rk4(), 1, 3.0, 5.0).expect("coefficients");
+    eprintln!("towed cylinder Re = 20, mean Cd over t in [3, 5]: dual {cd:.4}, RK4 {cd_rk4:.4}");
+    assert!(
+        (cd / cd_rk4 - 1.0).abs() < 0.01,
+        "dual Cd {cd} against RK4 {cd_rk4}"
+    );
 }
 
 /// Fig. 1, Re = 100 (`towed_cylinder_re100_2d.toml`: D/Δx = 10, box 60 D ×

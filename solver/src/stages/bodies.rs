@@ -186,7 +186,12 @@ impl<V: Vector> WallMotion<V> for AtTime<V> {
 }
 
 impl<V: Vector> BodyTable<V> {
-    fn at_time(&self, t: f64) -> AtTime<V> {
+    /// The bodies' motion at time `t`, as the ghost update reads it.
+    pub fn at_time(&self, t: f64) -> impl WallMotion<V> + use<V> {
+        self.motion_at(t)
+    }
+
+    fn motion_at(&self, t: f64) -> AtTime<V> {
         AtTime {
             kin: (0..self.laws.len())
                 .map(|s| self.kinematics(s, t).map(|k| (self.pivots[s], k)))
@@ -202,7 +207,7 @@ impl<V: Vector> BodyTable<V> {
         ctx: &crate::fields::Ctx<V>,
         t: f64,
     ) {
-        mirror_ghosts::<V, GRAVITY, AtTime<V>>(f, ctx, &self.at_time(t));
+        mirror_ghosts::<V, GRAVITY, AtTime<V>>(f, ctx, &self.motion_at(t));
     }
 }
 
@@ -249,7 +254,7 @@ impl<V: Vector> Stage<V> for MovingWallGuard<V> {
     fn run(&self, f: &mut Fields<V>, cx: &StepCtx<'_, V>) {
         let t = cx.time;
         let solids = self.0.solids_at(cx.solids, t);
-        let at = self.0.at_time(t);
+        let at = self.0.motion_at(t);
         let dx = cx.consts.dx;
         let n = f.n_fluid;
         par_for_each((&mut f.pos[..n], &mut f.vel[..n]), |_, (x, u)| {
