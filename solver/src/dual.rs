@@ -185,6 +185,9 @@ struct ShiftCx {
     /// The cap on |δr|: 0.1 Δx.
     cap: f64,
     periodic: sph_core::Periodicity,
+    /// Whether the scene detects a free surface (else no particle is
+    /// flagged and the shift is never made tangential).
+    surface: bool,
 }
 
 /// The shift vector of fluid particle `i` over its `row` of pairs at the
@@ -234,7 +237,9 @@ fn shift_of<V: Vector>(
         }
     }
     let mut dr = gc * sh.coeff;
-    if flags[i] & sph_core::frame::flags::FREE_SURFACE != 0 || lambda[i] < NEAR_SURFACE_LAMBDA {
+    if sh.surface
+        && (flags[i] & sph_core::frame::flags::FREE_SURFACE != 0 || lambda[i] < NEAR_SURFACE_LAMBDA)
+    {
         let nr = normal[i];
         dr -= nr * dr.dot(nr);
     }
@@ -296,13 +301,13 @@ impl<V: Vector> DualStepper<V> {
         let e = &scene.effects;
         let (h, c0) = (scene.h(), scene.c0());
         let nu_eff = effective_viscosity(scene, V::DIM, h, c0);
-        // Shifting needs the free-surface flags and normals: Marrone's
-        // defaults (as `Pipeline::assemble`).
-        let fs = e
-            .free_surface
-            .as_ref()
-            .map(|f| (f.lambda_surface, f.lambda_interior))
-            .or(e.shifting.as_ref().map(|_| (0.2, 0.75)));
+        // The free-surface detection of `Pipeline::assemble`: none where the
+        // fluid fills its domain. (Until this was shared, dual detected a
+        // free surface there anyway and kept shifting tangential at the
+        // holes: the towed ellipse's Cl rose to 4.6 at t = 2.5 against RK4's
+        // 1.4.)
+        let fs =
+            crate::stages::free_surface_of(scene).map(|f| (f.lambda_surface, f.lambda_interior));
         let mut names = vec![PAIRS, EOS];
         if bodies.is_some() {
             names.push(PLACE_BODIES);
@@ -756,6 +761,7 @@ impl<V: Vector> DualStepper<V> {
             inv_wdx: 1.0 / ctx.kernel.w(ctx.dx),
             cap: 0.1 * ctx.dx,
             periodic: ctx.periodic,
+            surface: self.free_surface.is_some(),
         });
         if let Some(sh) = &sh {
             let t0 = Instant::now();

@@ -30,13 +30,18 @@ fn taylor_green_energy_decay_matches_exact_law() {
     check(None);
 }
 
-/// The same bounds with dual time stepping.
+/// The same bounds with dual time stepping, and 1% at 50² (measured 0.42%
+/// at 50², 0.40% at 100²). Until dual took its free-surface detection from
+/// the pipeline's rule (none where the fluid fills its domain) it detected a
+/// surface in this periodic box, kept the shift tangential at the voids and
+/// measured 3.8% at 50².
 #[test]
 fn taylor_green_energy_decay_matches_exact_law_dual() {
-    check(Some(Integrator::Dual));
+    let errs = check(Some(Integrator::Dual));
+    assert!(errs[0] < 0.01, "dual 50² error {errs:?}");
 }
 
-fn check(integrator: Option<Integrator>) {
+fn check(integrator: Option<Integrator>) -> Vec<f64> {
     let exact = (-16.0 * std::f64::consts::PI.powi(2) / 100.0).exp();
     let mut errs = Vec::new();
     for &dx in &[1.0 / 50.0, 1.0 / 100.0] {
@@ -54,9 +59,10 @@ fn check(integrator: Option<Integrator>) {
         "error must fall with resolution: {errs:?}"
     );
     assert!(*errs.last().unwrap() < 0.02, "finest error {errs:?}");
-    // 50²: within 5% (measured 3.0% RK4, 3.8% dual). This guards the free-
+    // 50²: within 5% (measured 3.0% RK4, 0.42% dual). This guards the free-
     // surface restriction of shifting: applied in this periodic box (no free
     // surface), it left the voids that open at the saddle points unfilled and
     // RK4 lost 23% of KE(1).
     assert!(errs[0] < 0.05, "50² error {errs:?}");
+    errs
 }

@@ -124,6 +124,28 @@ impl ParticleCounts {
     }
 }
 
+/// The free-surface detection a scene runs: its `[effects.free-surface]`,
+/// or, when it shifts, Marrone's defaults (shifting needs the flags and
+/// normals), unless the fluid fills its walled or periodic domain. There a
+/// flagged particle is a hole in the distribution, and a shift restricted to
+/// the tangent plane there cannot close it: the Taylor–Green vortex at 50²
+/// lost 23% of its energy by t = 1 that way (voids at the saddle points),
+/// 3.0% without the restriction. Every time-stepping scheme takes it from
+/// here.
+pub fn free_surface_of(scene: &Scene) -> Option<crate::scene::FreeSurface> {
+    let e = &scene.effects;
+    e.free_surface.clone().or_else(|| {
+        let filled = scene.fluid_fills_domain();
+        e.shifting
+            .as_ref()
+            .filter(|_| !filled)
+            .map(|_| crate::scene::FreeSurface {
+                lambda_surface: 0.2,
+                lambda_interior: 0.75,
+            })
+    })
+}
+
 /// The stages a scene names, assembled once: those of one derivative
 /// evaluation (run once per RK4 sub-stage or symplectic half step) and the
 /// corrections applied once after each full step.
@@ -143,22 +165,7 @@ impl<V: Vector> Pipeline<V> {
     /// update and wall guard when it has ghost particles.
     pub fn assemble(scene: &Scene, ctx: &Ctx<V>, has_ghosts: bool) -> Self {
         let e = &scene.effects;
-        // Shifting needs the free-surface flags and normals: Marrone's defaults,
-        // unless the fluid fills its walled or periodic domain. There a flagged
-        // particle is a hole in the distribution, and a shift restricted to the
-        // tangent plane there cannot close it: the Taylor–Green vortex at 50²
-        // lost 23% of its energy by t = 1 that way (voids at the saddle
-        // points), 3.0% without the restriction.
-        let fs = e.free_surface.clone().or_else(|| {
-            let filled = scene.fluid_fills_domain();
-            e.shifting
-                .as_ref()
-                .filter(|_| !filled)
-                .map(|_| crate::scene::FreeSurface {
-                    lambda_surface: 0.2,
-                    lambda_interior: 0.75,
-                })
-        });
+        let fs = free_surface_of(scene);
         let mut eval: Vec<Box<dyn Stage<V>>> =
             vec![Box::new(Neighbours), Box::new(EquationOfState)];
         // Moving bodies (issue 13): ghosts placed at the stage time first.
