@@ -31,7 +31,7 @@ use sph_solver::scene::Scene;
 use sph_wire::{kind, FrameHeader, ParticleRecord};
 use std::path::Path;
 
-/// The frames' interval (s): the scene's output interval.
+/// Frames in a window of `window` seconds at one frame every `interval`.
 fn frames_of(window: f64, interval: f64) -> usize {
     (window / interval).round() as usize
 }
