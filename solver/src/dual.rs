@@ -26,8 +26,8 @@ use crate::fields::{Ctx, Fields};
 use crate::scene::{Scene, WallCondition};
 use crate::sim::RunError;
 use crate::stages::{
-    effective_viscosity, renormalise_over, BodyTable, Fixed, InteractCoeffs, Pipeline, Stage,
-    StepCtx, WallMotion, NEAR_SURFACE_LAMBDA, RENORM_COND_MAX,
+    effective_viscosity, moving_wall_mirror, renormalise_over, BodyTable, Fixed, InteractCoeffs,
+    Pipeline, Stage, StepCtx, WallMotion, NEAR_SURFACE_LAMBDA, RENORM_COND_MAX,
 };
 use crate::stepper::{run_stages, Stepper, CHECKS, INTEGRATION};
 use crate::timers::StageTimers;
@@ -531,30 +531,21 @@ impl<V: Vector> DualStepper<V> {
                         um = um * (umax2 / ul2).sqrt();
                     }
                 }
-                if pressure {
-                    let pg = if W::MOVING {
-                        pm + ctx.rho0 * (g - ab_m).dot(spec.pos - spec.mirror)
-                    } else {
-                        pm + ctx.rho0 * g.dot(spec.pos - spec.mirror)
+                let (pg, ug) = if W::MOVING {
+                    moving_wall_mirror(spec, pm, um, (ub_g, ub_m, ab_m), g, ctx.rho0)
+                } else {
+                    let ug = match spec.wall {
+                        WallCondition::FreeSlip => um - spec.normal * (2.0 * um.dot(spec.normal)),
+                        WallCondition::NoSlip => -um,
                     };
+                    (pm + ctx.rho0 * g.dot(spec.pos - spec.mirror), ug)
+                };
+                if pressure {
                     *p_out = pg;
                     *rho_out = ctx.rho0 + pg / c2;
                     *vol_out = ctx.ghost_vol;
                 }
-                *u_out = if W::MOVING {
-                    let rel = um - ub_m;
-                    match spec.wall {
-                        WallCondition::FreeSlip => {
-                            ub_g + rel - spec.normal * (2.0 * rel.dot(spec.normal))
-                        }
-                        WallCondition::NoSlip => ub_g - rel,
-                    }
-                } else {
-                    match spec.wall {
-                        WallCondition::FreeSlip => um - spec.normal * (2.0 * um.dot(spec.normal)),
-                        WallCondition::NoSlip => -um,
-                    }
-                };
+                *u_out = ug;
             },
         );
     }

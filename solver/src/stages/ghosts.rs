@@ -133,15 +133,7 @@ pub fn mirror_ghosts<V: Vector, const GRAVITY: bool, W: WallMotion<V>>(
             } else if W::MOVING {
                 let (pm, um) = mirror_fit(sw, sd, sdd, sp, spd, su, sud, (pmin, pmax, umax2));
                 let g = if GRAVITY { ctx.gravity } else { V::ZERO };
-                let pg = pm + ctx.rho0 * (g - ab_m).dot(spec.pos - m);
-                let rel = um - ub_m;
-                let ug = match spec.wall {
-                    WallCondition::FreeSlip => {
-                        ub_g + rel - spec.normal * (2.0 * rel.dot(spec.normal))
-                    }
-                    WallCondition::NoSlip => ub_g - rel,
-                };
-                (pg, ug)
+                moving_wall_mirror(spec, pm, um, (ub_g, ub_m, ab_m), g, ctx.rho0)
             } else {
                 let inv = 1.0 / sw;
                 let (xb, pb, ub) = (sd * inv, sp * inv, su * inv);
@@ -179,6 +171,30 @@ pub fn mirror_ghosts<V: Vector, const GRAVITY: bool, W: WallMotion<V>>(
             *vol_out = ctx.ghost_vol;
         },
     );
+}
+
+/// A moving wall's ghost pressure and velocity from the values `pm`, `um`
+/// interpolated at its mirror point, with the body velocity at the ghost and
+/// at the mirror point and the body acceleration there (`wall`, see
+/// [`WallMotion::wall`]) and the gravity `g` (zero without it): the formulas
+/// of [`mirror_ghosts`] for moving walls, shared with the dual scheme's
+/// cached-weight ghost update.
+#[inline]
+pub(crate) fn moving_wall_mirror<V: Vector>(
+    spec: &GhostSpec<V>,
+    pm: f64,
+    um: V,
+    (ub_g, ub_m, ab_m): (V, V, V),
+    g: V,
+    rho0: f64,
+) -> (f64, V) {
+    let pg = pm + rho0 * (g - ab_m).dot(spec.pos - spec.mirror);
+    let rel = um - ub_m;
+    let ug = match spec.wall {
+        WallCondition::FreeSlip => ub_g + rel - spec.normal * (2.0 * rel.dot(spec.normal)),
+        WallCondition::NoSlip => ub_g - rel,
+    };
+    (pg, ug)
 }
 
 /// The limited first-order MLS fit at the mirror point (the same formulas as

@@ -36,6 +36,7 @@ pub use bodies::{BodyTable, MovingGhosts, MovingWallGuard, PlaceBodies};
 pub use eos::{equation_of_state, EquationOfState};
 pub use free_bodies::{BodyContact, FreeBodyForces};
 pub use free_surface::{free_surface, free_surface_over, FreeSurfaceDetection};
+pub(crate) use ghosts::moving_wall_mirror;
 pub use ghosts::{mirror_ghosts, update_ghosts, Fixed, Ghosts, WallMotion};
 pub use gravity::{gravity, Gravity};
 pub use interact::{effective_viscosity, interact, Interact, InteractCoeffs};
