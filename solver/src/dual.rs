@@ -174,10 +174,11 @@ struct GhostWeight {
 /// gets p = 0, u = 0.
 const LINEAR: u32 = 1 << 31;
 
-/// The constants of one advection step's shift vectors.
+/// The constants of one advection step's shift vectors (and ambient
+/// gradient sums).
 #[derive(Clone, Copy, Debug)]
 struct ShiftCx {
-    /// −A h U δt.
+    /// −A h U δt (0 without shifting).
     coeff: f64,
     kernel: sph_core::WendlandC2,
     /// 1 / W(Δx).
@@ -198,17 +199,22 @@ struct ShiftCx {
 /// hottest loop (30–35% of a run), so it works in blocks of pairs, shares W
 /// and W'/r, multiplies by 1/W(Δx) and scales x_ij once: the same sum to
 /// round-off, not bit for bit.
+///
+/// With `AMB`, also Σ_j ∇W_ij V_j at the current positions over the same
+/// pairs (the ambient pressure's share of the momentum sum, see
+/// [`DualStepper::momentum`]), from the same W'/r: (shift, sum).
 #[inline]
-fn shift_of<V: Vector>(
+fn shift_of<V: Vector, const AMB: bool>(
     i: usize,
     row: &[Pair],
     (pos, vol, flags, normal, lambda): (&[V], &[f64], &[u32], &[V], &[f64]),
     sh: &ShiftCx,
-) -> V {
+) -> (V, V) {
     let kernel = &sh.kernel;
     let periodic = !sh.periodic.is_none();
     let xi = pos[i];
     let mut gc = V::ZERO;
+    let mut gb = V::ZERO;
     // In blocks of pairs: gather x_ij, r² and V_j; the factors
     // W'/r (1 + 0.2 q⁴) V_j over plain arrays without a branch (pairs that
     // moved out of the support get W = W' = 0), which vectorises; then the
@@ -217,6 +223,7 @@ fn shift_of<V: Vector>(
     let mut xij = [V::ZERO; BLOCK];
     let mut r2 = [0.0f64; BLOCK];
     let mut fac = [0.0f64; BLOCK];
+    let mut fb = [0.0f64; BLOCK];
     for block in row.chunks(BLOCK) {
         let m = block.len();
         for (k, e) in block.iter().enumerate() {
@@ -226,11 +233,24 @@ fn shift_of<V: Vector>(
             r2[k] = d.length_squared();
             fac[k] = vol[j];
         }
-        for (f, &r2) in fac[..m].iter_mut().zip(&r2[..m]) {
-            let (w, fw) = kernel.w_and_dw_over_r_sq(r2);
-            let q = w * sh.inv_wdx;
-            let q2 = q * q;
-            *f *= fw * (1.0 + 0.2 * q2 * q2);
+        if AMB {
+            for ((f, b), &r2) in fac[..m].iter_mut().zip(&mut fb[..m]).zip(&r2[..m]) {
+                let (w, fw) = kernel.w_and_dw_over_r_sq(r2);
+                let q = w * sh.inv_wdx;
+                let q2 = q * q;
+                *b = *f * fw;
+                *f *= fw * (1.0 + 0.2 * q2 * q2);
+            }
+            for (d, &b) in xij[..m].iter().zip(&fb[..m]) {
+                gb += *d * b;
+            }
+        } else {
+            for (f, &r2) in fac[..m].iter_mut().zip(&r2[..m]) {
+                let (w, fw) = kernel.w_and_dw_over_r_sq(r2);
+                let q = w * sh.inv_wdx;
+                let q2 = q * q;
+                *f *= fw * (1.0 + 0.2 * q2 * q2);
+            }
         }
         for (d, &f) in xij[..m].iter().zip(&fac[..m]) {
             gc += *d * f;
@@ -247,7 +267,7 @@ fn shift_of<V: Vector>(
     if l > sh.cap {
         dr = dr * (sh.cap / l);
     }
-    dr
+    (dr, gb)
 }
 
 /// The dual-time-stepping stepper.
@@ -270,6 +290,11 @@ pub struct DualStepper<V: Vector> {
     shifting: Option<f64>,
     /// The next acoustic sub-step's shift vectors.
     shift: Vec<V>,
+    /// The next acoustic sub-step's Σ_j ∇W_ij V_j at the current positions
+    /// (with an ambient pressure, see [`Self::momentum`]).
+    amb: Vec<V>,
+    /// This advection step's ambient pressure p̄ (0: none).
+    ambient: f64,
     /// The kicked velocities of the momentum pass.
     vel_new: Vec<V>,
     /// The cell grid of the advection step (radius: the kernel support).
@@ -339,6 +364,8 @@ impl<V: Vector> DualStepper<V> {
             free_surface: fs,
             shifting: e.shifting.as_ref().map(|s| s.coefficient),
             shift: Vec::new(),
+            amb: Vec::new(),
+            ambient: 0.0,
             vel_new: Vec::new(),
             pipeline_names: names,
             cfl: scene.time.cfl.unwrap_or(0.5),
@@ -554,7 +581,21 @@ impl<V: Vector> DualStepper<V> {
     /// and, with `DELTA`, the renormalised density gradient with the frozen
     /// L; u_new = u + δt a into `vel_new` (swapped in by the caller: the
     /// viscous term reads the old u of the neighbours), x += ½δt u_new.
-    fn momentum<const DELTA: bool, const VISC: bool>(
+    ///
+    /// With `AMB`, the ambient pressure p̄ of a filled domain is taken out of
+    /// the pair sum and added back over the pairs at the positions the
+    /// sub-step started from: Σ (p_i + p_j − 2p̄) ∇W⁰_ij V_j +
+    /// 2p̄ Σ ∇W_ij V_j, the same sum at one geometry. Over the frozen pairs
+    /// alone, 2p̄ Σ ∇W⁰_ij V_j (the background pressure's restoring force
+    /// on an irregular particle arrangement) is a stiffness sampled once per
+    /// advection step: under p̄ = 10 ρU² the towed cylinder's Cd at Re = 20
+    /// had 10× RK4's sample-to-sample noise, falling 4× with each halving of
+    /// the advection step. Only the constant part is taken that way: taking
+    /// a moving body's ghost pairs at the current positions as well (the
+    /// fluid's pairs frozen) mixed two frames in one particle's sum and
+    /// took the Re = 100 cylinder's mean Cd over t = 5–10 from 1.45 to 1.05
+    /// (RK4: 1.65).
+    fn momentum<const DELTA: bool, const VISC: bool, const AMB: bool>(
         &mut self,
         f: &mut Fields<V>,
         ctx: &Ctx<V>,
@@ -567,6 +608,8 @@ impl<V: Vector> DualStepper<V> {
         let g = if self.gravity { ctx.gravity } else { V::ZERO };
         let visc = self.coeffs.visc;
         let half = 0.5 * dt;
+        let two_pbar = 2.0 * self.ambient;
+        let amb = &self.amb;
         self.vel_new.resize(n, V::ZERO);
         par_for_each(
             (
@@ -576,7 +619,9 @@ impl<V: Vector> DualStepper<V> {
                 &mut f.pos[..n],
             ),
             |i, (d, gr_out, u_out, x)| {
-                let (ui, rhoi, pi, xi0) = (vel[i], rho[i], p[i], pos0[i]);
+                let (ui, rhoi, xi0) = (vel[i], rho[i], pos0[i]);
+                // p_i − 2p̄: p_i itself, bit for bit, when p̄ = 0.
+                let pi = if AMB { p[i] - two_pbar } else { p[i] };
                 let (mut fp, mut fv, mut gr) = (V::ZERO, V::ZERO, V::ZERO);
                 for e in pairs.row(i) {
                     let j = e.j as usize;
@@ -590,6 +635,9 @@ impl<V: Vector> DualStepper<V> {
                     if DELTA {
                         gr += gw * ((rho[j] - rhoi) * vj);
                     }
+                }
+                if AMB {
+                    fp += amb[i] * two_pbar;
                 }
                 let inv_rho = 1.0 / rhoi;
                 let mut acc = fp * (-inv_rho) + g;
@@ -611,13 +659,21 @@ impl<V: Vector> DualStepper<V> {
     /// The continuity pass with the optional δ-term: dρ/dt into
     /// `deriv.drho`; with `sh`, also the next sub-step's shift vectors over
     /// the same pairs at the current positions (see [`shift_of`]).
-    fn continuity<const DELTA: bool>(&mut self, f: &mut Fields<V>, sh: Option<&ShiftCx>) {
+    /// With `AMB`, the next sub-step's ambient sums too (see [`shift_of`]).
+    fn continuity<const DELTA: bool, const AMB: bool>(
+        &mut self,
+        f: &mut Fields<V>,
+        sh: Option<&ShiftCx>,
+    ) {
         let n = f.n_fluid;
         let (vel, rho, vol, grad_rho) = (&f.vel, &f.rho, &f.vol, &f.grad_rho);
         let (pairs, pos0, per) = (&self.pairs, &self.pos0, self.periodic);
         let periodic = !per.is_none();
         let dhc0 = self.coeffs.delta_h_c0;
         self.shift.resize(n, V::ZERO);
+        if AMB {
+            self.amb.resize(n, V::ZERO);
+        }
         let fl = (
             &f.pos[..],
             &f.vol[..],
@@ -625,31 +681,43 @@ impl<V: Vector> DualStepper<V> {
             &f.normal[..],
             &f.lambda[..],
         );
-        par_for_each((&mut f.deriv[..n], &mut self.shift[..]), |i, (d, shift)| {
-            let (ui, rhoi, xi0) = (vel[i], rho[i], pos0[i]);
-            let gri = if DELTA { grad_rho[i] } else { V::ZERO };
-            let (mut div, mut diff) = (0.0, 0.0);
-            let row = pairs.row(i);
-            for e in row {
-                let j = e.j as usize;
-                let vj = vol[j];
-                let xij = offset(&per, periodic, xi0, pos0[j]);
-                div += (ui - vel[j]).dot(xij * e.fw) * vj;
-                if DELTA {
-                    let grj = if j < n { grad_rho[j] } else { gri };
-                    let psi = 2.0 * (rho[j] - rhoi) + (gri + grj).dot(xij);
-                    diff -= psi * e.fw * vj;
+        let lanes = (&mut f.deriv[..n], &mut self.shift[..], &mut self.amb[..]);
+        let body =
+            |i: usize, d: &mut crate::fields::Deriv<V>, shift: &mut V, amb: Option<&mut V>| {
+                let (ui, rhoi, xi0) = (vel[i], rho[i], pos0[i]);
+                let gri = if DELTA { grad_rho[i] } else { V::ZERO };
+                let (mut div, mut diff) = (0.0, 0.0);
+                let row = pairs.row(i);
+                for e in row {
+                    let j = e.j as usize;
+                    let vj = vol[j];
+                    let xij = offset(&per, periodic, xi0, pos0[j]);
+                    div += (ui - vel[j]).dot(xij * e.fw) * vj;
+                    if DELTA {
+                        let grj = if j < n { grad_rho[j] } else { gri };
+                        let psi = 2.0 * (rho[j] - rhoi) + (gri + grj).dot(xij);
+                        diff -= psi * e.fw * vj;
+                    }
                 }
-            }
-            let mut drho = rhoi * div;
-            if DELTA {
-                drho += dhc0 * diff;
-            }
-            d.drho = drho;
-            if let Some(sh) = sh {
-                *shift = shift_of(i, row, fl, sh);
-            }
-        });
+                let mut drho = rhoi * div;
+                if DELTA {
+                    drho += dhc0 * diff;
+                }
+                d.drho = drho;
+                if let Some(sh) = sh {
+                    let (s, b) = shift_of::<V, AMB>(i, row, fl, sh);
+                    *shift = s;
+                    if let Some(a) = amb {
+                        *a = b;
+                    }
+                }
+            };
+        if AMB {
+            par_for_each(lanes, |i, (d, s, a)| body(i, d, s, Some(a)));
+        } else {
+            let (d, s, _) = lanes;
+            par_for_each((d, s), |i, (d, s)| body(i, d, s, None));
+        }
     }
 
     /// Place the moving bodies' ghosts at time `t` (nothing when every
@@ -663,19 +731,29 @@ impl<V: Vector> DualStepper<V> {
     }
 
     fn run_momentum(&mut self, f: &mut Fields<V>, ctx: &Ctx<V>, dt: f64) {
-        match (self.delta, self.visc) {
-            (true, true) => self.momentum::<true, true>(f, ctx, dt),
-            (true, false) => self.momentum::<true, false>(f, ctx, dt),
-            (false, true) => self.momentum::<false, true>(f, ctx, dt),
-            (false, false) => self.momentum::<false, false>(f, ctx, dt),
+        let amb = self.ambient > 0.0;
+        // Every combination of the flags, each its own instantiation (no
+        // per-pair branch for an effect that is off).
+        macro_rules! go {
+            ($($d:literal $v:literal $a:literal),*) => {
+                match (self.delta, self.visc, amb) {
+                    $(($d, $v, $a) => self.momentum::<$d, $v, $a>(f, ctx, dt),)*
+                }
+            };
         }
+        go!(
+            true true false, true false false, false true false, false false false,
+            true true true, true false true, false true true, false false true
+        )
     }
 
     fn run_continuity(&mut self, f: &mut Fields<V>, sh: Option<&ShiftCx>) {
-        if self.delta {
-            self.continuity::<true>(f, sh)
-        } else {
-            self.continuity::<false>(f, sh)
+        let amb = self.ambient > 0.0 && sh.is_some();
+        match (self.delta, amb) {
+            (true, false) => self.continuity::<true, false>(f, sh),
+            (false, false) => self.continuity::<false, false>(f, sh),
+            (true, true) => self.continuity::<true, true>(f, sh),
+            (false, true) => self.continuity::<false, true>(f, sh),
         }
     }
 
@@ -746,8 +824,30 @@ impl<V: Vector> DualStepper<V> {
         // vectors, at the positions that sub-step starts from). The second
         // half-update of ρ is folded into the next sub-step's first (the
         // same two additions in the same order), the last one after the loop.
-        let sh = self.shifting.map(|a| ShiftCx {
-            coeff: -a * ctx.kernel.h * self.u_ref * dt,
+        //
+        // The ambient pressure p̄ of a filled domain (no free surface) is the
+        // lowest fluid pressure of the advection step's start, if positive:
+        // the part of every pressure that the momentum pass takes over the
+        // pairs at the sub-step's positions (see `momentum`). The shift pass
+        // yields those sums; without shifting it runs for them alone.
+        self.ambient = 0.0;
+        if self.free_surface.is_none() && n > 0 {
+            use rayon::prelude::*;
+            // A minimum is exact in any order: the same for any thread count.
+            let pmin = f.pressure[..n]
+                .par_iter()
+                .with_min_len(4096)
+                .copied()
+                .reduce(|| f64::INFINITY, f64::min);
+            if pmin.is_finite() && pmin > 0.0 {
+                self.ambient = pmin;
+            }
+        }
+        let amb = self.ambient > 0.0;
+        let sh = (self.shifting.is_some() || amb).then(|| ShiftCx {
+            coeff: self
+                .shifting
+                .map_or(0.0, |a| -a * ctx.kernel.h * self.u_ref * dt),
             kernel: ctx.kernel,
             inv_wdx: 1.0 / ctx.kernel.w(ctx.dx),
             cap: 0.1 * ctx.dx,
@@ -765,9 +865,16 @@ impl<V: Vector> DualStepper<V> {
             );
             let pairs = &self.pairs;
             self.shift.resize(n, V::ZERO);
-            par_for_each(&mut self.shift[..], |i, o| {
-                *o = shift_of(i, pairs.row(i), fl, sh);
-            });
+            if amb {
+                self.amb.resize(n, V::ZERO);
+                par_for_each((&mut self.shift[..], &mut self.amb[..]), |i, (o, b)| {
+                    (*o, *b) = shift_of::<V, true>(i, pairs.row(i), fl, sh);
+                });
+            } else {
+                par_for_each(&mut self.shift[..], |i, o| {
+                    *o = shift_of::<V, false>(i, pairs.row(i), fl, sh).0;
+                });
+            }
             timers.add(SHIFTING, t0.elapsed());
         }
         let c2 = ctx.c0 * ctx.c0;
@@ -777,7 +884,7 @@ impl<V: Vector> DualStepper<V> {
             let t0 = Instant::now();
             {
                 let (deriv, vel, mass) = (&f.deriv, &f.vel[..n], &f.mass[..n]);
-                let shv = sh.as_ref().map(|_| &self.shift[..]);
+                let shv = self.shifting.map(|_| &self.shift[..]);
                 let lanes = (
                     &mut f.rho[..n],
                     &mut f.pos[..n],

@@ -15,16 +15,37 @@ fn one_and_two_threads_give_bitwise_identical_states_dual() {
     parity(Some(sph_solver::scene::Integrator::Dual));
 }
 
+/// The same for dual time stepping with a moving body under a background
+/// pressure (the towed cylinder: the ambient pressure's sums, the minimum
+/// pressure that sets it).
+#[test]
+fn one_and_two_threads_give_bitwise_identical_states_dual_towed() {
+    parity_of(|| {
+        let mut scene = common::load("towed_cylinder_2d.toml");
+        scene.time.integrator = sph_solver::scene::Integrator::Dual;
+        scene.fluid_blocks[0].pressure = sph_solver::scene::InitialPressure::Uniform(10.0);
+        scene.resolution.dx = 0.2;
+        scene.time.end = 1.2;
+        scene
+    });
+}
+
 fn parity(integrator: Option<sph_solver::scene::Integrator>) {
+    parity_of(|| {
+        let mut scene = common::load("dam_break_2d.toml");
+        if let Some(i) = integrator {
+            scene.time.integrator = i;
+        }
+        scene.resolution.dx = 0.05;
+        scene.time.end = 0.1;
+        scene
+    });
+}
+
+fn parity_of(make: impl Fn() -> sph_solver::Scene + Sync) {
     let run = |threads: usize| {
         common::on_threads(threads, || {
-            let mut scene = common::load("dam_break_2d.toml");
-            if let Some(i) = integrator {
-                scene.time.integrator = i;
-            }
-            scene.resolution.dx = 0.05;
-            scene.time.end = 0.1;
-            let sim = common::run_with::<DVec2, _>(scene, |_| {});
+            let sim = common::run_with::<DVec2, _>(make(), |_| {});
             let f = &sim.fields;
             (f.pos.clone(), f.vel.clone(), f.rho.clone(), f.id.clone())
         })
