@@ -30,8 +30,10 @@ fn taylor_green_energy_decay_matches_exact_law() {
     check(None);
 }
 
-/// The same bounds with dual time stepping, and 1% at 50² (measured 0.42%
-/// at 50², 0.40% at 100²). Until dual took its free-surface detection from
+/// The same bounds with dual time stepping, and 1% at 50² (measured 0.62%
+/// at 50², 0.37% at 100²; 0.42% and 0.40% before dual took the ambient
+/// pressure over the sub-steps' pairs, which it does here from t ≈ 0.3 on,
+/// when the box's lowest pressure has drifted above zero). Until dual took its free-surface detection from
 /// the pipeline's rule (none where the fluid fills its domain) it detected a
 /// surface in this periodic box, kept the shift tangential at the voids and
 /// measured 3.8% at 50².
@@ -59,7 +61,7 @@ fn check(integrator: Option<Integrator>) -> Vec<f64> {
         "error must fall with resolution: {errs:?}"
     );
     assert!(*errs.last().unwrap() < 0.02, "finest error {errs:?}");
-    // 50²: within 5% (measured 3.0% RK4, 0.42% dual). This guards the free-
+    // 50²: within 5% (measured 3.0% RK4, 0.62% dual). This guards the free-
     // surface restriction of shifting: applied in this periodic box (no free
     // surface), it left the voids that open at the saddle points unfilled and
     // RK4 lost 23% of KE(1).
