@@ -18,6 +18,11 @@
 //! cost of one full derivative evaluation, against two evaluations per
 //! symplectic step of cfl 0.5.
 //!
+//! In a domain the fluid fills, the lowest pressure p̄ > 0 of the advection
+//! step is an ambient (background) pressure: the momentum pass takes
+//! p_i + p_j − 2p̄ over the frozen pairs and 2p̄ Σ ∇W_ij V_j over the pairs at
+//! the sub-step's positions (see [`DualStepper`]'s `momentum`).
+//!
 //! Every sum runs over one particle's pairs in the Verlet list's fixed order:
 //! bitwise identical for any thread count.
 
