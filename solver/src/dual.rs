@@ -238,23 +238,18 @@ fn shift_of<V: Vector, const AMB: bool>(
             r2[k] = d.length_squared();
             fac[k] = vol[j];
         }
-        if AMB {
-            for ((f, b), &r2) in fac[..m].iter_mut().zip(&mut fb[..m]).zip(&r2[..m]) {
-                let (w, fw) = kernel.w_and_dw_over_r_sq(r2);
-                let q = w * sh.inv_wdx;
-                let q2 = q * q;
+        for ((f, b), &r2) in fac[..m].iter_mut().zip(&mut fb[..m]).zip(&r2[..m]) {
+            let (w, fw) = kernel.w_and_dw_over_r_sq(r2);
+            let q = w * sh.inv_wdx;
+            let q2 = q * q;
+            if AMB {
                 *b = *f * fw;
-                *f *= fw * (1.0 + 0.2 * q2 * q2);
             }
+            *f *= fw * (1.0 + 0.2 * q2 * q2);
+        }
+        if AMB {
             for (d, &b) in xij[..m].iter().zip(&fb[..m]) {
                 gb += *d * b;
-            }
-        } else {
-            for (f, &r2) in fac[..m].iter_mut().zip(&r2[..m]) {
-                let (w, fw) = kernel.w_and_dw_over_r_sq(r2);
-                let q = w * sh.inv_wdx;
-                let q2 = q * q;
-                *f *= fw * (1.0 + 0.2 * q2 * q2);
             }
         }
         for (d, &f) in xij[..m].iter().zip(&fac[..m]) {
