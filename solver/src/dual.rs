@@ -286,6 +286,9 @@ pub struct DualStepper<V: Vector> {
     renorm: Option<bool>,
     /// Free-surface thresholds (λ_surface, λ_interior), when detected.
     free_surface: Option<(f64, f64)>,
+    /// Whether the fluid fills its domain (no free surface anywhere): only
+    /// then has it an ambient pressure.
+    filled: bool,
     /// Shifting coefficient A, when the scene shifts.
     shifting: Option<f64>,
     /// The next acoustic sub-step's shift vectors.
@@ -362,6 +365,7 @@ impl<V: Vector> DualStepper<V> {
         DualStepper {
             post,
             free_surface: fs,
+            filled: scene.fluid_fills_domain(),
             shifting: e.shifting.as_ref().map(|s| s.coefficient),
             shift: Vec::new(),
             amb: Vec::new(),
@@ -831,7 +835,7 @@ impl<V: Vector> DualStepper<V> {
         // pairs at the sub-step's positions (see `momentum`). The shift pass
         // yields those sums; without shifting it runs for them alone.
         self.ambient = 0.0;
-        if self.free_surface.is_none() && n > 0 {
+        if self.filled && n > 0 {
             use rayon::prelude::*;
             // A minimum is exact in any order: the same for any thread count.
             let pmin = f.pressure[..n]
