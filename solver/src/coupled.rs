@@ -39,72 +39,112 @@
 //! is first order under a constant load (see [`crate::free`]) where the
 //! coupled update is the fluid's scheme.
 
+//!
+//! ## One bookkeeping for 2D and 3D
+//! [`Coupled`] holds the slots, the stage sums, the snapshot and the contact
+//! world for any [`Rigid`] body: [`FreeBody`] here (3 degrees of freedom) and
+//! [`crate::free3::FreeBody3`] in [`crate::coupled3`] (6). What differs, the
+//! state's numbers, its derivative, the symplectic corrector and the rapier
+//! world, is the trait's.
+
 use crate::free::{parry_shape, FreeBody, FreeState, MassProps};
-use crate::scene::{Kinematics, Scene, Shape};
+use crate::scene::{Kinematics, Motion, Scene, Shape, Solid};
 use rapier2d_f64::prelude::*;
+use std::fmt::Debug;
+
+/// A free rigid body as the coupled integration sees it, in one dimension.
+pub trait Rigid: Copy + Debug + PartialEq + Sized {
+    /// Pose and rates.
+    type State: Copy + Debug + PartialEq;
+    /// The state's numbers in one array (and a derivative's).
+    type Flat: Copy + Debug + PartialEq + Default + AsRef<[f64]> + AsMut<[f64]>;
+    /// A force or an acceleration.
+    type Lin: Copy + Debug + PartialEq + Default;
+    /// A torque or an angular acceleration (scene frame).
+    type Ang: Copy + Debug + PartialEq + Default;
+    /// The rapier world of the contact pass.
+    type Contact: Debug;
+
+    /// The free body of `solid` (validated by sph-scene) at rest at its scene
+    /// pose, with the initial velocity and spin `motion` gives; fluid density
+    /// `rho0`.
+    fn of_solid(solid: &Solid, motion: &Motion, rho0: f64) -> Self;
+    /// The scene's gravity (zero without the effect).
+    fn gravity(scene: &Scene) -> Self::Lin;
+    /// The current state.
+    fn state(&self) -> &Self::State;
+    /// The current state, to change.
+    fn state_mut(&mut self) -> &mut Self::State;
+    /// The numbers of `s`.
+    fn flat(s: &Self::State) -> Self::Flat;
+    /// The state of numbers `y`; `end`: at a step's end (3D normalises its
+    /// quaternion there).
+    fn unflat(y: &Self::Flat, end: bool) -> Self::State;
+    /// The time derivative of the current state under force `f` at G, torque
+    /// `tau` about G and gravity `g`.
+    fn derivative(&self, f: Self::Lin, tau: Self::Ang, g: Self::Lin) -> Self::Flat;
+    /// The acceleration of G and the angular acceleration (scene frame) under
+    /// the same load.
+    fn accelerations(&self, f: Self::Lin, tau: Self::Ang, g: Self::Lin) -> (Self::Lin, Self::Ang);
+    /// The symplectic corrector from `y0` with the load of the half step.
+    fn corrector(&mut self, y0: &Self::State, f: Self::Lin, tau: Self::Ang, g: Self::Lin, dt: f64);
+    /// Pose and rates about the t = 0 centre of gravity, with the latest
+    /// accelerations `acc` and `alpha`.
+    fn kinematics(&self, acc: Self::Lin, alpha: Self::Ang) -> Kinematics;
+    /// True when every number of the state is finite.
+    fn is_finite(&self) -> bool;
+    /// The contact world of `slots` among the scene's fixed walls.
+    fn contact(scene: &Scene, slots: &[Slot<Self>]) -> Self::Contact;
+    /// Contact over the step just taken (see the module notes); how many
+    /// bodies rapier moved.
+    fn resolve(contact: &mut Self::Contact, slots: &mut [Slot<Self>], dt: f64) -> usize;
+}
 
 /// One free body of a coupled run.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Slot {
+pub struct Slot<B: Rigid> {
     /// Index of its solid in the scene.
     pub solid: usize,
     /// Mass properties and the state at the current stage.
-    pub body: FreeBody,
+    pub body: B,
     /// State at the start of the step.
-    y0: FreeState,
-    /// RK4 weighted sums of (v, a, ω, α).
-    ksum: [f64; 6],
-    /// Acceleration of G and angular acceleration from the latest evaluation.
-    pub acc: [f64; 2],
-    /// Angular acceleration from the latest evaluation (rad/s²).
-    pub alpha: f64,
-    /// The fluid's force on the body from the latest evaluation (N per unit depth).
-    pub force: [f64; 2],
-    /// The fluid's torque about G from the latest evaluation (N m per unit depth).
-    pub torque: f64,
+    pub(crate) y0: B::State,
+    /// RK4 weighted sums of the stage derivatives.
+    ksum: B::Flat,
+    /// The fluid's force on the body from the latest evaluation (N; per unit
+    /// depth in 2D).
+    pub force: B::Lin,
+    /// The fluid's torque about G from the latest evaluation (N m; per unit
+    /// depth in 2D).
+    pub torque: B::Ang,
+    /// Acceleration of G from the latest evaluation (m/s²).
+    pub acc: B::Lin,
+    /// Angular acceleration (scene frame) from the latest evaluation (rad/s²).
+    pub alpha: B::Ang,
 }
 
-impl Slot {
-    fn deriv(&self) -> [f64; 6] {
-        let s = &self.body.state;
-        [
-            s.vel[0],
-            s.vel[1],
-            s.omega,
-            self.acc[0],
-            self.acc[1],
-            self.alpha,
-        ]
+impl<B: Rigid> Slot<B> {
+    fn deriv(&self, g: B::Lin) -> B::Flat {
+        self.body.derivative(self.force, self.torque, g)
     }
-    fn set(&mut self, y: [f64; 6]) {
-        let s = &mut self.body.state;
-        s.cog = [y[0], y[1]];
-        s.angle = y[2];
-        s.vel = [y[3], y[4]];
-        s.omega = y[5];
-    }
-}
-
-fn flat(s: &FreeState) -> [f64; 6] {
-    [s.cog[0], s.cog[1], s.angle, s.vel[0], s.vel[1], s.omega]
 }
 
 /// The free bodies of a run: states, the integrator's bookkeeping, contact.
 #[derive(Debug)]
-pub struct Coupled {
+pub struct Coupled<B: Rigid> {
     /// One per free body, in solid order.
-    pub slots: Vec<Slot>,
+    pub slots: Vec<Slot<B>>,
     /// Per solid: its slot, if free.
     slot_of: Vec<Option<usize>>,
-    gravity: [f64; 2],
-    saved: Vec<Slot>,
-    contact: Contact,
+    gravity: B::Lin,
+    saved: Vec<Slot<B>>,
+    contact: B::Contact,
 }
 
-impl Coupled {
-    /// The free bodies of a validated 2D scene (`None`: none is free). Mass
-    /// properties come from the shape and density ([`MassProps::of`]); the
-    /// centre of gravity is the scene's reference point of the solid.
+impl<B: Rigid> Coupled<B> {
+    /// The free bodies of a validated scene (`None`: none is free). Mass
+    /// properties come from the shape and density; the centre of gravity is
+    /// the scene's reference point of the solid.
     pub fn from_scene(scene: &Scene) -> Option<Self> {
         let rho0 = scene.fluid.as_ref().map(|f| f.rho0).unwrap_or(1.0);
         let mut slots = Vec::new();
@@ -113,54 +153,34 @@ impl Coupled {
             let Some(m) = s.motion.as_ref().filter(|m| m.is_free()) else {
                 continue;
             };
-            let density = m.free_density(rho0).unwrap_or(rho0);
-            let o = m.cog_offset();
-            // sph-scene validates free bodies (2D, positive density, a shape
-            // with area), so the mass properties exist.
-            let mut props = MassProps::of(&s.shape, density, [o[0], o[1]])
-                .expect("a validated free body has mass properties");
-            let g = s.reference_point();
-            props.cog = [g[0], g[1]];
-            let mut body = FreeBody::at_rest(props);
-            if let crate::scene::Motion::Free { velocity, .. } = m {
-                if let Some(v) = velocity {
-                    body.state.vel = [v[0], v[1]];
-                }
-                body.state.omega = m.initial_spin()[2];
-            }
+            let body = B::of_solid(s, m, rho0);
             slot_of[i] = Some(slots.len());
             slots.push(Slot {
                 solid: i,
                 body,
-                y0: body.state,
-                ksum: [0.0; 6],
-                acc: [0.0; 2],
-                alpha: 0.0,
-                force: [0.0; 2],
-                torque: 0.0,
+                y0: *body.state(),
+                ksum: B::Flat::default(),
+                force: B::Lin::default(),
+                torque: B::Ang::default(),
+                acc: B::Lin::default(),
+                alpha: B::Ang::default(),
             });
         }
         if slots.is_empty() {
             return None;
         }
-        let gravity = scene
-            .effects
-            .gravity
-            .as_ref()
-            .map(|g| [g.g[0], g.g[1]])
-            .unwrap_or([0.0; 2]);
-        let contact = Contact::new(scene, &slots);
+        let contact = B::contact(scene, &slots);
         Some(Coupled {
             slots,
             slot_of,
-            gravity,
+            gravity: B::gravity(scene),
             saved: Vec::new(),
             contact,
         })
     }
 
     /// The slot of solid `s`, if it is free.
-    pub fn slot(&self, s: usize) -> Option<&Slot> {
+    pub fn slot(&self, s: usize) -> Option<&Slot<B>> {
         self.slots.get(self.slot_of.get(s).copied().flatten()?)
     }
 
@@ -169,38 +189,28 @@ impl Coupled {
     /// the latest evaluation's).
     pub fn kinematics(&self, s: usize) -> Option<Kinematics> {
         let sl = self.slot(s)?;
-        let (st, g0) = (&sl.body.state, sl.body.props.cog);
-        Some(Kinematics {
-            offset: [st.cog[0] - g0[0], st.cog[1] - g0[1], 0.0],
-            angle: st.angle,
-            velocity: [st.vel[0], st.vel[1], 0.0],
-            omega: st.omega,
-            acceleration: [sl.acc[0], sl.acc[1], 0.0],
-            alpha: sl.alpha,
-            spin: None,
-        })
+        Some(sl.body.kinematics(sl.acc, sl.alpha))
     }
 
     /// Set the fluid's force and torque about G on free solid `s`: its
-    /// derivative becomes a = F/m + g, α = τ/I.
-    pub fn set_load(&mut self, s: usize, force: [f64; 2], torque: f64) {
+    /// derivative becomes a = F/m + g and the angular acceleration from
+    /// Euler's equations (τ/I in 2D).
+    pub fn set_load(&mut self, s: usize, force: B::Lin, torque: B::Ang) {
         let g = self.gravity;
         let Some(k) = self.slot_of.get(s).copied().flatten() else {
             return;
         };
         let sl = &mut self.slots[k];
-        let (m, inertia) = (sl.body.props.mass, sl.body.props.inertia);
         sl.force = force;
         sl.torque = torque;
-        sl.acc = [force[0] / m + g[0], force[1] / m + g[1]];
-        sl.alpha = torque / inertia;
+        (sl.acc, sl.alpha) = sl.body.accelerations(force, torque, g);
     }
 
     /// Start a step: keep the state as y0.
     pub fn begin_step(&mut self) {
         for sl in &mut self.slots {
-            sl.y0 = sl.body.state;
-            sl.ksum = [0.0; 6];
+            sl.y0 = *sl.body.state();
+            sl.ksum = B::Flat::default();
         }
     }
 
@@ -208,18 +218,16 @@ impl Coupled {
     /// place the next stage at y0 + `c` k, or with `last` the step's end at
     /// y0 + `d6` Σ w k (d6 = Δt/6).
     pub fn rk4_stage(&mut self, w: f64, c: f64, last: bool, d6: f64) {
+        let g = self.gravity;
         for sl in &mut self.slots {
-            let (d, y0) = (sl.deriv(), flat(&sl.y0));
-            let mut y = [0.0; 6];
-            for k in 0..6 {
-                sl.ksum[k] += d[k] * w;
-                y[k] = if last {
-                    y0[k] + sl.ksum[k] * d6
-                } else {
-                    y0[k] + d[k] * c
-                };
+            let (d, y0) = (sl.deriv(g), B::flat(&sl.y0));
+            let mut y = y0;
+            let parts = sl.ksum.as_mut().iter_mut().zip(y.as_mut());
+            for ((ks, y), (d, y0)) in parts.zip(d.as_ref().iter().zip(y0.as_ref())) {
+                *ks += d * w;
+                *y = if last { y0 + *ks * d6 } else { y0 + d * c };
             }
-            sl.set(y);
+            *sl.body.state_mut() = B::unflat(&y, last);
         }
     }
 
@@ -227,27 +235,23 @@ impl Coupled {
     /// the derivative of the evaluation at the step's start.
     pub fn half_step(&mut self, half: f64) {
         self.begin_step();
+        let g = self.gravity;
         for sl in &mut self.slots {
-            let (d, y0) = (sl.deriv(), flat(&sl.y0));
-            let mut y = [0.0; 6];
-            for k in 0..6 {
-                y[k] = y0[k] + d[k] * half;
+            let (d, mut y) = (sl.deriv(g), B::flat(&sl.y0));
+            for (y, d) in y.as_mut().iter_mut().zip(d.as_ref()) {
+                *y += d * half;
             }
-            sl.set(y);
+            *sl.body.state_mut() = B::unflat(&y, false);
         }
     }
 
-    /// The symplectic corrector: v1 = v0 + Δt a_½, x1 = x0 + Δt/2 (v0 + v1).
+    /// The symplectic corrector: v1 = v0 + Δt a_½, x1 = x0 + Δt/2 (v0 + v1),
+    /// and the rotation as [`Rigid::corrector`] says.
     pub fn finish_symplectic(&mut self, dt: f64) {
+        let g = self.gravity;
         for sl in &mut self.slots {
             let y0 = sl.y0;
-            let s = &mut sl.body.state;
-            for k in 0..2 {
-                s.vel[k] = y0.vel[k] + dt * sl.acc[k];
-                s.cog[k] = y0.cog[k] + 0.5 * dt * (y0.vel[k] + s.vel[k]);
-            }
-            s.omega = y0.omega + dt * sl.alpha;
-            s.angle = y0.angle + 0.5 * dt * (y0.omega + s.omega);
+            sl.body.corrector(&y0, sl.force, sl.torque, g, dt);
         }
     }
 
@@ -266,7 +270,128 @@ impl Coupled {
     /// Contact over the step just taken (length `dt`): see the module notes.
     /// Returns how many bodies rapier moved.
     pub fn resolve_contacts(&mut self, dt: f64) -> usize {
-        self.contact.resolve(&mut self.slots, dt)
+        if !(dt > 0.0) {
+            return 0;
+        }
+        B::resolve(&mut self.contact, &mut self.slots, dt)
+    }
+
+    /// A report on the first free body whose state is not finite.
+    pub fn non_finite(&self) -> Option<String> {
+        let sl = self.slots.iter().find(|sl| !sl.body.is_finite())?;
+        Some(format!(
+            "(free body: solid {}, state {:?}, last fluid force {:?}, torque {:?})",
+            sl.solid,
+            sl.body.state(),
+            sl.force,
+            sl.torque
+        ))
+    }
+}
+
+/// The 2D free bodies of a run.
+pub type Coupled2 = Coupled<FreeBody>;
+
+impl Rigid for FreeBody {
+    type State = FreeState;
+    /// (x_G, y_G, θ, u, v, ω).
+    type Flat = [f64; 6];
+    type Lin = [f64; 2];
+    type Ang = f64;
+    type Contact = world::World;
+
+    fn of_solid(solid: &Solid, m: &Motion, rho0: f64) -> Self {
+        let density = m.free_density(rho0).unwrap_or(rho0);
+        let o = m.cog_offset();
+        // sph-scene validates free bodies (2D, positive density, a shape
+        // with area), so the mass properties exist.
+        let mut props = MassProps::of(&solid.shape, density, [o[0], o[1]])
+            .expect("a validated free body has mass properties");
+        let g = solid.reference_point();
+        props.cog = [g[0], g[1]];
+        let mut body = FreeBody::at_rest(props);
+        if let Motion::Free {
+            velocity: Some(v), ..
+        } = m
+        {
+            body.state.vel = [v[0], v[1]];
+        }
+        body.state.omega = m.initial_spin()[2];
+        body
+    }
+
+    fn gravity(scene: &Scene) -> [f64; 2] {
+        let g = scene.effects.gravity.as_ref();
+        g.map(|g| [g.g[0], g.g[1]]).unwrap_or([0.0; 2])
+    }
+
+    fn state(&self) -> &FreeState {
+        &self.state
+    }
+
+    fn state_mut(&mut self) -> &mut FreeState {
+        &mut self.state
+    }
+
+    fn flat(s: &FreeState) -> [f64; 6] {
+        [s.cog[0], s.cog[1], s.angle, s.vel[0], s.vel[1], s.omega]
+    }
+
+    fn unflat(y: &[f64; 6], _end: bool) -> FreeState {
+        FreeState {
+            cog: [y[0], y[1]],
+            angle: y[2],
+            vel: [y[3], y[4]],
+            omega: y[5],
+        }
+    }
+
+    fn derivative(&self, f: [f64; 2], tau: f64, g: [f64; 2]) -> [f64; 6] {
+        let ([ax, ay], alpha) = self.accelerations(f, tau, g);
+        let s = &self.state;
+        [s.vel[0], s.vel[1], s.omega, ax, ay, alpha]
+    }
+
+    fn accelerations(&self, f: [f64; 2], tau: f64, g: [f64; 2]) -> ([f64; 2], f64) {
+        let (m, inertia) = (self.props.mass, self.props.inertia);
+        ([f[0] / m + g[0], f[1] / m + g[1]], tau / inertia)
+    }
+
+    /// θ1 = θ0 + Δt/2 (ω0 + ω1), ω1 = ω0 + Δt α_½.
+    fn corrector(&mut self, y0: &FreeState, f: [f64; 2], tau: f64, g: [f64; 2], dt: f64) {
+        let (acc, alpha) = self.accelerations(f, tau, g);
+        let s = &mut self.state;
+        for k in 0..2 {
+            s.vel[k] = y0.vel[k] + dt * acc[k];
+            s.cog[k] = y0.cog[k] + 0.5 * dt * (y0.vel[k] + s.vel[k]);
+        }
+        s.omega = y0.omega + dt * alpha;
+        s.angle = y0.angle + 0.5 * dt * (y0.omega + s.omega);
+    }
+
+    fn kinematics(&self, acc: [f64; 2], alpha: f64) -> Kinematics {
+        let (st, g0) = (&self.state, self.props.cog);
+        Kinematics {
+            offset: [st.cog[0] - g0[0], st.cog[1] - g0[1], 0.0],
+            angle: st.angle,
+            velocity: [st.vel[0], st.vel[1], 0.0],
+            omega: st.omega,
+            acceleration: [acc[0], acc[1], 0.0],
+            alpha,
+            spin: None,
+        }
+    }
+
+    fn is_finite(&self) -> bool {
+        Self::flat(&self.state).iter().all(|x| x.is_finite())
+    }
+
+    fn contact(scene: &Scene, slots: &[Slot<Self>]) -> world::World {
+        Contact::new(scene, slots)
+    }
+
+    fn resolve(contact: &mut world::World, slots: &mut [Slot<Self>], dt: f64) -> usize {
+        contact.resolve(slots, dt)
     }
 }
 
@@ -277,17 +402,10 @@ use world::material;
 type Contact = world::World;
 
 impl Contact {
-    fn new(scene: &Scene, slots: &[Slot]) -> Self {
+    fn new(scene: &Scene, slots: &[Slot<FreeBody>]) -> Self {
         let mut bodies = RigidBodySet::new();
         let mut colliders = ColliderSet::new();
-        let span = scene
-            .domain
-            .min
-            .iter()
-            .zip(&scene.domain.max)
-            .map(|(a, b)| b - a)
-            .fold(0.0f64, f64::max)
-            .max(1e-9);
+        let span = crate::rapier_world::domain_span(scene);
         let mut fixed = |c: ColliderBuilder| {
             colliders.insert(material(c).build());
         };
@@ -351,10 +469,7 @@ impl Contact {
         Contact::from_sets(bodies, colliders, handles, size)
     }
 
-    fn resolve(&mut self, slots: &mut [Slot], dt: f64) -> usize {
-        if !(dt > 0.0) {
-            return 0;
-        }
+    fn resolve(&mut self, slots: &mut [Slot<FreeBody>], dt: f64) -> usize {
         let mut mean = Vec::with_capacity(slots.len());
         for (sl, &(h, _)) in slots.iter().zip(&self.handles) {
             let (y0, y1) = (sl.y0, sl.body.state);
@@ -389,14 +504,24 @@ impl Contact {
 }
 
 /// The free bodies of a run, in the scene's dimension: 3 degrees of freedom
-/// each in 2D ([`Coupled`]), 6 in 3D ([`crate::coupled3::Coupled3`]).
+/// each in 2D ([`Coupled2`]), 6 in 3D ([`crate::coupled3::Coupled3`]).
 #[derive(Debug)]
 #[allow(clippy::large_enum_variant)]
 pub enum FreeBodies {
     /// 2D.
-    Plane(Coupled),
+    Plane(Coupled2),
     /// 3D.
     Space(crate::coupled3::Coupled3),
+}
+
+/// `$body` with `$c` the coupled bodies of either dimension.
+macro_rules! each {
+    ($self:expr, $c:ident => $body:expr) => {
+        match $self {
+            FreeBodies::Plane($c) => $body,
+            FreeBodies::Space($c) => $body,
+        }
+    };
 }
 
 impl FreeBodies {
@@ -405,16 +530,13 @@ impl FreeBodies {
         if scene.dim == 3 {
             crate::coupled3::Coupled3::from_scene(scene).map(FreeBodies::Space)
         } else {
-            Coupled::from_scene(scene).map(FreeBodies::Plane)
+            Coupled2::from_scene(scene).map(FreeBodies::Plane)
         }
     }
 
     /// Pose and rates of free solid `s` at the current stage.
     pub fn kinematics(&self, s: usize) -> Option<Kinematics> {
-        match self {
-            FreeBodies::Plane(c) => c.kinematics(s),
-            FreeBodies::Space(c) => c.kinematics(s),
-        }
+        each!(self, c => c.kinematics(s))
     }
 
     /// The fluid's force and torque about G on free solid `s` (three entries
@@ -422,82 +544,47 @@ impl FreeBodies {
     pub fn set_load(&mut self, s: usize, force: [f64; 3], torque: [f64; 3]) {
         match self {
             FreeBodies::Plane(c) => c.set_load(s, [force[0], force[1]], torque[2]),
-            FreeBodies::Space(c) => c.set_load(s, force, torque),
+            FreeBodies::Space(c) => c.set_load(s, force.into(), torque.into()),
         }
     }
 
     /// Start a step.
     pub fn begin_step(&mut self) {
-        match self {
-            FreeBodies::Plane(c) => c.begin_step(),
-            FreeBodies::Space(c) => c.begin_step(),
-        }
+        each!(self, c => c.begin_step())
     }
 
     /// RK4 bookkeeping ([`Coupled::rk4_stage`]).
     pub fn rk4_stage(&mut self, w: f64, c: f64, last: bool, d6: f64) {
-        match self {
-            FreeBodies::Plane(b) => b.rk4_stage(w, c, last, d6),
-            FreeBodies::Space(b) => b.rk4_stage(w, c, last, d6),
-        }
+        each!(self, b => b.rk4_stage(w, c, last, d6))
     }
 
     /// The symplectic predictor ([`Coupled::half_step`]).
     pub fn half_step(&mut self, half: f64) {
-        match self {
-            FreeBodies::Plane(c) => c.half_step(half),
-            FreeBodies::Space(c) => c.half_step(half),
-        }
+        each!(self, c => c.half_step(half))
     }
 
     /// The symplectic corrector ([`Coupled::finish_symplectic`]).
     pub fn finish_symplectic(&mut self, dt: f64) {
-        match self {
-            FreeBodies::Plane(c) => c.finish_symplectic(dt),
-            FreeBodies::Space(c) => c.finish_symplectic(dt),
-        }
+        each!(self, c => c.finish_symplectic(dt))
     }
 
     /// Keep the whole state.
     pub fn snapshot(&mut self) {
-        match self {
-            FreeBodies::Plane(c) => c.snapshot(),
-            FreeBodies::Space(c) => c.snapshot(),
-        }
+        each!(self, c => c.snapshot())
     }
 
     /// Put back the state of [`Self::snapshot`].
     pub fn restore(&mut self) {
-        match self {
-            FreeBodies::Plane(c) => c.restore(),
-            FreeBodies::Space(c) => c.restore(),
-        }
+        each!(self, c => c.restore())
     }
 
     /// Contact over the step just taken (rapier); how many bodies it moved.
     pub fn resolve_contacts(&mut self, dt: f64) -> usize {
-        match self {
-            FreeBodies::Plane(c) => c.resolve_contacts(dt),
-            FreeBodies::Space(c) => c.resolve_contacts(dt),
-        }
+        each!(self, c => c.resolve_contacts(dt))
     }
 
     /// A report on the first free body whose state is not finite.
     pub fn non_finite(&self) -> Option<String> {
-        match self {
-            FreeBodies::Plane(c) => {
-                let sl = c.slots.iter().find(|sl| {
-                    let s = &sl.body.state;
-                    ![s.cog[0], s.cog[1], s.angle, s.vel[0], s.vel[1], s.omega]
-                        .iter()
-                        .all(|x| x.is_finite())
-                })?;
-                Some(format!(
-                    "(free body: solid {}, state {:?}, last fluid force {:?}, torque {:e})",
-                    sl.solid, sl.body.state, sl.force, sl.torque
-                ))
-            }
-            FreeBodies::Space(c) => c.non_finite(),
-        }
+        each!(self, c => c.non_finite())
     }
 }

@@ -16,233 +16,125 @@
 //! that carry it to its new pose in Δt; where rapier applies a contact
 //! impulse its pose replaces the new one and its velocity change is added.
 //! Walls are the container (six slabs outside it), planes and fixed bodies.
+//! The bookkeeping (slots, stage sums, snapshot) is [`crate::coupled::Coupled`]'s.
 
+use crate::coupled::{Coupled, Rigid, Slot};
 use crate::free3::{derivative, FreeBody3, FreeState3, MassProps3};
-use crate::scene::{Kinematics, Scene, Shape, Spin};
+use crate::scene::{Kinematics, Motion, Scene, Shape, Solid, Spin};
 use glam::{DQuat, DVec3};
 use rapier3d_f64::na::{Matrix3, Quaternion, Translation3, UnitQuaternion};
 use rapier3d_f64::prelude::*;
 
 /// One free body of a coupled 3D run.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Slot3 {
-    /// Index of its solid in the scene.
-    pub solid: usize,
-    /// Mass properties and the state at the current stage.
-    pub body: FreeBody3,
-    y0: FreeState3,
-    ksum: [f64; 13],
-    /// The fluid's force on the body from the latest evaluation (N).
-    pub force: DVec3,
-    /// The fluid's torque about G from the latest evaluation (N m).
-    pub torque: DVec3,
-    /// Acceleration of G from the latest evaluation (m/s²).
-    pub acc: DVec3,
-    /// Angular acceleration in the scene frame from the latest evaluation.
-    pub alpha: DVec3,
-}
-
-impl Slot3 {
-    fn deriv(&self, g: DVec3) -> [f64; 13] {
-        derivative(
-            &self.body.props,
-            &self.body.state,
-            self.force,
-            self.torque,
-            g,
-        )
-        .0
-    }
-}
+pub type Slot3 = Slot<FreeBody3>;
 
 /// The free bodies of a 3D run.
-#[derive(Debug)]
-pub struct Coupled3 {
-    /// One per free body, in solid order.
-    pub slots: Vec<Slot3>,
-    slot_of: Vec<Option<usize>>,
-    gravity: DVec3,
-    saved: Vec<Slot3>,
-    contact: Contact3,
-}
+pub type Coupled3 = Coupled<FreeBody3>;
 
-impl Coupled3 {
-    /// The free bodies of a validated 3D scene (`None`: none is free).
-    pub fn from_scene(scene: &Scene) -> Option<Self> {
-        let rho0 = scene.fluid.as_ref().map(|f| f.rho0).unwrap_or(1.0);
-        let mut slots = Vec::new();
-        let mut slot_of = vec![None; scene.solids.len()];
-        for (i, s) in scene.solids.iter().enumerate() {
-            let Some(m) = s.motion.as_ref().filter(|m| m.is_free()) else {
-                continue;
-            };
-            let density = m.free_density(rho0).unwrap_or(rho0);
-            // sph-scene validates a 3D free body: a box or a sphere of
-            // positive density with its CoG inside.
-            let mut props = MassProps3::of(&s.shape, density, m.cog_offset())
-                .expect("a validated 3D free body has mass properties");
-            props.cog = s.reference_point();
-            let mut body = FreeBody3::at_rest(props);
-            if let crate::scene::Motion::Free { velocity, .. } = m {
-                if let Some(v) = velocity {
-                    body.state.vel = DVec3::new(v[0], v[1], v.get(2).copied().unwrap_or(0.0));
-                }
-                // ω in the scene frame; at t = 0 the body frame is the scene's.
-                body.state.omega_b = DVec3::from_array(m.initial_spin());
-            }
-            slot_of[i] = Some(slots.len());
-            slots.push(Slot3 {
-                solid: i,
-                body,
-                y0: body.state,
-                ksum: [0.0; 13],
-                force: DVec3::ZERO,
-                torque: DVec3::ZERO,
-                acc: DVec3::ZERO,
-                alpha: DVec3::ZERO,
-            });
+impl Rigid for FreeBody3 {
+    type State = FreeState3;
+    /// [`FreeState3::flat`]'s numbers.
+    type Flat = [f64; 13];
+    type Lin = DVec3;
+    type Ang = DVec3;
+    type Contact = world::World;
+
+    fn of_solid(solid: &Solid, m: &Motion, rho0: f64) -> Self {
+        let density = m.free_density(rho0).unwrap_or(rho0);
+        // sph-scene validates a 3D free body: a box or a sphere of positive
+        // density with its CoG inside.
+        let mut props = MassProps3::of(&solid.shape, density, m.cog_offset())
+            .expect("a validated 3D free body has mass properties");
+        props.cog = solid.reference_point();
+        let mut body = FreeBody3::at_rest(props);
+        if let Motion::Free {
+            velocity: Some(v), ..
+        } = m
+        {
+            body.state.vel = DVec3::new(v[0], v[1], v.get(2).copied().unwrap_or(0.0));
         }
-        if slots.is_empty() {
-            return None;
-        }
-        let gravity = scene
-            .effects
-            .gravity
-            .as_ref()
-            .map(|g| DVec3::new(g.g[0], g.g[1], g.g.get(2).copied().unwrap_or(0.0)))
-            .unwrap_or(DVec3::ZERO);
-        let contact = Contact3::new(scene, &slots);
-        Some(Coupled3 {
-            slots,
-            slot_of,
-            gravity,
-            saved: Vec::new(),
-            contact,
-        })
+        // ω in the scene frame; at t = 0 the body frame is the scene's.
+        body.state.omega_b = DVec3::from_array(m.initial_spin());
+        body
     }
 
-    /// The slot of solid `s`, if it is free.
-    pub fn slot(&self, s: usize) -> Option<&Slot3> {
-        self.slots.get(self.slot_of.get(s).copied().flatten()?)
+    fn gravity(scene: &Scene) -> DVec3 {
+        let g = scene.effects.gravity.as_ref();
+        g.map(|g| DVec3::new(g.g[0], g.g[1], g.g.get(2).copied().unwrap_or(0.0)))
+            .unwrap_or(DVec3::ZERO)
     }
 
-    /// Pose and rates of free solid `s` at the current stage about its t = 0
-    /// centre of gravity (the rotation as [`Kinematics::spin`]).
-    pub fn kinematics(&self, s: usize) -> Option<Kinematics> {
-        let sl = self.slot(s)?;
-        let st = &sl.body.state;
-        Some(Kinematics {
-            offset: (st.cog - DVec3::from_array(sl.body.props.cog)).to_array(),
+    fn state(&self) -> &FreeState3 {
+        &self.state
+    }
+
+    fn state_mut(&mut self) -> &mut FreeState3 {
+        &mut self.state
+    }
+
+    fn flat(s: &FreeState3) -> [f64; 13] {
+        s.flat()
+    }
+
+    fn unflat(y: &[f64; 13], end: bool) -> FreeState3 {
+        let mut s = FreeState3::from_flat(y);
+        if end {
+            s.rot = s.rot.normalize();
+        }
+        s
+    }
+
+    fn derivative(&self, f: DVec3, tau: DVec3, g: DVec3) -> [f64; 13] {
+        derivative(&self.props, &self.state, f, tau, g).0
+    }
+
+    fn accelerations(&self, f: DVec3, tau: DVec3, g: DVec3) -> (DVec3, DVec3) {
+        let (_, wdot) = derivative(&self.props, &self.state, f, tau, g);
+        (
+            f / self.props.mass + g,
+            self.state.rotation().mul_vec3(wdot),
+        )
+    }
+
+    /// ω_b1 = ω_b0 + Δt ω̇_b(½), q1 = q0 + Δt q̇(½), normalised.
+    fn corrector(&mut self, y0: &FreeState3, f: DVec3, tau: DVec3, g: DVec3, dt: f64) {
+        let d = Rigid::derivative(self, f, tau, g);
+        let s = &mut self.state;
+        let a = DVec3::new(d[7], d[8], d[9]);
+        let wdot = DVec3::new(d[10], d[11], d[12]);
+        let qd = DQuat::from_xyzw(d[3], d[4], d[5], d[6]);
+        s.vel = y0.vel + a * dt;
+        s.cog = y0.cog + (y0.vel + s.vel) * (0.5 * dt);
+        s.omega_b = y0.omega_b + wdot * dt;
+        s.rot = (y0.rot + qd * dt).normalize();
+    }
+
+    /// The rotation as [`Kinematics::spin`].
+    fn kinematics(&self, acc: DVec3, alpha: DVec3) -> Kinematics {
+        let st = &self.state;
+        Kinematics {
+            offset: (st.cog - DVec3::from_array(self.props.cog)).to_array(),
             velocity: st.vel.to_array(),
-            acceleration: sl.acc.to_array(),
+            acceleration: acc.to_array(),
             spin: Some(Spin {
                 rotation: st.rotation(),
                 omega: st.omega().to_array(),
-                alpha: sl.alpha.to_array(),
+                alpha: alpha.to_array(),
             }),
             ..Kinematics::default()
-        })
-    }
-
-    /// Set the fluid's force and torque about G (scene frame) on free solid
-    /// `s`.
-    pub fn set_load(&mut self, s: usize, force: [f64; 3], torque: [f64; 3]) {
-        let g = self.gravity;
-        let Some(k) = self.slot_of.get(s).copied().flatten() else {
-            return;
-        };
-        let sl = &mut self.slots[k];
-        sl.force = DVec3::from_array(force);
-        sl.torque = DVec3::from_array(torque);
-        let (_, wdot) = derivative(&sl.body.props, &sl.body.state, sl.force, sl.torque, g);
-        sl.acc = sl.force / sl.body.props.mass + g;
-        sl.alpha = sl.body.state.rotation().mul_vec3(wdot);
-    }
-
-    /// Start a step: keep the state as y0.
-    pub fn begin_step(&mut self) {
-        for sl in &mut self.slots {
-            sl.y0 = sl.body.state;
-            sl.ksum = [0.0; 13];
         }
     }
 
-    /// RK4 bookkeeping as [`crate::coupled::Coupled::rk4_stage`].
-    pub fn rk4_stage(&mut self, w: f64, c: f64, last: bool, d6: f64) {
-        let g = self.gravity;
-        for sl in &mut self.slots {
-            let (d, y0) = (sl.deriv(g), sl.y0.flat());
-            let mut y = [0.0; 13];
-            for k in 0..13 {
-                sl.ksum[k] += d[k] * w;
-                y[k] = if last {
-                    y0[k] + sl.ksum[k] * d6
-                } else {
-                    y0[k] + d[k] * c
-                };
-            }
-            let mut s = FreeState3::from_flat(&y);
-            if last {
-                s.rot = s.rot.normalize();
-            }
-            sl.body.state = s;
-        }
+    fn is_finite(&self) -> bool {
+        self.state.is_finite()
     }
 
-    /// The symplectic predictor: keep y0, move by `half` with the derivative
-    /// at the step's start.
-    pub fn half_step(&mut self, half: f64) {
-        self.begin_step();
-        let g = self.gravity;
-        for sl in &mut self.slots {
-            let (d, y0) = (sl.deriv(g), sl.y0.flat());
-            let y: [f64; 13] = std::array::from_fn(|k| y0[k] + d[k] * half);
-            sl.body.state = FreeState3::from_flat(&y);
-        }
+    fn contact(scene: &Scene, slots: &[Slot3]) -> world::World {
+        Contact3::new(scene, slots)
     }
 
-    /// The symplectic corrector: v1 = v0 + Δt a_½, x1 = x0 + Δt/2 (v0 + v1),
-    /// ω_b1 = ω_b0 + Δt ω̇_b(½), q1 = q0 + Δt q̇(½), normalised.
-    pub fn finish_symplectic(&mut self, dt: f64) {
-        let g = self.gravity;
-        for sl in &mut self.slots {
-            let d = sl.deriv(g);
-            let y0 = sl.y0;
-            let s = &mut sl.body.state;
-            let a = DVec3::new(d[7], d[8], d[9]);
-            let wdot = DVec3::new(d[10], d[11], d[12]);
-            let qd = DQuat::from_xyzw(d[3], d[4], d[5], d[6]);
-            s.vel = y0.vel + a * dt;
-            s.cog = y0.cog + (y0.vel + s.vel) * (0.5 * dt);
-            s.omega_b = y0.omega_b + wdot * dt;
-            s.rot = (y0.rot + qd * dt).normalize();
-        }
-    }
-
-    /// Keep the whole state (a failed step is replayed from it).
-    pub fn snapshot(&mut self) {
-        self.saved.clone_from(&self.slots);
-    }
-
-    /// Put back the state of [`Self::snapshot`].
-    pub fn restore(&mut self) {
-        if self.saved.len() == self.slots.len() {
-            self.slots.clone_from(&self.saved);
-        }
-    }
-
-    /// Contact over the step just taken; how many bodies rapier moved.
-    pub fn resolve_contacts(&mut self, dt: f64) -> usize {
-        self.contact.resolve(&mut self.slots, dt)
-    }
-
-    /// A report on the first body whose state is not finite.
-    pub fn non_finite(&self) -> Option<String> {
-        let sl = self.slots.iter().find(|sl| !sl.body.state.is_finite())?;
-        Some(format!(
-            "(free body: solid {}, state {:?}, last fluid force {:?}, torque {:?})",
-            sl.solid, sl.body.state, sl.force, sl.torque
-        ))
+    fn resolve(contact: &mut world::World, slots: &mut [Slot3], dt: f64) -> usize {
+        contact.resolve(slots, dt)
     }
 }
 
@@ -278,14 +170,7 @@ impl Contact3 {
     fn new(scene: &Scene, slots: &[Slot3]) -> Self {
         let mut bodies = RigidBodySet::new();
         let mut colliders = ColliderSet::new();
-        let span = scene
-            .domain
-            .min
-            .iter()
-            .zip(&scene.domain.max)
-            .map(|(a, b)| b - a)
-            .fold(0.0f64, f64::max)
-            .max(1e-9);
+        let span = crate::rapier_world::domain_span(scene);
         let mut fixed = |c: ColliderBuilder| {
             colliders.insert(material(c).build());
         };
@@ -355,9 +240,6 @@ impl Contact3 {
     }
 
     fn resolve(&mut self, slots: &mut [Slot3], dt: f64) -> usize {
-        if !(dt > 0.0) {
-            return 0;
-        }
         let mut mean = Vec::with_capacity(slots.len());
         for (sl, &(h, _)) in slots.iter().zip(&self.handles) {
             let (y0, y1) = (sl.y0, sl.body.state);

@@ -14,7 +14,7 @@ macro_rules! contact_world {
             use $rapier::prelude::*;
 
             /// The rapier world of the contact pass.
-            pub(super) struct World {
+            pub struct World {
                 pipeline: PhysicsPipeline,
                 params: IntegrationParameters,
                 islands: IslandManager,
@@ -107,3 +107,14 @@ macro_rules! contact_world {
 }
 
 pub(crate) use contact_world;
+
+/// The longest side of the scene's domain (m, at least 1e-9): the thickness
+/// of the slabs that stand for a container's walls in the contact world.
+pub(crate) fn domain_span(scene: &crate::scene::Scene) -> f64 {
+    let (lo, hi) = (&scene.domain.min, &scene.domain.max);
+    lo.iter()
+        .zip(hi)
+        .map(|(a, b)| b - a)
+        .fold(0.0f64, f64::max)
+        .max(1e-9)
+}

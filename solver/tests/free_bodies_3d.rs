@@ -214,7 +214,7 @@ g = [0.0, 0.0, -9.81]
             (2.0, 1.0, false),
             (1.0, 0.0, true),
         ] {
-            c.set_load(1, [0.0; 3], [0.0; 3]);
+            c.set_load(1, DVec3::ZERO, DVec3::ZERO);
             c.rk4_stage(w, cf * dt, last, dt / 6.0);
         }
         touched += c.resolve_contacts(dt);
