@@ -140,16 +140,15 @@ impl Scene {
         if t.integrator == crate::Integrator::Dual {
             // The acoustic sub-steps run only density, pressure, ghosts
             // (placed with a prescribed motion), momentum and gravity over
-            // frozen pairs: a stage that makes or removes particles or adds a
-            // force would be skipped there.
+            // frozen pairs, and hold open-boundary buffers: a stage that
+            // makes or removes particles inside a step or adds a force would
+            // be skipped there.
             let unsupported = if self
                 .solids
                 .iter()
                 .any(|s| s.motion.as_ref().is_some_and(|m| m.is_free()))
             {
                 Some("a free body ([solid.motion] type = \"free\")")
-            } else if self.open_boundary.is_some() {
-                Some("[open-boundary]")
             } else if self.splitting.is_some() {
                 Some("[splitting]")
             } else if self.effects.wall_friction.is_some() {

@@ -143,9 +143,22 @@ fn ref_reset_flag_lasts_until_the_next_frame() {
 /// path runs).
 #[test]
 fn open_boundary_is_bitwise_identical_on_1_and_2_threads() {
+    same_on_1_and_2_threads(sph_scene::Integrator::Rk4);
+}
+
+/// The same with dual time stepping (its buffers held in every acoustic
+/// sub-step, in index order).
+#[test]
+fn open_boundary_is_bitwise_identical_on_1_and_2_threads_with_dual_time_stepping() {
+    same_on_1_and_2_threads(sph_scene::Integrator::Dual);
+}
+
+fn same_on_1_and_2_threads(integrator: sph_scene::Integrator) {
     let run = |threads: usize| {
         common::on_threads(threads, || {
-            let mut sim = Simulation::<DVec2>::new(stream(0.01, 1.0, Some(0.02), 1.0));
+            let mut sc = stream(0.01, 1.0, Some(0.02), 1.0);
+            sc.time.integrator = integrator;
+            let mut sim = Simulation::<DVec2>::new(sc);
             assert!(sim.fields.n_fluid > 2048);
             for _ in 0..25 {
                 let dt = sim.next_dt();

@@ -6,6 +6,7 @@
 
 mod common;
 use glam::DVec2;
+use sph_scene::Integrator;
 
 /// The uniform stream stays uniform: at every frame the largest deviation of
 /// any particle at least 0.5 m (≈ 4 kernel radii) away from both buffers from
@@ -16,7 +17,18 @@ use glam::DVec2;
 /// phase). Shipped run: 2 flow-through times; `OPEN_LONG=1`: 10.
 #[test]
 fn open_uniform_stream_stays_uniform_with_constant_count_and_mass() {
-    uniform_stream(false);
+    uniform_stream(false, Integrator::Rk4);
+}
+
+/// The same stream with dual time stepping (the buffers held in every
+/// acoustic sub-step), with and without shifting: the same bounds. Until
+/// this change dual refused `[open-boundary]`. A uniform stream feels no
+/// force, so it passes even with the sub-steps' hold off (checked); the
+/// open Poiseuille channel below is the check that needs the hold.
+#[test]
+fn open_uniform_stream_stays_uniform_with_dual_time_stepping() {
+    uniform_stream(false, Integrator::Dual);
+    uniform_stream(true, Integrator::Dual);
 }
 
 /// The same uniform stream with particle shifting (A = 4), which leaves the
@@ -25,11 +37,12 @@ fn open_uniform_stream_stays_uniform_with_constant_count_and_mass() {
 /// beyond the bound (checked).
 #[test]
 fn open_uniform_stream_with_shifting_keeps_its_count() {
-    uniform_stream(true);
+    uniform_stream(true, Integrator::Rk4);
 }
 
-fn uniform_stream(shifting: bool) {
+fn uniform_stream(shifting: bool, integrator: Integrator) {
     let mut scene = common::load("open_uniform_stream_2d.toml");
+    scene.time.integrator = integrator;
     if shifting {
         scene.effects.shifting = Some(sph_scene::Shifting {
             coefficient: 4.0,
@@ -122,7 +135,25 @@ fn layer_errors_of(pos: &[DVec2], vel: &[DVec2], dx: f64, (x_lo, x_hi): (f64, f6
 /// pressure 3.1% (checked). CI: d/20 to 8 s; `OPEN_LONG=1`: d/40.
 #[test]
 fn open_poiseuille_developed_profile_within_one_percent() {
+    open_poiseuille(Integrator::Rk4);
+}
+
+/// The same channel with dual time stepping: the same 1% bound. Without the
+/// buffers held in the acoustic sub-steps (only at the step's end), the
+/// buffer particles take the SPH kick: the count grows from 1200 to 2536 by
+/// t = 6 s and the profile is 28% off. With a hold that recomputed the
+/// midpoint from the kicked position, round-off moved the lanes' lateral
+/// coordinates, the emitter founded extra lanes, and the count grew to 1308
+/// by t = 8 s, the profile 8.6% off (both checked). Measured: 0.8% (RK4
+/// 0.75%); the run injects 2,010 and deletes 2,014 particles, as RK4's.
+#[test]
+fn open_poiseuille_developed_profile_within_one_percent_with_dual_time_stepping() {
+    open_poiseuille(Integrator::Dual);
+}
+
+fn open_poiseuille(integrator: Integrator) {
     let mut scene = common::load("open_poiseuille_2d.toml");
+    scene.time.integrator = integrator;
     if std::env::var_os("OPEN_LONG").is_some() {
         scene.resolution.dx = 0.025;
     }

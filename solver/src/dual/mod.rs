@@ -23,6 +23,13 @@
 //! p_i + p_j − 2p̄ over the frozen pairs and 2p̄ Σ ∇W_ij V_j over the pairs at
 //! the sub-step's positions (see [`DualStepper`]'s `momentum`).
 //!
+//! Open-boundary buffers (`[open-boundary]`) are held on the prescribed
+//! stream in every sub-step, as the single-step schemes hold them in every
+//! derivative evaluation: a buffer particle drifts with U, takes U(t) after
+//! the kick and dU/dt as its acceleration, has a zero density rate and is
+//! not shifted. Injection and deletion run at the end of the advection step,
+//! before the next pair list is built.
+//!
 //! Every sum runs over one particle's pairs in the Verlet list's fixed order:
 //! bitwise identical for any thread count.
 
@@ -31,8 +38,8 @@ use crate::fields::{Ctx, Fields};
 use crate::scene::{Scene, WallCondition};
 use crate::sim::RunError;
 use crate::stages::{
-    effective_viscosity, moving_wall_mirror, renormalise_over, tic_pressure, BodyTable, Fixed,
-    InteractCoeffs, Pipeline, Stage, StepCtx, WallMotion, RENORM_COND_MAX,
+    effective_viscosity, moving_wall_mirror, renormalise_over, tic_pressure, BodyTable, Buffers,
+    Fixed, InteractCoeffs, Pipeline, Stage, StepCtx, WallMotion, RENORM_COND_MAX,
 };
 use crate::stepper::{run_stages, Stepper, CHECKS, INTEGRATION};
 use crate::timers::StageTimers;
@@ -72,6 +79,8 @@ pub const FREE_SURFACE: &str = "free-surface detection";
 pub const SHIFTING: &str = "particle shifting";
 /// Timer of placing the moving bodies' ghosts at the sub-step times.
 pub const PLACE_BODIES: &str = "place moving bodies";
+/// Timer of holding the open-boundary buffers on the prescribed stream.
+pub const HOLD: &str = "open boundary (buffers)";
 
 /// One fluid particle's MLS weight at a ghost's mirror point: the limited
 /// linear fit is value_m = Σ α_j value_j (then limited to the sampled range).
@@ -129,13 +138,18 @@ pub struct DualStepper<V: Vector> {
     ghost_w: Rows<GhostWeight>,
     /// The solids with a prescribed motion (`None`: every solid fixed).
     bodies: Option<Arc<BodyTable<V>>>,
+    /// The open-boundary buffers (`None`: the scene has none), whose
+    /// particles every sub-step holds on the prescribed stream.
+    open: Option<Arc<Buffers<V>>>,
+    /// The sub-step's buffer particles and their midpoint positions.
+    held: Vec<(usize, V)>,
     /// Acoustic sub-steps taken so far.
     sub_steps: u64,
 }
 
 impl<V: Vector> DualStepper<V> {
     /// The stepper of a scene that names `integrator = "dual"` (validated:
-    /// no free bodies, open boundaries, splitting or wall friction). Solids
+    /// no free bodies, splitting or wall friction). Solids
     /// with a prescribed motion have their ghosts placed at every half
     /// sub-step, the pose, velocity and acceleration at that time in the
     /// ghost values; their MLS weights stay those of the advection step,
@@ -144,6 +158,7 @@ impl<V: Vector> DualStepper<V> {
     pub fn new(scene: &Scene, ctx: &Ctx<V>, has_ghosts: bool) -> Self {
         let pipeline = Pipeline::assemble(scene, ctx, has_ghosts);
         let bodies = pipeline.bodies.clone();
+        let open = pipeline.open.clone();
         let e = &scene.effects;
         let (h, c0) = (scene.h(), scene.c0());
         let nu_eff = effective_viscosity(scene, V::DIM, h, c0);
@@ -176,6 +191,9 @@ impl<V: Vector> DualStepper<V> {
             false => MOMENTUM,
         };
         names.extend([momentum, CONTINUITY]);
+        if open.is_some() {
+            names.push(HOLD);
+        }
         // Free surface and shifting run at the start of the advection step
         // (above); the wall guard stays after it.
         let post: Vec<Box<dyn Stage<V>>> = pipeline
@@ -212,6 +230,8 @@ impl<V: Vector> DualStepper<V> {
             pos0: Vec::new(),
             periodic: ctx.periodic,
             bodies,
+            open,
+            held: Vec::new(),
             sub_steps: 0,
         }
     }
@@ -557,6 +577,94 @@ impl<V: Vector> DualStepper<V> {
         }
     }
 
+    /// Hold the open-boundary buffers at the advection step's start, time
+    /// `t`: a buffer particle's density rate is zero and its acceleration
+    /// dU/dt, and it is not shifted (its position belongs to the emitter's
+    /// lane, as in the single-step schemes' shifting). Its velocity and
+    /// density are the prescribed ones already (the inject/delete pass at
+    /// the end of the last step set them).
+    fn hold_at_start(&mut self, f: &mut Fields<V>, t: f64, timers: &mut StageTimers) {
+        let Some(b) = &self.open else {
+            return;
+        };
+        let t0 = Instant::now();
+        let n = f.n_fluid;
+        let pos = &f.pos[..n];
+        let shifted = self.shifting.is_some() || self.ambient > 0.0;
+        self.shift.resize(n, V::ZERO);
+        par_for_each((&mut f.deriv[..n], &mut self.shift[..]), |i, (d, sh)| {
+            if b.in_buffer(pos[i]) {
+                d.drho = 0.0;
+                d.acc = b.acceleration(pos[i], t);
+                if shifted {
+                    *sh = V::ZERO;
+                }
+            }
+        });
+        timers.add(HOLD, t0.elapsed());
+    }
+
+    /// Before the momentum pass: the buffer particles at the sub-step's
+    /// midpoint, with their positions there (in index order).
+    fn find_held(&mut self, f: &Fields<V>, timers: &mut StageTimers) {
+        let Some(b) = &self.open else {
+            return;
+        };
+        use rayon::prelude::*;
+        let t0 = Instant::now();
+        let pos = &f.pos[..f.n_fluid];
+        self.held.clear();
+        // In index order (a Vec's parallel extend keeps the order).
+        self.held.par_extend(
+            pos.par_iter()
+                .enumerate()
+                .with_min_len(4096)
+                .filter_map(|(i, &x)| b.in_buffer(x).then_some((i, x))),
+        );
+        timers.add(HOLD, t0.elapsed());
+    }
+
+    /// Hold the buffers after the momentum pass of a sub-step of `dt` that
+    /// ends at `te`: a particle whose midpoint x_m (where the pass evaluated
+    /// it, kept by [`Self::find_held`]) lies in a buffer takes u = U(te, x_m)
+    /// and x = x_m + ½δt u instead of the SPH kick, and dU/dt as its
+    /// acceleration; the drift of the sub-step's first half already used the
+    /// prescribed velocity. Its lateral coordinates stay bit for bit what
+    /// they were: the emitter's lanes are keyed by them.
+    fn hold_after_kick(&self, f: &mut Fields<V>, dt: f64, te: f64, timers: &mut StageTimers) {
+        let Some(b) = &self.open else {
+            return;
+        };
+        let t0 = Instant::now();
+        let half = 0.5 * dt;
+        for &(i, xm) in &self.held {
+            let un = b.velocity(xm, te);
+            f.vel[i] = un;
+            f.pos[i] = xm + un * half;
+            f.deriv[i].acc = b.acceleration(xm, te - half);
+        }
+        timers.add(HOLD, t0.elapsed());
+    }
+
+    /// Hold the buffers after the continuity pass: a buffer particle's
+    /// density rate is zero and the next sub-step does not shift it.
+    fn hold_after_continuity(&mut self, f: &mut Fields<V>, timers: &mut StageTimers) {
+        let Some(b) = &self.open else {
+            return;
+        };
+        let t0 = Instant::now();
+        let n = f.n_fluid;
+        let pos = &f.pos[..n];
+        self.shift.resize(n, V::ZERO);
+        par_for_each((&mut f.deriv[..n], &mut self.shift[..]), |i, (d, sh)| {
+            if b.in_buffer(pos[i]) {
+                d.drho = 0.0;
+                *sh = V::ZERO;
+            }
+        });
+        timers.add(HOLD, t0.elapsed());
+    }
+
     /// Place the moving bodies' ghosts at time `t` (nothing when every
     /// solid is fixed).
     fn place_bodies(&self, f: &mut Fields<V>, t: f64, timers: &mut StageTimers) {
@@ -719,6 +827,7 @@ impl<V: Vector> DualStepper<V> {
             }
             timers.add(SHIFTING, t0.elapsed());
         }
+        self.hold_at_start(f, cx.time, timers);
         let c2 = ctx.c0 * ctx.c0;
         let rho0 = ctx.rho0;
         for s in 0..k {
@@ -758,12 +867,14 @@ impl<V: Vector> DualStepper<V> {
                 timers.add(GHOST_VALUES, t0.elapsed());
             }
             // Second half: momentum, kick, half drift, continuity.
+            self.find_held(f, timers);
             let t0 = Instant::now();
             self.run_momentum(f, ctx, dt);
             timers.add(self.momentum_name, t0.elapsed());
+            let te = if s + 1 == k { cx.time + cx.dt } else { ts + dt };
+            self.hold_after_kick(f, dt, te, timers);
             if has_ghosts {
                 // The fluid is at the sub-step's end, with its new velocity.
-                let te = if s + 1 == k { cx.time + cx.dt } else { ts + dt };
                 self.place_bodies(f, te, timers);
                 let t0 = Instant::now();
                 self.ghost_values(f, ctx, false, te);
@@ -773,6 +884,7 @@ impl<V: Vector> DualStepper<V> {
             let next = if s + 1 < k { sh.as_ref() } else { None };
             self.run_continuity(f, next);
             timers.add(CONTINUITY, t0.elapsed());
+            self.hold_after_continuity(f, timers);
         }
         let t0 = Instant::now();
         {

@@ -159,6 +159,9 @@ pub struct Pipeline<V: Vector> {
     /// The moving and free bodies its stages share (`None`: every solid
     /// fixed, or no ghosts).
     pub bodies: Option<std::sync::Arc<BodyTable<V>>>,
+    /// The open-boundary buffers its stages share (`None`: the scene has no
+    /// `[open-boundary]`).
+    pub open: Option<std::sync::Arc<Buffers<V>>>,
 }
 
 impl<V: Vector> Pipeline<V> {
@@ -234,8 +237,13 @@ impl<V: Vector> Pipeline<V> {
         if let Some(sp) = &scene.splitting {
             post.push(Box::new(Split::new(sp.clone())));
         }
-        add_open_boundary(open, &mut eval, &mut post);
-        Pipeline { eval, post, bodies }
+        add_open_boundary(open.clone(), &mut eval, &mut post);
+        Pipeline {
+            eval,
+            post,
+            bodies,
+            open,
+        }
     }
 
     /// The particles made and removed so far.

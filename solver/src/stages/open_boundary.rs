@@ -159,6 +159,15 @@ impl<V: Vector> Buffers<V> {
         u
     }
 
+    /// dU/dt at `x`, time `t`: the held particles' acceleration.
+    #[inline]
+    pub fn acceleration(&self, x: V, t: f64) -> V {
+        let mut acc = V::ZERO;
+        let rate = self.ob.speed * self.ob.ramp_rate(t);
+        acc.set(self.axis, rate * self.ob.profile_at(x.to_xyz()));
+        acc
+    }
+
     /// The prescribed density at `x`.
     #[inline]
     pub fn density(&self, x: V) -> f64 {
@@ -349,17 +358,14 @@ impl<V: Vector> Stage<V> for HoldBuffers<V> {
     fn run(&self, f: &mut Fields<V>, cx: &StepCtx<'_, V>) {
         let b = &*self.0;
         let n = f.n_fluid;
-        let (t, a) = (cx.time, b.axis);
-        let rate = b.ob.speed * b.ob.ramp_rate(t);
+        let t = cx.time;
         let pos = &f.pos[..n];
         let lanes = (&mut f.vel[..n], &mut f.deriv[..n]);
         par_for_each(lanes, |i, (u, d)| {
             let x = pos[i];
             if b.in_buffer(x) {
                 *u = b.velocity(x, t);
-                let mut acc = V::ZERO;
-                acc.set(a, rate * b.ob.profile_at(x.to_xyz()));
-                d.acc = acc;
+                d.acc = b.acceleration(x, t);
                 d.drho = 0.0;
             }
         });
