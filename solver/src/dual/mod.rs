@@ -577,28 +577,29 @@ impl<V: Vector> DualStepper<V> {
         }
     }
 
-    /// Hold the open-boundary buffers at the advection step's start, time
-    /// `t`: a buffer particle's density rate is zero and its acceleration
-    /// dU/dt, and it is not shifted (its position belongs to the emitter's
-    /// lane, as in the single-step schemes' shifting). Its velocity and
-    /// density are the prescribed ones already (the inject/delete pass at
-    /// the end of the last step set them).
-    fn hold_at_start(&mut self, f: &mut Fields<V>, t: f64, timers: &mut StageTimers) {
+    /// Hold the open-boundary buffers' rates: a buffer particle's density
+    /// rate is zero and the next sub-step does not shift it (its position
+    /// belongs to the emitter's lane, as in the single-step schemes'
+    /// shifting). With `acc_at`, at the advection step's start (time t),
+    /// its acceleration is dU/dt there too; its velocity and density are
+    /// the prescribed ones already (the inject/delete pass at the end of
+    /// the last step set them). After the continuity pass the kick hold
+    /// has set the acceleration.
+    fn hold_rates(&mut self, f: &mut Fields<V>, acc_at: Option<f64>, timers: &mut StageTimers) {
         let Some(b) = &self.open else {
             return;
         };
         let t0 = Instant::now();
         let n = f.n_fluid;
         let pos = &f.pos[..n];
-        let shifted = self.shifting.is_some() || self.ambient > 0.0;
         self.shift.resize(n, V::ZERO);
         par_for_each((&mut f.deriv[..n], &mut self.shift[..]), |i, (d, sh)| {
             if b.in_buffer(pos[i]) {
                 d.drho = 0.0;
-                d.acc = b.acceleration(pos[i], t);
-                if shifted {
-                    *sh = V::ZERO;
+                if let Some(t) = acc_at {
+                    d.acc = b.acceleration(pos[i], t);
                 }
+                *sh = V::ZERO;
             }
         });
         timers.add(HOLD, t0.elapsed());
@@ -643,25 +644,6 @@ impl<V: Vector> DualStepper<V> {
             f.pos[i] = xm + un * half;
             f.deriv[i].acc = b.acceleration(xm, te - half);
         }
-        timers.add(HOLD, t0.elapsed());
-    }
-
-    /// Hold the buffers after the continuity pass: a buffer particle's
-    /// density rate is zero and the next sub-step does not shift it.
-    fn hold_after_continuity(&mut self, f: &mut Fields<V>, timers: &mut StageTimers) {
-        let Some(b) = &self.open else {
-            return;
-        };
-        let t0 = Instant::now();
-        let n = f.n_fluid;
-        let pos = &f.pos[..n];
-        self.shift.resize(n, V::ZERO);
-        par_for_each((&mut f.deriv[..n], &mut self.shift[..]), |i, (d, sh)| {
-            if b.in_buffer(pos[i]) {
-                d.drho = 0.0;
-                *sh = V::ZERO;
-            }
-        });
         timers.add(HOLD, t0.elapsed());
     }
 
@@ -827,7 +809,7 @@ impl<V: Vector> DualStepper<V> {
             }
             timers.add(SHIFTING, t0.elapsed());
         }
-        self.hold_at_start(f, cx.time, timers);
+        self.hold_rates(f, Some(cx.time), timers);
         let c2 = ctx.c0 * ctx.c0;
         let rho0 = ctx.rho0;
         for s in 0..k {
@@ -884,7 +866,7 @@ impl<V: Vector> DualStepper<V> {
             let next = if s + 1 < k { sh.as_ref() } else { None };
             self.run_continuity(f, next);
             timers.add(CONTINUITY, t0.elapsed());
-            self.hold_after_continuity(f, timers);
+            self.hold_rates(f, None, timers);
         }
         let t0 = Instant::now();
         {
