@@ -1,7 +1,9 @@
 #!/usr/bin/env python3
-"""Strouhal number, mean Cd and lift of a `solver --bodies-csv` run (body id 1).
+"""Strouhal number, mean Cd and lift of a `solver --bodies-csv` run (body id 1,
+or the id in the environment variable BODY: the stream cylinder of
+docs/fig1/re100_w20_open is solid 2).
 
-    python3 st.py BODIES.csv T_FROM [T_TO [SMOOTH_S]] [--svg OUT.svg]
+    [BODY=ID] python3 st.py BODIES.csv T_FROM [T_TO [SMOOTH_S]] [--svg OUT.svg]
 
 St is the peak of the Hann-windowed lift spectrum over [T_FROM, T_TO]: the same
 estimator as `sph_solver::shedding::spectral_peak` (Fourier sum scanned from
@@ -15,6 +17,7 @@ library only.
 """
 import csv
 import math
+import os
 import sys
 
 
@@ -104,7 +107,7 @@ def svg(path, runs, t_from):
 
 
 def read(path):
-    rows = [r for r in csv.DictReader(open(path)) if r["id"] == "1"]
+    rows = [r for r in csv.DictReader(open(path)) if r["id"] == os.environ.get("BODY", "1")]
     return [(float(r["time"]), float(r["cl"]), float(r["cd"])) for r in rows]
 
 
