@@ -102,10 +102,6 @@ pub fn fmt_bytes(b: f64) -> String {
     format!("{b:.1e} B")
 }
 
-fn t_is_dual(s: &Scene) -> bool {
-    s.time.integrator == crate::Integrator::Dual
-}
-
 fn fmt_count(n: f64) -> String {
     if n < 1.0e7 {
         format!("{n:.0}")
@@ -163,19 +159,6 @@ impl Scene {
             }
         }
         warnings.extend(self.ftle_warnings());
-        if let Some(ob) = self
-            .open_boundary
-            .as_ref()
-            .filter(|o| o.background_pressure > 0.0 && t_is_dual(self))
-        {
-            warnings.push(SceneWarning {
-                key: "open-boundary.background_pressure".into(),
-                message: format!(
-                    "{} Pa under dual time stepping: an empty open channel at Re = 100 (the open cylinder's, 10 ρ0U²) gained 8% of its particles in 15 s with it and went non-finite without shifting, where RK4 kept its count; it is validated only on the open Poiseuille channel. Check the run summary's particle count, or take [effects.tensile-control] without a background pressure, or integrator = \"rk4\"",
-                    ob.background_pressure
-                ),
-            });
-        }
         let t = &self.time;
         if t.output_interval < est.max_dt {
             warnings.push(SceneWarning {

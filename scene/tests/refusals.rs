@@ -311,24 +311,6 @@ fn dual_time_stepping_takes_prescribed_bodies_and_refuses_free_ones() {
     assert!(m.contains("free body"), "{m}");
 }
 
-/// Dual time stepping runs open boundaries; with an open-boundary
-/// background pressure it warns (an open channel gained particles so, see
-/// the warning), without one it does not.
-#[test]
-fn dual_time_stepping_with_an_open_boundary_background_pressure_warns() {
-    let rk4 = shipped::OPEN_CYLINDER_2D;
-    assert!(rk4.contains("background_pressure = 10.0"));
-    assert!(warnings(rk4).is_empty(), "{:?}", warnings(rk4));
-    let dual = rk4.replace("integrator = \"rk4\"", "integrator = \"dual\"");
-    assert!(dual.contains("integrator = \"dual\""));
-    let w = warnings(&dual);
-    assert_eq!(w.len(), 1, "{w:?}");
-    assert!(w[0].contains("open-boundary.background_pressure"), "{w:?}");
-    assert!(w[0].contains("particle count"), "{w:?}");
-    let bare = dual.replace("background_pressure = 10.0", "background_pressure = 0.0");
-    assert!(warnings(&bare).is_empty(), "{:?}", warnings(&bare));
-}
-
 #[test]
 fn an_unknown_near_walls_mode_names_the_key() {
     let text = with(

@@ -377,17 +377,18 @@ fn cd_noise(log: &[BodyState], t0: f64, t1: f64) -> f64 {
 }
 
 /// Dual time stepping under a background pressure: the drag is no noisier
-/// than RK4's (within 2×; measured 0.053 against RK4's 0.051 over
+/// than RK4's (within 2×; measured 0.047 against RK4's 0.051 over
 /// t ∈ [2, 4] at 0.05 s outputs; without the background pressure both give
 /// about 0.038). Over frozen pairs alone the background pressure's
 /// restoring force on the particle arrangement is sampled once per
 /// advection step: the noise was 0.52, 10× RK4's, and this test failed
 /// (halving the advection step cut it 4×). The ambient pressure is now
-/// taken over the pairs at each sub-step's positions (`solver::dual`).
-/// Mean Cd over t ∈ [2, 4] within 10% of RK4's (measured 2.89 against
-/// 3.02, −4%; both lie above the 2.65 of the scene without a background
-/// pressure, RK4 by 14%: an open question of the ghost boundary under a
-/// background pressure, see the README).
+/// taken over the pairs at each sub-step's midpoint positions
+/// (`solver::dual`; at the sub-step's start positions it was 0.053).
+/// Mean Cd over t ∈ [2, 4] within 10% of RK4's (measured 2.80 against
+/// 3.02, −7%; 2.89 at the start positions; both lie above the 2.65 of the
+/// scene without a background pressure, RK4 by 14%: an open question of
+/// the ghost boundary under a background pressure, see the README).
 #[test]
 fn dual_drag_under_a_background_pressure_is_as_quiet_as_rk4() {
     let dual = towed_re20_background(sph_scene::Integrator::Dual);

@@ -31,6 +31,40 @@ fn open_uniform_stream_stays_uniform_with_dual_time_stepping() {
     uniform_stream(true, Integrator::Dual);
 }
 
+/// The same stream under an open-boundary background pressure of
+/// 10 ρ0U² (10% of ρ0c0²), with dual time stepping against RK4. Until dual
+/// took the ambient pressure's sum at each sub-step's midpoint, this stream
+/// lost its background pressure at t ≈ 1 s, had 1,728 particles (+8%) at
+/// t = 2 s and went non-finite at t = 4 s; RK4 and the symplectic scheme
+/// kept it (1,606 and 1,608 particles at t = 20 s). Under this pressure
+/// the start-up is rougher for both schemes (RK4: count 0.44% off, the
+/// velocity 31% off at t = 1.5 s, where the stream without it stays within
+/// 0.01%), so the bounds are RK4's, not the issue's: the count and the
+/// mass within 1% (dual 0.88%), and the worst velocity error at most 10%
+/// above RK4's (dual 30.0% against 30.6%).
+#[test]
+fn open_uniform_stream_under_a_background_pressure_with_dual_time_stepping() {
+    let rk4 = stream_run(false, Integrator::Rk4, 10.0);
+    let dual = stream_run(false, Integrator::Dual, 10.0);
+    println!(
+        "p_b = 10 rho0 U^2: count {:.3}% / {:.3}%, mass {:.3}% / {:.3}%, velocity {:.2}% / {:.2}% (RK4 / dual)",
+        100.0 * rk4.count,
+        100.0 * dual.count,
+        100.0 * rk4.mass,
+        100.0 * dual.mass,
+        100.0 * rk4.velocity,
+        100.0 * dual.velocity
+    );
+    assert!(dual.count < 0.01, "particle count off by {}", dual.count);
+    assert!(dual.mass < 0.01, "mass off by {}", dual.mass);
+    assert!(
+        dual.velocity <= 1.1 * rk4.velocity,
+        "worst velocity error {} against RK4's {}",
+        dual.velocity,
+        rk4.velocity
+    );
+}
+
 /// The same uniform stream with particle shifting (A = 4), which leaves the
 /// buffer particles in place: the same bounds (count and mass within 0.5%,
 /// velocity error below 1% of U). With the buffers shifted the count grows
@@ -41,8 +75,29 @@ fn open_uniform_stream_with_shifting_keeps_its_count() {
 }
 
 fn uniform_stream(shifting: bool, integrator: Integrator) {
+    let s = stream_run(shifting, integrator, 0.0);
+    assert!(s.count < 0.005, "particle count off by {}", s.count);
+    assert!(s.mass < 0.005, "mass off by {}", s.mass);
+    assert!(s.velocity < 0.01, "worst velocity error {}", s.velocity);
+}
+
+/// The worst deviations of a uniform-stream run over its frames (see
+/// [`uniform_stream`]): |N/N0 − 1|, |M/M0 − 1| and max |u − U|/U away from
+/// the buffers.
+struct StreamErrors {
+    count: f64,
+    mass: f64,
+    velocity: f64,
+}
+
+/// The shipped uniform stream with `integrator`, optionally shifting, with
+/// the open boundary's background pressure set to `pb_over_rho_u2` ρ0U².
+fn stream_run(shifting: bool, integrator: Integrator, pb_over_rho_u2: f64) -> StreamErrors {
     let mut scene = common::load("open_uniform_stream_2d.toml");
     scene.time.integrator = integrator;
+    let rho0 = scene.fluid.as_ref().map_or(1000.0, |f| f.rho0);
+    let ob = scene.open_boundary.as_mut().expect("the stream is open");
+    ob.background_pressure = pb_over_rho_u2 * rho0 * ob.speed * ob.speed;
     if shifting {
         scene.effects.shifting = Some(sph_scene::Shifting {
             coefficient: 4.0,
@@ -54,22 +109,16 @@ fn uniform_stream(shifting: bool, integrator: Integrator) {
         scene.time.output_interval = 2.0;
     }
     let (mut n0, mut m0) = (None, None);
-    let mut worst = 0.0f64;
+    let mut e = StreamErrors {
+        count: 0.0,
+        mass: 0.0,
+        velocity: 0.0,
+    };
     let mut frames = 0;
     let sim = common::run_with::<DVec2, _>(scene, |f| {
         let n = f.id.len();
         let mass: f64 = (0..n).map(|i| f.rho[i] * f.volume[i]).sum();
         let (n0, m0) = (*n0.get_or_insert(n), *m0.get_or_insert(mass));
-        assert!(
-            (n as f64 - n0 as f64).abs() < 0.005 * n0 as f64,
-            "t = {}: particle count {n} vs {n0}",
-            f.time
-        );
-        assert!(
-            ((mass - m0) / m0).abs() < 0.005,
-            "t = {}: mass {mass} vs {m0}",
-            f.time
-        );
         let mut w = 0.0f64;
         for i in 0..n {
             let x = f.pos[i].x;
@@ -78,18 +127,20 @@ fn uniform_stream(shifting: bool, integrator: Integrator) {
             }
         }
         println!(
-            "t = {:5.2}: max |u − U|/U = {:.3}%, N = {n}, mass/mass0 − 1 = {:.2e}",
+            "{integrator:?} t = {:5.2}: max |u − U|/U = {:.3}%, N = {n}, mass/mass0 − 1 = {:.2e}",
             f.time,
             100.0 * w,
             mass / m0 - 1.0
         );
-        worst = worst.max(w);
+        e.count = e.count.max((n as f64 / n0 as f64 - 1.0).abs());
+        e.mass = e.mass.max((mass / m0 - 1.0).abs());
+        e.velocity = e.velocity.max(w);
         frames += 1;
     });
     assert!(frames >= 17);
     let ids: std::collections::HashSet<u64> = sim.fields.id.iter().copied().collect();
     assert_eq!(ids.len(), sim.fields.n_fluid, "ids stay unique");
-    assert!(worst < 0.01, "worst velocity error {worst}");
+    e
 }
 
 /// Mean u_x − u_exact (in units of u_max) of each particle layer of width Δx

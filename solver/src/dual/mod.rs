@@ -18,10 +18,11 @@
 //! cost of one full derivative evaluation, against two evaluations per
 //! symplectic step of cfl 0.5.
 //!
-//! In a domain the fluid fills, the lowest pressure p̄ > 0 of the advection
-//! step is an ambient (background) pressure: the momentum pass takes
-//! p_i + p_j − 2p̄ over the frozen pairs and 2p̄ Σ ∇W_ij V_j over the pairs at
-//! the sub-step's positions (see [`DualStepper`]'s `momentum`).
+//! In a domain the fluid fills under a positive pressure (the lowest fluid
+//! pressure of the advection step above 0), the mean fluid pressure p̄ is an
+//! ambient (background) pressure: the momentum pass takes p_i + p_j − 2p̄
+//! over the frozen pairs and 2p̄ Σ ∇W_ij V_j over the pairs at the
+//! sub-step's midpoint positions (see [`DualStepper`]'s `momentum`).
 //!
 //! Open-boundary buffers (`[open-boundary]`) are held on the prescribed
 //! stream in every sub-step, as the single-step schemes hold them in every
@@ -51,7 +52,7 @@ mod pairs;
 mod shift;
 
 use pairs::{offset, Pair, PairWalk, Rows};
-use shift::{shift_of, ShiftCx};
+use shift::{gradient_sum, shift_of, ShiftCx};
 
 /// Advection Courant number: Δt_adv = 0.25 h / max(max|u|, U) (SPHinXsys'
 /// value).
@@ -120,9 +121,10 @@ pub struct DualStepper<V: Vector> {
     shifting: Option<f64>,
     /// The next acoustic sub-step's shift vectors.
     shift: Vec<V>,
-    /// The next acoustic sub-step's Σ_j ∇W_ij V_j at the current positions
-    /// (with an ambient pressure, see [`Self::momentum`]).
-    amb: Vec<V>,
+    /// Every particle's position at the sub-step's midpoint, where the
+    /// momentum pass takes the ambient pressure's sum (with an ambient
+    /// pressure, see [`Self::momentum`]).
+    posm: Vec<V>,
     /// This advection step's ambient pressure p̄ (0: none).
     ambient: f64,
     /// The kicked velocities of the momentum pass.
@@ -208,7 +210,7 @@ impl<V: Vector> DualStepper<V> {
             filled: scene.fluid_fills_domain(),
             shifting: e.shifting.as_ref().map(|s| s.coefficient),
             shift: Vec::new(),
-            amb: Vec::new(),
+            posm: Vec::new(),
             ambient: 0.0,
             vel_new: Vec::new(),
             pipeline_names: names,
@@ -430,21 +432,32 @@ impl<V: Vector> DualStepper<V> {
     /// viscous term reads the old u of the neighbours), x += ½δt u_new.
     ///
     /// With `AMB`, the ambient pressure p̄ of a filled domain is taken out of
-    /// the pair sum and added back over the pairs at the positions the
-    /// sub-step started from: Σ (p_i + p_j − 2p̄) ∇W⁰_ij V_j +
-    /// 2p̄ Σ ∇W_ij V_j, the same sum at one geometry. Over the frozen pairs
-    /// alone, 2p̄ Σ ∇W⁰_ij V_j (the background pressure's restoring force
-    /// on an irregular particle arrangement) is a stiffness sampled once per
-    /// advection step: under p̄ = 10 ρU² the towed cylinder's Cd at Re = 20
-    /// had 10× RK4's sample-to-sample noise, falling 4× with each halving of
-    /// the advection step. Only the constant part is taken that way: taking
-    /// a moving body's ghost pairs at the current positions as well (the
-    /// fluid's pairs frozen) mixed two frames in one particle's sum and
-    /// took the Re = 100 cylinder's mean Cd over t = 5–10 from 1.45 to 1.05
-    /// (RK4: 1.65).
+    /// the pair sum and added back over the pairs at the sub-step's midpoint
+    /// positions, where the kick is evaluated: Σ (p_i + p_j − 2p̄) ∇W⁰_ij V_j +
+    /// 2p̄ Σ ∇W_ij V_j. 2p̄ Σ ∇W_ij V_j is the background pressure's
+    /// restoring force on an irregular particle arrangement, a stiffness:
+    /// over the frozen pairs alone it was sampled once per advection step,
+    /// and under p̄ = 10 ρU² the towed cylinder's Cd at Re = 20 had 10× RK4's
+    /// sample-to-sample noise, falling 4× with each halving of the advection
+    /// step. Sampled at the sub-step's start instead of its midpoint, it is
+    /// the force of a spring taken one half-step early, which feeds energy
+    /// into the arrangement: an open uniform stream under p_b = 10 ρ0U²
+    /// lost its background pressure at t ≈ 1 s, gained 27% of its particles
+    /// by t = 3.8 s and went non-finite at t = 4 s (with one sub-step per
+    /// advection step too), and an empty open channel at Re = 100 gained 8%
+    /// in 15 s. p̄ is the mean pressure, so that the frozen part
+    /// p_i + p_j − 2p̄ is small; with the lowest pressure as p̄ the stream
+    /// still went non-finite at t = 9.8 s. Taking the whole pressure sum at
+    /// the midpoint instead, the pressure gradient and the continuity
+    /// pass's divergence no longer share a geometry: Taylor–Green's KE(1)
+    /// error at 1/50 rose from 0.6% to 6.5%. Only the constant part is
+    /// taken that way: taking a moving body's ghost pairs at the current
+    /// positions as well (the fluid's pairs frozen) mixed two frames in one
+    /// particle's sum and took the Re = 100 cylinder's mean Cd over
+    /// t = 5–10 from 1.45 to 1.05 (RK4: 1.65).
     ///
-    /// With `TIC`, p_i is [`tic_pressure`]'s (never with `AMB`: p̄ > 0
-    /// means no fluid pressure is negative).
+    /// With `TIC`, p_i is [`tic_pressure`]'s (never with `AMB`, which is
+    /// taken only when no fluid pressure is negative).
     fn momentum<const DELTA: bool, const VISC: bool, const AMB: bool, const TIC: bool>(
         &mut self,
         f: &mut Fields<V>,
@@ -460,7 +473,11 @@ impl<V: Vector> DualStepper<V> {
         let visc = self.coeffs.visc;
         let half = 0.5 * dt;
         let two_pbar = 2.0 * self.ambient;
-        let amb = &self.amb;
+        if AMB {
+            self.posm.clear();
+            self.posm.extend_from_slice(&f.pos);
+        }
+        let (posm, kernel) = (&self.posm, &ctx.kernel);
         self.vel_new.resize(n, V::ZERO);
         par_for_each(
             (
@@ -494,7 +511,7 @@ impl<V: Vector> DualStepper<V> {
                     }
                 }
                 if AMB {
-                    fp += amb[i] * two_pbar;
+                    fp += gradient_sum(i, pairs.row(i), (posm, vol), kernel, &per) * two_pbar;
                 }
                 let inv_rho = 1.0 / rhoi;
                 let mut acc = fp * (-inv_rho) + g;
@@ -516,21 +533,13 @@ impl<V: Vector> DualStepper<V> {
     /// The continuity pass with the optional δ-term: dρ/dt into
     /// `deriv.drho`; with `sh`, also the next sub-step's shift vectors over
     /// the same pairs at the current positions (see [`shift_of`]).
-    /// With `AMB`, the next sub-step's ambient sums too (see [`shift_of`]).
-    fn continuity<const DELTA: bool, const AMB: bool>(
-        &mut self,
-        f: &mut Fields<V>,
-        sh: Option<&ShiftCx>,
-    ) {
+    fn continuity<const DELTA: bool>(&mut self, f: &mut Fields<V>, sh: Option<&ShiftCx>) {
         let n = f.n_fluid;
         let (vel, rho, vol, grad_rho) = (&f.vel, &f.rho, &f.vol, &f.grad_rho);
         let (pairs, pos0, per) = (&self.pairs, &self.pos0, self.periodic);
         let periodic = !per.is_none();
         let dhc0 = self.coeffs.delta_h_c0;
         self.shift.resize(n, V::ZERO);
-        if AMB {
-            self.amb.resize(n, V::ZERO);
-        }
         let fl = (
             &f.pos[..],
             &f.vol[..],
@@ -538,43 +547,31 @@ impl<V: Vector> DualStepper<V> {
             &f.normal[..],
             &f.lambda[..],
         );
-        let lanes = (&mut f.deriv[..n], &mut self.shift[..], &mut self.amb[..]);
-        let body =
-            |i: usize, d: &mut crate::fields::Deriv<V>, shift: &mut V, amb: Option<&mut V>| {
-                let (ui, rhoi, xi0) = (vel[i], rho[i], pos0[i]);
-                let gri = if DELTA { grad_rho[i] } else { V::ZERO };
-                let (mut div, mut diff) = (0.0, 0.0);
-                let row = pairs.row(i);
-                for e in row {
-                    let j = e.j as usize;
-                    let vj = vol[j];
-                    let xij = offset(&per, periodic, xi0, pos0[j]);
-                    div += (ui - vel[j]).dot(xij * e.fw) * vj;
-                    if DELTA {
-                        let grj = if j < n { grad_rho[j] } else { gri };
-                        let psi = 2.0 * (rho[j] - rhoi) + (gri + grj).dot(xij);
-                        diff -= psi * e.fw * vj;
-                    }
-                }
-                let mut drho = rhoi * div;
+        par_for_each((&mut f.deriv[..n], &mut self.shift[..]), |i, (d, shift)| {
+            let (ui, rhoi, xi0) = (vel[i], rho[i], pos0[i]);
+            let gri = if DELTA { grad_rho[i] } else { V::ZERO };
+            let (mut div, mut diff) = (0.0, 0.0);
+            let row = pairs.row(i);
+            for e in row {
+                let j = e.j as usize;
+                let vj = vol[j];
+                let xij = offset(&per, periodic, xi0, pos0[j]);
+                div += (ui - vel[j]).dot(xij * e.fw) * vj;
                 if DELTA {
-                    drho += dhc0 * diff;
+                    let grj = if j < n { grad_rho[j] } else { gri };
+                    let psi = 2.0 * (rho[j] - rhoi) + (gri + grj).dot(xij);
+                    diff -= psi * e.fw * vj;
                 }
-                d.drho = drho;
-                if let Some(sh) = sh {
-                    let (s, b) = shift_of::<V, AMB>(i, row, fl, sh);
-                    *shift = s;
-                    if let Some(a) = amb {
-                        *a = b;
-                    }
-                }
-            };
-        if AMB {
-            par_for_each(lanes, |i, (d, s, a)| body(i, d, s, Some(a)));
-        } else {
-            let (d, s, _) = lanes;
-            par_for_each((d, s), |i, (d, s)| body(i, d, s, None));
-        }
+            }
+            let mut drho = rhoi * div;
+            if DELTA {
+                drho += dhc0 * diff;
+            }
+            d.drho = drho;
+            if let Some(sh) = sh {
+                *shift = shift_of(i, row, fl, sh);
+            }
+        });
     }
 
     /// Hold the open-boundary buffers' rates: a buffer particle's density
@@ -680,12 +677,10 @@ impl<V: Vector> DualStepper<V> {
     }
 
     fn run_continuity(&mut self, f: &mut Fields<V>, sh: Option<&ShiftCx>) {
-        let amb = self.ambient > 0.0 && sh.is_some();
-        match (self.delta, amb) {
-            (true, false) => self.continuity::<true, false>(f, sh),
-            (false, false) => self.continuity::<false, false>(f, sh),
-            (true, true) => self.continuity::<true, true>(f, sh),
-            (false, true) => self.continuity::<false, true>(f, sh),
+        if self.delta {
+            self.continuity::<true>(f, sh);
+        } else {
+            self.continuity::<false>(f, sh);
         }
     }
 
@@ -757,29 +752,31 @@ impl<V: Vector> DualStepper<V> {
         // half-update of ρ is folded into the next sub-step's first (the
         // same two additions in the same order), the last one after the loop.
         //
-        // The ambient pressure p̄ of a filled domain (no free surface) is the
-        // lowest fluid pressure of the advection step's start, if positive:
-        // the part of every pressure that the momentum pass takes over the
-        // pairs at the sub-step's positions (see `momentum`). The shift pass
-        // yields those sums; without shifting it runs for them alone.
+        // A filled domain (no free surface) whose lowest fluid pressure at
+        // the advection step's start is positive has an ambient pressure p̄,
+        // the mean fluid pressure: the part of every pressure that the
+        // momentum pass takes over the pairs at the sub-step's midpoint (see
+        // `momentum`).
         self.ambient = 0.0;
         if self.filled && n > 0 {
             use rayon::prelude::*;
-            // A minimum is exact in any order: the same for any thread count.
+            // A minimum is exact in any order; the mean sums fixed chunks
+            // in order: both the same for any thread count.
             let pmin = f.pressure[..n]
                 .par_iter()
                 .with_min_len(4096)
                 .copied()
                 .reduce(|| f64::INFINITY, f64::min);
             if pmin.is_finite() && pmin > 0.0 {
-                self.ambient = pmin;
+                let sums: Vec<f64> = f.pressure[..n]
+                    .par_chunks(4096)
+                    .map(|c| c.iter().sum::<f64>())
+                    .collect();
+                self.ambient = sums.iter().sum::<f64>() / n as f64;
             }
         }
-        let amb = self.ambient > 0.0;
-        let sh = (self.shifting.is_some() || amb).then(|| ShiftCx {
-            coeff: self
-                .shifting
-                .map_or(0.0, |a| -a * ctx.kernel.h * self.u_ref * dt),
+        let sh = self.shifting.map(|a| ShiftCx {
+            coeff: -a * ctx.kernel.h * self.u_ref * dt,
             kernel: ctx.kernel,
             inv_wdx: 1.0 / ctx.kernel.w(ctx.dx),
             cap: 0.1 * ctx.dx,
@@ -797,16 +794,9 @@ impl<V: Vector> DualStepper<V> {
             );
             let pairs = &self.pairs;
             self.shift.resize(n, V::ZERO);
-            if amb {
-                self.amb.resize(n, V::ZERO);
-                par_for_each((&mut self.shift[..], &mut self.amb[..]), |i, (o, b)| {
-                    (*o, *b) = shift_of::<V, true>(i, pairs.row(i), fl, sh);
-                });
-            } else {
-                par_for_each(&mut self.shift[..], |i, o| {
-                    *o = shift_of::<V, false>(i, pairs.row(i), fl, sh).0;
-                });
-            }
+            par_for_each(&mut self.shift[..], |i, o| {
+                *o = shift_of(i, pairs.row(i), fl, sh);
+            });
             timers.add(SHIFTING, t0.elapsed());
         }
         self.hold_rates(f, Some(cx.time), timers);

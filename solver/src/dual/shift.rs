@@ -1,12 +1,11 @@
-//! The dual scheme's shift vectors (and ambient-pressure gradient sums) over
-//! the pair list at the current positions.
+//! The dual scheme's sums over the pair list at the current positions: the
+//! shift vectors, and the ambient pressure's gradient sums.
 
 use super::pairs::{offset, Pair};
 use crate::stages::NEAR_SURFACE_LAMBDA;
 use sph_core::Vector;
 
-/// The constants of one advection step's shift vectors (and ambient
-/// gradient sums).
+/// The constants of one advection step's shift vectors.
 #[derive(Clone, Copy, Debug)]
 pub(super) struct ShiftCx {
     /// −A h U δt (0 without shifting).
@@ -30,22 +29,17 @@ pub(super) struct ShiftCx {
 /// hottest loop (30–35% of a run), so it works in blocks of pairs, shares W
 /// and W'/r, multiplies by 1/W(Δx) and scales x_ij once: the same sum to
 /// round-off, not bit for bit.
-///
-/// With `AMB`, also Σ_j ∇W_ij V_j at the current positions over the same
-/// pairs (the ambient pressure's share of the momentum sum, see
-/// [`super::DualStepper`]'s `momentum`), from the same W'/r: (shift, sum).
 #[inline]
-pub(super) fn shift_of<V: Vector, const AMB: bool>(
+pub(super) fn shift_of<V: Vector>(
     i: usize,
     row: &[Pair],
     (pos, vol, flags, normal, lambda): (&[V], &[f64], &[u32], &[V], &[f64]),
     sh: &ShiftCx,
-) -> (V, V) {
+) -> V {
     let kernel = &sh.kernel;
     let periodic = !sh.periodic.is_none();
     let xi = pos[i];
     let mut gc = V::ZERO;
-    let mut gb = V::ZERO;
     // In blocks of pairs: gather x_ij, r² and V_j; the factors
     // W'/r (1 + 0.2 q⁴) V_j over plain arrays without a branch (pairs that
     // moved out of the support get W = W' = 0), which vectorises; then the
@@ -54,7 +48,6 @@ pub(super) fn shift_of<V: Vector, const AMB: bool>(
     let mut xij = [V::ZERO; BLOCK];
     let mut r2 = [0.0f64; BLOCK];
     let mut fac = [0.0f64; BLOCK];
-    let mut fb = [0.0f64; BLOCK];
     for block in row.chunks(BLOCK) {
         let m = block.len();
         for (k, e) in block.iter().enumerate() {
@@ -64,19 +57,11 @@ pub(super) fn shift_of<V: Vector, const AMB: bool>(
             r2[k] = d.length_squared();
             fac[k] = vol[j];
         }
-        for ((f, b), &r2) in fac[..m].iter_mut().zip(&mut fb[..m]).zip(&r2[..m]) {
+        for (f, &r2) in fac[..m].iter_mut().zip(&r2[..m]) {
             let (w, fw) = kernel.w_and_dw_over_r_sq(r2);
             let q = w * sh.inv_wdx;
             let q2 = q * q;
-            if AMB {
-                *b = *f * fw;
-            }
             *f *= fw * (1.0 + 0.2 * q2 * q2);
-        }
-        if AMB {
-            for (d, &b) in xij[..m].iter().zip(&fb[..m]) {
-                gb += *d * b;
-            }
         }
         for (d, &f) in xij[..m].iter().zip(&fac[..m]) {
             gc += *d * f;
@@ -93,5 +78,44 @@ pub(super) fn shift_of<V: Vector, const AMB: bool>(
     if l > sh.cap {
         dr = dr * (sh.cap / l);
     }
-    (dr, gb)
+    dr
+}
+
+/// Σ_j ∇W_ij V_j of fluid particle `i` over its `row` of pairs at the
+/// positions `pos` (the ambient pressure's share of the momentum sum, see
+/// [`super::DualStepper`]'s `momentum`): pairs that moved out of the support
+/// add nothing. In blocks of pairs, as [`shift_of`], so that the kernel
+/// factors vectorise; the sum in pair order.
+#[inline]
+pub(super) fn gradient_sum<V: Vector>(
+    i: usize,
+    row: &[Pair],
+    (pos, vol): (&[V], &[f64]),
+    kernel: &sph_core::WendlandC2,
+    per: &sph_core::Periodicity,
+) -> V {
+    let periodic = !per.is_none();
+    let xi = pos[i];
+    let mut g = V::ZERO;
+    const BLOCK: usize = 64;
+    let mut xij = [V::ZERO; BLOCK];
+    let mut r2 = [0.0f64; BLOCK];
+    let mut fac = [0.0f64; BLOCK];
+    for block in row.chunks(BLOCK) {
+        let m = block.len();
+        for (k, e) in block.iter().enumerate() {
+            let j = e.j as usize;
+            let d = offset(per, periodic, xi, pos[j]);
+            xij[k] = d;
+            r2[k] = d.length_squared();
+            fac[k] = vol[j];
+        }
+        for (f, &r2) in fac[..m].iter_mut().zip(&r2[..m]) {
+            *f *= kernel.w_and_dw_over_r_sq(r2).1;
+        }
+        for (d, &f) in xij[..m].iter().zip(&fac[..m]) {
+            g += *d * f;
+        }
+    }
+    g
 }
