@@ -37,36 +37,14 @@ pub(super) fn shift_of<V: Vector>(
     sh: &ShiftCx,
 ) -> V {
     let kernel = &sh.kernel;
-    let periodic = !sh.periodic.is_none();
-    let xi = pos[i];
-    let mut gc = V::ZERO;
-    // In blocks of pairs: gather x_ij, r² and V_j; the factors
-    // W'/r (1 + 0.2 q⁴) V_j over plain arrays without a branch (pairs that
-    // moved out of the support get W = W' = 0), which vectorises; then the
-    // sum in pair order.
-    const BLOCK: usize = 64;
-    let mut xij = [V::ZERO; BLOCK];
-    let mut r2 = [0.0f64; BLOCK];
-    let mut fac = [0.0f64; BLOCK];
-    for block in row.chunks(BLOCK) {
-        let m = block.len();
-        for (k, e) in block.iter().enumerate() {
-            let j = e.j as usize;
-            let d = offset(&sh.periodic, periodic, xi, pos[j]);
-            xij[k] = d;
-            r2[k] = d.length_squared();
-            fac[k] = vol[j];
-        }
-        for (f, &r2) in fac[..m].iter_mut().zip(&r2[..m]) {
-            let (w, fw) = kernel.w_and_dw_over_r_sq(r2);
-            let q = w * sh.inv_wdx;
-            let q2 = q * q;
-            *f *= fw * (1.0 + 0.2 * q2 * q2);
-        }
-        for (d, &f) in xij[..m].iter().zip(&fac[..m]) {
-            gc += *d * f;
-        }
-    }
+    // The factors W'/r (1 + 0.2 q⁴) V_j (pairs that moved out of the
+    // support get W = W' = 0).
+    let gc = blocked_sum(i, row, (pos, vol), &sh.periodic, |r2| {
+        let (w, fw) = kernel.w_and_dw_over_r_sq(r2);
+        let q = w * sh.inv_wdx;
+        let q2 = q * q;
+        fw * (1.0 + 0.2 * q2 * q2)
+    });
     let mut dr = gc * sh.coeff;
     if sh.surface
         && (flags[i] & sph_core::frame::flags::FREE_SURFACE != 0 || lambda[i] < NEAR_SURFACE_LAMBDA)
@@ -84,8 +62,7 @@ pub(super) fn shift_of<V: Vector>(
 /// Σ_j ∇W_ij V_j of fluid particle `i` over its `row` of pairs at the
 /// positions `pos` (the ambient pressure's share of the momentum sum, see
 /// [`super::DualStepper`]'s `momentum`): pairs that moved out of the support
-/// add nothing. In blocks of pairs, as [`shift_of`], so that the kernel
-/// factors vectorise; the sum in pair order.
+/// add nothing.
 #[inline]
 pub(super) fn gradient_sum<V: Vector>(
     i: usize,
@@ -93,6 +70,23 @@ pub(super) fn gradient_sum<V: Vector>(
     (pos, vol): (&[V], &[f64]),
     kernel: &sph_core::WendlandC2,
     per: &sph_core::Periodicity,
+) -> V {
+    blocked_sum(i, row, (pos, vol), per, |r2| {
+        kernel.w_and_dw_over_r_sq(r2).1
+    })
+}
+
+/// Σ_j x_ij V_j factor(r²_ij) of fluid particle `i` over its `row` of pairs
+/// at the positions `pos`, in blocks of pairs: gather x_ij, r² and V_j, then
+/// the factors over plain arrays without a branch, which vectorises, then
+/// the sum in pair order.
+#[inline(always)]
+fn blocked_sum<V: Vector>(
+    i: usize,
+    row: &[Pair],
+    (pos, vol): (&[V], &[f64]),
+    per: &sph_core::Periodicity,
+    factor: impl Fn(f64) -> f64,
 ) -> V {
     let periodic = !per.is_none();
     let xi = pos[i];
@@ -111,7 +105,7 @@ pub(super) fn gradient_sum<V: Vector>(
             fac[k] = vol[j];
         }
         for (f, &r2) in fac[..m].iter_mut().zip(&r2[..m]) {
-            *f *= kernel.w_and_dw_over_r_sq(r2).1;
+            *f *= factor(r2);
         }
         for (d, &f) in xij[..m].iter().zip(&fac[..m]) {
             g += *d * f;
