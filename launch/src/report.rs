@@ -153,6 +153,8 @@ pub fn report(sup: &mut Supervisor<'_>, output: &Path, wall: f64) -> LaunchSumma
     for (name, needle) in [
         ("solver", "particle-steps/s"),
         ("solver", "fluid particles:"),
+        ("solver", "fluid volume Σ m/ρ:"),
+        ("solver", "the particles' volumes m/ρ changed"),
         ("ftle-daemon", "peak"),
         ("recorder", "particle frames"),
     ] {

@@ -139,6 +139,7 @@ pub fn main_with(cli: Cli) -> anyhow::Result<()> {
         splits: summary.counts.splits,
         injected: summary.counts.injected,
         deleted: summary.counts.deleted,
+        volume_drift_worst: summary.volume.map(|v| v.worst.0),
     });
     if let Some(k) = summary.sub_steps {
         eprintln!(
@@ -147,6 +148,9 @@ pub fn main_with(cli: Cli) -> anyhow::Result<()> {
         );
     }
     if let Some(line) = summary.count_line() {
+        eprintln!("{line}");
+    }
+    for line in summary.volume.iter().flat_map(|v| v.lines()) {
         eprintln!("{line}");
     }
     eprintln!("{}", done.line());

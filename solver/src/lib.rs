@@ -37,4 +37,4 @@ pub mod timers;
 pub mod validation;
 
 pub use scene::{Scene, SceneLoadError};
-pub use sim::{Progress, RunError, RunSummary, Simulation};
+pub use sim::{Progress, RunError, RunSummary, Simulation, VolumeClosure, VOLUME_DRIFT_WARN};

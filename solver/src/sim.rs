@@ -122,6 +122,75 @@ pub struct RunSummary {
     pub timers: StageTimers,
     /// Acoustic sub-steps, for a scheme that sub-steps (dual time stepping).
     pub sub_steps: Option<u64>,
+    /// The fluid's volume closure over the outputs, where the fluid fills
+    /// its domain (`None` with a free surface).
+    pub volume: Option<VolumeClosure>,
+}
+
+/// Where the fluid fills its domain (closed, periodic or open between its
+/// buffers, bodies inside it), the particles' volumes Σ m/ρ always add up to
+/// the same area or volume, whatever the density field: a change is the
+/// density losing track of the particle arrangement, which makes the
+/// pressure wrong by about c0² ρ times it. Measured at every output.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct VolumeClosure {
+    /// Σ m/ρ at t = 0 (m² in 2D, m³ in 3D).
+    pub start: f64,
+    /// The relative change Σ m/ρ / start − 1 of largest magnitude over the
+    /// outputs, and the time of that output.
+    pub worst: (f64, f64),
+    /// The relative change at the last output.
+    pub end: f64,
+}
+
+/// Beyond this relative volume change the run summary warns (1%: the
+/// weakly compressible model's own density variation at c0 = 10 U).
+pub const VOLUME_DRIFT_WARN: f64 = 0.01;
+
+impl VolumeClosure {
+    fn new(start: f64) -> Self {
+        VolumeClosure {
+            start,
+            worst: (0.0, 0.0),
+            end: 0.0,
+        }
+    }
+
+    fn update(&mut self, volume: f64, time: f64) {
+        let d = if self.start > 0.0 {
+            volume / self.start - 1.0
+        } else {
+            0.0
+        };
+        if d.abs() > self.worst.0.abs() {
+            self.worst = (d, time);
+        }
+        self.end = d;
+    }
+
+    /// The summary line, e.g. `fluid volume Σ m/ρ: +8.92% at the end, worst
+    /// +8.92% at t = 6.00 s (fixed where the fluid fills its domain)`, and a
+    /// warning line after it when the worst change exceeds
+    /// [`VOLUME_DRIFT_WARN`].
+    pub fn lines(&self) -> Vec<String> {
+        let mut out = vec![format!(
+            "fluid volume Σ m/ρ: {:+.2}% at the end, worst {:+.2}% at t = {:.2} s (fixed where the fluid fills its domain)",
+            100.0 * self.end,
+            100.0 * self.worst.0,
+            self.worst.1
+        )];
+        if self.worst.0.abs() > VOLUME_DRIFT_WARN {
+            out.push(format!(
+                "warning: the particles' volumes m/ρ changed by {:+.1}% in all (beyond {:.0}%): the density \
+                 drifted from the particle arrangement, and the pressure with it by about that fraction \
+                 of ρ0c0² on average (dual time stepping drifts where the fluid is strongly compressed: \
+                 docs/fig1/re100_w20_open/README.md)",
+                100.0 * self.worst.0,
+                100.0 * VOLUME_DRIFT_WARN
+            ));
+        }
+        out
+    }
 }
 
 impl RunSummary {
@@ -182,6 +251,8 @@ pub struct Simulation<V: Vector> {
     pub fluid_start: usize,
     /// The scene's probes (`None`: it has none).
     probes: Option<crate::probes::ProbeSampler>,
+    /// The volume closure of a filled domain (`None` with a free surface).
+    volume: Option<VolumeClosure>,
     /// Called with the probe values of every instant at which a probe is due
     /// (step, time, values); without a sink the probes are not sampled.
     pub probe_sink: Option<ProbeSink>,
@@ -240,9 +311,13 @@ impl<V: Vector> Simulation<V> {
             fluid_start: 0,
             probes: None,
             probe_sink: None,
+            volume: None,
         };
         sim.probes = crate::probes::ProbeSampler::from_scene(&sim.scene);
         sim.fluid_start = sim.fields.n_fluid;
+        if sim.scene.kind == sph_scene::SceneKind::Sph && sim.scene.fluid_fills_domain() {
+            sim.volume = Some(VolumeClosure::new(sim.fluid_volume()));
+        }
         if sim.stepper.reorders() {
             sim.reorder();
         }
@@ -372,7 +447,24 @@ impl<V: Vector> Simulation<V> {
         Ok(())
     }
 
+    /// Σ m/ρ over the fluid, summed in index order.
+    fn fluid_volume(&self) -> f64 {
+        let f = &self.fields;
+        let n = f.n_fluid;
+        f.mass[..n]
+            .iter()
+            .zip(&f.rho[..n])
+            .map(|(m, r)| m / r)
+            .sum()
+    }
+
     fn emit(&mut self, sinks: &mut [&mut dyn FrameSink<V>]) -> Result<(), RunError> {
+        if self.volume.is_some() {
+            let (v, t) = (self.fluid_volume(), self.time);
+            if let Some(c) = self.volume.as_mut() {
+                c.update(v, t);
+            }
+        }
         if self.body_sink.is_some() {
             let states = self.body_states();
             if let Some(sink) = self.body_sink.as_mut() {
@@ -455,6 +547,7 @@ impl<V: Vector> Simulation<V> {
             counts: self.particle_counts(),
             timers: self.timers.clone(),
             sub_steps: self.stepper.sub_steps(),
+            volume: self.volume,
         })
     }
 }

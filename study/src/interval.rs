@@ -315,6 +315,7 @@ mod tests {
             splits: 0,
             injected: 0,
             deleted: 0,
+            volume_drift_worst: None,
         })
         .line();
         let human = "3200 fluid + 1480 ghost particles, 812 steps, 11 frames in 4.52 s";

@@ -101,6 +101,11 @@ pub struct SolverDone {
     /// Particles deleted at an outflow.
     #[serde(default)]
     pub deleted: u64,
+    /// Where the fluid fills its domain: Σ m/ρ over the fluid at the output
+    /// farthest from its start, relative to the start (`None` from a solver
+    /// that did not say, or for a scene with a free surface).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub volume_drift_worst: Option<f64>,
 }
 
 /// The recorder's closing summary.
