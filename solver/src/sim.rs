@@ -147,6 +147,16 @@ pub struct VolumeClosure {
 /// weakly compressible model's own density variation at c0 = 10 U).
 pub const VOLUME_DRIFT_WARN: f64 = 0.01;
 
+/// Σ m/ρ over the fluid of `f`, summed in index order.
+fn fluid_volume<V: Vector>(f: &Fields<V>) -> f64 {
+    let n = f.n_fluid;
+    f.mass[..n]
+        .iter()
+        .zip(&f.rho[..n])
+        .map(|(m, r)| m / r)
+        .sum()
+}
+
 impl VolumeClosure {
     fn new(start: f64) -> Self {
         VolumeClosure {
@@ -316,7 +326,7 @@ impl<V: Vector> Simulation<V> {
         sim.probes = crate::probes::ProbeSampler::from_scene(&sim.scene);
         sim.fluid_start = sim.fields.n_fluid;
         if sim.scene.kind == sph_scene::SceneKind::Sph && sim.scene.fluid_fills_domain() {
-            sim.volume = Some(VolumeClosure::new(sim.fluid_volume()));
+            sim.volume = Some(VolumeClosure::new(fluid_volume(&sim.fields)));
         }
         if sim.stepper.reorders() {
             sim.reorder();
@@ -447,23 +457,9 @@ impl<V: Vector> Simulation<V> {
         Ok(())
     }
 
-    /// Σ m/ρ over the fluid, summed in index order.
-    fn fluid_volume(&self) -> f64 {
-        let f = &self.fields;
-        let n = f.n_fluid;
-        f.mass[..n]
-            .iter()
-            .zip(&f.rho[..n])
-            .map(|(m, r)| m / r)
-            .sum()
-    }
-
     fn emit(&mut self, sinks: &mut [&mut dyn FrameSink<V>]) -> Result<(), RunError> {
-        if self.volume.is_some() {
-            let (v, t) = (self.fluid_volume(), self.time);
-            if let Some(c) = self.volume.as_mut() {
-                c.update(v, t);
-            }
+        if let Some(c) = self.volume.as_mut() {
+            c.update(fluid_volume(&self.fields), self.time);
         }
         if self.body_sink.is_some() {
             let states = self.body_states();
