@@ -114,6 +114,12 @@ pub struct LaunchOptions {
     /// (`foxglove.PointCloud`, fields x, y, z, nx, ny, nz, ftle).
     #[arg(long, conflicts_with = "no_ftle")]
     pub ridges: bool,
+    /// Record only the particles whose λT⁽⁻⁾ exceeds this value, plus the
+    /// free surface (the paper's way of storing 3D runs, §V.D); FTLE⁽⁺⁾
+    /// frames keep their own λT⁽⁺⁾ above it. The summary says how much it
+    /// kept. Such a file cannot be re-evaluated by `replay ftle`.
+    #[arg(long, value_name = "LAMBDA_T", conflicts_with = "no_ftle")]
+    pub record_threshold: Option<f64>,
     /// FTLE⁽⁺⁾ lag in output frames (default: the scene's
     /// `ftle.forward_horizon`, else a tenth of the run).
     #[arg(long, conflicts_with = "forward_horizon")]

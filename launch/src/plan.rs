@@ -179,6 +179,7 @@ impl Plan {
                     t_end,
                     daemon.is_some(),
                     opts.ridges,
+                    opts.record_threshold,
                     facts.bodies,
                 ),
             )
@@ -303,6 +304,12 @@ impl FtleWindows {
             (None, Some(s)) => secs("--forward-horizon", s)?,
             (None, None) => facts.forward_lag,
         };
+        if let Some(t) = opts.record_threshold.filter(|t| !t.is_finite()) {
+            return Err(LaunchError::Argument {
+                flag: "--record-threshold",
+                message: format!("expected a finite lambda*T, got {t}"),
+            });
+        }
         let backward_window = match (opts.backward_window, opts.backward_horizon) {
             (Some(0), _) => {
                 return Err(LaunchError::Argument {
@@ -351,6 +358,7 @@ fn recorder_args(
     t_end: f64,
     ftle: bool,
     ridges: bool,
+    threshold: Option<f64>,
     bodies: bool,
 ) -> Vec<String> {
     let mut a: Vec<String> = vec![
@@ -367,6 +375,10 @@ fn recorder_args(
         a.push("--ftle".into());
         if ridges {
             a.push("--ridges".into());
+        }
+        if let Some(t) = threshold {
+            a.push("--ftle-threshold".into());
+            a.push(t.to_string());
         }
     }
     if bodies {
@@ -527,6 +539,21 @@ mod tests {
         assert_eq!(s[i + 1], "1");
         assert!(p.status_file.is_some());
         assert!(p.procs[0].args.contains(&"0".to_string()));
+    }
+
+    /// `--record-threshold 2`: the recorder selects (`--ftle-threshold 2`);
+    /// a non-finite value is refused before anything starts.
+    #[test]
+    fn record_threshold_goes_to_the_recorder() {
+        let p = plan_for(&["launch", "s.toml", "--record-threshold", "2"], ALL).unwrap();
+        let s = &p.procs.iter().find(|s| s.name == "recorder").unwrap().args;
+        let i = s.iter().position(|x| x == "--ftle-threshold").unwrap();
+        assert_eq!(s[i + 1], "2");
+        let p = plan_for(&["launch", "s.toml"], ALL).unwrap();
+        let s = &p.procs.iter().find(|s| s.name == "recorder").unwrap().args;
+        assert!(!s.contains(&"--ftle-threshold".to_string()));
+        let e = plan_for(&["launch", "s.toml", "--record-threshold", "NaN"], ALL).unwrap_err();
+        assert!(e.to_string().contains("--record-threshold"), "{e}");
     }
 
     /// `--ridges --foxglove`: the recorder and the bridge both get `--ridges`.

@@ -98,6 +98,8 @@ pub struct LaunchSummary {
     pub recorder_end: Option<String>,
     /// Particle frames the recorder reported writing.
     pub recorded: u64,
+    /// With `--record-threshold`: what the recorder's selection kept.
+    pub selection: Option<String>,
 }
 
 /// Print the end-of-run summary (stdout).
@@ -227,6 +229,7 @@ pub fn report(sup: &mut Supervisor<'_>, output: &Path, wall: f64) -> LaunchSumma
         file_check,
         recorder_end,
         recorded: t.frames,
+        selection: t.recorder.as_ref().and_then(|r| r.selection.clone()),
     }
 }
 
@@ -263,6 +266,9 @@ pub fn summary_text(s: &LaunchSummary) -> String {
         "ftle      {} backward, {} forward\n",
         s.ftle_backward, s.ftle_forward
     );
+    if let Some(l) = &s.selection {
+        o += &format!("selected  {l}\n");
+    }
     for (name, wall, how) in &s.processes {
         o += &format!("process   {name:<15} {wall:>8.2} s  {how}\n");
     }
@@ -302,6 +308,7 @@ mod tests {
             warnings: Vec::new(),
             file_check: None,
             recorder_end: None,
+            selection: None,
             recorded: 20,
         }
     }

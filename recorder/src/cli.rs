@@ -37,6 +37,12 @@ pub enum Command {
         /// points with normals as a `foxglove.PointCloud`).
         #[arg(long, requires = "ftle")]
         ridges: bool,
+        /// With --ftle: record only the particles whose λT⁽⁻⁾ = FTLE⁽⁻⁾·|T|
+        /// exceeds this value, plus the free-surface particles (the paper's
+        /// §V.D way of storing 3D runs); FTLE⁽⁺⁾ frames keep their own
+        /// λT⁽⁺⁾ above it. The `run` metadata states the selection.
+        #[arg(long, requires = "ftle", value_name = "LAMBDA_T")]
+        ftle_threshold: Option<f64>,
         /// Also record the solver's body states (`/bodies`, `/bodies/poses`).
         #[arg(long)]
         bodies: bool,
@@ -103,6 +109,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             output,
             ftle,
             ridges,
+            ftle_threshold,
             bodies,
             probes,
             counts,
@@ -113,6 +120,11 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             zstd_level,
             zstd_threads,
         } => {
+            if let Some(t) = ftle_threshold {
+                if !t.is_finite() {
+                    anyhow::bail!("--ftle-threshold must be a finite number, got {t}");
+                }
+            }
             let probes = match (probes, &scene) {
                 (true, Some(path)) => Some(sph_scene::Scene::load(path)?.probe_layouts()),
                 _ => None,
@@ -123,6 +135,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 output,
                 ftle,
                 ridges,
+                ftle_threshold,
                 bodies,
                 counts,
                 scene,
@@ -148,8 +161,13 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 s.output.display(),
                 s.end
             );
+            let selection = s.selection.map(|(theta, st)| st.line(theta));
+            if let Some(l) = &selection {
+                eprintln!("recorder: {l}");
+            }
             let done =
                 sph_wire::messages::Message::RecorderDone(sph_wire::messages::RecorderDone {
+                    selection,
                     frames: s.frames,
                     frames_sent: s.frames_sent,
                     ftle_backward: s.ftle_backward,

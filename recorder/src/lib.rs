@@ -13,11 +13,13 @@
 pub mod cli;
 pub mod foxglove;
 pub mod recover;
+pub mod select;
 mod writer;
 
 pub use recover::{
     default_output, recover, DropReason, Dropped, RecoverOptions, RecoverReport, RECOVERY_METADATA,
 };
+pub use select::{SelectionStats, Selector, SELECTION_KEY, THRESHOLD_KEY};
 pub use writer::{header_json, McapSink, WriterOptions};
 
 use sph_wire::{
@@ -111,6 +113,9 @@ pub struct RecordOptions {
     /// `foxglove.SceneUpdate` of line strips, in 3D the ridge surface's
     /// points with normals as a `foxglove.PointCloud` ([`ridge_surface`]).
     pub ridges: bool,
+    /// With `ftle`: record only the particles whose λT⁽⁻⁾ exceeds this
+    /// threshold, plus the free surface ([`select`]); `None` records all.
+    pub ftle_threshold: Option<f64>,
     /// Also record the solver's body states ([`sph_wire::BODIES_TOPIC`] and
     /// [`sph_wire::BODY_POSES_TOPIC`]; with `scene`, the body shapes on
     /// [`sph_wire::BODY_SCENE_TOPIC`]).
@@ -159,9 +164,66 @@ pub struct RecordSummary {
     pub active_s: f64,
     /// How it ended.
     pub end: EndReason,
+    /// With a λT threshold: the threshold and what it kept.
+    pub selection: Option<(f64, SelectionStats)>,
 }
 
 type WriteFn<R> = fn(&mut McapSink, &'static str, &FrameHeader, &[R]) -> Result<(), RecorderError>;
+type SelectFn<R> =
+    fn(&mut Selector, &mut McapSink, &'static str, &FrameHeader, &[R]) -> Result<(), RecorderError>;
+
+fn select_particles(
+    s: &mut Selector,
+    sink: &mut McapSink,
+    topic: &'static str,
+    h: &FrameHeader,
+    records: &[ParticleRecord],
+) -> Result<(), RecorderError> {
+    s.particles(sink, topic, h, records)
+}
+
+fn select_backward(
+    s: &mut Selector,
+    sink: &mut McapSink,
+    topic: &'static str,
+    h: &FrameHeader,
+    records: &[FtleRecord],
+) -> Result<(), RecorderError> {
+    s.backward(sink, topic, h, records)
+}
+
+fn select_forward(
+    s: &mut Selector,
+    sink: &mut McapSink,
+    topic: &'static str,
+    h: &FrameHeader,
+    records: &[FtleRecord],
+) -> Result<(), RecorderError> {
+    s.forward(sink, topic, h, records)
+}
+
+/// The ridges come from the whole FTLE frame, before the selection.
+fn select_backward_ridges(
+    s: &mut Selector,
+    sink: &mut McapSink,
+    topic: &'static str,
+    h: &FrameHeader,
+    records: &[FtleRecord],
+) -> Result<(), RecorderError> {
+    s.backward(sink, topic, h, records)?;
+    write_ridges(sink, topic, h, records)
+}
+
+fn select_forward_ridges(
+    s: &mut Selector,
+    sink: &mut McapSink,
+    topic: &'static str,
+    h: &FrameHeader,
+    records: &[FtleRecord],
+) -> Result<(), RecorderError> {
+    s.forward(sink, topic, h, records)?;
+    write_ridges(sink, topic, h, records)
+}
 
 fn write_cloud_frame<R: WireRecord>(
     sink: &mut McapSink,
@@ -179,6 +241,15 @@ fn write_ftle_and_ridges(
     records: &[FtleRecord],
 ) -> Result<(), RecorderError> {
     sink.write_frame::<FtleRecord>(topic, h, FtleRecord::as_bytes(records))?;
+    write_ridges(sink, topic, h, records)
+}
+
+fn write_ridges(
+    sink: &mut McapSink,
+    topic: &'static str,
+    h: &FrameHeader,
+    records: &[FtleRecord],
+) -> Result<(), RecorderError> {
     if let Some(points) = ridge_surface(h, records) {
         let bytes = sph_wire::RidgeSurfaceRecord::as_bytes(&points);
         return sink.write_cloud::<sph_wire::RidgeSurfaceRecord>(
@@ -293,6 +364,7 @@ struct Tracked<R: WireRecord> {
     done: bool,
     count: u64,
     write: WriteFn<R>,
+    select: Option<SelectFn<R>>,
 }
 
 impl<R: WireRecord> Tracked<R> {
@@ -303,6 +375,7 @@ impl<R: WireRecord> Tracked<R> {
             done: false,
             count: 0,
             write: write_cloud_frame::<R>,
+            select: None,
         }
     }
 }
@@ -316,6 +389,7 @@ impl<R: WireRecord> Tracked<R> {
         first: &mut Option<Instant>,
         lost: &mut Option<EndReason>,
         frames_sent: &mut Option<u64>,
+        selector: Option<&mut Selector>,
     ) -> Result<bool, RecorderError> {
         if self.done {
             return Ok(false);
@@ -324,7 +398,10 @@ impl<R: WireRecord> Tracked<R> {
             Received::Frame(sample) => {
                 let h = *sample.user_header();
                 first.get_or_insert_with(Instant::now);
-                (self.write)(sink, self.topic, &h, sample.payload())?;
+                match (self.select, selector) {
+                    (Some(f), Some(s)) => f(s, sink, self.topic, &h, sample.payload())?,
+                    _ => (self.write)(sink, self.topic, &h, sample.payload())?,
+                }
                 drop(sample);
                 self.count += 1;
                 if progress {
@@ -413,15 +490,35 @@ pub fn record(opts: &RecordOptions) -> Result<RecordSummary, RecorderError> {
             if opts.ridges {
                 t.write = write_ftle_and_ridges;
             }
+            if opts.ftle_threshold.is_some() {
+                let backward = stream == Stream::FtleBackward;
+                t.select = Some(match (backward, opts.ridges) {
+                    (true, false) => select_backward,
+                    (true, true) => select_backward_ridges,
+                    (false, false) => select_forward,
+                    (false, true) => select_forward_ridges,
+                });
+            }
             ftle.push(t);
         }
     }
+    let mut selector = match opts.ftle_threshold {
+        Some(theta) if opts.ftle => {
+            frames.select = Some(select_particles);
+            Some(Selector::new(theta))
+        }
+        _ => None,
+    };
     let mut sink = McapSink::create(&opts.output, &opts.writer)?;
     if let Some(l) = &opts.probes {
         sink.set_probe_layouts(l.clone());
     }
     let mut meta = opts.metadata.clone();
     meta.insert("prefix".into(), opts.prefix.clone());
+    if let Some(s) = &selector {
+        meta.insert(SELECTION_KEY.into(), select::selection_text(s.theta()));
+        meta.insert(THRESHOLD_KEY.into(), s.theta().to_string());
+    }
     meta.insert("recorder_version".into(), env!("CARGO_PKG_VERSION").into());
     meta.insert("iceoryx2".into(), "0.10".into());
     meta.insert("mcap_crate".into(), "0.26".into());
@@ -458,7 +555,14 @@ pub fn record(opts: &RecordOptions) -> Result<RecordSummary, RecorderError> {
         ],
         &mut sink,
         opts,
+        selector.as_mut(),
     );
+    if let Some(s) = selector.as_mut() {
+        if let Err(e) = s.finish(&mut sink) {
+            let _ = sink.finish();
+            return Err(e);
+        }
+    }
     let (end, first, frames_sent) = match result {
         Ok(v) => v,
         Err(RecorderError::Wire(WireError::Interrupted)) => (EndReason::Interrupted, None, None),
@@ -487,6 +591,21 @@ pub fn record(opts: &RecordOptions) -> Result<RecordSummary, RecorderError> {
     if probes.is_some() {
         end_meta.insert("probe_samples".into(), probe_samples.to_string());
     }
+    if let Some(s) = &selector {
+        let st = s.stats;
+        for (k, v) in [
+            ("selected_particles_in", st.particles_in),
+            ("selected_particles_kept", st.particles_kept),
+            ("selected_surface_only", st.surface_only),
+            ("selected_ftle_backward_in", st.backward_in),
+            ("selected_ftle_backward_kept", st.backward_kept),
+            ("selected_ftle_forward_in", st.forward_in),
+            ("selected_ftle_forward_kept", st.forward_kept),
+            ("selected_frames_whole", st.frames_whole),
+        ] {
+            end_meta.insert(k.into(), v.to_string());
+        }
+    }
     end_meta.insert("end".into(), format!("{end:?}"));
     sink.write_metadata("run_end", end_meta)?;
     let bytes = sink.finish()?;
@@ -501,6 +620,7 @@ pub fn record(opts: &RecordOptions) -> Result<RecordSummary, RecorderError> {
         bytes,
         active_s: first.map(|t| t.elapsed().as_secs_f64()).unwrap_or(0.0),
         end,
+        selection: selector.map(|s| (s.theta(), s.stats)),
     })
 }
 
@@ -536,9 +656,9 @@ impl Series<'_> {
         frames_sent: &mut Option<u64>,
     ) -> Result<bool, RecorderError> {
         match self {
-            Series::Bodies(t) => t.step(sink, false, first, lost, frames_sent),
-            Series::Probes(t) => t.step(sink, false, first, lost, frames_sent),
-            Series::Counts(t) => t.step(sink, false, first, lost, frames_sent),
+            Series::Bodies(t) => t.step(sink, false, first, lost, frames_sent, None),
+            Series::Probes(t) => t.step(sink, false, first, lost, frames_sent, None),
+            Series::Counts(t) => t.step(sink, false, first, lost, frames_sent, None),
         }
     }
 }
@@ -550,6 +670,7 @@ fn run_loop(
     mut series: [Option<Series<'_>>; 3],
     sink: &mut McapSink,
     opts: &RecordOptions,
+    mut selector: Option<&mut Selector>,
 ) -> Result<LoopEnd, RecorderError> {
     let start = Instant::now();
     let mut first = None;
@@ -571,6 +692,7 @@ fn run_loop(
             &mut first,
             &mut lost,
             &mut frames_sent,
+            selector.as_deref_mut(),
         )?;
         for t in ftle.iter_mut() {
             busy |= t.step(
@@ -579,6 +701,7 @@ fn run_loop(
                 &mut first,
                 &mut lost,
                 &mut frames_sent,
+                selector.as_deref_mut(),
             )?;
         }
         for t in series.iter_mut().flatten() {

@@ -176,7 +176,13 @@ pub fn probe(
         truncated_at: None,
     };
     let mut dim = 0usize;
+    let mut meta = crate::run_meta::RunMeta::default();
     while let Some(ev) = reader.next_event()? {
+        if matches!(ev, Event::Metadata { .. }) {
+            meta.absorb(&ev);
+            meta.require_complete(file, "replay probe (kernel interpolation)")?;
+            continue;
+        }
         let Event::Particles(fr) = ev else { continue };
         let d = fr.header.dim as usize;
         if !(2..=3).contains(&d) || !(fr.header.h.is_finite() && fr.header.h > 0.0) {

@@ -67,6 +67,12 @@ pub fn find_frame(
             None => missing(field, None),
         }));
     };
+    if matches!(field, Field::Vorticity | Field::Q) {
+        a.meta.require_complete(
+            input,
+            "vorticity and Q (a velocity gradient over the neighbours)",
+        )?;
+    }
     let vals = values(&f, field).ok_or_else(|| content(missing(field, Some(f.index()))))?;
     let scene = a.meta.scene.as_ref().map(|(_, t)| t.clone());
     Ok((f, vals, scene))

@@ -238,6 +238,10 @@ pub fn replay_ftle(
     // Metadata and the scene come before any message: read them first so the
     // output's `replay` record can name the parameters actually used.
     let (meta, first) = RunMeta::read_leading(&mut reader)?;
+    meta.require_complete(
+        input,
+        "replay ftle (the FTLE fit over each particle's neighbours)",
+    )?;
     let params = resolve_params(opts, &meta)?;
     let mut sink = McapSink::create(output, &opts.writer)?;
     let mut rmeta = BTreeMap::new();
@@ -326,6 +330,7 @@ pub(crate) fn replay_discard(
 ) -> Result<ReplaySummary, ReplayError> {
     let mut reader = RecordingReader::open(input)?;
     let (meta, first) = RunMeta::read_leading(&mut reader)?;
+    meta.require_complete(input, "the FTLE replay bench")?;
     let params = resolve_params(opts, &meta)?;
     pool(opts.threads)?.install(|| run(&mut reader, first, &params, &mut NullSink))
 }

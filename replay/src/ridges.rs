@@ -47,6 +47,7 @@ pub enum RidgeSet {
 /// is refused for it before anything is written.
 pub fn export_ridge_set(input: &Path, o: &RidgeOptions) -> Result<(u64, RidgeSet), ReplayError> {
     check_field(o)?;
+    check_complete(input)?;
     let (f, vals, scene) = find_frame(input, o.frame, o.field)?;
     let h = &f.particles.header;
     if h.dim == 2 {
@@ -73,6 +74,17 @@ pub fn export_ridge_set(input: &Path, o: &RidgeOptions) -> Result<(u64, RidgeSet
     Ok((h.index, RidgeSet::Surface(pts)))
 }
 
+/// Ridges are found over each particle's neighbours: refused on a recording
+/// that keeps only the particles above a λT threshold.
+fn check_complete(input: &Path) -> Result<(), ReplayError> {
+    let mut reader = crate::RecordingReader::open(input)?;
+    let (meta, _) = crate::run_meta::RunMeta::read_leading(&mut reader)?;
+    meta.require_complete(
+        input,
+        "replay ridges (the crest search over the neighbours)",
+    )
+}
+
 fn check_field(o: &RidgeOptions) -> Result<(), ReplayError> {
     if !matches!(o.field, Field::FtleBackward | Field::FtleForward) {
         return Err(ReplayError::Argument(
@@ -94,6 +106,7 @@ fn params(o: &RidgeOptions, h: f64) -> RidgeParams {
 /// and its index. A 3D frame is refused: see [`export_ridge_set`].
 pub fn export_ridges(input: &Path, o: &RidgeOptions) -> Result<(u64, Vec<Polyline>), ReplayError> {
     check_field(o)?;
+    check_complete(input)?;
     let (f, vals, scene) = find_frame(input, o.frame, o.field)?;
     let h = &f.particles.header;
     if h.dim != 2 {

@@ -49,6 +49,32 @@ impl RunMeta {
         self.metadata.get("run")?.get(key).map(String::as_str)
     }
 
+    /// The particle selection of a recording made with a λT threshold
+    /// (`recorder record --ftle-threshold`, `launch --record-threshold`);
+    /// `None` for a recording of every particle.
+    pub fn selection(&self) -> Option<&str> {
+        self.run(recorder::SELECTION_KEY)
+    }
+
+    /// Refuse `what` on a recording that keeps only a selection of each
+    /// frame's particles: `what` needs every neighbour, and on a selection
+    /// it would give wrong numbers rather than none.
+    pub fn require_complete(
+        &self,
+        path: &std::path::Path,
+        what: &str,
+    ) -> Result<(), crate::ReplayError> {
+        match self.selection() {
+            None => Ok(()),
+            Some(sel) => Err(crate::ReplayError::Content {
+                path: path.to_path_buf(),
+                what: format!(
+                    "{what} needs every particle of a frame, but this recording keeps only a selection ({sel}; recorded with an FTLE threshold)"
+                ),
+            }),
+        }
+    }
+
     /// Periodic axes from the attached scene's `[domain]` (`min`, `max`,
     /// `periodic`), as `launch` passes them to the daemon.
     pub fn periodicity(&self) -> Periodicity {

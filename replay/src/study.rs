@@ -148,7 +148,10 @@ pub fn study_windows(
                     break;
                 }
             }
-            ev @ (Event::Metadata { .. } | Event::Attachment { .. }) => meta.absorb(&ev),
+            ev @ (Event::Metadata { .. } | Event::Attachment { .. }) => {
+                meta.absorb(&ev);
+                meta.require_complete(input, "replay study-windows (the FTLE over each window)")?;
+            }
             _ => {}
         }
     }

@@ -125,6 +125,9 @@ pub struct RecorderDone {
     pub output: String,
     /// How the recording ended (`Complete`, …).
     pub end: String,
+    /// With a λT threshold: what the selection kept, one line.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub selection: Option<String>,
 }
 
 /// The FTLE daemon's closing summary.
