@@ -32,6 +32,9 @@ pub const OPEN_POISEUILLE_2D: &str = include_str!("../scenes/open_poiseuille_2d.
 pub const POISEUILLE_2D: &str = include_str!("../scenes/poiseuille_2d.toml");
 /// `ship_3d.toml` (the simplified fast ship, Fr = 0.41, coarse).
 pub const SHIP_3D: &str = include_str!("../scenes/ship_3d.toml");
+/// `ship_low_froude_3d.toml` (the same hull towed at Fr = 0.05, wave gauges
+/// beside it).
+pub const SHIP_LOW_FROUDE_3D: &str = include_str!("../scenes/ship_low_froude_3d.toml");
 /// `split_tank_2d.toml` (particle splitting).
 pub const SPLIT_TANK_2D: &str = include_str!("../scenes/split_tank_2d.toml");
 /// `sinking_box_2d.toml` (free body, the paper's §V.B).
@@ -63,6 +66,7 @@ pub const ALL: &[(&str, &str)] = &[
     ("open_uniform_stream_2d.toml", OPEN_UNIFORM_STREAM_2D),
     ("poiseuille_2d.toml", POISEUILLE_2D),
     ("ship_3d.toml", SHIP_3D),
+    ("ship_low_froude_3d.toml", SHIP_LOW_FROUDE_3D),
     ("split_tank_2d.toml", SPLIT_TANK_2D),
     ("sinking_box_2d.toml", SINKING_BOX_2D),
     ("sphinxsys_dam_break_2d.toml", SPHINXSYS_DAM_BREAK_2D),
