@@ -89,6 +89,8 @@ fn main() {
                 width: 1000,
                 slice_z: None,
                 threshold,
+                camera: None,
+                surface: false,
                 zoom_particles: false,
                 ridges: false,
             };

@@ -73,6 +73,11 @@ pub struct FrameQuery {
     pub slice_z: Option<f64>,
     /// 3D: draw only λT (or the field) above this, projected (the paper's Fig. 12).
     pub threshold: Option<f64>,
+    /// 3D threshold view: look from `[azimuth, elevation]` in degrees
+    /// (`camera=AZ,EL`; [`RenderOptions::camera`]); `None`: the x–y projection.
+    pub camera: Option<[f64; 2]>,
+    /// 3D threshold view: also draw the free surface, blue (`surface=1`).
+    pub surface: bool,
     /// Frame the particles (`zoom=particles`) rather than the scene's
     /// domain (`zoom=domain`, the default when the scene is known).
     pub zoom_particles: bool,
@@ -134,7 +139,7 @@ pub fn url_decode(s: &str) -> String {
 }
 
 impl FrameQuery {
-    /// Parse `field=…&range=auto|LO,HI&w=PX&slice_z=Z0&threshold=T&zoom=domain|particles` (unknown keys
+    /// Parse `field=…&range=auto|LO,HI&w=PX&slice_z=Z0&threshold=T&camera=AZ,EL&surface=1&zoom=domain|particles` (unknown keys
     /// such as the page's cache-busting `k=` are ignored).
     pub fn parse(query: &str) -> Result<Self, QueryParseError> {
         let mut q = FrameQuery {
@@ -143,6 +148,8 @@ impl FrameQuery {
             width: 1000,
             slice_z: None,
             threshold: None,
+            camera: None,
+            surface: false,
             zoom_particles: false,
             ridges: false,
         };
@@ -193,6 +200,36 @@ impl FrameQuery {
                 }
                 "threshold" if !v.is_empty() => {
                     q.threshold = Some(num("threshold", &v, "a number")?)
+                }
+                "camera" if !v.is_empty() => {
+                    const E: &str = "azimuth,elevation in degrees, elevation in [-90, 90]";
+                    let (az, el) = v.split_once(',').ok_or(QueryParseError::Value {
+                        key: "camera",
+                        expected: E,
+                        got: v.clone(),
+                    })?;
+                    let (az, el) = (num("camera", az.trim(), E)?, num("camera", el.trim(), E)?);
+                    if !(el.abs() <= 90.0) {
+                        return Err(QueryParseError::Value {
+                            key: "camera",
+                            expected: E,
+                            got: v,
+                        });
+                    }
+                    q.camera = Some([az, el]);
+                }
+                "surface" => {
+                    q.surface = match v.as_str() {
+                        "1" | "true" | "on" => true,
+                        "0" | "false" | "off" | "" => false,
+                        _ => {
+                            return Err(QueryParseError::Value {
+                                key: "surface",
+                                expected: "1 or 0",
+                                got: v,
+                            })
+                        }
+                    }
                 }
                 "ridges" => {
                     q.ridges = match v.as_str() {
@@ -469,9 +506,12 @@ pub fn render(
     });
     o.width = q.width;
     o.threshold = q.threshold;
+    o.camera = q.camera;
+    o.surface = q.surface;
     o.slice_z = q.slice_z;
     o.bodies = bodies.to_vec();
-    o.view = domain.filter(|_| !q.zoom_particles);
+    // The domain is an x–y window; a camera view frames what it sees.
+    o.view = domain.filter(|_| !q.zoom_particles && q.camera.is_none());
     if q.ridges && matches!(q.field, LiveField::FtleBackward | LiveField::FtleForward) {
         o.ridges = ridges_of(&full.particles, &vals);
     }
@@ -557,6 +597,9 @@ mod tests {
             (q.field, q.threshold, q.slice_z),
             (LiveField::FtleForward, Some(2.0), None)
         );
+        let q = FrameQuery::parse("threshold=2&camera=60%2C%2030&surface=1").unwrap();
+        assert_eq!((q.camera, q.surface), (Some([60.0, 30.0]), true));
+        assert_eq!(FrameQuery::parse("camera=").unwrap().camera, None);
         for bad in [
             "field=x",
             "range=3,1",
@@ -564,6 +607,10 @@ mod tests {
             "range=5",
             "w=5",
             "threshold=nan",
+            "camera=60",
+            "camera=60,95",
+            "camera=a,b",
+            "surface=maybe",
         ] {
             let e = FrameQuery::parse(bad).unwrap_err();
             assert!(e.to_string().contains("query key"), "{bad}: {e}");

@@ -98,8 +98,19 @@ pub struct RenderOptions {
     pub ridges: Vec<Vec<[f64; 2]>>,
     /// The x–y window drawn, `[x0, y0, x1, y1]` (e.g. the scene's domain);
     /// default (or an empty window) every particle and body, one spacing
-    /// around. Particles outside it are clipped.
+    /// around. Particles outside it are clipped. With a `camera`, the window
+    /// is in the picture's own axes (right, up; metres).
     pub view: Option<[f64; 4]>,
+    /// 3D with a threshold: look from `[azimuth, elevation]` (degrees), in
+    /// parallel projection, nearer particles over farther ones. Azimuth 0 is
+    /// the +x side (looking towards −x), 90 the +y side, 180 the −x side;
+    /// elevation 90 looks straight down. `None`: the x–y projection (from
+    /// above, particles ordered by value). Bodies are not drawn in a camera
+    /// view.
+    pub camera: Option<[f64; 2]>,
+    /// 3D with a threshold: also draw the free-surface particles, in blue
+    /// (the paper's Fig. 12).
+    pub surface: bool,
 }
 
 impl RenderOptions {
@@ -115,8 +126,44 @@ impl RenderOptions {
             bodies: Vec::new(),
             ridges: Vec::new(),
             view: None,
+            camera: None,
+            surface: false,
         }
     }
+
+    /// The camera of a 3D threshold view, if this draw uses one.
+    fn camera_of(&self, dim: u32) -> Option<[f64; 2]> {
+        self.camera.filter(|_| dim == 3 && self.threshold.is_some())
+    }
+}
+
+/// The free surface's blue: in a camera view lighter with distance (the
+/// third coordinate points towards the viewer), else one blue.
+fn surface_blue(d: f64, (near, far): (f64, f64), camera: bool) -> [u8; 3] {
+    let t = if camera && far > near {
+        ((far - d) / (far - near)).clamp(0.0, 1.0)
+    } else {
+        0.3
+    };
+    let mix = |a: f64, b: f64| (a + (b - a) * t).round() as u8;
+    [mix(20.0, 170.0), mix(60.0, 200.0), mix(190.0, 245.0)]
+}
+
+/// The frame as the camera sees it: each position replaced by
+/// (right, up, towards the viewer) in metres.
+fn seen_from(f: &FullFrame, [az, el]: [f64; 2]) -> FullFrame {
+    let (sa, ca) = az.to_radians().sin_cos();
+    let (se, ce) = el.to_radians().sin_cos();
+    let right = [-sa, ca, 0.0];
+    let up = [-se * ca, -se * sa, ce];
+    let toward = [ce * ca, ce * sa, se];
+    let dot = |a: [f64; 3], b: [f64; 3]| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+    let mut g = f.clone();
+    for r in &mut g.particles.records {
+        let p = r.pos;
+        r.pos = [dot(right, p), dot(up, p), dot(toward, p)];
+    }
+    g
 }
 
 /// Whether frame `f` has values of `field` (cheap: [`values`] of vorticity
@@ -216,12 +263,24 @@ fn selection(f: &FullFrame, vals: &[f64], o: &RenderOptions, dx: f64) -> (Vec<us
                 return true;
             }
             match o.threshold {
-                Some(t) => vals[i] > t,
+                Some(t) => vals[i] > t || (o.surface && p[i].flags & FREE_SURFACE != 0),
                 None => (p[i].pos[2] - z0).abs() < dx,
             }
         })
         .collect();
-    sel.sort_by(|&a, &b| vals[a].total_cmp(&vals[b]));
+    if o.camera_of(dim).is_some() {
+        // Painter's order: the farthest first (the third coordinate points
+        // towards the viewer).
+        sel.sort_by(|&a, &b| p[a].pos[2].total_cmp(&p[b].pos[2]));
+    } else {
+        // Larger values on top; free-surface particles drawn for themselves
+        // (below the threshold) under all of them.
+        let key = |i: usize| match o.threshold {
+            Some(t) if !(vals[i] > t) => f64::NEG_INFINITY,
+            _ => vals[i],
+        };
+        sel.sort_by(|&a, &b| key(a).total_cmp(&key(b)));
+    }
     (sel, z0)
 }
 
@@ -322,9 +381,12 @@ fn title(f: &FullFrame, o: &RenderOptions, z0: f64, dx: f64) -> String {
         }
     }
     if h.dim == 3 {
-        title.push_str(&match o.threshold {
-            Some(t) => format!("  (lambda*T > {t}, projected on x-y)"),
-            None => format!("  (slice |z - {z0:.3}| < {dx:.4})"),
+        title.push_str(&match (o.threshold, o.camera) {
+            (Some(t), Some([az, el])) => {
+                format!("  (lambda*T > {t}, seen from azimuth {az} deg, elevation {el} deg)")
+            }
+            (Some(t), None) => format!("  (lambda*T > {t}, projected on x-y)"),
+            (None, _) => format!("  (slice |z - {z0:.3}| < {dx:.4})"),
         });
     }
     title
@@ -332,11 +394,23 @@ fn title(f: &FullFrame, o: &RenderOptions, z0: f64, dx: f64) -> String {
 
 /// Draw frame `f` with `values` (one per particle).
 pub fn draw(f: &FullFrame, vals: &[f64], o: &RenderOptions) -> Image {
-    let p = &f.particles.records;
     let dim = f.particles.header.dim;
+    let camera = o.camera_of(dim);
+    let seen;
+    let f = match camera {
+        Some(c) => {
+            seen = seen_from(f, c);
+            &seen
+        }
+        None => f,
+    };
+    let p = &f.particles.records;
     let dx = spacing(f);
     let (sel, z0) = selection(f, vals, o, dx);
-    let bodies = on_plane(&o.bodies, dim, o, z0);
+    let bodies = match camera {
+        Some(_) => Vec::new(),
+        None => on_plane(&o.bodies, dim, o, z0),
+    };
     let all: Vec<usize> = (0..p.len()).filter(|&i| p[i].pos[0].is_finite()).collect();
     let (x0, y0, x1, y1) = match o.view {
         Some([a, b, c, d]) if [a, b, c, d].iter().all(|v| v.is_finite()) && c > a && d > b => {
@@ -394,10 +468,18 @@ pub fn draw(f: &FullFrame, vals: &[f64], o: &RenderOptions) -> Image {
             img.disc(cx, cy, r.max(0.7), [220, 220, 220]);
         }
     }
+    // The depth range of the drawn particles (a camera view shades the
+    // free surface by it: farther is lighter).
+    let depth = sel.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &i| {
+        (a.min(p[i].pos[2]), b.max(p[i].pos[2]))
+    });
     for &i in &sel {
         let (cx, cy) = to_px(p[i].pos);
         let v = vals[i];
-        let c = if !v.is_finite() {
+        let surface_only = dim == 3 && o.surface && o.threshold.is_some_and(|t| !(v > t));
+        let c = if surface_only {
+            surface_blue(p[i].pos[2], depth, camera.is_some())
+        } else if !v.is_finite() {
             [255, 0, 255] // unmatched
         } else if dim != 3 && o.threshold.is_some_and(|t| v <= t) {
             gray
@@ -406,8 +488,9 @@ pub fn draw(f: &FullFrame, vals: &[f64], o: &RenderOptions) -> Image {
         };
         img.disc(cx, cy, r.max(0.7), c);
     }
-    // Free surface: a dark dot on each free-surface particle.
-    for &i in &sel {
+    // Free surface: a dark dot on each free-surface particle (blue discs
+    // instead where they are drawn for themselves).
+    for &i in sel.iter().filter(|_| !(dim == 3 && o.surface)) {
         if p[i].flags & FREE_SURFACE != 0 {
             let (cx, cy) = to_px(p[i].pos);
             img.disc(cx, cy, (r * 0.45).max(0.8), [20, 20, 20]);
@@ -432,10 +515,24 @@ pub fn draw(f: &FullFrame, vals: &[f64], o: &RenderOptions) -> Image {
         1
     };
     img.text(margin as i64, 12, ts, &title, black);
-    let axis = format!(
-        "x {:.2}..{:.2} m   y {:.2}..{:.2} m   dark dots: free surface, dark lines: walls",
-        x0, x1, y0, y1
-    );
+    let axis = match camera {
+        Some(_) => format!(
+            "right {:.2}..{:.2} m   up {:.2}..{:.2} m   {}",
+            x0,
+            x1,
+            y0,
+            y1,
+            if o.surface {
+                "blue: free surface"
+            } else {
+                "dark dots: free surface"
+            }
+        ),
+        None => format!(
+            "x {:.2}..{:.2} m   y {:.2}..{:.2} m   dark dots: free surface, dark lines: walls",
+            x0, x1, y0, y1
+        ),
+    };
     img.text(
         margin as i64,
         (height - margin / 2 - 4) as i64,

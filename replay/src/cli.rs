@@ -113,6 +113,16 @@ pub enum Command {
         /// particle and body); particles outside it are clipped.
         #[arg(long, value_parser = parse_view)]
         view: Option<View>,
+        /// 3D with --threshold: look from `AZIMUTH,ELEVATION` in degrees
+        /// (parallel projection, nearer particles on top): azimuth 0 from +x,
+        /// 90 from +y, 180 from −x; elevation 90 from above. --view is then in
+        /// the picture's axes (right, up). Default: the x–y projection.
+        #[arg(long, value_parser = parse_camera, allow_hyphen_values = true)]
+        camera: Option<Camera>,
+        /// 3D with --threshold: also draw the free-surface particles, in blue
+        /// (the paper's Fig. 12).
+        #[arg(long)]
+        surface: bool,
     },
     /// LCS ridges of one frame's FTLE: curves in 2D (VTK polylines, CSV, PNG), surface points with normals in 3D (VTK, CSV).
     Ridges {
@@ -372,9 +382,18 @@ pub fn run(cli: Cli) -> Result<(), ReplayError> {
             width,
             ridges,
             view,
+            camera,
+            surface,
         } => {
+            if (camera.is_some() || surface) && threshold.is_none() {
+                return Err(ReplayError::Argument(
+                    "--camera and --surface draw a 3D threshold view: give --threshold too".into(),
+                ));
+            }
             let mut o = RenderOptions::new(field);
             o.view = view.map(|v| v.0);
+            o.camera = camera.map(|c| c.0);
+            o.surface = surface;
             o.threshold = threshold;
             o.slice_z = slice_z;
             o.width = width.clamp(200, 8000);
@@ -557,9 +576,37 @@ fn parse_view(s: &str) -> Result<View, String> {
     }
 }
 
+/// A camera direction `azimuth,elevation` (degrees).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Camera(pub [f64; 2]);
+
+/// Parse `--camera AZ,EL`: two finite numbers, the elevation in [−90, 90].
+fn parse_camera(s: &str) -> Result<Camera, String> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|t| t.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .map_err(|e| format!("expected azimuth,elevation (degrees), got {s:?}: {e}"))?;
+    match v[..] {
+        [az, el] if az.is_finite() && el.is_finite() && el.abs() <= 90.0 => Ok(Camera([az, el])),
+        _ => Err(format!(
+            "expected two finite numbers azimuth,elevation (degrees) with the elevation in [-90, 90], got {s:?}"
+        )),
+    }
+}
+
 #[cfg(test)]
 mod view_tests {
     use super::*;
+
+    #[test]
+    fn camera_parses_two_angles_and_refuses_the_rest() {
+        assert_eq!(parse_camera("60,30"), Ok(Camera([60.0, 30.0])));
+        assert_eq!(parse_camera("-120, 10"), Ok(Camera([-120.0, 10.0])));
+        for bad in ["60", "60,30,1", "60,91", "x,1", "nan,0", ""] {
+            assert!(parse_camera(bad).is_err(), "{bad}");
+        }
+    }
 
     #[test]
     fn view_parses_four_ordered_numbers_and_refuses_the_rest() {
