@@ -470,9 +470,11 @@ pub fn draw(f: &FullFrame, vals: &[f64], o: &RenderOptions) -> Image {
     }
     // The depth range of the drawn particles (a camera view shades the
     // free surface by it: farther is lighter).
-    let depth = sel.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &i| {
-        (a.min(p[i].pos[2]), b.max(p[i].pos[2]))
-    });
+    let depth = sel
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &i| {
+            (a.min(p[i].pos[2]), b.max(p[i].pos[2]))
+        });
     for &i in &sel {
         let (cx, cy) = to_px(p[i].pos);
         let v = vals[i];

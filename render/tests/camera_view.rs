@@ -43,7 +43,10 @@ const VALS: [f64; 3] = [1.0, 9.0, 0.0];
 /// the lower left corner at pixel (40, 840).
 fn at(img: &Image, r: f64, u: f64) -> [u8; 3] {
     let s = 770.0 / 20.0;
-    let (px, py) = ((40.0 + (r + 10.0) * s) as u32, (840.0 - (u + 10.0) * s) as u32);
+    let (px, py) = (
+        (40.0 + (r + 10.0) * s) as u32,
+        (840.0 - (u + 10.0) * s) as u32,
+    );
     let i = ((py * img.w + px) * 3) as usize;
     [img.px[i], img.px[i + 1], img.px[i + 2]]
 }

@@ -34,7 +34,8 @@ fn max_elevation(text: &str) -> (f64, u32, f64) {
     let mut sim = Simulation::<DVec3>::new(scene);
     let s = samples.clone();
     sim.probe_sink = Some(Box::new(move |_, t, v: &[ProbeRecord]| {
-        s.borrow_mut().extend(v.iter().map(|r| (t, r.probe, r.value)));
+        s.borrow_mut()
+            .extend(v.iter().map(|r| (t, r.probe, r.value)));
         Ok(())
     }));
     sim.run(&mut [], &mut |_| {}).expect("the run finishes");
