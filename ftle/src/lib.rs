@@ -44,6 +44,7 @@ mod evaluator;
 pub mod linalg;
 mod params;
 pub mod ridges;
+pub mod structures;
 
 pub use compose::{
     forward_factor, forward_factors, ComposedGradients, IntervalFit, IntervalGradient,

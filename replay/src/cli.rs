@@ -153,6 +153,33 @@ pub enum Command {
         #[arg(long, default_value_t = 1000)]
         width: u32,
     },
+    /// Count the structures of one frame's FTLE (Fig. 12's vortex tubes): connected sets of particles with λT above a threshold, and those extending along an axis.
+    Tubes {
+        /// The recording (a `--record-threshold` one will do).
+        file: PathBuf,
+        /// Frame index (default: the last frame that has the field).
+        #[arg(long)]
+        frame: Option<u64>,
+        /// ftle-backward (the paper's Fig. 12) or ftle-forward.
+        #[arg(long, default_value = "ftle-backward")]
+        field: Field,
+        /// λT threshold.
+        #[arg(long, default_value_t = 2.0)]
+        threshold: f64,
+        /// The axis a tube runs along (the hull's length): x, y or z.
+        #[arg(long, default_value = "x", value_parser = parse_axis)]
+        axis: usize,
+        /// The extent along --axis from which a structure counts as a tube (m).
+        #[arg(long)]
+        min_extent: f64,
+        /// Link distance (m): particles closer than this belong together
+        /// (default: the kernel support 2h).
+        #[arg(long)]
+        link: Option<f64>,
+        /// CSV of the particles above the threshold: structure,id,x,y,z,value.
+        #[arg(long)]
+        csv: Option<PathBuf>,
+    },
     /// FTLE⁽⁻⁾ for several windows from one recording (Fig. 9), PNGs and a table.
     StudyWindows {
         /// The recording.
@@ -461,6 +488,28 @@ pub fn run(cli: Cli) -> Result<(), ReplayError> {
                 }
             );
         }
+        Command::Tubes {
+            file,
+            frame,
+            field,
+            threshold,
+            axis,
+            min_extent,
+            link,
+            csv,
+        } => {
+            let o = crate::TubeOptions {
+                frame,
+                field,
+                threshold,
+                axis,
+                min_extent,
+                link,
+                csv,
+            };
+            let r = crate::find_tubes(&file, &o)?;
+            out(&r.table(&o));
+        }
         Command::StudyWindows {
             file,
             windows,
@@ -573,6 +622,16 @@ fn parse_view(s: &str) -> Result<View, String> {
         _ => Err(format!(
             "expected four finite numbers x0,y0,x1,y1 with x1 > x0 and y1 > y0, got {s:?}"
         )),
+    }
+}
+
+/// Parse `--axis x|y|z`.
+fn parse_axis(s: &str) -> Result<usize, String> {
+    match s {
+        "x" => Ok(0),
+        "y" => Ok(1),
+        "z" => Ok(2),
+        _ => Err(format!("expected x, y or z, got {s:?}")),
     }
 }
 

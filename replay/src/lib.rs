@@ -33,6 +33,7 @@ pub mod replay;
 pub mod ridges;
 pub mod run_meta;
 pub mod study;
+pub mod tubes;
 pub mod vtk;
 
 pub use bodies::{bodies_at, export_bodies_csv, read_bodies};
@@ -43,6 +44,7 @@ pub use render::{find_frame, render_png, Field, RenderOptions};
 pub use replay::{replay_ftle, ReplayOptions, ReplaySummary, WindowSpec};
 pub use ridges::{export_ridge_set, export_ridges, RidgeOptions, RidgeSet};
 pub use study::{study_windows, StudyOptions, WindowRow};
+pub use tubes::{find_tubes, TubeOptions, TubeReport};
 pub use vtk::{export_vtk, ExportSummary};
 
 use std::path::PathBuf;

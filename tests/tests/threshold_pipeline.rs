@@ -201,5 +201,37 @@ fn record_threshold_keeps_exactly_the_particles_above_it_and_the_free_surface() 
     assert!(e.to_string().contains("keeps only a selection"), "{e}");
     png(&whole_path, sph_replay::Field::Vorticity).expect("vorticity of the whole run");
     png(&sel_path, sph_replay::Field::FtleBackward).expect("the selection's own FTLE-");
+
+    // `replay tubes` needs only the particles above θ: the selection gives
+    // the same structures as the whole run, and refuses a lower threshold.
+    let tubes = |path: &Path, threshold| {
+        let o = sph_replay::TubeOptions {
+            frame: Some(20),
+            field: sph_replay::Field::FtleBackward,
+            threshold,
+            axis: 0,
+            min_extent: 0.5,
+            link: None,
+            csv: None,
+        };
+        sph_replay::find_tubes(path, &o)
+    };
+    let (w, s) = (
+        tubes(&whole_path, THETA).expect("tubes, whole"),
+        tubes(&sel_path, THETA).expect("tubes, selection"),
+    );
+    assert!(w.above > 0, "frame 20 has particles above θ");
+    assert_eq!(w.above, s.above);
+    assert_eq!(w.tubes, s.tubes);
+    let extents = |r: &sph_replay::TubeReport| -> Vec<(usize, [f64; 3])> {
+        r.structures
+            .iter()
+            .map(|x| (x.members.len(), x.extent().to_array()))
+            .collect()
+    };
+    assert_eq!(extents(&w), extents(&s));
+    let e = tubes(&sel_path, 0.5).expect_err("a threshold below the recording's");
+    assert!(e.to_string().contains("keeps only the particles"), "{e}");
+    tubes(&whole_path, 0.5).expect("any threshold on the whole run");
     let _ = std::fs::remove_dir_all(&dir);
 }
