@@ -172,59 +172,6 @@ type WriteFn<R> = fn(&mut McapSink, &'static str, &FrameHeader, &[R]) -> Result<
 type SelectFn<R> =
     fn(&mut Selector, &mut McapSink, &'static str, &FrameHeader, &[R]) -> Result<(), RecorderError>;
 
-fn select_particles(
-    s: &mut Selector,
-    sink: &mut McapSink,
-    topic: &'static str,
-    h: &FrameHeader,
-    records: &[ParticleRecord],
-) -> Result<(), RecorderError> {
-    s.particles(sink, topic, h, records)
-}
-
-fn select_backward(
-    s: &mut Selector,
-    sink: &mut McapSink,
-    topic: &'static str,
-    h: &FrameHeader,
-    records: &[FtleRecord],
-) -> Result<(), RecorderError> {
-    s.backward(sink, topic, h, records)
-}
-
-fn select_forward(
-    s: &mut Selector,
-    sink: &mut McapSink,
-    topic: &'static str,
-    h: &FrameHeader,
-    records: &[FtleRecord],
-) -> Result<(), RecorderError> {
-    s.forward(sink, topic, h, records)
-}
-
-/// The ridges come from the whole FTLE frame, before the selection.
-fn select_backward_ridges(
-    s: &mut Selector,
-    sink: &mut McapSink,
-    topic: &'static str,
-    h: &FrameHeader,
-    records: &[FtleRecord],
-) -> Result<(), RecorderError> {
-    s.backward(sink, topic, h, records)?;
-    write_ridges(sink, topic, h, records)
-}
-
-fn select_forward_ridges(
-    s: &mut Selector,
-    sink: &mut McapSink,
-    topic: &'static str,
-    h: &FrameHeader,
-    records: &[FtleRecord],
-) -> Result<(), RecorderError> {
-    s.forward(sink, topic, h, records)?;
-    write_ridges(sink, topic, h, records)
-}
-
 fn write_cloud_frame<R: WireRecord>(
     sink: &mut McapSink,
     topic: &'static str,
@@ -491,20 +438,27 @@ pub fn record(opts: &RecordOptions) -> Result<RecordSummary, RecorderError> {
                 t.write = write_ftle_and_ridges;
             }
             if opts.ftle_threshold.is_some() {
-                let backward = stream == Stream::FtleBackward;
-                t.select = Some(match (backward, opts.ridges) {
-                    (true, false) => select_backward,
-                    (true, true) => select_backward_ridges,
-                    (false, false) => select_forward,
-                    (false, true) => select_forward_ridges,
-                });
+                // The ridges come from the whole FTLE frame, before the selection.
+                let f: SelectFn<FtleRecord> = match (stream == Stream::FtleBackward, opts.ridges) {
+                    (true, false) => |s, k, t, h, r| s.backward(k, t, h, r),
+                    (true, true) => |s, k, t, h, r| {
+                        s.backward(k, t, h, r)?;
+                        write_ridges(k, t, h, r)
+                    },
+                    (false, false) => |s, k, t, h, r| s.forward(k, t, h, r),
+                    (false, true) => |s, k, t, h, r| {
+                        s.forward(k, t, h, r)?;
+                        write_ridges(k, t, h, r)
+                    },
+                };
+                t.select = Some(f);
             }
             ftle.push(t);
         }
     }
     let mut selector = match opts.ftle_threshold {
         Some(theta) if opts.ftle => {
-            frames.select = Some(select_particles);
+            frames.select = Some(|s, k, t, h, r| s.particles(k, t, h, r));
             Some(Selector::new(theta))
         }
         _ => None,
