@@ -113,6 +113,19 @@ fn num(key: &'static str, v: &str, expected: &'static str) -> Result<f64, QueryP
         })
 }
 
+/// An on/off query value: `1`, `true`, `on` or `0`, `false`, `off`, empty.
+fn flag(key: &'static str, v: String) -> Result<bool, QueryParseError> {
+    match v.as_str() {
+        "1" | "true" | "on" => Ok(true),
+        "0" | "false" | "off" | "" => Ok(false),
+        _ => Err(QueryParseError::Value {
+            key,
+            expected: "1 or 0",
+            got: v,
+        }),
+    }
+}
+
 /// Decode `%XX` and `+` of a query component.
 pub fn url_decode(s: &str) -> String {
     let b = s.as_bytes();
@@ -218,32 +231,8 @@ impl FrameQuery {
                     }
                     q.camera = Some([az, el]);
                 }
-                "surface" => {
-                    q.surface = match v.as_str() {
-                        "1" | "true" | "on" => true,
-                        "0" | "false" | "off" | "" => false,
-                        _ => {
-                            return Err(QueryParseError::Value {
-                                key: "surface",
-                                expected: "1 or 0",
-                                got: v,
-                            })
-                        }
-                    }
-                }
-                "ridges" => {
-                    q.ridges = match v.as_str() {
-                        "1" | "true" | "on" => true,
-                        "0" | "false" | "off" | "" => false,
-                        _ => {
-                            return Err(QueryParseError::Value {
-                                key: "ridges",
-                                expected: "1 or 0",
-                                got: v,
-                            })
-                        }
-                    }
-                }
+                "surface" => q.surface = flag("surface", v)?,
+                "ridges" => q.ridges = flag("ridges", v)?,
                 "zoom" => {
                     q.zoom_particles = match v.as_str() {
                         "particles" => true,

@@ -608,13 +608,17 @@ fn warn_truncated(file: &std::path::Path, at: Option<u64>, inexact: u64) {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct View(pub [f64; 4]);
 
-/// Parse `--view x0,y0,x1,y1`: four finite numbers with x1 > x0 and y1 > y0.
-fn parse_view(s: &str) -> Result<View, String> {
-    let v: Vec<f64> = s
-        .split(',')
+/// The comma-separated numbers of `s`, `what` naming them in the error.
+fn numbers(s: &str, what: &str) -> Result<Vec<f64>, String> {
+    s.split(',')
         .map(|t| t.trim().parse::<f64>())
         .collect::<Result<_, _>>()
-        .map_err(|e| format!("expected x0,y0,x1,y1 (metres), got {s:?}: {e}"))?;
+        .map_err(|e| format!("expected {what}, got {s:?}: {e}"))
+}
+
+/// Parse `--view x0,y0,x1,y1`: four finite numbers with x1 > x0 and y1 > y0.
+fn parse_view(s: &str) -> Result<View, String> {
+    let v = numbers(s, "x0,y0,x1,y1 (metres)")?;
     match v[..] {
         [x0, y0, x1, y1] if v.iter().all(|x| x.is_finite()) && x1 > x0 && y1 > y0 => {
             Ok(View([x0, y0, x1, y1]))
@@ -641,11 +645,7 @@ pub struct Camera(pub [f64; 2]);
 
 /// Parse `--camera AZ,EL`: two finite numbers, the elevation in [−90, 90].
 fn parse_camera(s: &str) -> Result<Camera, String> {
-    let v: Vec<f64> = s
-        .split(',')
-        .map(|t| t.trim().parse::<f64>())
-        .collect::<Result<_, _>>()
-        .map_err(|e| format!("expected azimuth,elevation (degrees), got {s:?}: {e}"))?;
+    let v = numbers(s, "azimuth,elevation (degrees)")?;
     match v[..] {
         [az, el] if az.is_finite() && el.is_finite() && el.abs() <= 90.0 => Ok(Camera([az, el])),
         _ => Err(format!(
