@@ -100,12 +100,13 @@ impl SelectionStats {
     }
 }
 
-/// The ids of an FTLE frame whose λT exceeds θ (finite, matched values only).
-pub fn above(h: &FrameHeader, records: &[FtleRecord], theta: f64) -> HashSet<u64> {
+/// The records of an FTLE frame whose λT exceeds θ (finite, matched values
+/// only), in the frame's order.
+pub fn above(h: &FrameHeader, records: &[FtleRecord], theta: f64) -> Vec<FtleRecord> {
     records
         .iter()
         .filter(|r| passes(h, r, theta))
-        .map(|r| r.id)
+        .copied()
         .collect()
 }
 
@@ -168,12 +169,8 @@ impl Selector {
         h: &FrameHeader,
         records: &[FtleRecord],
     ) -> Result<(), RecorderError> {
-        let ids = above(h, records, self.theta);
-        let kept: Vec<FtleRecord> = records
-            .iter()
-            .filter(|r| ids.contains(&r.id))
-            .copied()
-            .collect();
+        let kept = above(h, records, self.theta);
+        let ids: HashSet<u64> = kept.iter().map(|r| r.id).collect();
         self.stats.backward_in += records.len() as u64;
         self.stats.backward_kept += kept.len() as u64;
         write(sink, topic, h, &kept)?;
@@ -194,11 +191,7 @@ impl Selector {
         h: &FrameHeader,
         records: &[FtleRecord],
     ) -> Result<(), RecorderError> {
-        let kept: Vec<FtleRecord> = records
-            .iter()
-            .filter(|r| passes(h, r, self.theta))
-            .copied()
-            .collect();
+        let kept = above(h, records, self.theta);
         self.stats.forward_in += records.len() as u64;
         self.stats.forward_kept += kept.len() as u64;
         write(sink, topic, h, &kept)
