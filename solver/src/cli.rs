@@ -32,6 +32,10 @@ pub struct RunArgs {
     /// Subscribers to wait for (ready handshake) before the first frame.
     #[arg(long, default_value_t = 0)]
     pub ipc_subscribers: usize,
+    /// Seconds to wait in the ready handshake for the subscribers of each
+    /// published stream (`launch --serve` waits for the other host).
+    #[arg(long, default_value_t = 30.0, value_name = "SECONDS")]
+    pub ipc_ready_timeout: f64,
     /// Run id written into every published frame header.
     #[arg(long, default_value_t = 0)]
     pub run_id: u64,
@@ -176,13 +180,20 @@ fn run_dim<V: Vector>(scene: Scene, text: &str, args: &RunArgs) -> anyhow::Resul
         sim.fields.ghosts.len(),
         sim.stage_names().join(" → ")
     );
+    if !(args.ipc_ready_timeout.is_finite() && args.ipc_ready_timeout >= 0.0) {
+        anyhow::bail!(
+            "--ipc-ready-timeout {}: give a number of seconds, 0 or more",
+            args.ipc_ready_timeout
+        );
+    }
+    let ready_timeout = Duration::from_secs_f64(args.ipc_ready_timeout);
     let mut publisher = match &args.ipc_prefix {
         Some(prefix) => Some(sph_wire::ShmFrameSink::create(&sph_wire::PublishOptions {
             prefix: prefix.clone(),
             expected_subscribers: args.ipc_subscribers,
             run_id: args.run_id,
             scene_hash: scene_hash(text),
-            ready_timeout: Duration::from_secs(30),
+            ready_timeout: ready_timeout,
         })?),
         None => None,
     };
@@ -202,7 +213,7 @@ fn run_dim<V: Vector>(scene: Scene, text: &str, args: &RunArgs) -> anyhow::Resul
                 args.run_id,
                 scene_hash(text),
                 V::DIM as u32,
-                Duration::from_secs(30),
+                ready_timeout,
             )?),
         )),
         _ => None,
@@ -232,7 +243,7 @@ fn run_dim<V: Vector>(scene: Scene, text: &str, args: &RunArgs) -> anyhow::Resul
                 ..Default::default()
             };
             Some(std::rc::Rc::new(std::cell::RefCell::new(
-                sph_wire::ProbePublisher::create(prefix, n, base, Duration::from_secs(30))?,
+                sph_wire::ProbePublisher::create(prefix, n, base, ready_timeout)?,
             )))
         }
         _ => None,
@@ -273,7 +284,7 @@ fn run_dim<V: Vector>(scene: Scene, text: &str, args: &RunArgs) -> anyhow::Resul
                 prefix,
                 n,
                 base,
-                Duration::from_secs(30),
+                ready_timeout,
             )?)
         }
         _ => None,

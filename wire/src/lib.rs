@@ -53,6 +53,9 @@ pub enum WireError {
     /// The run prefix is not a plain file-name fragment.
     #[error("invalid iceoryx2 prefix {0:?}: use 1-64 characters of [A-Za-z0-9_-]")]
     BadPrefix(String),
+    /// The iceoryx2 root directory (`SPH_LCS_SHM_ROOT`) is not a usable path.
+    #[error("invalid iceoryx2 root directory (SPH_LCS_SHM_ROOT) {0}")]
+    BadRoot(String),
     /// An iceoryx2 call failed.
     #[error("iceoryx2 {op}: {detail}")]
     Iceoryx {

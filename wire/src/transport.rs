@@ -33,7 +33,7 @@
 
 use crate::records::{FrameHeader, WireRecord, HEADER_END};
 use crate::WireError;
-use iceoryx2::node::NodeState;
+use iceoryx2::node::{NodeState, NodeView};
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
@@ -57,6 +57,26 @@ pub const SUBSCRIBER_BUFFER: usize = 4;
 pub const SUBSCRIBER_BORROWED: usize = 2;
 /// Upper bound on subscribers per stream (recorder, daemon, tests, viewers).
 pub const MAX_SUBSCRIBERS: usize = 8;
+/// Publishers per stream: the stream's own, and a tunnel's
+/// (`iceoryx2-link` opens a publisher and a subscriber on every service it
+/// bridges).
+pub const MAX_PUBLISHERS: usize = 2;
+/// Node name of the `tunnel` process (`sph-tunnel`): a lossless subscriber of
+/// this node stands for the subscribers on the far side of the tunnel.
+pub const TUNNEL_NODE: &str = "tunnel";
+/// Environment variable naming the iceoryx2 root directory (default
+/// iceoryx2's own, `/tmp/iceoryx2/`): two runs with different roots share
+/// nothing, as two hosts would. At most [`SHM_ROOT_MAX`] bytes.
+pub const SHM_ROOT_ENV: &str = "SPH_LCS_SHM_ROOT";
+/// The longest `SPH_LCS_SHM_ROOT`: iceoryx2 keeps the event services' Unix
+/// sockets under the root, named by the run prefix and a service hash, and a
+/// socket path has at most 107 bytes (a 39-byte root works, a 51-byte one
+/// fails to create the listeners).
+pub const SHM_ROOT_MAX: usize = 32;
+/// How often a ready subscriber repeats its ready notification until its first
+/// sample: a tunnel may bridge the ready service only after the subscriber
+/// first notified it.
+const READY_REPEAT: Duration = Duration::from_millis(100);
 /// How often blocking loops check for dead peers.
 pub const LIVENESS_PERIOD: Duration = Duration::from_millis(200);
 /// A publisher waiting this long on a full lossless subscriber says so on
@@ -127,7 +147,9 @@ impl Stream {
         }
     }
 
-    fn ready_name(self) -> String {
+    /// The companion event service of the ready handshake and end
+    /// acknowledgements.
+    pub fn ready_name(self) -> String {
         format!("{}/ready", self.service_name())
     }
 }
@@ -213,7 +235,38 @@ pub fn iceoryx_config(prefix: &str) -> Result<Config, WireError> {
     let mut cfg = Config::default();
     cfg.global.prefix = FileName::new(prefix.as_bytes())
         .map_err(|e| WireError::BadPrefix(format!("{prefix}: {e:?}")))?;
+    if let Some(root) = std::env::var_os(SHM_ROOT_ENV) {
+        cfg.global
+            .set_root_path(&shm_root(&root.to_string_lossy())?);
+    }
+    // The defaults are the streams' own settings, so that a service a tunnel
+    // mirrors into this run (created with the defaults) is lossless and
+    // opens with the settings every process asks for.
+    let ps = &mut cfg.defaults.publish_subscribe;
+    ps.enable_safe_overflow = false;
+    ps.publisher_history_size = 0;
+    ps.subscriber_max_buffer_size = SUBSCRIBER_BUFFER;
+    ps.subscriber_max_borrowed_samples = SUBSCRIBER_BORROWED;
+    ps.max_subscribers = MAX_SUBSCRIBERS;
+    ps.max_publishers = MAX_PUBLISHERS;
+    ps.max_nodes = ps.max_nodes.max(MAX_SUBSCRIBERS + 2);
     Ok(cfg)
+}
+
+/// The iceoryx2 root of a `SPH_LCS_SHM_ROOT` value: an absolute path of at
+/// most [`SHM_ROOT_MAX`] bytes, as a directory.
+fn shm_root(root: &str) -> Result<Path, WireError> {
+    if root.len() > SHM_ROOT_MAX || !root.starts_with('/') {
+        return Err(WireError::BadRoot(format!(
+            "{root}: {} bytes; an absolute path of at most {SHM_ROOT_MAX} (iceoryx2's sockets live under it)",
+            root.len()
+        )));
+    }
+    let mut dir = root.to_string();
+    if !dir.ends_with('/') {
+        dir.push('/');
+    }
+    Path::new(dir.as_bytes()).map_err(|e| WireError::BadRoot(format!("{root}: {e:?}")))
 }
 
 /// Remove the resources of dead nodes of a run (stale shared memory after a
@@ -235,6 +288,30 @@ pub fn any_dead_node(config: &Config) -> bool {
         }
     });
     dead
+}
+
+/// A notifier on the run's "data sent" event service, for a process that
+/// publishes into the run by other means than [`StreamPublisher`] (the
+/// tunnel, whose link publishes what crosses it): notify it after each
+/// publication so that subscribers wake at once.
+pub fn data_notifier(node: &Node<ipc::Service>) -> Result<Notifier<ipc::Service>, WireError> {
+    open_data_event(node)?
+        .notifier_builder()
+        .create()
+        .map_err(|e| WireError::iceoryx("data notifier", e))
+}
+
+fn open_data_event(
+    node: &Node<ipc::Service>,
+) -> Result<iceoryx2::service::port_factory::event::PortFactory<ipc::Service>, WireError> {
+    let name = ServiceName::new(DATA_EVENT).map_err(|e| WireError::iceoryx("service name", e))?;
+    node.service_builder(&name)
+        .event()
+        .max_notifiers(MAX_SUBSCRIBERS)
+        .max_listeners(MAX_SUBSCRIBERS + 2)
+        .max_nodes(MAX_SUBSCRIBERS + 2)
+        .open_or_create()
+        .map_err(|e| WireError::iceoryx("data event service", e))
 }
 
 /// One process's iceoryx2 node in a run.
@@ -273,16 +350,7 @@ impl WireNode {
     fn open_data(
         &self,
     ) -> Result<iceoryx2::service::port_factory::event::PortFactory<ipc::Service>, WireError> {
-        let name =
-            ServiceName::new(DATA_EVENT).map_err(|e| WireError::iceoryx("service name", e))?;
-        self.node
-            .service_builder(&name)
-            .event()
-            .max_notifiers(MAX_SUBSCRIBERS)
-            .max_listeners(MAX_SUBSCRIBERS + 2)
-            .max_nodes(MAX_SUBSCRIBERS + 2)
-            .open_or_create()
-            .map_err(|e| WireError::iceoryx("data event service", e))
+        open_data_event(&self.node)
     }
 
     /// Create this process's data listener (once); call before the first wait
@@ -337,7 +405,7 @@ impl WireNode {
             .subscriber_max_buffer_size(SUBSCRIBER_BUFFER)
             .subscriber_max_borrowed_samples(SUBSCRIBER_BORROWED)
             .max_subscribers(MAX_SUBSCRIBERS)
-            .max_publishers(1)
+            .max_publishers(MAX_PUBLISHERS)
             .max_nodes(MAX_SUBSCRIBERS + 2)
             .open_or_create()
             .map_err(|e| WireError::iceoryx(stream.service_name(), e))
@@ -529,6 +597,45 @@ impl<R: WireRecord> StreamPublisher<R> {
         lossless
     }
 
+    /// The lossless subscribers this publisher reaches: those connected, or,
+    /// when one of them is a tunnel's ([`TUNNEL_NODE`]), every subscriber that
+    /// announced itself (they are on the tunnel's far side, and the tunnel
+    /// stands for them: it goes when one of them goes).
+    fn lossless_reach(&self) -> usize {
+        let n = self.refresh_lossy();
+        if n >= self.expected || !self.tunnel_connected() {
+            return n;
+        }
+        self.expected
+    }
+
+    /// True when a lossless subscriber of this stream belongs to a live
+    /// tunnel node.
+    fn tunnel_connected(&self) -> bool {
+        let mut nodes = HashSet::new();
+        self.service.dynamic_config().list_subscribers(|d| {
+            if d.subscriber_name.as_str() != LIVE_VIEW_PORT {
+                nodes.insert(d.node_id);
+            }
+            CallbackProgression::Continue
+        });
+        let mut found = false;
+        let _ = Node::<ipc::Service>::list(&self.node.config, |state| {
+            if let NodeState::Alive(view) = state {
+                let tunnel = view
+                    .details()
+                    .as_ref()
+                    .is_some_and(|d| d.name().as_str() == TUNNEL_NODE);
+                if tunnel && nodes.contains(view.id()) {
+                    found = true;
+                    return CallbackProgression::Stop;
+                }
+            }
+            CallbackProgression::Continue
+        });
+        found
+    }
+
     /// Frames sent so far (end marker excluded).
     pub fn sent(&self) -> u64 {
         self.sent
@@ -558,7 +665,7 @@ impl<R: WireRecord> StreamPublisher<R> {
         {
             self.last_liveness = Instant::now();
             self.node.cleanup_dead();
-            let n = self.refresh_lossy();
+            let n = self.lossless_reach();
             if n < self.expected || self.peer_died.load(Ordering::Relaxed) {
                 return Err(WireError::SubscriberLost {
                     stream: self.stream.service_name(),
@@ -649,7 +756,7 @@ impl<R: WireRecord> StreamPublisher<R> {
                     .iter()
                     .filter(|r| !done.contains(r))
                     .count();
-                if self.refresh_lossy() < waiting {
+                if self.lossless_reach() < waiting {
                     return; // a subscriber we wait for is gone
                 }
             }
@@ -761,6 +868,8 @@ pub struct StreamSubscriber<R: WireRecord> {
     subscriber: Subscriber<ipc::Service, [R], FrameHeader>,
     notifier: Notifier<ipc::Service>,
     ready: bool,
+    /// When the ready notification last went out, until the first sample.
+    notified: Option<Instant>,
     last_liveness: Instant,
 }
 
@@ -805,6 +914,7 @@ impl<R: WireRecord> StreamSubscriber<R> {
             subscriber,
             notifier,
             ready: false,
+            notified: None,
             last_liveness: Instant::now(),
         })
     }
@@ -840,7 +950,20 @@ impl<R: WireRecord> StreamSubscriber<R> {
             .notify()
             .map_err(|e| WireError::iceoryx("ready notify", e))?;
         self.ready = true;
+        self.notified = Some(Instant::now());
         Ok(true)
+    }
+
+    /// Until the first sample, repeat the ready notification every
+    /// [`READY_REPEAT`]: a tunnel may bridge the ready service after the first
+    /// one went out. A publisher counts distinct roles, so repeats are harmless.
+    fn repeat_ready(&mut self) {
+        if let Some(at) = self.notified {
+            if at.elapsed() >= READY_REPEAT {
+                let _ = self.notifier.notify();
+                self.notified = Some(Instant::now());
+            }
+        }
     }
 
     /// Block in the handshake until ready, `timeout`, or a stop signal.
@@ -884,6 +1007,7 @@ impl<R: WireRecord> StreamSubscriber<R> {
             .map_err(|e| WireError::iceoryx("receive", e))?
         {
             Some(s) => {
+                self.notified = None;
                 let h = *s.user_header();
                 if h.flags & HEADER_END != 0 {
                     Ok(Received::End {
@@ -895,6 +1019,7 @@ impl<R: WireRecord> StreamSubscriber<R> {
                 }
             }
             None => {
+                self.repeat_ready();
                 if self.last_liveness.elapsed() >= LIVENESS_PERIOD {
                     self.last_liveness = Instant::now();
                     self.node.cleanup_dead();
@@ -951,4 +1076,19 @@ pub fn sleep_checked(d: Duration) -> Result<(), WireError> {
         return Err(WireError::Interrupted);
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_shared_memory_root_must_be_short_and_absolute() {
+        let ok = shm_root("/tmp/slcs-a").expect("short absolute root");
+        assert_eq!(ok.as_string().to_string(), "/tmp/slcs-a/");
+        for bad in ["tmp/slcs", "/tmp/sphlcs-e2e-tunnel-kill-attach-12019/shm"] {
+            let e = shm_root(bad).expect_err(bad).to_string();
+            assert!(e.contains("SPH_LCS_SHM_ROOT") && e.contains(bad), "{e}");
+        }
+    }
 }
