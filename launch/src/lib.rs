@@ -184,6 +184,25 @@ pub struct LaunchOptions {
     /// Run a scene over the resource estimate (passed on to the solver).
     #[arg(long)]
     pub allow_large: bool,
+    /// Run only the solver here and serve its streams to one `launch SCENE
+    /// --attach HOST:PORT` on another host, over iceoryx2's tunnel (the
+    /// `tunnel` binary). A bare PORT listens on 127.0.0.1 only; name an
+    /// address (e.g. 0.0.0.0:7447) to take a peer from the network. Give
+    /// both sides the same scene and the same --no-ftle.
+    #[arg(
+        long,
+        value_name = "PORT|ADDR",
+        conflicts_with_all = ["attach", "output", "ridges", "record_threshold", "live", "foxglove", "overwrite"]
+    )]
+    pub serve: Option<String>,
+    /// Run the FTLE daemon and the recorder (and --live/--foxglove) here, fed
+    /// by the solver that `launch SCENE --serve PORT` runs on the host at
+    /// HOST:PORT, over iceoryx2's tunnel.
+    #[arg(long, value_name = "HOST:PORT")]
+    pub attach: Option<String>,
+    /// With --serve or --attach: seconds to wait for the other host.
+    #[arg(long, value_name = "SECONDS", default_value_t = 600.0)]
+    pub remote_timeout: f64,
     /// Directory holding solver, ftle-daemon and recorder (default: launch's own).
     #[arg(long, hide = true)]
     pub bin_dir: Option<PathBuf>,
@@ -240,21 +259,39 @@ pub fn launch(opts: &LaunchOptions) -> Result<LaunchSummary, LaunchError> {
         ..scene
     };
     dir.write_scene(&scene)?;
-    let claim = scene_input::OutputLock::claim(&plan.output, opts.overwrite)?;
+    let claim = plan
+        .records()
+        .then(|| scene_input::OutputLock::claim(&plan.output, opts.overwrite))
+        .transpose()?;
     let mut sup = match supervise::Supervisor::spawn(&plan) {
         Ok(s) => s,
         Err(e) => {
-            claim.remove_if_unused(&plan.output);
+            if let Some(c) = claim {
+                c.remove_if_unused(&plan.output);
+            }
             return Err(e);
         }
     };
-    eprintln!(
-        "launch: run {:x} prefix {}: {} -> {}",
-        plan.run_id,
-        plan.prefix,
-        plan.scene_label,
-        plan.output.display()
-    );
+    match &plan.site {
+        plan::Site::Serve(addr) => eprintln!(
+            "launch: run {:x} prefix {}: {} -> served on {addr} to one `launch --attach` (recorded there)",
+            plan.run_id, plan.prefix, plan.scene_label,
+        ),
+        plan::Site::Attach(addr) => eprintln!(
+            "launch: run {:x} prefix {}: the solver served at {addr} ({}) -> {}",
+            plan.run_id,
+            plan.prefix,
+            plan.scene_label,
+            plan.output.display()
+        ),
+        plan::Site::Local => eprintln!(
+            "launch: run {:x} prefix {}: {} -> {}",
+            plan.run_id,
+            plan.prefix,
+            plan.scene_label,
+            plan.output.display()
+        ),
+    }
     eprintln!(
         "launch: pids {}",
         sup.procs

@@ -20,6 +20,23 @@ pub struct ProcSpec {
     pub essential: bool,
     /// Pipe its stdout to launch (the recorder's progress lines).
     pub stdout: bool,
+    /// Serves the others and does not end by itself (the tunnel): the run
+    /// ends when the other essential processes have, then launch stops it.
+    /// Its failure before that fails the run.
+    pub companion: bool,
+}
+
+/// Where the run's parts are: all here, or split over two hosts joined by
+/// iceoryx2's tunnel.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Site {
+    /// Solver, daemon and recorder here.
+    Local,
+    /// Only the solver here, served on this address (`--serve`).
+    Serve(std::net::SocketAddr),
+    /// Daemon and recorder here, fed by the solver served at this address
+    /// (`--attach`).
+    Attach(std::net::SocketAddr),
 }
 
 /// The whole run, decided.
@@ -48,6 +65,64 @@ pub struct Plan {
     pub ftle: bool,
     /// FTLE⁽⁺⁾ lag (frames).
     pub forward_lag: usize,
+    /// Where the parts run.
+    pub site: Site,
+}
+
+impl Plan {
+    /// A recorder runs here (not with `--serve`).
+    pub fn records(&self) -> bool {
+        !matches!(self.site, Site::Serve(_))
+    }
+}
+
+/// `--serve`/`--attach`, checked.
+fn site(opts: &LaunchOptions) -> Result<Site, LaunchError> {
+    let addr = |flag: &'static str, text: &str| {
+        sph_tunnel::parse_address(text).map_err(|message| LaunchError::Argument { flag, message })
+    };
+    if opts.serve.is_some() || opts.attach.is_some() {
+        let t = opts.remote_timeout;
+        if !(t.is_finite() && t > 0.0) {
+            return Err(LaunchError::Argument {
+                flag: "--remote-timeout",
+                message: format!("{t}: give a positive number of seconds"),
+            });
+        }
+    }
+    Ok(match (&opts.serve, &opts.attach) {
+        (Some(a), _) => Site::Serve(addr("--serve", a)?),
+        (None, Some(a)) => Site::Attach(addr("--attach", a)?),
+        (None, None) => Site::Local,
+    })
+}
+
+/// The tunnel's command line: this side's prefix, listen or connect, and the
+/// solver's streams this scene publishes.
+fn tunnel_args(prefix: &str, site: &Site, facts: &SceneFacts, timeout: f64) -> Vec<String> {
+    let mut streams = vec!["frames"];
+    for (on, name) in [
+        (facts.bodies, "bodies"),
+        (facts.probes, "probes"),
+        (facts.counts, "counts"),
+    ] {
+        if on {
+            streams.push(name);
+        }
+    }
+    let mut a = vec!["--prefix".to_string(), prefix.to_string()];
+    match site {
+        Site::Serve(addr) => a.extend(["--listen".into(), addr.to_string()]),
+        Site::Attach(addr) => a.extend(["--connect".into(), addr.to_string()]),
+        Site::Local => {}
+    }
+    a.extend([
+        "--streams".into(),
+        streams.join(","),
+        "--timeout".into(),
+        timeout.to_string(),
+    ]);
+    a
 }
 
 /// The binaries of a run, found next to launch (or in `--bin-dir`).
@@ -119,11 +194,20 @@ impl Plan {
         facts: &SceneFacts,
         dir: &RunDir,
     ) -> Result<Self, LaunchError> {
-        let solver = bins.get("solver")?;
-        let recorder = bins.get("recorder")?;
-        let daemon = (!opts.no_ftle)
+        let site = site(opts)?;
+        let serve = matches!(site, Site::Serve(_));
+        let solver = (!matches!(site, Site::Attach(_)))
+            .then(|| bins.get("solver"))
+            .transpose()?;
+        let recorder = (!serve).then(|| bins.get("recorder")).transpose()?;
+        let daemon = (!opts.no_ftle && !serve)
             .then(|| bins.get("ftle-daemon"))
             .transpose()?;
+        let tunnel = (site != Site::Local)
+            .then(|| bins.get("tunnel"))
+            .transpose()?;
+        // The other side waits this long for this one: the handshakes too.
+        let remote_wait = (site != Site::Local).then(|| opts.remote_timeout.to_string());
         let live_bin = opts.live.map(|_| bins.get("live-view")).transpose()?;
         let fox_bin = opts
             .foxglove
@@ -139,6 +223,17 @@ impl Plan {
         let status_file = live_bin.as_ref().map(|_| dir.path().join("status.json"));
         let prefix = ids.prefix.clone();
         let mut procs = Vec::new();
+        if let Some(exe) = tunnel {
+            procs.push(ProcSpec {
+                essential: true,
+                companion: true,
+                ..optional(
+                    "tunnel",
+                    exe,
+                    tunnel_args(&prefix, &site, facts, opts.remote_timeout),
+                )
+            });
+        }
         if let (Some(exe), Some(port)) = (fox_bin, opts.foxglove) {
             let mut args = vec![
                 "--ipc-prefix".to_string(),
@@ -164,28 +259,29 @@ impl Plan {
             push_port(&mut args, port);
             procs.push(optional("live-view", exe, args));
         }
-        let mut rec = ProcSpec {
-            stdout: true,
-            ..optional(
-                "recorder",
-                recorder,
-                recorder_args(
-                    &win,
-                    facts,
-                    ids,
-                    &scene.label,
-                    &sp,
-                    &output,
-                    t_end,
-                    daemon.is_some(),
-                    opts.ridges,
-                    opts.record_threshold,
-                    facts.bodies,
-                ),
-            )
-        };
-        rec.essential = true;
-        procs.push(rec);
+        if let Some(recorder) = recorder {
+            let mut args = recorder_args(
+                &win,
+                facts,
+                ids,
+                &scene.label,
+                &sp,
+                &output,
+                t_end,
+                daemon.is_some(),
+                opts.ridges,
+                opts.record_threshold,
+                facts.bodies,
+            );
+            if let Some(w) = &remote_wait {
+                args.extend(["--ready-timeout".into(), w.clone()]);
+            }
+            procs.push(ProcSpec {
+                stdout: true,
+                essential: true,
+                ..optional("recorder", recorder, args)
+            });
+        }
         if let Some(exe) = daemon.clone() {
             let mut args = vec![
                 "--ipc-prefix".into(),
@@ -202,43 +298,51 @@ impl Plan {
             for p in &facts.periodic {
                 args.extend(["--periodic".into(), p.clone()]);
             }
+            if let Some(w) = &remote_wait {
+                args.extend(["--ready-timeout".into(), w.clone()]);
+            }
             procs.push(ProcSpec {
                 essential: true,
                 ..optional("ftle-daemon", exe, args)
             });
         }
-        let mut args = vec![
-            sp,
-            "--ipc-prefix".into(),
-            prefix.clone(),
-            "--ipc-subscribers".into(),
-            if daemon.is_some() { "2" } else { "1" }.into(),
-            "--run-id".into(),
-            ids.run_id.to_string(),
-            "--quiet".into(),
-        ];
-        if facts.bodies {
-            args.extend(["--ipc-body-subscribers".into(), "1".into()]);
+        if let Some(solver) = solver {
+            let mut args = vec![
+                sp,
+                "--ipc-prefix".into(),
+                prefix.clone(),
+                "--ipc-subscribers".into(),
+                if opts.no_ftle { "1" } else { "2" }.into(),
+                "--run-id".into(),
+                ids.run_id.to_string(),
+                "--quiet".into(),
+            ];
+            if facts.bodies {
+                args.extend(["--ipc-body-subscribers".into(), "1".into()]);
+            }
+            if facts.probes {
+                args.extend(["--ipc-probe-subscribers".into(), "1".into()]);
+            }
+            if facts.counts {
+                args.extend(["--ipc-count-subscribers".into(), "1".into()]);
+            }
+            if let Some(e) = opts.end {
+                args.extend(["--end".into(), e.to_string()]);
+            }
+            if let Some(t) = opts.solver_threads {
+                args.extend(["--threads".into(), t.to_string()]);
+            }
+            if opts.allow_large {
+                args.push(crate::SOLVER_ALLOW_LARGE_FLAG.into());
+            }
+            if let Some(w) = &remote_wait {
+                args.extend(["--ipc-ready-timeout".into(), w.clone()]);
+            }
+            procs.push(ProcSpec {
+                essential: true,
+                ..optional("solver", solver, args)
+            });
         }
-        if facts.probes {
-            args.extend(["--ipc-probe-subscribers".into(), "1".into()]);
-        }
-        if facts.counts {
-            args.extend(["--ipc-count-subscribers".into(), "1".into()]);
-        }
-        if let Some(e) = opts.end {
-            args.extend(["--end".into(), e.to_string()]);
-        }
-        if let Some(t) = opts.solver_threads {
-            args.extend(["--threads".into(), t.to_string()]);
-        }
-        if opts.allow_large {
-            args.push(crate::SOLVER_ALLOW_LARGE_FLAG.into());
-        }
-        procs.push(ProcSpec {
-            essential: true,
-            ..optional("solver", solver, args)
-        });
         Ok(Plan {
             prefix,
             run_id: ids.run_id,
@@ -249,8 +353,9 @@ impl Plan {
             status_file,
             procs,
             stall_limit: opts.stall_limit,
-            ftle: daemon.is_some(),
+            ftle: !opts.no_ftle,
             forward_lag: win.forward_lag,
+            site,
         })
     }
 }
@@ -260,6 +365,7 @@ fn optional(name: &'static str, exe: PathBuf, args: Vec<String>) -> ProcSpec {
         name,
         exe,
         args,
+        companion: false,
         essential: false,
         stdout: false,
     }
@@ -480,7 +586,79 @@ mod tests {
         Plan::build(&opts, &b, &ids, &scene, &facts, &dir)
     }
 
-    const ALL: &[&str] = &["solver", "recorder", "ftle-daemon", "live-view"];
+    const ALL: &[&str] = &["solver", "recorder", "ftle-daemon", "live-view", "tunnel"];
+
+    #[test]
+    fn serve_runs_the_solver_and_a_listening_tunnel_attach_the_rest() {
+        let at = |a: &[String], k: &str| a.iter().position(|x| x == k).map(|i| a[i + 1].clone());
+        let p = plan_for(&["launch", "s.toml", "--serve", "7447"], ALL).unwrap();
+        let names: Vec<_> = p.procs.iter().map(|s| s.name).collect();
+        assert_eq!(names, ["tunnel", "solver"]);
+        assert!(!p.records() && p.procs[0].companion && p.procs[0].essential);
+        let t = &p.procs[0].args;
+        assert_eq!(
+            at(t, "--listen").as_deref(),
+            Some("127.0.0.1:7447"),
+            "loopback by default"
+        );
+        assert_eq!(at(t, "--prefix").as_deref(), Some("sphlcs_1_2_"));
+        assert_eq!(at(t, "--streams").as_deref(), Some("frames"));
+        let s = &p.procs[1].args;
+        assert_eq!(
+            at(s, "--ipc-subscribers").as_deref(),
+            Some("2"),
+            "daemon and recorder"
+        );
+        assert_eq!(at(s, "--ipc-ready-timeout").as_deref(), Some("600"));
+
+        let p = plan_for(
+            &[
+                "launch",
+                "s.toml",
+                "--attach",
+                "10.1.2.3:7447",
+                "--remote-timeout",
+                "30",
+            ],
+            ALL,
+        )
+        .unwrap();
+        let names: Vec<_> = p.procs.iter().map(|s| s.name).collect();
+        assert_eq!(names, ["tunnel", "recorder", "ftle-daemon"]);
+        assert!(p.records());
+        assert_eq!(
+            at(&p.procs[0].args, "--connect").as_deref(),
+            Some("10.1.2.3:7447")
+        );
+        for proc in &p.procs[1..] {
+            assert_eq!(
+                at(&proc.args, "--ready-timeout").as_deref(),
+                Some("30"),
+                "{}",
+                proc.name
+            );
+        }
+        let local = plan_for(&["launch", "s.toml"], ALL).unwrap();
+        assert!(local
+            .procs
+            .iter()
+            .all(|s| s.name != "tunnel" && !s.companion));
+
+        let e = plan_for(&["launch", "s.toml", "--attach", "somewhere"], ALL).unwrap_err();
+        assert!(
+            e.to_string()
+                .starts_with("--attach: \"somewhere\" is neither"),
+            "{e}"
+        );
+        let e = plan_for(
+            &["launch", "s.toml", "--serve", "0", "--remote-timeout", "0"],
+            ALL,
+        )
+        .unwrap_err();
+        assert!(e.to_string().starts_with("--remote-timeout"), "{e}");
+        let e = LaunchOptions::try_parse_from(["launch", "--serve", "1", "-o", "x.mcap"]);
+        assert!(e.is_err(), "the recording is made on the attaching host");
+    }
 
     #[test]
     fn plan_starts_recorder_daemon_solver_with_the_run_prefix() {

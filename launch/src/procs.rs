@@ -24,6 +24,9 @@ pub struct Proc {
     pub ended: Option<(Instant, ExitStatus)>,
     /// True once launch asked it to stop.
     pub stop_sent: bool,
+    /// A companion ([`crate::plan::ProcSpec::companion`]): stopped by launch
+    /// once the others have ended.
+    pub companion: bool,
     log: Arc<Mutex<VecDeque<String>>>,
     /// The stderr reader thread; it ends at the pipe's end of file.
     reader: Option<std::thread::JoinHandle<()>>,
@@ -127,6 +130,7 @@ impl Proc {
             started: Instant::now(),
             ended: None,
             stop_sent: false,
+            companion: false,
             log,
             reader,
         })

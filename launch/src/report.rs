@@ -159,6 +159,7 @@ pub fn report(sup: &mut Supervisor<'_>, output: &Path, wall: f64) -> LaunchSumma
         ("solver", "the particles' volumes m/ρ changed"),
         ("ftle-daemon", "peak"),
         ("recorder", "particle frames"),
+        ("tunnel", "tunnel done"),
     ] {
         if let Some(p) = sup.procs.iter().find(|p| p.name == name) {
             for l in p.grep(needle) {

@@ -169,6 +169,10 @@ pub struct Supervisor<'p> {
     /// SIGKILL has been sent after [`GRACE`] (said once).
     killed: bool,
     bar: ProgressBar,
+    /// The tunnel's listening address and its connection were told.
+    tunnel_said: (bool, bool),
+    /// The solver progress line last echoed (`--serve`).
+    solver_progress: Option<String>,
     status: Option<StatusFile>,
     start: Instant,
 }
@@ -201,12 +205,17 @@ impl<'p> Supervisor<'p> {
             stopping: None,
             killed: false,
             bar: ProgressBar::for_stderr(),
+            tunnel_said: (false, false),
+            solver_progress: None,
             status: plan.status_file.clone().map(StatusFile::new),
             start: Instant::now(),
         };
         for s in &plan.procs {
             match spawn_one(s, &tx) {
-                Ok(p) if s.essential => sup.procs.push(p),
+                Ok(mut p) if s.essential => {
+                    p.companion = s.companion;
+                    sup.procs.push(p);
+                }
                 Ok(p) => sup.optional.push(p),
                 Err(e) => {
                     sup.kill_all();
@@ -352,6 +361,51 @@ impl<'p> Supervisor<'p> {
         }
     }
 
+    /// With `--serve` no recorder tells launch what was sent: echo the
+    /// solver's own progress line (one every 5 s) instead of the bar.
+    fn relay_solver_progress(&mut self) {
+        let Some(p) = self.procs.iter().find(|p| p.name == "solver") else {
+            return;
+        };
+        let Some(last) = p.grep("| step ").pop() else {
+            return;
+        };
+        if self.solver_progress.as_deref() != Some(last.as_str()) {
+            eprintln!("launch: solver: {}", last.trim());
+            self.solver_progress = Some(last);
+        }
+    }
+
+    /// Say where the tunnel listens (the port `--serve 0` picked) and when
+    /// the other host has connected, once each.
+    fn watch_tunnel(&mut self) {
+        let mut said = Vec::new();
+        for p in self.procs.iter().filter(|p| p.name == "tunnel") {
+            for (needle, flag) in [
+                ("tunnel listening", &mut self.tunnel_said.0),
+                ("tunnel connected", &mut self.tunnel_said.1),
+            ] {
+                if *flag {
+                    continue;
+                }
+                if let Some(l) = p.grep(needle).first() {
+                    *flag = true;
+                    said.push(match l.strip_prefix("tunnel listening ") {
+                        Some(addr) => format!(
+                            "tunnel listening on {addr}; on the other host run `launch {} --attach THIS_HOST:{}`",
+                            self.plan.scene_label,
+                            addr.rsplit(':').next().unwrap_or(addr)
+                        ),
+                        None => "tunnel connected to the other host".to_string(),
+                    });
+                }
+            }
+        }
+        for s in said {
+            self.say(&s);
+        }
+    }
+
     fn watch_essential(&mut self) {
         let interrupted = self.ending == Ending::Interrupted;
         for p in self.procs.iter_mut() {
@@ -460,13 +514,30 @@ impl<'p> Supervisor<'p> {
             }
             self.check_stall();
             self.watch_optional();
+            self.watch_tunnel();
             self.watch_essential();
             self.write_status();
             if self.procs.iter().all(|p| !p.running()) {
                 break;
             }
-            let st = self.progress();
-            self.bar.draw(&st, false);
+            if self.procs.iter().all(|p| p.companion || !p.running()) {
+                // The run is over: stop its companions (the tunnel), SIGKILL
+                // after the grace period.
+                let t = *self.stopping.get_or_insert_with(Instant::now);
+                for p in self.procs.iter_mut().filter(|p| p.companion) {
+                    if !p.stop_sent {
+                        p.signal(libc::SIGTERM);
+                    } else if t.elapsed() > GRACE {
+                        p.signal(libc::SIGKILL);
+                    }
+                }
+            }
+            if self.plan.records() {
+                let st = self.progress();
+                self.bar.draw(&st, false);
+            } else {
+                self.relay_solver_progress();
+            }
             std::thread::sleep(Duration::from_millis(20));
         }
         // The last messages the readers still hold.
@@ -475,9 +546,11 @@ impl<'p> Supervisor<'p> {
             self.take_messages();
             std::thread::sleep(Duration::from_millis(10));
         }
-        let st = self.progress();
-        self.bar.draw(&st, true);
-        self.bar.finish();
+        if self.plan.records() {
+            let st = self.progress();
+            self.bar.draw(&st, true);
+            self.bar.finish();
+        }
         if self.status.is_some() {
             let v = self.run_status("done");
             if let Some(f) = self.status.as_mut() {

@@ -11,7 +11,7 @@ pub fn target_profile_dir() -> PathBuf {
     deps.parent().map(Path::to_path_buf).unwrap_or(deps)
 }
 
-/// Build the pipeline binaries (solver, ftle-daemon, recorder, launch, replay) with the
+/// Build the pipeline binaries (solver, ftle-daemon, recorder, launch, replay, tunnel) with the
 /// same cargo, profile and target directory as the running tests, once per
 /// test process, and return the directory holding them.
 pub fn pipeline_bins() -> &'static Path {
@@ -43,6 +43,8 @@ pub fn pipeline_bins() -> &'static Path {
                 "sph-lcs-tests",
                 "-p",
                 "sph-replay",
+                "-p",
+                "sph-tunnel",
             ])
             .arg("--manifest-path")
             .arg(&manifest)
