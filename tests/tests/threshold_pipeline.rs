@@ -13,10 +13,11 @@
 //! (FTLE, probes, ridges, vorticity) on the selection, while it still draws
 //! the FTLE it holds.
 
+mod common;
+
+use common::{read, Frames};
 use sph_lcs_tests::procs::{fresh_dir, pipeline_bins, Launched};
-use sph_replay::{Event, RecordingReader};
 use sph_wire::{ftle_flags, FrameHeader, FtleRecord, ParticleRecord};
-use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 /// θ on λT = FTLE·|T|: e¹ stretching, which a part of the collapsing column
@@ -67,44 +68,6 @@ fn launch(dir: &Path, threshold: Option<f64>) -> (PathBuf, String) {
     let st = l.wait(std::time::Duration::from_secs(240));
     assert!(st.success(), "launch failed: {st:?}\n{}", l.err());
     (out, l.out())
-}
-
-type Frames<R> = BTreeMap<u64, (FrameHeader, Vec<R>)>;
-
-#[derive(Default)]
-struct Recording {
-    particles: Frames<ParticleRecord>,
-    backward: Frames<FtleRecord>,
-    forward: Frames<FtleRecord>,
-    metadata: BTreeMap<String, BTreeMap<String, String>>,
-}
-
-fn read(path: &Path) -> Recording {
-    let mut r = RecordingReader::open(path).expect("open");
-    let mut rec = Recording::default();
-    // The two runs differ only in their run id.
-    while let Some(ev) = r.next_event().expect("read") {
-        match ev {
-            Event::Particles(mut f) => {
-                f.header.run_id = 0;
-                rec.particles.insert(f.header.index, (f.header, f.records));
-            }
-            Event::Ftle { topic, mut frame } => {
-                frame.header.run_id = 0;
-                let to = match topic.as_str() {
-                    "/ftle/backward" => &mut rec.backward,
-                    "/ftle/forward" => &mut rec.forward,
-                    _ => continue,
-                };
-                to.insert(frame.header.index, (frame.header, frame.records));
-            }
-            Event::Metadata { name, metadata } => {
-                rec.metadata.insert(name, metadata);
-            }
-            _ => {}
-        }
-    }
-    rec
 }
 
 fn passes(h: &FrameHeader, r: &FtleRecord) -> bool {

@@ -12,10 +12,10 @@
 //!   naming its tunnel, and leaves no process, shared memory or iceoryx2 file
 //!   behind.
 
+mod common;
+
+use common::read;
 use sph_lcs_tests::procs::{fresh_dir, pipeline_bins, Launched};
-use sph_replay::{Event, RecordingReader};
-use sph_wire::{FrameHeader, FtleRecord, ParticleRecord};
-use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
@@ -68,44 +68,6 @@ fn served_port(serve: &Launched) -> String {
         .and_then(|r| r.split(';').next())
         .expect("address");
     addr.rsplit(':').next().expect("port").to_string()
-}
-
-type Frames<R> = BTreeMap<u64, (FrameHeader, Vec<R>)>;
-
-#[derive(Default, Debug, PartialEq)]
-struct Recording {
-    particles: Frames<ParticleRecord>,
-    backward: Frames<FtleRecord>,
-    forward: Frames<FtleRecord>,
-}
-
-fn read(path: &Path) -> (Recording, BTreeMap<String, BTreeMap<String, String>>) {
-    let mut r = RecordingReader::open(path).expect("open");
-    let mut rec = Recording::default();
-    let mut meta = BTreeMap::new();
-    // The runs differ in their run id only.
-    while let Some(ev) = r.next_event().expect("read") {
-        match ev {
-            Event::Particles(mut f) => {
-                f.header.run_id = 0;
-                rec.particles.insert(f.header.index, (f.header, f.records));
-            }
-            Event::Ftle { topic, mut frame } => {
-                frame.header.run_id = 0;
-                let to = match topic.as_str() {
-                    "/ftle/backward" => &mut rec.backward,
-                    "/ftle/forward" => &mut rec.forward,
-                    _ => continue,
-                };
-                to.insert(frame.header.index, (frame.header, frame.records));
-            }
-            Event::Metadata { name, metadata } => {
-                meta.insert(name, metadata);
-            }
-            _ => {}
-        }
-    }
-    (rec, meta)
 }
 
 /// Files a run left: in its iceoryx2 root (any file at all) and in
@@ -172,8 +134,9 @@ fn a_run_across_the_tunnel_records_bit_for_bit_what_it_records_on_one_host() {
     assert!(st_b.success(), "launch --attach:\n{}", attach.err());
     assert!(st_a.success(), "launch --serve:\n{}", serve.err());
 
-    let (want, _) = read(&local);
-    let (got, meta) = read(&remote);
+    let want = read(&local);
+    let got = read(&remote);
+    let meta = &got.metadata;
     assert_eq!(want.particles.len(), 16, "frames of the one-host run");
     let sent: usize = meta["run_end"]["frames_sent"].parse().expect("frames_sent");
     assert_eq!(got.particles.len(), sent, "every frame sent arrived");
