@@ -87,58 +87,158 @@ fn ellipse_free_surface_short_run_is_finite_and_its_count_adds_up() {
     assert_eq!(left, 0, "mothers left unsplit in the split region");
 }
 
-/// Strouhal number of the Fig. 1 cylinder at Re = 100 in the open channel
-/// (`open_cylinder_2d.toml`: blockage D/W = 0.1, D/Δx = 10, shifting on),
-/// from the lift coefficient at every output (0.25 s, ≈ 24 samples a
-/// shedding period) after t U/D = 20, as the peak of its spectrum
-/// ([`sph_solver::shedding::spectral_peak`]; ≈ 6 periods to t = 60 s):
-/// within 3% of St = 0.164 (validation.md, Williamson's fit 0.1643; the
-/// issue's bound). Zero crossings are no good here: at D/Δx = 10 the lift
-/// is weak (amplitude ≈ 0.2) and one shedding cycle in the run falls below
-/// the channel's acoustic noise (its largest peak, at 0.655 Hz), so crossings
-/// drop out. The mean Cd over the same window is printed beside the
-/// published 1.33–1.38 (unbounded; blockage 0.1 raises it). Measured here:
-/// St = 0.1653, mean Cd 1.718 (a `solver` run of the same scene, whose steps
-/// meet the outputs differently, gave 0.1705 and 1.686: the coarse wake is
-/// that sensitive). Long: `OPEN_LONG=1 cargo test --release -p
-/// sph-solver --test open_scenes strouhal -- --nocapture` (32 min on one
-/// core under load); without `OPEN_LONG` the test only says how to run it (the CI
-/// checks of this scene are in
-/// `open_cylinder_short_run_is_finite_and_its_count_adds_up`).
+/// The body series `(t, Cd, Cl)` of body `id` in a `solver --bodies-csv`
+/// file (columns `id`, `time`, `cd`, `cl`).
+fn body_series(path: &std::path::Path, id: &str) -> Vec<(f64, f64, f64)> {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let mut lines = text.lines();
+    let head: Vec<&str> = lines.next().expect("header").split(',').collect();
+    let col = |name: &str| head.iter().position(|h| *h == name).expect(name);
+    let (i_id, i_t, i_cd, i_cl) = (col("id"), col("time"), col("cd"), col("cl"));
+    lines
+        .map(|l| l.split(',').collect::<Vec<_>>())
+        .filter(|r| r[i_id] == id)
+        .map(|r| {
+            let f = |i: usize| r[i].parse::<f64>().expect("a number");
+            (f(i_t), f(i_cd), f(i_cl))
+        })
+        .collect()
+}
+
+/// St (D = 1 m, U = 1 m/s) and mean Cd over `[t0, t1]`, as
+/// `docs/fig1/re100_w20/st.py` measures them: the peak of the Hann-windowed
+/// spectrum of the lift smoothed over 1 s (the force's sample-to-sample
+/// acoustic noise out), and the trapezoidal mean of Cd; with the number of
+/// periods in the window.
+fn st_and_cd(series: &[(f64, f64, f64)], t0: f64, t1: f64) -> (f64, f64, f64) {
+    use sph_solver::shedding::{mean_over, moving_average, spectral_peak};
+    let inside = |&(t, _, _): &(f64, f64, f64)| t <= t1 + 1e-9;
+    let lift: Vec<(f64, f64)> = series
+        .iter()
+        .filter(|s| inside(s))
+        .map(|s| (s.0, s.2))
+        .collect();
+    let drag: Vec<(f64, f64)> = series
+        .iter()
+        .filter(|s| inside(s))
+        .map(|s| (s.0, s.1))
+        .collect();
+    let smooth = moving_average(&lift, 1.0);
+    let f = spectral_peak(&smooth, t0).expect("the lift oscillates");
+    (f, mean_over(&drag, t0, t1), f * (t1 - t0))
+}
+
+fn docs(path: &str) -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../docs/fig1")
+        .join(path)
+}
+
+/// St within 3% of 0.164 (validation.md: Williamson's fit, 0.1643; the issue's
+/// bound) over at least 5 periods, and the Galilean check: mean Cd within 3%
+/// of the towed cylinder's at the same blockage, resolution and scheme.
+fn check_stream_against_towed(
+    stream: (f64, f64, f64),
+    towed: (f64, f64, f64),
+) -> Result<(), String> {
+    let (st, cd, periods) = stream;
+    if periods < 5.0 {
+        return Err(format!("{periods:.1} periods"));
+    }
+    if (st / 0.164 - 1.0).abs() >= 0.03 {
+        return Err(format!(
+            "St = {st:.4} ({:+.1}%)",
+            100.0 * (st / 0.164 - 1.0)
+        ));
+    }
+    if (cd / towed.1 - 1.0).abs() >= 0.03 {
+        return Err(format!("mean Cd {cd:.3} against {:.3} towed", towed.1));
+    }
+    Ok(())
+}
+
+/// The documented Re = 100 validation runs at blockage 0.05 and D/Δx = 20
+/// (docs/fig1/re100_w20 and re100_w20_open, their body series as committed),
+/// read with the long test's own analysis. The cylinder fixed 16 D behind
+/// the inflow (`open_cylinder_re100_w20_in16_kick_tic.toml`) sheds at
+/// St 0.1675 (+2.1%) over t = 20–50, 5 periods, and its mean Cd (1.358) is
+/// within 0.9% of the towed cylinder's (1.346, t = 20–49.9). The same run
+/// with the inflow 8 D ahead is the failure this guards against: St 0.1707
+/// (+4.1%), Cd 1.386 (+3.0%). A uniform inflow held that close flattens the
+/// flow ahead of the cylinder (README of re100_w20_open). This checks the
+/// committed evidence, not the
+/// solver; the solver is checked by the `OPEN_LONG` test below.
+#[test]
+fn the_documented_re100_stream_run_sheds_within_three_percent_and_matches_the_towed_drag() {
+    let towed = st_and_cd(
+        &body_series(&docs("re100_w20/bodies_w20_kick_tic_4e0808f.csv"), "1"),
+        20.0,
+        49.9,
+    );
+    let in16 = st_and_cd(
+        &body_series(&docs("re100_w20_open/bodies_w20_in16_58a2fb1.csv"), "2"),
+        20.0,
+        50.0,
+    );
+    let in8 = st_and_cd(
+        &body_series(&docs("re100_w20_open/bodies_w20_l30_abe6563.csv"), "2"),
+        20.0,
+        50.0,
+    );
+    for (name, (st, cd, n)) in [
+        ("towed", towed),
+        ("stream, inflow 16 D ahead", in16),
+        ("stream, inflow 8 D ahead", in8),
+    ] {
+        println!(
+            "{name}: St {st:.4} ({:+.1}%), mean Cd {cd:.3}, {n:.1} periods",
+            100.0 * (st / 0.164 - 1.0)
+        );
+    }
+    check_stream_against_towed(in16, towed).expect("the 16 D run");
+    assert!(
+        check_stream_against_towed(in8, towed).is_err(),
+        "the 8 D run misses the bound"
+    );
+}
+
+/// The same run from scratch, through the `solver` binary as documented
+/// (`--bodies-csv`), then the checks above: St of the cylinder 16 D behind
+/// the inflow within 3% of 0.164, and its mean Cd within 3% of the committed
+/// towed run's. Long: `OPEN_LONG=1 cargo test --release -p sph-solver --test
+/// open_scenes strouhal -- --nocapture` (1 h 21 min on one core here); without
+/// `OPEN_LONG` the test only says how to run it.
 #[test]
 fn open_cylinder_strouhal_at_re_100_within_three_percent() {
     if std::env::var_os("OPEN_LONG").is_none() {
         eprintln!("long validation: set OPEN_LONG=1 to run it");
         return;
     }
-    let scene = common::load("open_cylinder_2d.toml");
-    let (end, every) = (scene.time.end, scene.time.output_interval);
-    let mut sim = Simulation::<DVec2>::new(scene);
-    let n0 = sim.fields.n_fluid;
-    let (mut cd, mut cl) = (Vec::new(), Vec::new());
-    let mut next = every;
-    while sim.time < end - 1e-9 {
-        let dt = sim.next_dt().min(next - sim.time);
-        common::step_counted(&mut sim, dt, n0);
-        if sim.time >= next - 1e-9 {
-            next += every;
-            let s = &sim.body_states()[0];
-            let (d, l) = (s.cd.unwrap_or(f64::NAN), s.cl.unwrap_or(f64::NAN));
-            assert!(d.is_finite() && l.is_finite(), "t = {}", sim.time);
-            cd.push((sim.time, d));
-            cl.push((sim.time, l));
-        }
-    }
-    let t_from = 20.0;
-    let f = sph_solver::shedding::spectral_peak(&cl, t_from).expect("a lift spectrum");
-    let st = f * 1.0 / 1.0; // f D / U with D = 1 m, U = 1 m/s
-    let mean_cd = sph_solver::shedding::mean_over(&cd, t_from, end);
-    println!(
-        "St = {st:.4} ({} periods after t = {t_from} s), mean Cd {mean_cd:.3} (published 1.33–1.38)",
-        ((end - t_from) * f).floor()
+    let dir = std::env::temp_dir().join(format!("sphlcs-open-re100-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("dir");
+    let csv = dir.join("bodies.csv");
+    let st = std::process::Command::new(env!("CARGO_BIN_EXE_solver"))
+        .arg(docs(
+            "re100_w20_open/open_cylinder_re100_w20_in16_kick_tic.toml",
+        ))
+        .arg("--bodies-csv")
+        .arg(&csv)
+        .arg("--quiet")
+        .status()
+        .expect("solver runs");
+    assert!(st.success(), "solver: {st:?}");
+    let towed = st_and_cd(
+        &body_series(&docs("re100_w20/bodies_w20_kick_tic_4e0808f.csv"), "1"),
+        20.0,
+        49.9,
     );
-    assert!((end - t_from) * f >= 5.0, "at least 5 periods");
-    assert!((st / 0.164 - 1.0).abs() < 0.03, "St = {st}");
+    let stream = st_and_cd(&body_series(&csv, "2"), 20.0, 50.0);
+    println!(
+        "St {:.4}, mean Cd {:.3} (towed {:.3}), {:.1} periods",
+        stream.0, stream.1, towed.1, stream.2
+    );
+    check_stream_against_towed(stream, towed).expect("the stream run");
 }
 
 /// The two set-ups of the Galilean check at Re = 20 (D = 1 m, U = 1 m/s,
