@@ -224,15 +224,31 @@ pub fn run(
 }
 
 /// The address a `--listen`/`--connect` value names: `PORT` alone is
-/// loopback (`127.0.0.1:PORT`), the default; anything else is taken as
-/// given.
+/// loopback (`127.0.0.1:PORT`), the default; `HOST:PORT` is resolved (its
+/// first address) and an IP address taken as given.
 pub fn parse_address(text: &str) -> Result<SocketAddr, String> {
+    use std::net::ToSocketAddrs;
     if let Ok(port) = text.parse::<u16>() {
         return Ok(SocketAddr::from(([127, 0, 0, 1], port)));
     }
-    text.parse::<SocketAddr>().map_err(|_| {
-        format!("{text:?} is neither a port nor an address such as 127.0.0.1:7447 or [::1]:7447")
-    })
+    if let Ok(a) = text.parse::<SocketAddr>() {
+        return Ok(a);
+    }
+    let bad = || {
+        format!(
+            "{text:?} is neither a port nor an address such as 127.0.0.1:7447, [::1]:7447 or HOST:7447"
+        )
+    };
+    if !text.contains(':') {
+        return Err(bad());
+    }
+    match text.to_socket_addrs() {
+        Ok(mut it) => it
+            .next()
+            .ok_or_else(|| format!("{text:?}: the host has no address")),
+        Err(e) if e.kind() == std::io::ErrorKind::InvalidInput => Err(bad()),
+        Err(e) => Err(format!("{text:?}: the host does not resolve ({e})")),
+    }
 }
 
 #[cfg(test)]
@@ -251,6 +267,11 @@ mod tests {
         );
         let e = parse_address("localhost:x").unwrap_err();
         assert!(e.contains("neither a port nor an address"), "{e}");
+        let e = parse_address("somewhere").unwrap_err();
+        assert!(e.contains("neither a port nor an address"), "{e}");
+        // A host name resolves (localhost needs no network).
+        let a = parse_address("localhost:7447").expect("localhost resolves");
+        assert!(a.ip().is_loopback() && a.port() == 7447, "{a}");
     }
 
     #[test]
