@@ -188,16 +188,19 @@ pub struct LaunchOptions {
     /// --attach HOST:PORT` on another host, over iceoryx2's tunnel (the
     /// `tunnel` binary). A bare PORT listens on 127.0.0.1 only; name an
     /// address (e.g. 0.0.0.0:7447) to take a peer from the network. Give
-    /// both sides the same scene and the same --no-ftle.
+    /// both sides the same scene and the same --no-ftle. --live and
+    /// --foxglove here watch the solver's own streams, lossy as on one host.
     #[arg(
         long,
         value_name = "PORT|ADDR",
-        conflicts_with_all = ["attach", "output", "ridges", "record_threshold", "live", "foxglove", "overwrite"]
+        conflicts_with_all = ["attach", "output", "ridges", "record_threshold", "overwrite"]
     )]
     pub serve: Option<String>,
     /// Run the FTLE daemon and the recorder (and --live/--foxglove) here, fed
     /// by the solver that `launch SCENE --serve PORT` runs on the host at
-    /// HOST:PORT, over iceoryx2's tunnel.
+    /// HOST:PORT, over iceoryx2's tunnel. A live view here drains its queue
+    /// and keeps the newest frame, but behind the tunnel a stopped one holds
+    /// the run back: for a view that never can, use --live with --serve.
     #[arg(long, value_name = "HOST:PORT")]
     pub attach: Option<String>,
     /// With --serve or --attach: seconds to wait for the other host.

@@ -658,6 +658,10 @@ mod tests {
         assert!(e.to_string().starts_with("--remote-timeout"), "{e}");
         let e = LaunchOptions::try_parse_from(["launch", "--serve", "1", "-o", "x.mcap"]);
         assert!(e.is_err(), "the recording is made on the attaching host");
+        // A live view beside the solver: lossy, as on one host.
+        let p = plan_for(&["launch", "s.toml", "--serve", "7447", "--live"], ALL).unwrap();
+        let names: Vec<_> = p.procs.iter().map(|s| s.name).collect();
+        assert_eq!(names, ["tunnel", "live-view", "solver"]);
     }
 
     #[test]
