@@ -15,7 +15,7 @@
 
 mod common;
 
-use common::{read, Frames};
+use common::{read, small_dam_break, Frames};
 use sph_lcs_tests::procs::{fresh_dir, pipeline_bins, Launched};
 use sph_wire::{ftle_flags, FrameHeader, FtleRecord, ParticleRecord};
 use std::path::{Path, PathBuf};
@@ -24,31 +24,10 @@ use std::path::{Path, PathBuf};
 /// and of the run-up exceeds by t = 3 and most of the still water does not.
 const THETA: f64 = 1.0;
 
-/// The shipped SPHinXsys dam break (its shifting flags the free surface) at
-/// Δx = 0.05 (800 particles), to t = 3 (front near the far wall), a frame
-/// every 0.1 (31 frames), T⁺ = 0.3.
-fn scene() -> String {
-    sph_scene::shipped::by_name("sphinxsys_dam_break_2d.toml")
-        .expect("shipped")
-        .lines()
-        .map(|l| {
-            if l.starts_with("dx = ") {
-                "dx = 0.05".to_string()
-            } else if l.starts_with("end = ") {
-                "end = 3.0".to_string()
-            } else if l.starts_with("output_interval = ") {
-                "output_interval = 0.1".to_string()
-            } else {
-                l.to_string()
-            }
-        })
-        .collect::<Vec<_>>()
-        .join("\n")
-}
-
 fn launch(dir: &Path, threshold: Option<f64>) -> (PathBuf, String) {
     let scene_path = dir.join("sx.toml");
-    std::fs::write(&scene_path, scene()).expect("scene");
+    // To t = 3 (front near the far wall): 31 frames, T⁺ = 0.3.
+    std::fs::write(&scene_path, small_dam_break(3.0)).expect("scene");
     let out = dir.join(if threshold.is_some() {
         "selected.mcap"
     } else {

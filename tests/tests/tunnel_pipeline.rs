@@ -14,31 +14,10 @@
 
 mod common;
 
-use common::read;
+use common::{read, small_dam_break as scene};
 use sph_lcs_tests::procs::{fresh_dir, pipeline_bins, Launched};
 use std::path::{Path, PathBuf};
 use std::time::Duration;
-
-/// The shipped SPHinXsys dam break at Δx = 0.05 (800 particles), a frame
-/// every 0.1 s, to `end`.
-fn scene(end: f64) -> String {
-    sph_scene::shipped::by_name("sphinxsys_dam_break_2d.toml")
-        .expect("shipped")
-        .lines()
-        .map(|l| {
-            if l.starts_with("dx = ") {
-                "dx = 0.05".to_string()
-            } else if l.starts_with("end = ") {
-                format!("end = {end:?}")
-            } else if l.starts_with("output_interval = ") {
-                "output_interval = 0.1".to_string()
-            } else {
-                l.to_string()
-            }
-        })
-        .collect::<Vec<_>>()
-        .join("\n")
-}
 
 /// `launch args…` in `dir/<name>/` (its stderr there), with its own
 /// iceoryx2 root `/tmp/slcs-<pid>-<case>-<name>` (short: iceoryx2's sockets

@@ -54,8 +54,8 @@ use std::time::{Duration, Instant};
 pub const QUEUED_SAMPLES: usize = 4;
 /// The protocol name and version in `HELLO`.
 pub const PROTOCOL: &str = "sph-lcs-tunnel/1";
-/// Longest message body accepted (a 64 M-particle frame of 64-byte records):
-/// a corrupt length is refused instead of allocated.
+/// Longest message body accepted, 4 GiB (a frame of 38 M particle records
+/// of 112 bytes): a corrupt length is refused instead of allocated.
 pub const MAX_BODY: u64 = 1 << 32;
 
 const HELLO: u8 = 0;
