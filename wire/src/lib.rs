@@ -16,6 +16,7 @@
 #![warn(missing_docs)]
 
 pub mod bodies;
+pub mod config;
 pub mod counts;
 pub mod frame;
 pub mod leftovers;
