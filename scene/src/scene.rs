@@ -114,6 +114,30 @@ pub struct TimeControl {
     /// Fixed time step for kinematic scenes (s); SPH scenes adapt Δt.
     #[serde(default)]
     pub dt: Option<f64>,
+    /// Dual time stepping only: where the acoustic sub-steps take each
+    /// pair's x_ij and kernel gradient (see [`PairGeometry`]).
+    #[serde(default)]
+    pub pair_geometry: PairGeometry,
+}
+
+/// Where dual time stepping's acoustic sub-steps take the pairs' geometry
+/// (`[time] pair_geometry`). The pair list (who neighbours whom) is built
+/// once per advection step either way.
+#[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "kebab-case")]
+pub enum PairGeometry {
+    /// x_ij and ∇W frozen at the advection step's start, as SPHinXsys does
+    /// (the fastest). Under strong compression the density drifts below the
+    /// particle arrangement: the error δt Σ u_ijᵀ ∇∇W u_ij of the frozen
+    /// gradient is quadratic in the relative velocity, so it does not cancel
+    /// (a periodic water hammer at ±0.1 c0: −8.0% mean density by t = 3 s).
+    #[default]
+    Frozen,
+    /// x_ij and ∇W at each sub-step's positions (the momentum pass at its
+    /// midpoint, the continuity pass at its end), as the single-step
+    /// schemes take them: no drift (the same water hammer: +0.20%, RK4
+    /// +0.09%), for one square root and kernel factor per pair and pass.
+    Moving,
 }
 
 /// Time integrator.

@@ -137,6 +137,20 @@ impl Scene {
                 );
             }
         }
+        if t.pair_geometry != crate::PairGeometry::Frozen && t.integrator != crate::Integrator::Dual
+        {
+            return err(
+                "time.pair_geometry",
+                format!(
+                    "`pair_geometry` chooses where dual time stepping's acoustic sub-steps take the pairs' kernel gradients; this scene's integrator is \"{}\". Expected integrator = \"dual\", or no `pair_geometry`",
+                    match t.integrator {
+                        crate::Integrator::Rk4 => "rk4",
+                        crate::Integrator::Symplectic => "symplectic",
+                        crate::Integrator::Dual => "dual",
+                    }
+                ),
+            );
+        }
         if t.integrator == crate::Integrator::Dual {
             // The acoustic sub-steps run only density, pressure, ghosts
             // (placed with a prescribed motion), momentum and gravity over

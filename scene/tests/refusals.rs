@@ -321,3 +321,34 @@ fn an_unknown_near_walls_mode_names_the_key() {
     let m = err.to_string();
     assert!(m.contains("near_walls") && m.contains("normal"), "{m}");
 }
+
+/// `[time] pair_geometry` chooses where dual time stepping's sub-steps take
+/// the kernel gradients: with another integrator it would do nothing, so it
+/// is refused naming the key; with dual both values parse, and an unknown
+/// one names the key and the value.
+#[test]
+fn pair_geometry_is_refused_without_dual_time_stepping() {
+    let text = with(
+        "integrator = \"rk4\"",
+        "integrator = \"rk4\"\npair_geometry = \"moving\"",
+    );
+    let (key, m) = refused(&text, false);
+    assert_eq!(key, "time.pair_geometry", "{m}");
+    assert!(m.contains("\"rk4\"") && m.contains("dual"), "{m}");
+    for g in ["moving", "frozen"] {
+        let text = with(
+            "integrator = \"rk4\"",
+            &format!("integrator = \"dual\"\npair_geometry = \"{g}\""),
+        );
+        let s = Scene::parse(&text, Path::new("s.toml")).expect("dual with a pair geometry");
+        assert_eq!(format!("{:?}", s.time.pair_geometry).to_lowercase(), g);
+    }
+    let text = with(
+        "integrator = \"rk4\"",
+        "integrator = \"dual\"\npair_geometry = \"midpoint\"",
+    );
+    let m = Scene::parse(&text, Path::new("s.toml"))
+        .expect_err("unknown geometry")
+        .to_string();
+    assert!(m.contains("pair_geometry") && m.contains("midpoint"), "{m}");
+}

@@ -2,7 +2,7 @@
 //! break at three sizes and the 3D dam break at one, with h/Δx = 2 and 1.3,
 //! for both integrators. Prints a Markdown table.
 
-use crate::scene::{Integrator, Scene};
+use crate::scene::{Integrator, PairGeometry, Scene};
 use crate::sim::Simulation;
 use clap::Args;
 use glam::{DVec2, DVec3};
@@ -148,15 +148,20 @@ fn sphinxsys(args: &BenchArgs) -> anyhow::Result<()> {
     // The default step (CFL 1.0 RK4, 0.5 symplectic) and a doubled one: how
     // much of the gap a larger stable step closes; the dual scheme.
     let mut last_peer: Option<(f64, f64)> = None;
-    for (dx, integ, cfl) in [
-        (0.025, Integrator::Dual, None),
-        (0.025, Integrator::Dual, Some(0.6)),
-        (0.025, Integrator::Rk4, None),
-        (0.025, Integrator::Rk4, Some(1.5)),
-        (0.025, Integrator::Symplectic, None),
-        (0.025, Integrator::Symplectic, Some(1.0)),
-        (0.0125, Integrator::Dual, None),
-        (0.0125, Integrator::Symplectic, None),
+    // Dual also with moving pairs (kernel gradients at the sub-steps'
+    // positions): what removing the frozen pairs' density drift costs.
+    let (frozen, moving) = (PairGeometry::Frozen, PairGeometry::Moving);
+    for (dx, integ, cfl, pairs) in [
+        (0.025, Integrator::Dual, None, frozen),
+        (0.025, Integrator::Dual, Some(0.6), frozen),
+        (0.025, Integrator::Dual, None, moving),
+        (0.025, Integrator::Rk4, None, frozen),
+        (0.025, Integrator::Rk4, Some(1.5), frozen),
+        (0.025, Integrator::Symplectic, None, frozen),
+        (0.025, Integrator::Symplectic, Some(1.0), frozen),
+        (0.0125, Integrator::Dual, None, frozen),
+        (0.0125, Integrator::Dual, None, moving),
+        (0.0125, Integrator::Symplectic, None, frozen),
     ] {
         if quick && dx < 0.02 {
             continue;
@@ -170,6 +175,11 @@ fn sphinxsys(args: &BenchArgs) -> anyhow::Result<()> {
         s.resolution.dx = dx;
         s.time.integrator = integ;
         s.time.cfl = cfl;
+        s.time.pair_geometry = pairs;
+        let scheme = match pairs {
+            PairGeometry::Moving => format!("{integ:?}, moving pairs"),
+            PairGeometry::Frozen => format!("{integ:?}"),
+        };
         if let Some(end) = args.end {
             s.time.end = end;
         }
@@ -208,7 +218,7 @@ fn sphinxsys(args: &BenchArgs) -> anyhow::Result<()> {
             Ok(s) => s,
             Err(e) => {
                 println!(
-                    "| {dx} | {integ:?} | {cfl_shown} | {} | {} | diverged after {:.1} s wall: {e} | | | |",
+                    "| {dx} | {scheme} | {cfl_shown} | {} | {} | diverged after {:.1} s wall: {e} | | | |",
                     sim.fields.n_fluid,
                     sim.step,
                     t0.elapsed().as_secs_f64()
@@ -233,7 +243,7 @@ fn sphinxsys(args: &BenchArgs) -> anyhow::Result<()> {
             (shown.join(", "), format!("{:.2}", summary.wall / mean))
         };
         println!(
-            "| {dx} | {integ:?} | {cfl_shown} | {} | {} | {:.1} | {theirs} | {ratio} | {} |",
+            "| {dx} | {scheme} | {cfl_shown} | {} | {} | {:.1} | {theirs} | {ratio} | {} |",
             summary.fluid_particles,
             summary.steps,
             summary.wall,

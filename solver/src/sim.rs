@@ -193,8 +193,8 @@ impl VolumeClosure {
             out.push(format!(
                 "warning: the particles' volumes m/ρ changed by {:+.1}% in all (beyond {:.0}%): the density \
                  drifted from the particle arrangement, and the pressure with it by about that fraction \
-                 of ρ0c0² on average (dual time stepping drifts where the fluid is strongly compressed: \
-                 docs/fig1/re100_w20_open/README.md)",
+                 of ρ0c0² on average (dual time stepping's frozen pairs drift where the fluid is strongly compressed; \
+                 `[time] pair_geometry = \"moving\"` does not: docs/fig1/re100_w20_open/README.md)",
                 100.0 * self.worst.0,
                 100.0 * VOLUME_DRIFT_WARN
             ));

@@ -2,6 +2,7 @@
 //! Phys. 136): u(y) = g_x/(2ν) y (d − y) between no-slip plates.
 mod common;
 use glam::DVec2;
+use sph_solver::scene::PairGeometry::{Frozen, Moving};
 
 /// At t = 6 s = 0.6 d²/ν the slowest transient mode has decayed to
 /// e^{−π²·0.6} ≈ 0.3% of u_max; the velocity profile (mean u_x of each particle
@@ -10,17 +11,28 @@ use glam::DVec2;
 /// operator and the no-slip ghost walls together.
 #[test]
 fn poiseuille_profile_within_one_percent() {
-    check(None);
+    check(None, Frozen);
 }
 
 /// The same bound with dual time stepping.
 #[test]
 fn poiseuille_profile_within_one_percent_dual() {
-    check(Some(sph_solver::scene::Integrator::Dual));
+    check(Some(sph_solver::scene::Integrator::Dual), Frozen);
 }
 
-fn check(integrator: Option<sph_solver::scene::Integrator>) {
+/// The same bound with dual time stepping's moving pairs (`[time]
+/// pair_geometry = "moving"`).
+#[test]
+fn poiseuille_profile_within_one_percent_dual_moving_pairs() {
+    check(Some(sph_solver::scene::Integrator::Dual), Moving);
+}
+
+fn check(
+    integrator: Option<sph_solver::scene::Integrator>,
+    pairs: sph_solver::scene::PairGeometry,
+) {
     let mut scene = common::load("poiseuille_2d.toml");
+    scene.time.pair_geometry = pairs;
     if let Some(i) = integrator {
         scene.time.integrator = i;
     }

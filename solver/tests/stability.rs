@@ -30,6 +30,20 @@ fn one_and_two_threads_give_bitwise_identical_states_dual_towed() {
     });
 }
 
+/// The same for dual time stepping with moving pairs (kernel gradients at
+/// the sub-steps' positions), on the towed cylinder: moving ghosts too.
+#[test]
+fn one_and_two_threads_give_bitwise_identical_states_dual_moving_pairs() {
+    parity_of(|| {
+        let mut scene = common::load("towed_cylinder_2d.toml");
+        scene.time.integrator = sph_solver::scene::Integrator::Dual;
+        scene.time.pair_geometry = sph_solver::scene::PairGeometry::Moving;
+        scene.resolution.dx = 0.2;
+        scene.time.end = 1.2;
+        scene
+    });
+}
+
 fn parity(integrator: Option<sph_solver::scene::Integrator>) {
     parity_of(|| {
         let mut scene = common::load("dam_break_2d.toml");

@@ -2,11 +2,12 @@
 //! KE(t) = KE(0) exp(−16π² t / Re).
 mod common;
 use glam::DVec2;
-use sph_solver::scene::Integrator;
+use sph_solver::scene::{Integrator, PairGeometry};
 
-fn ke_ratio_at_1(dx: f64, integrator: Option<Integrator>) -> f64 {
+fn ke_ratio_at_1(dx: f64, integrator: Option<Integrator>, pairs: PairGeometry) -> f64 {
     let mut scene = common::load("taylor_green_2d.toml");
     scene.resolution.dx = dx;
+    scene.time.pair_geometry = pairs;
     if let Some(i) = integrator {
         scene.time.integrator = i;
     }
@@ -27,7 +28,7 @@ fn ke_ratio_at_1(dx: f64, integrator: Option<Integrator>) -> f64 {
 /// the error is not in the asymptotic range; it is not asserted.)
 #[test]
 fn taylor_green_energy_decay_matches_exact_law() {
-    check(None);
+    check(None, PairGeometry::Frozen);
 }
 
 /// The same bounds with dual time stepping, and 1% at 50² (measured 0.62%
@@ -39,18 +40,53 @@ fn taylor_green_energy_decay_matches_exact_law() {
 /// measured 3.8% at 50².
 #[test]
 fn taylor_green_energy_decay_matches_exact_law_dual() {
-    let errs = check(Some(Integrator::Dual));
+    let errs = check(Some(Integrator::Dual), PairGeometry::Frozen);
     assert!(errs[0] < 0.01, "dual 50² error {errs:?}");
 }
 
-fn check(integrator: Option<Integrator>) -> Vec<f64> {
+/// Dual time stepping with moving pairs (`[time] pair_geometry = "moving"`:
+/// kernel gradients at the sub-steps' positions) integrates the same
+/// semi-discrete system as RK4: at 100² its KE(1) is within 0.1% of RK4's
+/// (measured +0.02%; the symplectic scheme +0.01%), and both are +1.2% from
+/// the exact law there, the spatial error. Frozen pairs are 0.9% below RK4
+/// (their density drift), which looks closer to the exact law (0.32%) only
+/// by cancellation; this test fails for them. The bounds of `check` hold
+/// except the fall with resolution: the error is +1.00% at 50² and +1.25% at
+/// 100² (RK4 −3.0% and +1.23%: the spatial error changes sign there).
+#[test]
+fn taylor_green_with_moving_pairs_matches_rk4() {
+    let rk4 = ke_ratio_at_1(1.0 / 100.0, Some(Integrator::Rk4), PairGeometry::Frozen);
     let exact = (-16.0 * std::f64::consts::PI.powi(2) / 100.0).exp();
     let mut errs = Vec::new();
     for &dx in &[1.0 / 50.0, 1.0 / 100.0] {
-        let r = ke_ratio_at_1(dx, integrator);
+        let r = ke_ratio_at_1(dx, Some(Integrator::Dual), PairGeometry::Moving);
         let e = (r - exact).abs() / exact;
         println!(
-            "{integrator:?} dx = 1/{:.0}: KE(1)/KE(0) = {r:.5} (exact {exact:.5}), error {:.2}%",
+            "dual, moving pairs, dx = 1/{:.0}: KE(1)/KE(0) = {r:.5} (exact {exact:.5}, RK4 at 1/100 {rk4:.5}), error {:.2}%",
+            1.0 / dx,
+            100.0 * e
+        );
+        errs.push((r, e));
+    }
+    let (r100, e100) = errs[1];
+    assert!(errs[0].1 < 0.05, "50² error {errs:?}");
+    assert!(e100 < 0.02, "100² error {errs:?}");
+    let d = (r100 - rk4).abs() / rk4;
+    assert!(
+        d < 1e-3,
+        "moving pairs {r100} against RK4 {rk4}: {:.3}%",
+        100.0 * d
+    );
+}
+
+fn check(integrator: Option<Integrator>, pairs: PairGeometry) -> Vec<f64> {
+    let exact = (-16.0 * std::f64::consts::PI.powi(2) / 100.0).exp();
+    let mut errs = Vec::new();
+    for &dx in &[1.0 / 50.0, 1.0 / 100.0] {
+        let r = ke_ratio_at_1(dx, integrator, pairs);
+        let e = (r - exact).abs() / exact;
+        println!(
+            "{integrator:?} {pairs:?} dx = 1/{:.0}: KE(1)/KE(0) = {r:.5} (exact {exact:.5}), error {:.2}%",
             1.0 / dx,
             100.0 * e
         );

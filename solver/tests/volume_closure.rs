@@ -118,6 +118,33 @@ fn dual_water_hammer_drift_is_reported_with_a_warning() {
     assert!(lines[1].starts_with("warning:"), "{lines:?}");
 }
 
+/// Moving pairs (`[time] pair_geometry = "moving"`) take the continuity
+/// pass's kernel gradients at the sub-step's positions: dual then keeps the
+/// box's volume as RK4 does, within the same 0.5% at every output and with
+/// no warning. With the frozen pairs of the test above the same box drifts
+/// +8.9%, which is what this guards against: the drift is the frozen
+/// gradient's error δt Σ u_ijᵀ ∇∇W u_ij, one-signed (quadratic in the
+/// relative velocity).
+#[test]
+fn dual_with_moving_pairs_keeps_the_water_hammer_volume() {
+    let mut scene = water_hammer("dual");
+    scene.time.pair_geometry = sph_solver::scene::PairGeometry::Moving;
+    let (s, vols) = run(scene);
+    let c = s.volume.expect("a filled domain reports its volume");
+    let rel: Vec<f64> = vols.iter().map(|v| v / vols[0] - 1.0).collect();
+    println!("dual, moving pairs: volume change per output: {rel:?}");
+    assert!(
+        (c.end - rel[rel.len() - 1]).abs() < 1e-9,
+        "{c:?} against {rel:?}"
+    );
+    assert!(
+        c.worst.0.abs() < 0.005,
+        "dual (moving pairs) volume change {}",
+        c.worst.0
+    );
+    assert_eq!(c.lines().len(), 1, "no warning: {:?}", c.lines());
+}
+
 /// A scene with a free surface has no fixed volume: no closure is reported.
 #[test]
 fn a_free_surface_scene_reports_no_volume_closure() {

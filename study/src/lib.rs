@@ -31,7 +31,7 @@ use clap::Args;
 use glam::DVec2;
 use sph_core::{FrameSink, FrameView, SinkWriteError};
 use sph_render::plot::{Marker, Panel, Series, PALETTE};
-use sph_solver::scene::{Integrator, Scene};
+use sph_solver::scene::{Integrator, PairGeometry, Scene};
 use sph_solver::validation::{interp, KOSHIZUKA_OKA};
 use sph_solver::Simulation;
 use std::fmt::Write as _;
@@ -192,10 +192,13 @@ const DAM: &str = sph_scene::shipped::DAM_BREAK_2D;
 const DOUBLE_GYRE: &str = sph_scene::shipped::DOUBLE_GYRE_2D;
 const DEFAULT_SCENE: &str = sph_scene::shipped::DEFAULT;
 
-const INTEGRATORS: [(Integrator, &str); 3] = [
-    (Integrator::Rk4, "rk4"),
-    (Integrator::Symplectic, "symplectic"),
-    (Integrator::Dual, "dual"),
+/// The time-stepping schemes of the study: dual time stepping with frozen
+/// pairs (the default) and with moving ones (`[time] pair_geometry`).
+const INTEGRATORS: [(Integrator, PairGeometry, &str); 4] = [
+    (Integrator::Rk4, PairGeometry::Frozen, "rk4"),
+    (Integrator::Symplectic, PairGeometry::Frozen, "symplectic"),
+    (Integrator::Dual, PairGeometry::Frozen, "dual"),
+    (Integrator::Dual, PairGeometry::Moving, "dual-moving"),
 ];
 const H_RATIOS: [f64; 2] = [2.0, 1.3];
 
@@ -234,13 +237,14 @@ fn tgv_sweep(quick: bool, rep: &mut StudyReport) -> anyhow::Result<()> {
     rep.notes.push(format!(
         "tgv: Taylor-Green, Re = 100, to t = {end}; error = |KE(t)/KE(0) - exp(-16 pi^2 t/Re)| / exact (signed error kept to detect a zero crossing); Δx = 1/{ns:?}"
     ));
-    for (integ, iname) in INTEGRATORS {
+    for (integ, pairs, iname) in INTEGRATORS {
         for hr in H_RATIOS {
             for &n in ns {
                 let mut s = base.clone();
                 s.resolution.dx = 1.0 / n as f64;
                 s.resolution.h_over_dx = hr;
                 s.time.integrator = integ;
+                s.time.pair_geometry = pairs;
                 s.time.end = end;
                 s.time.output_interval = end;
                 let mut ke = Vec::new();
@@ -306,15 +310,15 @@ fn dam_sweep(quick: bool, rep: &mut StudyReport) -> anyhow::Result<()> {
     rep.notes.push(format!(
         "dam-break: 2D dam break (L = 1 m) to T = t sqrt(2g/L) = {t_max}; error = mean |Z_sph - Z_exp| / Z_exp over the {} Koshizuka & Oka (1996) points with T <= {t_max} (signed: mean of (Z_sph - Z_exp)/Z_exp); Δx = {dxs:?} m{}",
         data.len(),
-        if quick { "; --quick: rk4 h/dx=2, symplectic and dual h/dx=1.3 only" } else { "" }
+        if quick { "; --quick: rk4 h/dx=2, symplectic and both duals h/dx=1.3 only" } else { "" }
     ));
     rep.notes.push(format!(
         "dam-break-self: the same runs against the finest run ({} m) of the same integrator and h/Δx: mean |Z - Z_finest| / Z_finest over T = 0.4, 0.5, ..., {t_max} (self-convergence: what the scheme converges to, which leads the experiment; see dam-break)",
         dxs[dxs.len() - 1]
     ));
-    for (integ, iname) in INTEGRATORS {
+    for (integ, pairs, iname) in INTEGRATORS {
         for hr in H_RATIOS {
-            // --quick: rk4 h/dx=2, symplectic and dual h/dx=1.3.
+            // --quick: rk4 h/dx=2, symplectic and both duals h/dx=1.3.
             if quick && (integ == Integrator::Rk4) != (hr == 2.0) {
                 continue;
             }
@@ -327,6 +331,7 @@ fn dam_sweep(quick: bool, rep: &mut StudyReport) -> anyhow::Result<()> {
                 s.resolution.dx = dx;
                 s.resolution.h_over_dx = hr;
                 s.time.integrator = integ;
+                s.time.pair_geometry = pairs;
                 s.time.end = t_max / s2g + 0.01;
                 s.time.output_interval = 0.005;
                 let mut hist = Vec::new();

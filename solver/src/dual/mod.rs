@@ -51,7 +51,7 @@ use std::time::Instant;
 mod pairs;
 mod shift;
 
-use pairs::{offset, Pair, PairWalk, Rows};
+use pairs::{moving_pair, offset, Pair, PairWalk, Rows};
 use shift::{gradient_sum, shift_of, ShiftCx};
 
 /// Advection Courant number: Δt_adv = 0.25 h / max(max|u|, U) (SPHinXsys'
@@ -121,6 +121,9 @@ pub struct DualStepper<V: Vector> {
     shifting: Option<f64>,
     /// The next acoustic sub-step's shift vectors.
     shift: Vec<V>,
+    /// `[time] pair_geometry = "moving"`: the acoustic passes take x_ij and
+    /// W'/r at the sub-step's positions, not at the advection step's start.
+    moving: bool,
     /// Every particle's position at the sub-step's midpoint, where the
     /// momentum pass takes the ambient pressure's sum (with an ambient
     /// pressure, see [`Self::momentum`]).
@@ -210,6 +213,7 @@ impl<V: Vector> DualStepper<V> {
             filled: scene.fluid_fills_domain(),
             shifting: e.shifting.as_ref().map(|s| s.coefficient),
             shift: Vec::new(),
+            moving: scene.time.pair_geometry == crate::scene::PairGeometry::Moving,
             posm: Vec::new(),
             ambient: 0.0,
             vel_new: Vec::new(),
@@ -458,7 +462,18 @@ impl<V: Vector> DualStepper<V> {
     ///
     /// With `TIC`, p_i is [`tic_pressure`]'s (never with `AMB`, which is
     /// taken only when no fluid pressure is negative).
-    fn momentum<const DELTA: bool, const VISC: bool, const AMB: bool, const TIC: bool>(
+    ///
+    /// With `MOV` (`[time] pair_geometry = "moving"`), x_ij and W'/r are
+    /// taken at the sub-step's midpoint positions (the pair list still
+    /// names the neighbours), never with `AMB`: the whole sum is then at the
+    /// midpoint already.
+    fn momentum<
+        const DELTA: bool,
+        const VISC: bool,
+        const AMB: bool,
+        const TIC: bool,
+        const MOV: bool,
+    >(
         &mut self,
         f: &mut Fields<V>,
         ctx: &Ctx<V>,
@@ -473,7 +488,7 @@ impl<V: Vector> DualStepper<V> {
         let visc = self.coeffs.visc;
         let half = 0.5 * dt;
         let two_pbar = 2.0 * self.ambient;
-        if AMB {
+        if AMB || MOV {
             self.posm.clear();
             self.posm.extend_from_slice(&f.pos);
         }
@@ -497,14 +512,19 @@ impl<V: Vector> DualStepper<V> {
                     p[i]
                 };
                 let (mut fp, mut fv, mut gr) = (V::ZERO, V::ZERO, V::ZERO);
+                let xi = if MOV { posm[i] } else { xi0 };
                 for e in pairs.row(i) {
                     let j = e.j as usize;
-                    let xij = offset(&per, periodic, xi0, pos0[j]);
-                    let gw = xij * e.fw;
+                    let (xij, fw) = if MOV {
+                        moving_pair(&per, periodic, kernel, xi, posm[j])
+                    } else {
+                        (offset(&per, periodic, xi, pos0[j]), e.fw)
+                    };
+                    let gw = xij * fw;
                     let vj = vol[j];
                     fp += gw * ((pi + p[j]) * vj);
                     if VISC {
-                        fv += (ui - vel[j]) * (e.fw * vj);
+                        fv += (ui - vel[j]) * (fw * vj);
                     }
                     if DELTA {
                         gr += gw * ((rho[j] - rhoi) * vj);
@@ -533,7 +553,15 @@ impl<V: Vector> DualStepper<V> {
     /// The continuity pass with the optional δ-term: dρ/dt into
     /// `deriv.drho`; with `sh`, also the next sub-step's shift vectors over
     /// the same pairs at the current positions (see [`shift_of`]).
-    fn continuity<const DELTA: bool>(&mut self, f: &mut Fields<V>, sh: Option<&ShiftCx>) {
+    ///
+    /// With `MOV`, x_ij and W'/r at the current positions (the sub-step's
+    /// end), as the momentum pass takes them at its midpoint.
+    fn continuity<const DELTA: bool, const MOV: bool>(
+        &mut self,
+        f: &mut Fields<V>,
+        kernel: &sph_core::WendlandC2,
+        sh: Option<&ShiftCx>,
+    ) {
         let n = f.n_fluid;
         let (vel, rho, vol, grad_rho) = (&f.vel, &f.rho, &f.vol, &f.grad_rho);
         let (pairs, pos0, per) = (&self.pairs, &self.pos0, self.periodic);
@@ -547,20 +575,26 @@ impl<V: Vector> DualStepper<V> {
             &f.normal[..],
             &f.lambda[..],
         );
+        let pos = fl.0;
         par_for_each((&mut f.deriv[..n], &mut self.shift[..]), |i, (d, shift)| {
-            let (ui, rhoi, xi0) = (vel[i], rho[i], pos0[i]);
+            let (ui, rhoi) = (vel[i], rho[i]);
+            let xi = if MOV { pos[i] } else { pos0[i] };
             let gri = if DELTA { grad_rho[i] } else { V::ZERO };
             let (mut div, mut diff) = (0.0, 0.0);
             let row = pairs.row(i);
             for e in row {
                 let j = e.j as usize;
                 let vj = vol[j];
-                let xij = offset(&per, periodic, xi0, pos0[j]);
-                div += (ui - vel[j]).dot(xij * e.fw) * vj;
+                let (xij, fw) = if MOV {
+                    moving_pair(&per, periodic, kernel, xi, pos[j])
+                } else {
+                    (offset(&per, periodic, xi, pos0[j]), e.fw)
+                };
+                div += (ui - vel[j]).dot(xij * fw) * vj;
                 if DELTA {
                     let grj = if j < n { grad_rho[j] } else { gri };
                     let psi = 2.0 * (rho[j] - rhoi) + (gri + grj).dot(xij);
-                    diff -= psi * e.fw * vj;
+                    diff -= psi * fw * vj;
                 }
             }
             let mut drho = rhoi * div;
@@ -658,29 +692,40 @@ impl<V: Vector> DualStepper<V> {
         let amb = self.ambient > 0.0;
         // Every combination of the flags, each its own instantiation (no
         // per-pair branch for an effect that is off). Under an ambient
-        // pressure no fluid pressure is negative: the control has nothing to do.
+        // pressure no fluid pressure is negative: the control has nothing to
+        // do. Moving pairs take the whole sum at the midpoint: no split.
         let tic = ctx.tensile_control && !amb;
+        let mov = self.moving;
+        let amb = amb && !mov;
         macro_rules! go {
-            ($($d:literal $v:literal $a:literal $t:literal),*) => {
-                match (self.delta, self.visc, amb, tic) {
-                    $(($d, $v, $a, $t) => self.momentum::<$d, $v, $a, $t>(f, ctx, dt),)*
+            ($($d:literal $v:literal $a:literal $t:literal $m:literal),*) => {
+                match (self.delta, self.visc, amb, tic, mov) {
+                    $(($d, $v, $a, $t, $m) => self.momentum::<$d, $v, $a, $t, $m>(f, ctx, dt),)*
                     _ => unreachable!("the control is off under an ambient pressure"),
                 }
             };
         }
         go!(
-            true true false false, true false false false, false true false false,
-            false false false false, true true true false, true false true false,
-            false true true false, false false true false, true true false true,
-            true false false true, false true false true, false false false true
+            true true false false false, true false false false false,
+            false true false false false, false false false false false,
+            true true true false false, true false true false false,
+            false true true false false, false false true false false,
+            true true false true false, true false false true false,
+            false true false true false, false false false true false,
+            true true false false true, true false false false true,
+            false true false false true, false false false false true,
+            true true false true true, true false false true true,
+            false true false true true, false false false true true
         )
     }
 
-    fn run_continuity(&mut self, f: &mut Fields<V>, sh: Option<&ShiftCx>) {
-        if self.delta {
-            self.continuity::<true>(f, sh);
-        } else {
-            self.continuity::<false>(f, sh);
+    fn run_continuity(&mut self, f: &mut Fields<V>, ctx: &Ctx<V>, sh: Option<&ShiftCx>) {
+        let k = &ctx.kernel;
+        match (self.delta, self.moving) {
+            (true, false) => self.continuity::<true, false>(f, k, sh),
+            (false, false) => self.continuity::<false, false>(f, k, sh),
+            (true, true) => self.continuity::<true, true>(f, k, sh),
+            (false, true) => self.continuity::<false, true>(f, k, sh),
         }
     }
 
@@ -854,7 +899,7 @@ impl<V: Vector> DualStepper<V> {
             }
             let t0 = Instant::now();
             let next = if s + 1 < k { sh.as_ref() } else { None };
-            self.run_continuity(f, next);
+            self.run_continuity(f, ctx, next);
             timers.add(CONTINUITY, t0.elapsed());
             self.hold_rates(f, None, timers);
         }

@@ -79,6 +79,21 @@ pub(super) fn offset<V: Vector>(per: &sph_core::Periodicity, periodic: bool, a: 
     }
 }
 
+/// x_ij and W'(r)/r of a pair at the positions `a` and `b` (moving pairs,
+/// `[time] pair_geometry = "moving"`): W'/r is 0 beyond the support, with no
+/// branch ([`sph_core::WendlandC2::w_and_dw_over_r_sq`]).
+#[inline(always)]
+pub(super) fn moving_pair<V: Vector>(
+    per: &sph_core::Periodicity,
+    periodic: bool,
+    kernel: &sph_core::WendlandC2,
+    a: V,
+    b: V,
+) -> (V, f64) {
+    let d = offset(per, periodic, a, b);
+    (d, kernel.w_and_dw_over_r_sq(d.length_squared()).1)
+}
+
 /// The pair list as a neighbour walk at the current positions (the pairs of
 /// the advection step, distances recomputed, those beyond the support
 /// dropped).
