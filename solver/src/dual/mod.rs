@@ -52,7 +52,7 @@ mod pairs;
 mod shift;
 
 use pairs::{moving_pair, offset, Pair, PairWalk, Rows};
-use shift::{gradient_sum, shift_of, ShiftCx};
+use shift::{gradient_sum, moving_continuity_and_shift, shift_of, ShiftCx};
 
 /// Advection Courant number: Δt_adv = 0.25 h / max(max|u|, U) (SPHinXsys'
 /// value).
@@ -576,6 +576,25 @@ impl<V: Vector> DualStepper<V> {
             &f.lambda[..],
         );
         let pos = fl.0;
+        if let (true, Some(sh)) = (MOV, sh) {
+            par_for_each((&mut f.deriv[..n], &mut self.shift[..]), |i, (d, shift)| {
+                let (div, diff, dr) = moving_continuity_and_shift::<V, DELTA>(
+                    i,
+                    n,
+                    pairs.row(i),
+                    fl,
+                    (vel, rho, grad_rho),
+                    sh,
+                );
+                let mut drho = rho[i] * div;
+                if DELTA {
+                    drho += dhc0 * diff;
+                }
+                d.drho = drho;
+                *shift = dr;
+            });
+            return;
+        }
         par_for_each((&mut f.deriv[..n], &mut self.shift[..]), |i, (d, shift)| {
             let (ui, rhoi) = (vel[i], rho[i]);
             let xi = if MOV { pos[i] } else { pos0[i] };

@@ -40,11 +40,29 @@ pub(super) fn shift_of<V: Vector>(
     // The factors W'/r (1 + 0.2 q⁴) V_j (pairs that moved out of the
     // support get W = W' = 0).
     let gc = blocked_sum(i, row, (pos, vol), &sh.periodic, |r2| {
-        let (w, fw) = kernel.w_and_dw_over_r_sq(r2);
-        let q = w * sh.inv_wdx;
-        let q2 = q * q;
-        fw * (1.0 + 0.2 * q2 * q2)
+        shift_factor(kernel.w_and_dw_over_r_sq(r2), sh.inv_wdx)
     });
+    finish_shift(i, gc, (flags, normal, lambda), sh)
+}
+
+/// The shift's pair factor W'/r (1 + 0.2 q⁴), q = W / W(Δx), of a pair's
+/// (W, W'/r).
+#[inline(always)]
+fn shift_factor((w, fw): (f64, f64), inv_wdx: f64) -> f64 {
+    let q = w * inv_wdx;
+    let q2 = q * q;
+    fw * (1.0 + 0.2 * q2 * q2)
+}
+
+/// The shift vector of particle `i` from its sum Σ x_ij factor V_j: scaled,
+/// tangential on the free surface, capped.
+#[inline(always)]
+fn finish_shift<V: Vector>(
+    i: usize,
+    gc: V,
+    (flags, normal, lambda): (&[u32], &[V], &[f64]),
+    sh: &ShiftCx,
+) -> V {
     let mut dr = gc * sh.coeff;
     if sh.surface
         && (flags[i] & sph_core::frame::flags::FREE_SURFACE != 0 || lambda[i] < NEAR_SURFACE_LAMBDA)
@@ -57,6 +75,62 @@ pub(super) fn shift_of<V: Vector>(
         dr = dr * (sh.cap / l);
     }
     dr
+}
+
+/// The continuity pass's sums of fluid particle `i` with moving pairs
+/// (x_ij and W'/r at the current positions `pos`), and its next shift
+/// vector, in one walk of its `row`: both need the same x_ij and kernel
+/// factors, so each pair's square root and kernel polynomial are taken
+/// once, in blocks as in [`shift_of`]. Returns (Σ u_ij·∇W_ij V_j, the
+/// δ-term's −Σ ψ_ij W'/r V_j, the shift vector), bit for bit the separate
+/// continuity loop's sums and [`shift_of`]'s vector (the same products in
+/// the same order).
+#[inline]
+#[allow(clippy::too_many_arguments)]
+pub(super) fn moving_continuity_and_shift<V: Vector, const DELTA: bool>(
+    i: usize,
+    n: usize,
+    row: &[Pair],
+    (pos, vol, flags, normal, lambda): (&[V], &[f64], &[u32], &[V], &[f64]),
+    (vel, rho, grad_rho): (&[V], &[f64], &[V]),
+    sh: &ShiftCx,
+) -> (f64, f64, V) {
+    let kernel = &sh.kernel;
+    let per = &sh.periodic;
+    let periodic = !per.is_none();
+    let (xi, ui, rhoi) = (pos[i], vel[i], rho[i]);
+    let gri = if DELTA { grad_rho[i] } else { V::ZERO };
+    let (mut div, mut diff, mut gc) = (0.0, 0.0, V::ZERO);
+    const BLOCK: usize = 64;
+    let mut xij = [V::ZERO; BLOCK];
+    let mut r2 = [0.0f64; BLOCK];
+    let mut fws = [0.0f64; BLOCK];
+    let mut fac = [0.0f64; BLOCK];
+    for block in row.chunks(BLOCK) {
+        let m = block.len();
+        for (k, e) in block.iter().enumerate() {
+            let d = offset(per, periodic, xi, pos[e.j as usize]);
+            xij[k] = d;
+            r2[k] = d.length_squared();
+        }
+        for k in 0..m {
+            let wf = kernel.w_and_dw_over_r_sq(r2[k]);
+            fws[k] = wf.1;
+            fac[k] = shift_factor(wf, sh.inv_wdx);
+        }
+        for (k, e) in block.iter().enumerate() {
+            let j = e.j as usize;
+            let (d, fw, vj) = (xij[k], fws[k], vol[j]);
+            div += (ui - vel[j]).dot(d * fw) * vj;
+            if DELTA {
+                let grj = if j < n { grad_rho[j] } else { gri };
+                let psi = 2.0 * (rho[j] - rhoi) + (gri + grj).dot(d);
+                diff -= psi * fw * vj;
+            }
+            gc += d * (vj * fac[k]);
+        }
+    }
+    (div, diff, finish_shift(i, gc, (flags, normal, lambda), sh))
 }
 
 /// Σ_j ∇W_ij V_j of fluid particle `i` over its `row` of pairs at the
