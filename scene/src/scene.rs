@@ -157,7 +157,8 @@ pub enum Integrator {
     /// gradients, renormalises, fits the ghosts' MLS weights, detects the free
     /// surface and shifts once; inside it, acoustic sub-steps of
     /// Δt ≤ cfl · h / (c0 + max|u|) (default cfl 0.5) update density,
-    /// pressure, velocity and position over the frozen pairs. Only for scenes
+    /// pressure, velocity and position over the frozen pairs (or moving
+    /// ones: [`TimeControl::pair_geometry`]). Only for scenes
     /// without moving or free bodies, open boundaries, splitting or wall
     /// friction (validation refuses the others).
     Dual,

@@ -31,6 +31,14 @@
 //! not shifted. Injection and deletion run at the end of the advection step,
 //! before the next pair list is built.
 //!
+//! With `[time] pair_geometry = "moving"` the acoustic passes take x_ij and
+//! W'/r at the sub-step's own positions (momentum at its midpoint,
+//! continuity at its end) over the same pair list: frozen pairs let the
+//! density drift under strong compression (the frozen gradient's error
+//! δt Σ u_ijᵀ ∇∇W u_ij is quadratic in the relative velocity), moving ones
+//! do not. The continuity pass then shares each pair's kernel factors with
+//! the next sub-step's shift vectors.
+//!
 //! Every sum runs over one particle's pairs in the Verlet list's fixed order:
 //! bitwise identical for any thread count.
 
