@@ -307,6 +307,9 @@ pub fn launch(opts: &LaunchOptions) -> Result<LaunchSummary, LaunchError> {
     sup.run();
     // Shared memory of killed processes of this run, and the last file iceoryx2 keeps.
     sph_wire::leftovers::remove_run_leftovers(&plan.prefix);
+    if let Some(r) = &plan.relay_prefix {
+        sph_wire::leftovers::remove_run_leftovers(r);
+    }
     let summary = report::report(&mut sup, &plan.output, t_start.elapsed().as_secs_f64());
     drop(claim);
     Ok(summary)

@@ -67,6 +67,10 @@ pub struct Plan {
     pub forward_lag: usize,
     /// Where the parts run.
     pub site: Site,
+    /// The viewers' prefix on the attaching side (`--attach` with `--live`
+    /// or `--foxglove`): the tunnel republishes the run there, lossy
+    /// (`sph_tunnel::relay`).
+    pub relay_prefix: Option<String>,
 }
 
 impl Plan {
@@ -222,22 +226,28 @@ impl Plan {
         let sp = scene_path.display().to_string();
         let status_file = live_bin.as_ref().map(|_| dir.path().join("status.json"));
         let prefix = ids.prefix.clone();
+        // On the attaching side the link's publisher waits for every
+        // subscriber, so viewers subscribe to the tunnel's lossy relay.
+        let relay_prefix = (matches!(site, Site::Attach(_))
+            && (live_bin.is_some() || fox_bin.is_some()))
+        .then(|| format!("{prefix}live_"));
+        let view_prefix = relay_prefix.clone().unwrap_or_else(|| prefix.clone());
         let mut procs = Vec::new();
         if let Some(exe) = tunnel {
+            let mut args = tunnel_args(&prefix, &site, facts, opts.remote_timeout);
+            if let Some(r) = &relay_prefix {
+                args.extend(["--relay".into(), r.clone()]);
+            }
             procs.push(ProcSpec {
                 essential: true,
                 companion: true,
-                ..optional(
-                    "tunnel",
-                    exe,
-                    tunnel_args(&prefix, &site, facts, opts.remote_timeout),
-                )
+                ..optional("tunnel", exe, args)
             });
         }
         if let (Some(exe), Some(port)) = (fox_bin, opts.foxglove) {
             let mut args = vec![
                 "--ipc-prefix".to_string(),
-                prefix.clone(),
+                view_prefix.clone(),
                 "--scene".into(),
                 sp.clone(),
             ];
@@ -250,7 +260,7 @@ impl Plan {
         if let (Some(exe), Some(port), Some(sf)) = (live_bin, opts.live, &status_file) {
             let mut args = vec![
                 "--ipc-prefix".into(),
-                prefix.clone(),
+                view_prefix.clone(),
                 "--status-file".into(),
                 sf.display().to_string(),
                 "--scene".into(),
@@ -356,6 +366,7 @@ impl Plan {
             ftle: !opts.no_ftle,
             forward_lag: win.forward_lag,
             site,
+            relay_prefix,
         })
     }
 }
@@ -586,7 +597,14 @@ mod tests {
         Plan::build(&opts, &b, &ids, &scene, &facts, &dir)
     }
 
-    const ALL: &[&str] = &["solver", "recorder", "ftle-daemon", "live-view", "tunnel"];
+    const ALL: &[&str] = &[
+        "solver",
+        "recorder",
+        "ftle-daemon",
+        "live-view",
+        "tunnel",
+        "foxglove-bridge",
+    ];
 
     #[test]
     fn serve_runs_the_solver_and_a_listening_tunnel_attach_the_rest() {
@@ -662,6 +680,38 @@ mod tests {
         let p = plan_for(&["launch", "s.toml", "--serve", "7447", "--live"], ALL).unwrap();
         let names: Vec<_> = p.procs.iter().map(|s| s.name).collect();
         assert_eq!(names, ["tunnel", "live-view", "solver"]);
+        assert_eq!(p.relay_prefix, None);
+        assert!(!p.procs[0].args.contains(&"--relay".to_string()));
+        // Viewers on the attaching side: behind the tunnel's lossy relay.
+        let p = plan_for(
+            &[
+                "launch",
+                "s.toml",
+                "--attach",
+                "7447",
+                "--live",
+                "--foxglove",
+            ],
+            ALL,
+        )
+        .unwrap();
+        let relay = p.relay_prefix.clone().expect("a relay");
+        assert_eq!(relay, "sphlcs_1_2_live_");
+        assert_eq!(
+            at(&p.procs[0].args, "--relay").as_deref(),
+            Some(relay.as_str())
+        );
+        for s in &p.procs {
+            let want = match s.name {
+                "live-view" | "foxglove-bridge" => relay.as_str(),
+                _ => "sphlcs_1_2_",
+            };
+            let got = at(&s.args, "--ipc-prefix").or_else(|| at(&s.args, "--prefix"));
+            assert_eq!(got.as_deref(), Some(want), "{}", s.name);
+        }
+        // Without viewers there is none.
+        let p = plan_for(&["launch", "s.toml", "--attach", "7447"], ALL).unwrap();
+        assert_eq!(p.relay_prefix, None);
     }
 
     #[test]

@@ -160,6 +160,7 @@ pub fn report(sup: &mut Supervisor<'_>, output: &Path, wall: f64) -> LaunchSumma
         ("ftle-daemon", "peak"),
         ("recorder", "particle frames"),
         ("tunnel", "tunnel done"),
+        ("tunnel", "the viewers' relay"),
     ] {
         if let Some(p) = sup.procs.iter().find(|p| p.name == name) {
             for l in p.grep(needle) {

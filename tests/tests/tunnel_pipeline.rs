@@ -11,6 +11,8 @@
 //! - `kill -9` of either side's tunnel is reported by both launches, each
 //!   naming its tunnel, and leaves no process, shared memory or iceoryx2 file
 //!   behind.
+//! - A live view on the attaching side that is stopped (SIGSTOP) does not
+//!   hold the run back: it subscribes to the tunnel's lossy relay.
 
 mod common;
 
@@ -227,4 +229,82 @@ fn kill_9_of_the_solver_sides_tunnel_is_reported_on_both_hosts() {
 #[test]
 fn kill_9_of_the_recorder_sides_tunnel_is_reported_on_both_hosts() {
     kill_case("attach");
+}
+
+/// Lets a stopped process go on when the test ends, passed or not.
+struct Resume(i32);
+
+impl Drop for Resume {
+    fn drop(&mut self) {
+        // SAFETY: kill(2) on this test's own live-view process.
+        unsafe { libc::kill(self.0, libc::SIGCONT) };
+    }
+}
+
+/// Before the relay, the attaching side's live view subscribed where the
+/// link's publisher waits for every subscriber, so stopping it stopped the
+/// delivery to the recorder and the daemon once its queue (4 frames)
+/// filled: this test then failed with 9 of 31 frames recorded and the
+/// attaching side's tunnel cut off.
+#[test]
+fn a_stopped_live_view_on_the_attaching_side_does_not_hold_the_run_back() {
+    let dir = fresh_dir("tunnel-live");
+    let scene_path = dir.join("dam.toml");
+    std::fs::write(&scene_path, scene(3.0)).expect("scene");
+    let sp = scene_path.to_str().expect("UTF-8");
+    let out = dir.join("remote.mcap");
+    let (mut serve, root_a) = start(&dir, "live", "serve", &[sp, "--serve", "0"]);
+    let at = format!("127.0.0.1:{}", served_port(&serve));
+    let (mut attach, root_b) = start(
+        &dir,
+        "live",
+        "attach",
+        &[sp, "--attach", &at, "-o", out.to_str().unwrap(), "--live=0"],
+    );
+    let (prefix_a, pids_a) = serve.pids();
+    let (prefix_b, pids_b) = attach.pids();
+    let live = pids_b
+        .iter()
+        .find(|(n, _)| n == "live-view")
+        .expect("live-view")
+        .1;
+    attach.wait_line("tunnel connected", Duration::from_secs(60));
+    // SAFETY: kill(2) on this test's own live-view process.
+    assert_eq!(unsafe { libc::kill(live, libc::SIGSTOP) }, 0);
+    let resume = Resume(live);
+    // The solver's side ends on its own, with the live view still stopped.
+    let st_a = serve.wait(Duration::from_secs(180));
+    assert!(st_a.success(), "launch --serve:\n{}", serve.err());
+    drop(resume);
+    let st_b = attach.wait(Duration::from_secs(120));
+    let eb = attach.err();
+    assert!(st_b.success(), "launch --attach:\n{eb}");
+    let got = read(&out);
+    let sent: usize = got.metadata["run_end"]["frames_sent"]
+        .parse()
+        .expect("frames_sent");
+    assert_eq!(sent, 31, "frames of t = 0..3 s");
+    assert_eq!(got.particles.len(), sent, "every frame sent was recorded");
+    let relayed = eb
+        .lines()
+        .find(|l| l.contains("the viewers' relay passed on"))
+        .unwrap_or_else(|| panic!("no relay summary:\n{eb}"));
+    let n: usize = relayed
+        .split("passed on ")
+        .nth(1)
+        .and_then(|r| r.split_whitespace().next())
+        .and_then(|x| x.parse().ok())
+        .expect("frame count");
+    // Every particle and FTLE frame went to the relay, while the view slept.
+    assert!(n >= 2 * sent, "{relayed}");
+    for (name, pid) in pids_a.iter().chain(pids_b.iter()) {
+        assert!(!alive(*pid), "{name} (pid {pid}) is still running");
+    }
+    // The relay's prefix starts with the run's: this covers both.
+    assert_eq!(leftovers(&root_a, &prefix_a), Vec::<String>::new());
+    assert_eq!(leftovers(&root_b, &prefix_b), Vec::<String>::new());
+    let _ = (
+        std::fs::remove_dir_all(&root_a),
+        std::fs::remove_dir_all(&root_b),
+    );
 }

@@ -31,6 +31,7 @@
 //!   they do when a local peer dies.
 
 pub mod carrier;
+pub mod relay;
 
 pub use carrier::{CarrierError, CarrierStatus, Closed, TcpCarrier, Traffic};
 
@@ -69,6 +70,10 @@ pub struct TunnelOptions {
     pub streams: Vec<Stream>,
     /// How long to wait for the peer.
     pub connect_timeout: Duration,
+    /// Republish the run's streams for viewers in this prefix, lossy
+    /// ([`relay`]); the attaching side's live view and Foxglove bridge
+    /// subscribe there.
+    pub relay: Option<String>,
 }
 
 /// The streams a tunnel carries by default: the solver's.
@@ -111,7 +116,7 @@ pub enum Ending {
 }
 
 /// What a tunnel did.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 pub struct TunnelSummary {
     /// How it ended.
     pub ending: Ending,
@@ -119,6 +124,9 @@ pub struct TunnelSummary {
     pub traffic: Traffic,
     /// Seconds connected.
     pub connected_s: f64,
+    /// What the viewers' relay passed on, or why it stopped early (`None`:
+    /// no relay).
+    pub relay: Option<Result<relay::RelaySummary, String>>,
 }
 
 /// The stream of a short name (`frames`, `ftle-backward`, ...).
@@ -166,6 +174,12 @@ pub fn run(
         Endpoint::Connect(addr) => TcpCarrier::connect(addr, opts.connect_timeout)?,
     };
     on_connected();
+    // The relay starts after the connection, so that a tunnel that never
+    // connects leaves no second prefix behind.
+    let relay = opts
+        .relay
+        .as_ref()
+        .map(|to| relay::spawn(opts.prefix.clone(), to.clone()));
     let status = carrier.status();
     let name = NodeName::new(TUNNEL_NODE).map_err(|e| TunnelError::Iceoryx(format!("{e:?}")))?;
     let node = NodeBuilder::new()
@@ -215,11 +229,19 @@ pub fn run(
             std::thread::sleep(IDLE);
         }
     };
+    let relay = relay.map(|(stop, h)| {
+        stop.store(true, std::sync::atomic::Ordering::Relaxed);
+        match h.join() {
+            Ok(r) => r.map_err(|e| e.to_string()),
+            Err(_) => Err("the relay thread panicked".to_string()),
+        }
+    });
     let ending = result?;
     Ok(TunnelSummary {
         ending,
         traffic: status.traffic(),
         connected_s: start.elapsed().as_secs_f64(),
+        relay,
     })
 }
 

@@ -37,6 +37,12 @@ struct Cli {
     /// Seconds to wait for the peer.
     #[arg(long, default_value_t = 60.0)]
     timeout: f64,
+    /// Republish the run's streams (and this side's FTLE) in this second
+    /// prefix for viewers, lossy: a stopped viewer there never holds the
+    /// run back. Launch gives it on the attaching side with --live or
+    /// --foxglove.
+    #[arg(long)]
+    relay: Option<String>,
 }
 
 fn main() -> ExitCode {
@@ -74,7 +80,15 @@ fn run(cli: &Cli) -> Result<(), String> {
         endpoint,
         streams,
         connect_timeout: Duration::from_secs_f64(cli.timeout),
+        relay: cli.relay.clone(),
     };
+    if let Some(r) = &cli.relay {
+        // Refuse a bad prefix before connecting.
+        sph_wire::iceoryx_config(r).map_err(|e| format!("--relay: {e}"))?;
+        if *r == cli.prefix {
+            return Err("--relay must name another prefix than --prefix".into());
+        }
+    }
     let summary = sph_tunnel::run(
         &opts,
         |addr| {
@@ -85,6 +99,14 @@ fn run(cli: &Cli) -> Result<(), String> {
         },
     )
     .map_err(|e| e.to_string())?;
+    match &summary.relay {
+        Some(Ok(r)) => eprintln!(
+            "tunnel: the viewers' relay passed on {} frames and {} stream ends",
+            r.frames, r.ended
+        ),
+        Some(Err(e)) => eprintln!("tunnel: the viewers' relay stopped early: {e}"),
+        None => {}
+    }
     let t = summary.traffic;
     let how = match summary.ending {
         Ending::Stopped => "stopped",
