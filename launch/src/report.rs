@@ -161,6 +161,8 @@ pub fn report(sup: &mut Supervisor<'_>, output: &Path, wall: f64) -> LaunchSumma
         ("recorder", "particle frames"),
         ("tunnel", "tunnel done"),
         ("tunnel", "the viewers' relay"),
+        ("solver", "did not acknowledge the end"),
+        ("ftle-daemon", "did not acknowledge the end"),
     ] {
         if let Some(p) = sup.procs.iter().find(|p| p.name == name) {
             for l in p.grep(needle) {

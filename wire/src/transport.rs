@@ -70,7 +70,7 @@ pub const LIVE_VIEW_PORT: &str = "live-view";
 /// A subscriber acknowledges the end marker with `END_ACK_OFFSET + role id`.
 const END_ACK_OFFSET: usize = 64;
 /// How long a publisher waits for end acknowledgements.
-const END_ACK_TIMEOUT: Duration = Duration::from_secs(10);
+pub const END_ACK_TIMEOUT: Duration = Duration::from_secs(10);
 /// Event service notified after every send of any stream of the run.
 const DATA_EVENT: &str = "sph-lcs/data";
 /// Longest single wait for data before liveness and signals are checked again.
@@ -350,6 +350,11 @@ pub struct PublisherStats {
     /// Stall lines printed (one per [`STALL_REPORT_PERIOD`] of a wait on a
     /// lossless subscriber).
     pub stall_reports: u64,
+    /// Lossless subscribers that had not acknowledged the end marker when
+    /// the publisher stopped waiting for them (gone, or silent for
+    /// [`END_ACK_TIMEOUT`]): what they hold may be incomplete. 0 before the
+    /// end marker and when every one took everything.
+    pub end_unacknowledged: usize,
 }
 
 #[derive(Debug, Default)]
@@ -379,6 +384,7 @@ pub struct StreamPublisher<R: WireRecord> {
     ready_roles: BTreeSet<usize>,
     last_liveness: Instant,
     sent: u64,
+    end_unacknowledged: usize,
 }
 
 impl<R: WireRecord> std::fmt::Debug for StreamPublisher<R> {
@@ -471,6 +477,7 @@ impl<R: WireRecord> StreamPublisher<R> {
             ready_roles: seen,
             last_liveness: Instant::now(),
             sent: 0,
+            end_unacknowledged: 0,
         };
         p.refresh_lossy();
         Ok(p)
@@ -558,6 +565,7 @@ impl<R: WireRecord> StreamPublisher<R> {
             lossless_retries: self.counts.lossless_retries.load(Ordering::Relaxed),
             waited_on_live_view,
             stall_reports: self.counts.stall_reports.load(Ordering::Relaxed),
+            end_unacknowledged: self.end_unacknowledged,
         }
     }
 
@@ -630,7 +638,17 @@ impl<R: WireRecord> StreamPublisher<R> {
             .send()
             .map_err(|e| WireError::iceoryx("send end", e))?;
         let _ = self.data.notify();
-        self.wait_done(END_ACK_TIMEOUT);
+        let missing = self.wait_done(END_ACK_TIMEOUT);
+        self.end_unacknowledged = missing;
+        if missing > 0 && !stop_requested() {
+            eprintln!(
+                "{}: {missing} of {} subscribers did not acknowledge the end of the stream \
+                 (gone, or silent for {} s): what they received may be incomplete",
+                self.stream.service_name(),
+                self.ready_roles.len(),
+                END_ACK_TIMEOUT.as_secs()
+            );
+        }
         Ok(())
     }
 
@@ -638,12 +656,16 @@ impl<R: WireRecord> StreamPublisher<R> {
     /// end marker (it has received everything), a peer died, a stop signal, or
     /// `timeout`. Dropping the publisher earlier could unmap a data segment a
     /// subscriber has not yet mapped (iceoryx2 "lost chunk" with growing slices).
-    fn wait_done(&mut self, timeout: Duration) {
+    /// Returns how many of them had not acknowledged it.
+    fn wait_done(&mut self, timeout: Duration) -> usize {
         let start = Instant::now();
         let mut done = BTreeSet::new();
+        let missing = |done: &BTreeSet<usize>, roles: &BTreeSet<usize>| {
+            roles.iter().filter(|r| !done.contains(r)).count()
+        };
         while !self.ready_roles.iter().all(|r| done.contains(r)) {
             if stop_requested() || start.elapsed() > timeout {
-                return;
+                return missing(&done, &self.ready_roles);
             }
             let _ = self.listener.timed_wait(
                 |ev| {
@@ -663,10 +685,11 @@ impl<R: WireRecord> StreamPublisher<R> {
                     .filter(|r| !done.contains(r))
                     .count();
                 if self.lossless_reach() < waiting {
-                    return; // a subscriber we wait for is gone
+                    return waiting; // a subscriber we wait for is gone
                 }
             }
         }
+        0
     }
 }
 

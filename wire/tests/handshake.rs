@@ -123,3 +123,82 @@ fn slow_live_view_drops_frames_while_the_lossless_subscriber_gets_all() {
     );
     eprintln!("recorder {r}/200, slow live view {v}/200");
 }
+
+/// A publisher whose subscriber took the frames but never the end marker
+/// says so (the case of a recorder cut off behind a tunnel while the
+/// solver's side ended): `end_unacknowledged` counts it, after
+/// `END_ACK_TIMEOUT`. One that read the end marker counts nothing.
+#[test]
+fn an_end_marker_nobody_acknowledged_is_counted_not_ignored() {
+    for read_the_end in [true, false] {
+        let prefix = format!("ack_{}_{read_the_end}_", std::process::id());
+        let p = prefix.clone();
+        let publisher = std::thread::spawn(move || {
+            let mut sink = ShmFrameSink::create(&PublishOptions {
+                prefix: p,
+                expected_subscribers: 1,
+                run_id: 7,
+                scene_hash: 9,
+                ready_timeout: Duration::from_secs(20),
+            })
+            .expect("handshake");
+            let (id, x, s, fl) = (vec![1u64], vec![DVec2::ZERO], vec![1.0], vec![0u32]);
+            for k in 0..3 {
+                sink.publish(&FrameView {
+                    index: k,
+                    step: k,
+                    time: k as f64,
+                    dt: 1.0,
+                    h: 1.0,
+                    dx: 0.5,
+                    id: &id,
+                    pos: &x,
+                    vel: &x,
+                    rho: &s,
+                    pressure: &s,
+                    volume: &s,
+                    ref_pos: &x,
+                    flags: &fl,
+                })
+                .expect("publish");
+            }
+            let t = std::time::Instant::now();
+            sink.end().expect("end");
+            (sink.stats().end_unacknowledged, t.elapsed())
+        });
+        let node = WireNode::create(&prefix, "sub").expect("node");
+        let mut sub = StreamSubscriber::<ParticleRecord>::create(
+            &node,
+            Stream::Frames,
+            SubscriberRole::Recorder,
+        )
+        .expect("subscriber");
+        sub.wait_ready(Duration::from_secs(20)).expect("ready");
+        let mut frames = 0;
+        while frames < 3 {
+            if let Received::Frame(_) = sub.next(Duration::from_secs(5)).expect("receive") {
+                frames += 1;
+            }
+        }
+        if read_the_end {
+            loop {
+                if let Received::End { frames_sent, .. } =
+                    sub.next(Duration::from_secs(5)).expect("receive")
+                {
+                    assert_eq!(frames_sent, 3);
+                    break;
+                }
+            }
+        }
+        // Alive, but (in the second round) never reading the end marker.
+        let (missing, waited) = publisher.join().expect("publisher");
+        drop(sub);
+        if read_the_end {
+            assert_eq!(missing, 0);
+            assert!(waited < sph_wire::transport::END_ACK_TIMEOUT, "{waited:?}");
+        } else {
+            assert_eq!(missing, 1, "the silent subscriber is counted");
+            assert!(waited >= sph_wire::transport::END_ACK_TIMEOUT, "{waited:?}");
+        }
+    }
+}
