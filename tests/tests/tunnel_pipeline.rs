@@ -83,6 +83,23 @@ fn alive(pid: i32) -> bool {
     unsafe { libc::kill(pid, 0) == 0 }
 }
 
+/// No process of either side runs, and neither root nor `/dev/shm` holds a
+/// file of its run; then the roots are removed.
+fn nothing_left<'a>(
+    pids: impl Iterator<Item = &'a (String, i32)>,
+    roots: [(&PathBuf, &String); 2],
+) {
+    for (name, pid) in pids {
+        assert!(!alive(*pid), "{name} (pid {pid}) is still running");
+    }
+    for (root, prefix) in roots {
+        assert_eq!(leftovers(root, prefix), Vec::<String>::new());
+    }
+    for (root, _) in roots {
+        let _ = std::fs::remove_dir_all(root);
+    }
+}
+
 #[test]
 fn a_run_across_the_tunnel_records_bit_for_bit_what_it_records_on_one_host() {
     let dir = fresh_dir("tunnel");
@@ -210,14 +227,9 @@ fn kill_case(victim: &str) {
         eb.contains("particle frames") && !eb.contains("201 particle frames"),
         "{eb}"
     );
-    for (name, pid) in pids_a.iter().chain(pids_b.iter()) {
-        assert!(!alive(*pid), "{name} (pid {pid}) is still running");
-    }
-    assert_eq!(leftovers(&root_a, &prefix_a), Vec::<String>::new());
-    assert_eq!(leftovers(&root_b, &prefix_b), Vec::<String>::new());
-    let _ = (
-        std::fs::remove_dir_all(&root_a),
-        std::fs::remove_dir_all(&root_b),
+    nothing_left(
+        pids_a.iter().chain(pids_b.iter()),
+        [(&root_a, &prefix_a), (&root_b, &prefix_b)],
     );
 }
 
@@ -297,14 +309,9 @@ fn a_stopped_live_view_on_the_attaching_side_does_not_hold_the_run_back() {
         .expect("frame count");
     // Every particle and FTLE frame went to the relay, while the view slept.
     assert!(n >= 2 * sent, "{relayed}");
-    for (name, pid) in pids_a.iter().chain(pids_b.iter()) {
-        assert!(!alive(*pid), "{name} (pid {pid}) is still running");
-    }
-    // The relay's prefix starts with the run's: this covers both.
-    assert_eq!(leftovers(&root_a, &prefix_a), Vec::<String>::new());
-    assert_eq!(leftovers(&root_b, &prefix_b), Vec::<String>::new());
-    let _ = (
-        std::fs::remove_dir_all(&root_a),
-        std::fs::remove_dir_all(&root_b),
+    // The relay's prefix starts with the run's: the check covers both.
+    nothing_left(
+        pids_a.iter().chain(pids_b.iter()),
+        [(&root_a, &prefix_a), (&root_b, &prefix_b)],
     );
 }

@@ -129,19 +129,22 @@ pub struct TunnelSummary {
     pub relay: Option<Result<relay::RelaySummary, String>>,
 }
 
+/// Every stream of a run: the solver's, then the FTLE daemon's.
+pub const ALL_STREAMS: [Stream; 6] = [
+    Stream::Frames,
+    Stream::Bodies,
+    Stream::Probes,
+    Stream::Counts,
+    Stream::FtleBackward,
+    Stream::FtleForward,
+];
+
 /// The stream of a short name (`frames`, `ftle-backward`, ...).
 pub fn stream_named(name: &str) -> Result<Stream, TunnelError> {
-    [
-        Stream::Frames,
-        Stream::Bodies,
-        Stream::Probes,
-        Stream::Counts,
-        Stream::FtleBackward,
-        Stream::FtleForward,
-    ]
-    .into_iter()
-    .find(|s| s.service_name().strip_prefix("sph-lcs/") == Some(name))
-    .ok_or_else(|| TunnelError::UnknownStream(name.to_string()))
+    ALL_STREAMS
+        .into_iter()
+        .find(|s| s.service_name().strip_prefix("sph-lcs/") == Some(name))
+        .ok_or_else(|| TunnelError::UnknownStream(name.to_string()))
 }
 
 /// The service names a tunnel of `streams` lets across.

@@ -29,16 +29,6 @@ pub const RELAY_NODE: &str = "live-relay";
 /// The relay's subscriber role in the run's prefix (the last live-view
 /// number, so that a viewer's own numbers stay free).
 pub const RELAY_ROLE: SubscriberRole = SubscriberRole::LiveView(20);
-/// The streams the relay carries: the solver's, and the FTLE daemon's of
-/// this side.
-pub const RELAYED: [Stream; 6] = [
-    Stream::Frames,
-    Stream::Bodies,
-    Stream::Probes,
-    Stream::Counts,
-    Stream::FtleBackward,
-    Stream::FtleForward,
-];
 /// Longest sleep between two looks when nothing arrived.
 const WAIT: Duration = Duration::from_millis(5);
 
@@ -120,7 +110,8 @@ pub fn run(from: &str, to: &str, stop: &AtomicBool) -> Result<RelaySummary, Wire
     let src = WireNode::create(from, RELAY_NODE)?;
     let dst = WireNode::create(to, RELAY_NODE)?;
     let mut pipes = Vec::new();
-    for stream in RELAYED {
+    // The solver's streams, and the FTLE daemon's of this side.
+    for stream in crate::ALL_STREAMS {
         pipes.push(match stream {
             Stream::Frames => pipe::<ParticleRecord>(&src, stream)?,
             Stream::Bodies => pipe::<BodyRecord>(&src, stream)?,

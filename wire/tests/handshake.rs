@@ -10,6 +10,13 @@ use sph_wire::{
 use std::time::Duration;
 
 fn publish(prefix: String, frames: u64) -> u64 {
+    publish_and_end(prefix, frames, 64).0
+}
+
+/// Publish `frames` frames of `n` particles once one subscriber is ready,
+/// then the end marker: (frames sent, subscribers that did not acknowledge
+/// the end, how long the end took).
+fn publish_and_end(prefix: String, frames: u64, n: usize) -> (u64, usize, Duration) {
     let mut sink = ShmFrameSink::create(&PublishOptions {
         prefix,
         expected_subscribers: 1,
@@ -18,7 +25,6 @@ fn publish(prefix: String, frames: u64) -> u64 {
         ready_timeout: Duration::from_secs(20),
     })
     .expect("handshake");
-    let n = 64;
     let id: Vec<u64> = (0..n as u64).collect();
     let pos: Vec<DVec2> = (0..n).map(|i| DVec2::new(i as f64, 0.0)).collect();
     let s = vec![1.0; n];
@@ -42,8 +48,13 @@ fn publish(prefix: String, frames: u64) -> u64 {
         };
         sink.publish(&v).expect("publish");
     }
+    let t = std::time::Instant::now();
     sink.end().expect("end");
-    sink.frames_sent()
+    (
+        sink.frames_sent(),
+        sink.stats().end_unacknowledged,
+        t.elapsed(),
+    )
 }
 
 #[test]
@@ -133,39 +144,7 @@ fn an_end_marker_nobody_acknowledged_is_counted_not_ignored() {
     for read_the_end in [true, false] {
         let prefix = format!("ack_{}_{read_the_end}_", std::process::id());
         let p = prefix.clone();
-        let publisher = std::thread::spawn(move || {
-            let mut sink = ShmFrameSink::create(&PublishOptions {
-                prefix: p,
-                expected_subscribers: 1,
-                run_id: 7,
-                scene_hash: 9,
-                ready_timeout: Duration::from_secs(20),
-            })
-            .expect("handshake");
-            let (id, x, s, fl) = (vec![1u64], vec![DVec2::ZERO], vec![1.0], vec![0u32]);
-            for k in 0..3 {
-                sink.publish(&FrameView {
-                    index: k,
-                    step: k,
-                    time: k as f64,
-                    dt: 1.0,
-                    h: 1.0,
-                    dx: 0.5,
-                    id: &id,
-                    pos: &x,
-                    vel: &x,
-                    rho: &s,
-                    pressure: &s,
-                    volume: &s,
-                    ref_pos: &x,
-                    flags: &fl,
-                })
-                .expect("publish");
-            }
-            let t = std::time::Instant::now();
-            sink.end().expect("end");
-            (sink.stats().end_unacknowledged, t.elapsed())
-        });
+        let publisher = std::thread::spawn(move || publish_and_end(p, 3, 1));
         let node = WireNode::create(&prefix, "sub").expect("node");
         let mut sub = StreamSubscriber::<ParticleRecord>::create(
             &node,
@@ -191,7 +170,8 @@ fn an_end_marker_nobody_acknowledged_is_counted_not_ignored() {
             }
         }
         // Alive, but (in the second round) never reading the end marker.
-        let (missing, waited) = publisher.join().expect("publisher");
+        let (sent, missing, waited) = publisher.join().expect("publisher");
+        assert_eq!(sent, 3);
         drop(sub);
         if read_the_end {
             assert_eq!(missing, 0);
