@@ -9,6 +9,9 @@ use sph_solver::driver::{chunk, set_partition, Partition};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
 
+/// Values per rank in [`World::all_values`].
+pub const REPORT: usize = 6;
+
 /// Why MPI could not be used.
 #[derive(Debug, thiserror::Error)]
 pub enum WorldError {
@@ -61,6 +64,22 @@ impl World {
     /// The number of ranks.
     pub fn size(&self) -> usize {
         self.universe.world().size() as usize
+    }
+
+    /// Every rank's `values`, in rank order, on every rank (one line of
+    /// report each, printed by rank 0: the ranks' own stderr lines may
+    /// interleave under mpirun).
+    pub fn all_values(&self, values: [u64; REPORT]) -> Vec<[u64; REPORT]> {
+        let comm = self.universe.world();
+        let mut all = vec![0u64; REPORT * comm.size() as usize];
+        comm.all_gather_into(&values[..], &mut all[..]);
+        all.chunks(REPORT)
+            .map(|c| {
+                let mut v = [0u64; REPORT];
+                v.copy_from_slice(c);
+                v
+            })
+            .collect()
     }
 
     /// Split the solver's loops over the ranks from now on (nothing to do

@@ -45,14 +45,29 @@ fn run(a: Args) -> anyhow::Result<()> {
     let dump = a.dump.as_deref().filter(|_| rank == 0);
     let o = sph_mpi::run(scene, dump)?;
     let (gathers, bytes) = stats.totals();
-    eprintln!(
-        "solver-mpi: rank {rank} of {size}: {} fluid particles, {} steps, {} frames in {:.2} s; {gathers} gathers, {:.1} MB received",
-        o.fluid,
+    let mine = [
+        o.fluid as u64,
         o.steps,
         o.frames,
-        o.wall,
-        bytes as f64 / 1e6
-    );
+        o.wall.to_bits(),
+        gathers,
+        bytes,
+    ];
+    // One line per rank, all from rank 0, so that they cannot interleave.
+    let all = world.all_values(mine);
+    if rank == 0 {
+        for (r, v) in all.iter().enumerate() {
+            eprintln!(
+                "solver-mpi: rank {r} of {size}: {} fluid particles, {} steps, {} frames in {:.2} s; {} gathers, {:.1} MB received",
+                v[0],
+                v[1],
+                v[2],
+                f64::from_bits(v[3]),
+                v[4],
+                v[5] as f64 / 1e6
+            );
+        }
+    }
     Ok(())
 }
 
