@@ -115,10 +115,13 @@ impl<'a, A: Send + Copy> Lanes for &'a mut [A] {
         let n = self.len();
         let r = chunk(n, p.rank(), p.size());
         let ptr = self.as_mut_ptr();
-        // SAFETY: `own` and then `all` are derived from the one borrow `self`
-        // gave up; `own` is the only live reference while the kernel runs,
-        // and the kernel cannot keep its `&mut A` past the loop (`F: Fn`
-        // captures shared references only). `A` is plain data (`Copy`).
+        // SAFETY: `own` and then the gathered bytes are derived from the one
+        // borrow `self` gave up, and `own` is the only live reference while
+        // the kernel runs. A kernel could smuggle its `&mut A` out through a
+        // captured lock; the driver's contract (each call writes its own
+        // element, nothing more) rules that out, and no kernel here does.
+        // `A` is plain data (`Copy`); every lane type here is free of padding
+        // (f64, u32, glam vectors and matrices, and structs of those).
         let own: &'a mut [A] = unsafe { std::slice::from_raw_parts_mut(ptr.add(r.start), r.len()) };
         let off = r.start;
         local_for_each(own, &|i, a| f(i + off, a));
